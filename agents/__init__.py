@@ -1,0 +1,1 @@
+"""agents: HONU identification units and their learners (knows nothing of honu_gym)."""

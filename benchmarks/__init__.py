@@ -1,0 +1,1 @@
+"""benchmarks: the honu-bench harness scoring units and learners on the plants."""

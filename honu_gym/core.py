@@ -1,0 +1,452 @@
+"""The machinery every plant shares: a batched plant model and its two environments.
+
+A :class:`Plant` is the physics and the task of one plant type, written for a batch of B
+plants at once (leading axis). :class:`PlantEnv` steps one plant (B = 1) and
+:class:`PlantVectorEnv` steps N plants in one numpy call; both run the same code, so a
+vector of N plants equals N single environments seeded alike.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+OBSERVE_MODES = ("output", "state")
+
+
+class Plant:
+    """Base of the plant models: a batched discrete-time transition, its output and task.
+
+    Subclasses set the attributes in ``__init__`` and override the methods. Every method
+    works on a batch: ``x`` (B, nx), ``u`` (B, nu), ``t`` (B,), ``task`` (B, nk).
+
+    Attributes
+    ----------
+    dt : float
+        Sampling period (s).
+    state_names, output_names, action_names : tuple of str
+        Names of the state, output and action entries (with units).
+    action_low, action_high : ndarray, shape (nu,)
+        Physical action limits; actions outside are clipped.
+    option_keys : tuple of str
+        Keys that ``reset(options=...)`` accepts besides ``"state"``.
+    state_bound, output_bound : ndarray, shape (nx,), (ny,)
+        Finite envelope of the observation space, ``|x_i - centre_i| <= bound_i``: what
+        the plant reaches from rest under admissible inputs (a physical estimate, not a
+        clip: values are never altered).
+    output_centre : ndarray, shape (ny,)
+        Centre of the output envelope (the output at rest).
+    """
+
+    dt: float = 1.0
+    state_names: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+    action_names: tuple[str, ...] = ()
+    action_low: np.ndarray
+    action_high: np.ndarray
+    option_keys: tuple[str, ...] = ()
+    state_bound: np.ndarray
+    output_bound: np.ndarray
+
+    @property
+    def output_centre(self) -> np.ndarray:
+        """Centre of the output envelope; zero unless the plant has an output offset."""
+        return np.zeros(len(self.output_names))
+
+    def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """Draw the starting state of one plant, shape (nx,)."""
+        raise NotImplementedError
+
+    def task(self, options: dict[str, Any]) -> np.ndarray:
+        """Return the task vector (reference or target) of one plant, shape (nk,)."""
+        return np.zeros(0)
+
+    def transition(self, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Return the states one period later, shape (B, nx)."""
+        raise NotImplementedError
+
+    def output(self, x: np.ndarray) -> np.ndarray:
+        """Return the measured outputs, shape (B, ny)."""
+        raise NotImplementedError
+
+    def reward(self, x: np.ndarray, u: np.ndarray, task: np.ndarray) -> np.ndarray:
+        """Return the reward of each plant for reaching ``x`` under ``u``, shape (B,)."""
+        raise NotImplementedError
+
+    def extra_info(self, t: np.ndarray, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Return plant-specific info entries, each of shape (B, ...)."""
+        return {}
+
+    def render_frame(self, x: np.ndarray, task: np.ndarray) -> np.ndarray:
+        """Draw one plant's state ``x`` (nx,) as an RGB image (H, W, 3) of uint8."""
+        raise NotImplementedError(f"{type(self).__name__} has no rendering")
+
+
+def can_render(plant: Plant) -> bool:
+    """Whether ``plant`` overrides :meth:`Plant.render_frame`."""
+    return type(plant).render_frame is not Plant.render_frame
+
+
+def params_with_overrides(cls: type, params: Any, overrides: dict[str, Any]) -> Any:
+    """Return ``params`` (or ``cls()``) with fields replaced by ``overrides``.
+
+    Lets ``gymnasium.make(id, m=0.5)`` set one physical constant. Unknown names raise.
+    """
+    import dataclasses
+
+    base = cls() if params is None else params
+    if not isinstance(base, cls):
+        raise TypeError(f"params must be a {cls.__name__}, got {type(params).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(
+            f"unknown argument(s) {unknown}; physical parameters of {cls.__name__} are "
+            f"{sorted(names)}"
+        )
+    return dataclasses.replace(base, **overrides)
+
+
+def check_positive(name: str, value: float, allow_zero: bool = False) -> None:
+    """Raise ``ValueError`` unless ``value`` is a finite number > 0 (or >= 0)."""
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)
+    if not ok or value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+
+
+class _PlantStepper:
+    """State, validation and stepping shared by the single and the vector environment."""
+
+    def __init__(
+        self,
+        plant: Plant,
+        observe: str,
+        noise_std: float | np.ndarray,
+        normalize_actions: bool,
+    ) -> None:
+        if observe not in OBSERVE_MODES:
+            raise ValueError(f"observe must be one of {OBSERVE_MODES}, got {observe!r}")
+        self.plant = plant
+        self.observe = observe
+        n_obs = len(plant.output_names if observe == "output" else plant.state_names)
+        noise = np.broadcast_to(np.asarray(noise_std, dtype=np.float64), (n_obs,)).copy()
+        if not np.all(np.isfinite(noise)) or np.any(noise < 0):
+            raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}")
+        self.noise_std = noise
+        self.normalize_actions = bool(normalize_actions)
+        if self.normalize_actions:
+            n_act = len(plant.action_names)
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Box(
+                plant.action_low.astype(np.float64),
+                plant.action_high.astype(np.float64),
+                dtype=np.float64,
+            )
+        if observe == "output":
+            centre, bound = plant.output_centre, plant.output_bound
+        else:
+            centre, bound = np.zeros(n_obs), plant.state_bound
+        bound = np.asarray(bound, dtype=np.float64) + 10.0 * noise
+        self.observation_space = spaces.Box(centre - bound, centre + bound, dtype=np.float64)
+
+    def physical_action(self, action: Any, batch: int | None) -> np.ndarray:
+        """Validate ``action`` and map it to clipped physical units, shape (B, nu)."""
+        shape = self.action_space.shape
+        expect = shape if batch is None else (batch, *shape)
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be numeric of shape {expect}, got {action!r}") from exc
+        if batch is None and a.ndim == 0 and shape == (1,):
+            a = a.reshape(1)
+        if a.shape != expect:
+            raise ValueError(f"action must have shape {expect}, got shape {a.shape}: {action!r}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        a = a.reshape(-1, shape[0])
+        low, high = self.plant.action_low, self.plant.action_high
+        if self.normalize_actions:
+            # u = low + (a + 1) / 2 (high - low), a clipped to [-1, 1]
+            a = low + 0.5 * (np.clip(a, -1.0, 1.0) + 1.0) * (high - low)
+        return np.clip(a, low, high)
+
+    def observation(self, x: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
+        """Return the (noisy) observations of the batch ``x``, shape (B, n_obs)."""
+        y = self.plant.output(x) if self.observe == "output" else x.copy()
+        if np.any(self.noise_std > 0):
+            noise = np.stack([rng.normal(0.0, 1.0, size=y.shape[1]) for rng in rngs])
+            y = y + noise * self.noise_std
+        return np.asarray(y, dtype=np.float64)
+
+    def info(self, t: np.ndarray, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Return the info arrays of the batch: true state, time and plant entries."""
+        return {"state": x.copy(), "time": t.copy(), **self.plant.extra_info(t, x)}
+
+    def start(self, rng: np.random.Generator, options: dict[str, Any] | None):
+        """Return the initial state (nx,) and task (nk,) of one plant under ``options``."""
+        options = {} if options is None else dict(options)
+        allowed = ("state", *self.plant.option_keys)
+        unknown = sorted(set(options) - set(allowed))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(allowed)}")
+        if "state" in options:
+            x0 = np.asarray(options["state"], dtype=np.float64)
+            nx = len(self.plant.state_names)
+            if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
+                raise ValueError(
+                    f"options['state'] must be {nx} finite numbers, got {options['state']!r}"
+                )
+        else:
+            x0 = np.asarray(self.plant.initial_state(rng), dtype=np.float64)
+        return x0, np.asarray(self.plant.task(options), dtype=np.float64)
+
+
+class PlantEnv(gym.Env):
+    """A Gymnasium environment stepping one :class:`Plant`.
+
+    Parameters
+    ----------
+    plant_factory : callable
+        Makes the :class:`Plant` from ``plant_kwargs`` (its physical constants, period,
+        integrator, task), usually a Plant subclass.
+    render_mode : {None, "rgb_array", "human"}
+        Rendering; only plants with ``render_frame`` support it.
+    observe : {"output", "state"}
+        Observe the measured outputs (default) or the full state.
+    noise_std : float or array
+        Standard deviation of Gaussian measurement noise added to each observation, drawn
+        from ``self.np_random``. The true state stays in ``info["state"]``.
+    normalize_actions : bool
+        If True the action space is ``Box(-1, 1)`` of float32 (what Stable-Baselines3
+        advises), mapped linearly onto the physical limits.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+
+    def __init__(
+        self,
+        plant_factory: Callable[..., Plant],
+        render_mode: str | None = None,
+        observe: str = "output",
+        noise_std: float | np.ndarray = 0.0,
+        normalize_actions: bool = False,
+        **plant_kwargs: Any,
+    ) -> None:
+        plant = plant_factory(**plant_kwargs)
+        modes = self.metadata["render_modes"] if can_render(plant) else []
+        self.metadata = {"render_modes": modes, "render_fps": max(1, round(1.0 / plant.dt))}
+        if render_mode is not None and render_mode not in modes:
+            raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
+        self._stepper = _PlantStepper(plant, observe, noise_std, normalize_actions)
+        self.plant = plant
+        self.render_mode = render_mode
+        self.action_space = self._stepper.action_space
+        self.observation_space = self._stepper.observation_space
+        self._x: np.ndarray | None = None
+        self._t = np.zeros(1)
+        self._task = np.zeros((1, 0))
+        self._window: Any = None
+
+    @property
+    def state(self) -> np.ndarray:
+        """The true state of the plant, shape (nx,) (a copy)."""
+        if self._x is None:
+            raise RuntimeError("call reset() before reading the state")
+        return self._x[0].copy()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode; ``options`` may set ``"state"`` and the plant's task keys."""
+        super().reset(seed=seed)
+        x0, task = self._stepper.start(self.np_random, options)
+        self._x, self._task, self._t = x0[None, :], task[None, :], np.zeros(1)
+        obs = self._stepper.observation(self._x, [self.np_random])[0]
+        if self.render_mode == "human":
+            self.render()
+        return obs, self._info()
+
+    def step(self, action: Any):
+        """Apply ``action`` for one period; return (obs, reward, terminated, truncated, info)."""
+        if self._x is None:
+            raise RuntimeError("call reset() before step()")
+        u = self._stepper.physical_action(action, batch=None)
+        x_next = self.plant.transition(self._t, self._x, u)
+        reward = float(self.plant.reward(x_next, u, self._task)[0])
+        self._x, self._t = x_next, self._t + self.plant.dt
+        obs = self._stepper.observation(self._x, [self.np_random])[0]
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, False, False, self._info()
+
+    def _info(self) -> dict[str, Any]:
+        info = self._stepper.info(self._t, self._x)
+        return {k: (float(v[0]) if v.ndim == 1 else v[0]) for k, v in info.items()}
+
+    def render(self) -> np.ndarray | None:
+        """Return an RGB frame (``"rgb_array"``) or show it in a window (``"human"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        if self._x is None:
+            raise RuntimeError("call reset() before render()")
+        frame = self.plant.render_frame(self._x[0], self._task[0])
+        if self.render_mode == "rgb_array":
+            return frame
+        from honu_gym.rendering import show_frame
+
+        self._window = show_frame(self._window, frame, self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._window is not None:
+            from honu_gym.rendering import close_window
+
+            close_window()
+            self._window = None
+
+
+class PlantVectorEnv(VectorEnv):
+    """N plants of one type stepped in one numpy call (``vector_entry_point``).
+
+    Sub-environment i is seeded with ``seed + i`` and draws from its own generator, so the
+    results equal N :class:`PlantEnv` seeded alike (as ``SyncVectorEnv`` seeds them).
+    Episodes end by ``max_episode_steps``; autoreset is ``NEXT_STEP``.
+    """
+
+    metadata: dict[str, Any] = {
+        "render_modes": ["rgb_array"],
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        plant: Plant,
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        observe: str = "output",
+        noise_std: float | np.ndarray = 0.0,
+        normalize_actions: bool = False,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        modes = ["rgb_array"] if can_render(plant) else []
+        self.metadata = {**self.metadata, "render_modes": modes}
+        if render_mode is not None and render_mode not in modes:
+            raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
+        self._stepper = _PlantStepper(plant, observe, noise_std, normalize_actions)
+        self.plant = plant
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = render_mode
+        self.single_action_space = self._stepper.action_space
+        self.single_observation_space = self._stepper.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
+        self._x: np.ndarray | None = None
+        self._t = np.zeros(self.num_envs)
+        self._task = np.zeros((self.num_envs, 0))
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._done = np.zeros(self.num_envs, dtype=bool)
+
+    def _reset_one(self, i: int, options: dict[str, Any] | None) -> None:
+        x0, task = self._stepper.start(self._rngs[i], options)
+        self._x[i], self._task[i], self._t[i], self._steps[i] = x0, task, 0.0, 0
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options=None):
+        """Reset every plant; an int ``seed`` seeds plant i with ``seed + i``."""
+        if isinstance(seed, (int, np.integer)):
+            seeds: list[int | None] = [int(seed) + i for i in range(self.num_envs)]
+        elif seed is None:
+            seeds = [None] * self.num_envs
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed list must have {self.num_envs} entries, got {len(seeds)}")
+        for i, s in enumerate(seeds):
+            if s is not None or self._x is None:
+                self._rngs[i] = np.random.default_rng(s)
+        starts = [self._stepper.start(rng, options) for rng in self._rngs]
+        self._x = np.stack([x0 for x0, _ in starts])
+        self._task = np.stack([task for _, task in starts])
+        self._t[:], self._steps[:] = 0.0, 0
+        self._done[:] = False
+        obs = self._stepper.observation(self._x, self._rngs)
+        return obs, self._info()
+
+    def step(self, actions: Any):
+        """Step all plants; plants that ended on the previous step are reset instead."""
+        if self._x is None:
+            raise RuntimeError("call reset() before step()")
+        u = self._stepper.physical_action(actions, batch=self.num_envs)
+        x_next = self.plant.transition(self._t, self._x, u)
+        reward = self.plant.reward(x_next, u, self._task).astype(np.float64)
+        self._x, self._t = x_next, self._t + self.plant.dt
+        self._steps += 1
+        for i in np.flatnonzero(self._done):
+            self._reset_one(i, None)
+        reward[self._done] = 0.0
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, dtype=bool)
+        else:
+            truncated = self._steps >= self.max_episode_steps
+        truncated[self._done] = False
+        self._done = truncated.copy()
+        obs = self._stepper.observation(self._x, self._rngs)
+        return obs, reward, terminated, truncated, self._info()
+
+    def _info(self) -> dict[str, Any]:
+        info: dict[str, Any] = self._stepper.info(self._t, self._x)
+        for key in list(info):
+            info["_" + key] = np.ones(self.num_envs, dtype=bool)
+        return info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """Return one RGB frame per plant (``render_mode="rgb_array"``)."""
+        if self.render_mode is None or self._x is None:
+            return None
+        pairs = zip(self._x, self._task, strict=True)
+        return tuple(self.plant.render_frame(x, task) for x, task in pairs)
+
+
+def vector_entry_point(plant_factory: Callable[..., Plant]) -> Callable[..., PlantVectorEnv]:
+    """Build a ``vector_entry_point`` that makes N plants of ``plant_factory``'s type.
+
+    The returned callable accepts the environment options of :class:`PlantVectorEnv` and
+    hands every other keyword to ``plant_factory``, as the single environment does.
+    """
+
+    def make(
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        observe: str = "output",
+        noise_std: float | np.ndarray = 0.0,
+        normalize_actions: bool = False,
+        **plant_kwargs: Any,
+    ) -> PlantVectorEnv:
+        return PlantVectorEnv(
+            plant_factory(**plant_kwargs),
+            num_envs=num_envs,
+            max_episode_steps=max_episode_steps,
+            render_mode=render_mode,
+            observe=observe,
+            noise_std=noise_std,
+            normalize_actions=normalize_actions,
+        )
+
+    make.__name__ = f"make_{plant_factory.__name__}_vector"
+    make.__doc__ = f"Make a vector of {plant_factory.__name__} plants (see PlantVectorEnv)."
+    return make

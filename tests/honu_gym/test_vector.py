@@ -1,0 +1,77 @@
+"""Native vectorized plants equal single plants seeded alike."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+import honu_gym
+
+
+@pytest.mark.parametrize("env_id", honu_gym.ENV_IDS)
+def test_vector_entry_point_equals_single_envs(env_id):
+    n, steps, seed = 4, 25, 7
+    kwargs = (
+        {"noise_std": 0.01, "initial_spread": 0.1}
+        if "Pend" in env_id or "Manip" in env_id
+        else {"noise_std": 0.01}
+    )
+    vec = gymnasium.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    singles = [gymnasium.make(env_id, **kwargs) for _ in range(n)]
+    obs_v, info_v = vec.reset(seed=seed)
+    obs_s = np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(singles)])
+    np.testing.assert_allclose(obs_v, obs_s, rtol=1e-13, atol=1e-13)
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        actions = rng.uniform(
+            vec.single_action_space.low,
+            vec.single_action_space.high,
+            (n, vec.single_action_space.shape[0]),
+        )
+        obs_v, rew_v, term_v, trunc_v, info_v = vec.step(actions)
+        results = [env.step(a) for env, a in zip(singles, actions, strict=True)]
+        np.testing.assert_allclose(obs_v, np.stack([r[0] for r in results]), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(rew_v, [r[1] for r in results], rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(
+            info_v["state"], np.stack([r[4]["state"] for r in results]), rtol=1e-13, atol=1e-13
+        )
+
+
+def test_vector_autoreset_next_step_matches_sync_vector_env():
+    env_id = "honu_gym/TorsionalPendulum-v0"
+    kwargs = {"initial_spread": 0.2, "noise_std": 0.01, "max_episode_steps": 5}
+    vec = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+    sync = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="sync", **kwargs)
+    np.testing.assert_allclose(vec.reset(seed=1)[0], sync.reset(seed=1)[0], rtol=1e-13)
+    for k in range(13):
+        a = np.full((3, 1), np.sin(k))
+        out_v, out_s = vec.step(a), sync.step(a)
+        for x, y in zip(out_v[:4], out_s[:4], strict=True):
+            np.testing.assert_allclose(x, y, rtol=1e-13, atol=1e-13)
+    assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+
+
+def test_vector_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="num_envs must be a positive integer"):
+        gymnasium.make_vec(
+            "honu_gym/FirstOrder-v0", num_envs=0, vectorization_mode="vector_entry_point"
+        )
+    vec = gymnasium.make_vec(
+        "honu_gym/FirstOrder-v0", num_envs=2, vectorization_mode="vector_entry_point"
+    )
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must have shape \(2, 1\)"):
+        vec.step(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="seed list must have 2 entries"):
+        vec.reset(seed=[1, 2, 3])
+
+
+def test_vector_rendering_gives_one_frame_per_plant():
+    vec = gymnasium.make_vec(
+        "honu_gym/PlanarManipulator-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        render_mode="rgb_array",
+    )
+    vec.reset(seed=0)
+    frames = vec.render()
+    assert len(frames) == 2 and frames[0].dtype == np.uint8
