@@ -1,28 +1,41 @@
-"""Identify the thesis's second-order plant (eq 49) from a random-step experiment.
+"""Identify the thesis's second-order plant (eq 49) with an LNU, statically and online.
 
-Run: ``python examples/identify_plant.py``. Records a rollout of ``SecondOrder-v0``,
-fits a linear unit (LNU, ny = nu = 2) by least squares and prints the recovered
-equation next to eq 49.
+Run: ``python examples/identify_plant.py``. Records a random-step experiment on
+``honu_gym/SecondOrder-v0``, fits a linear neural unit by Levenberg-Marquardt (static) and a
+dynamic one online by NGD, and scores both in free run on new steps.
 """
 
 import gymnasium
 import numpy as np
 
 import honu_gym
+from agents import LNU, NGD
+
+
+def record(env, u, seed):
+    """Apply the input sequence ``u``; return the measured outputs aligned with it."""
+    obs, _ = env.reset(seed=seed)
+    y = [obs[0]]
+    for uk in u[:-1]:
+        obs, *_ = env.step([uk])
+        y.append(obs[0])
+    return np.array(y)
+
 
 env = gymnasium.make("honu_gym/SecondOrder-v0", max_episode_steps=None)
-rng = np.random.default_rng(0)
-u = honu_gym.random_steps(rng, 400, -1.0, 1.0, 5, 20)
-obs, _ = env.reset(seed=0)
-y = [obs[0]]
-for uk in u[:-1]:
-    obs, *_ = env.step([uk])
-    y.append(obs[0])
-y = np.array(y)
+u_train = honu_gym.random_steps(np.random.default_rng(0), 3000, -1.0, 1.0, 10, 40)
+u_test = honu_gym.random_steps(np.random.default_rng(1), 600, -1.0, 1.0, 10, 40)
+y_train, y_test = record(env, u_train, 0), record(env, u_test, 1)
 
-# regressor x_k = [1, y_k, y_{k-1}, u_k, u_{k-1}] predicting y_{k+1}
-X = np.column_stack([np.ones(len(y) - 2), y[1:-1], y[:-2], u[1:-1], u[:-2]])
-w, *_ = np.linalg.lstsq(X, y[2:], rcond=None)
-terms = ["", " y(k)", " y(k-1)", " u(k)", " u(k-1)"]
-print("recovered: y(k+1) = " + " ".join(f"{wi:+.4f}{t}" for wi, t in zip(w, terms, strict=True)))
-print("eq 49:     y(k+1) = +0.0000 +1.3050 y(k) -0.6049 y(k-1) +0.1628 u(k) +0.1374 u(k-1)")
+static = LNU(ny=2, nu=2)
+static.fit(u_train, y_train)
+print("static L-M fit:  ", static.equation(precision=4))
+print("thesis eq 49:     y(k) = 1.3050 y(k-1) - 0.6049 y(k-2) + 0.1628 u1(k-1) + 0.1374 u1(k-2)")
+
+online = LNU(ny=6, nu=6)
+result = online.fit(u_train, y_train, learner=NGD(), mode="dynamic")
+for name, unit in (("static LNU(2, 2)", static), ("online NGD LNU(6, 6)", online)):
+    y_sim = unit.simulate(u_test, y_test)
+    nrmse = np.sqrt(np.mean((y_sim - y_test) ** 2)) / np.std(y_test)
+    print(f"{name:22s} free-run NRMSE on new steps: {nrmse:.2e}")
+print(f"online adaptation: {result.seconds * 1e6 / len(u_train):.1f} us per sample")

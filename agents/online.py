@@ -1,0 +1,236 @@
+"""Online (sample-by-sample) learners: GD, NGD, RLS, Adam (SPEC section 2).
+
+A learner is its increment: each class overrides :meth:`OnlineLearner._increment`, which
+returns the weight increment and the learner's next state without changing anything.
+:meth:`OnlineLearner.update` then applies the divergence guard and commits.
+
+Shapes: a unit has ``n_out`` outputs, each with ``l`` weights, ``W`` (n_out, l). Each
+update takes ``C`` (n_out, l), the direction ``dy_o / dw_o`` of each output (``col^r(x_k)``
+for a static unit, the same row for every output), and the errors ``e`` (n_out,),
+``e = y_r - y``. Complex weights follow Wirtinger calculus: the descent direction of
+``|e|^2`` along ``conj(w)`` is ``e conj(c)``; for real arrays ``conj`` changes nothing.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg.blas
+
+
+def _check_rate(name: str, value: float, upper: float | None = None) -> float:
+    ok = isinstance(value, (int, float, np.floating)) and np.isfinite(value) and value > 0
+    if not ok or (upper is not None and value > upper):
+        bound = f"in (0, {upper}]" if upper is not None else "> 0"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+    return float(value)
+
+
+class OnlineLearner:
+    """Base of the online learners: state, divergence guard, bookkeeping.
+
+    Subclasses override :meth:`_increment`, which returns the increment ``dw`` and the
+    learner's next state, or a callable that commits it (so a refused update changes no
+    state). ``state`` holds the learner's arrays (RLS covariance, Adam moments), created
+    by :meth:`reset` and saved with the unit.
+
+    Parameters
+    ----------
+    explode : float
+        An update is refused when it makes a weight non-finite or when the a-posteriori
+        error ``e - dw . c`` exceeds ``explode`` times the a-priori error (plus 1e-12):
+        the last good weights and state are kept and ``n_refused`` counts it.
+    """
+
+    def __init__(self, explode: float = 10.0) -> None:
+        self.explode = _check_rate("explode", explode)
+        self.state: dict[str, np.ndarray] = {}
+        self.shape: tuple[int, int] | None = None  # the weights' shape since reset
+        self.n_updates = 0
+        self.n_refused = 0
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments, for saving."""
+        return {"explode": self.explode}
+
+    def reset(self, shape: tuple[int, int], dtype: Any = np.float64) -> None:
+        """Create the state for weights of ``shape`` (n_out, l) and zero the counters."""
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.state = self._initial_state(self.shape, np.dtype(dtype))
+        self.n_updates = 0
+        self.n_refused = 0
+
+    def _initial_state(self, shape: tuple[int, int], dtype: np.dtype) -> dict[str, np.ndarray]:
+        return {}
+
+    def _increment(self, C: np.ndarray, e: np.ndarray):  # noqa: N803
+        """Return ``(dw, next_state)``; ``next_state`` a dict or a zero-argument commit."""
+        raise NotImplementedError
+
+    def update(self, W: np.ndarray, C: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: N803
+        """Return the adapted weights and whether the update was accepted.
+
+        ``W`` is not modified; on refusal the same ``W`` is returned and the state kept.
+        """
+        dw, next_state = self._increment(C, e)
+        w_new = W + dw
+        e_post = e - np.sum(dw * C, axis=1)
+        if not np.all(np.isfinite(w_new)) or np.any(
+            np.abs(e_post) > self.explode * np.abs(e) + 1e-12
+        ):
+            self.n_refused += 1
+            return W, False
+        if callable(next_state):
+            next_state()
+        else:
+            self.state = next_state
+        self.n_updates += 1
+        return w_new, True
+
+
+class GD(OnlineLearner):
+    """Gradient descent, thesis eq 43: ``dw = mu e conj(c)``.
+
+    Parameters
+    ----------
+    mu : float
+        Step size (learning rate).
+    """
+
+    def __init__(self, mu: float = 0.01, explode: float = 10.0) -> None:
+        super().__init__(explode)
+        self.mu = _check_rate("mu", mu)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments, for saving."""
+        return {"mu": self.mu, **super().hyperparameters()}
+
+    def _increment(self, C, e):  # noqa: N803
+        # dw = mu e conj(c)
+        return self.mu * e[:, None] * np.conj(C), self.state
+
+
+class NGD(GD):
+    """Normalized gradient descent, thesis eq 44: ``dw = mu / (1 + ||c||^2) e conj(c)``.
+
+    The normalization makes the step independent of the regressor's magnitude; with
+    ``0 < mu < 2`` the a-posteriori error of a static unit shrinks.
+    """
+
+    def __init__(self, mu: float = 0.5, explode: float = 10.0) -> None:
+        super().__init__(mu, explode)
+
+    def _increment(self, C, e):  # noqa: N803
+        # dw = mu / (1 + ||c||^2) e conj(c)
+        norm2 = np.sum(np.abs(C) ** 2, axis=1, keepdims=True)
+        return (self.mu / (1.0 + norm2)) * e[:, None] * np.conj(C), self.state
+
+
+class RLS(OnlineLearner):
+    """Recursive least squares with forgetting, thesis eq 46-48 (``lam`` per the erratum).
+
+    ``R_0 = I / delta``; with ``c = col^r(x_k)`` and ``R`` Hermitian:
+    ``R_k = (R - R c* c^T R / (lam + c^T R c*)) / lam``, ``dw = R_k c* e``.
+    The rank-one update runs in BLAS (``syr``/``her``) on the upper triangle only, so
+    ``R`` is symmetric by construction; ``state["R"]`` is that triangle (read it with
+    :meth:`covariance`). One ``R`` per output.
+
+    Parameters
+    ----------
+    lam : float
+        Forgetting factor in (0, 1]; 1 keeps all the past (the least-squares solution).
+    delta : float
+        Small positive number; ``R_0 = I / delta`` (a weak prior on zero weights).
+    """
+
+    def __init__(self, lam: float = 1.0, delta: float = 1e-3, explode: float = 10.0) -> None:
+        super().__init__(explode)
+        self.lam = _check_rate("lam", lam, upper=1.0)
+        self.delta = _check_rate("delta", delta)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments, for saving."""
+        return {"lam": self.lam, "delta": self.delta, **super().hyperparameters()}
+
+    def _initial_state(self, shape, dtype):
+        n_out, n_w = shape
+        r = np.zeros((n_out, n_w, n_w), dtype=dtype, order="C")
+        r[:, np.arange(n_w), np.arange(n_w)] = 1.0 / self.delta
+        return {"R": r}
+
+    def covariance(self) -> np.ndarray:
+        """The full Hermitian ``R`` of every output, shape (n_out, l, l)."""
+        upper = np.triu(self.state["R"])
+        return upper + np.conj(np.swapaxes(np.triu(upper, 1), 1, 2))
+
+    def _increment(self, C, e):  # noqa: N803
+        R = self.state["R"]  # noqa: N806
+        complex_ = np.iscomplexobj(R)
+        hemv = scipy.linalg.blas.zhemv if complex_ else scipy.linalg.blas.dsymv
+        her = scipy.linalg.blas.zher if complex_ else scipy.linalg.blas.dsyr
+        # R is C-ordered: its transpose is the Fortran array BLAS updates in place, and
+        # the upper triangle of R is the lower triangle of R^T
+        # R^T = conj(R) is Hermitian too, so R c* = conj(R^T c)
+        rc = np.stack([np.conj(hemv(1.0, R[o].T, C[o], lower=1)) for o in range(len(e))])
+        denom = self.lam + np.real(np.sum(C * rc, axis=1))  # lam + c^T R c*
+        dw = (rc / denom[:, None]) * e[:, None]  # dw = R_k c* e = R c* e / denom
+
+        def commit() -> None:
+            for o in range(len(e)):
+                # R <- (R - (R c*)(R c*)^H / denom) / lam; on R^T the vector is conj(R c*)
+                her(-1.0 / denom[o], np.conj(rc[o]), lower=1, a=R[o].T, overwrite_a=1)
+                if self.lam != 1.0:
+                    R[o] /= self.lam
+
+        return dw, commit
+
+
+class Adam(OnlineLearner):
+    """Adam (Kingma & Ba) on the instantaneous gradient ``g = -e conj(c)``.
+
+    ``m = b1 m + (1 - b1) g``, ``v = b2 v + (1 - b2) |g|^2``,
+    ``dw = -alpha m_hat / (sqrt(v_hat) + eps)`` with the bias-corrected moments.
+    """
+
+    def __init__(
+        self,
+        alpha: float = 0.01,
+        beta1: float = 0.9,
+        beta2: float = 0.999,
+        eps: float = 1e-8,
+        explode: float = 10.0,
+    ) -> None:
+        super().__init__(explode)
+        self.alpha = _check_rate("alpha", alpha)
+        for name, value in (("beta1", beta1), ("beta2", beta2)):
+            if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
+                raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+        self.beta1, self.beta2 = float(beta1), float(beta2)
+        self.eps = _check_rate("eps", eps)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments, for saving."""
+        return {
+            "alpha": self.alpha,
+            "beta1": self.beta1,
+            "beta2": self.beta2,
+            "eps": self.eps,
+            **super().hyperparameters(),
+        }
+
+    def _initial_state(self, shape, dtype):
+        return {"m": np.zeros(shape, dtype=dtype), "v": np.zeros(shape), "t": np.zeros(())}
+
+    def _increment(self, C, e):  # noqa: N803
+        g = -e[:, None] * np.conj(C)
+        t = self.state["t"] + 1
+        m = self.beta1 * self.state["m"] + (1 - self.beta1) * g
+        v = self.beta2 * self.state["v"] + (1 - self.beta2) * np.abs(g) ** 2
+        m_hat = m / (1 - self.beta1**t)
+        v_hat = v / (1 - self.beta2**t)
+        # w <- w - alpha m_hat / (sqrt(v_hat) + eps)
+        return -self.alpha * m_hat / (np.sqrt(v_hat) + self.eps), {"m": m, "v": v, "t": t}
+
+
+ONLINE_LEARNERS = {cls.__name__: cls for cls in (GD, NGD, RLS, Adam)}

@@ -1,0 +1,140 @@
+"""Regressor vectors of lagged outputs and inputs (thesis eq 13-15), and signal checks.
+
+``x_k = [1, y_k^T, ..., y_{k-ny+1}^T, u_k^T, ..., u_{k-nu+1}^T]`` predicts ``y_{k+1}``.
+In SysIdentPy's naming, which shifts the time index by one, the target is ``y(k)`` and
+the entries are ``y(k-1) ... y(k-ny)``, ``u1(k-1) ... u1(k-nu)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+
+def is_recording_list(u: Any) -> bool:
+    """Whether ``u`` is a list of recordings (a list of arrays) rather than one signal."""
+    return isinstance(u, (list, tuple)) and len(u) > 0 and np.ndim(u[0]) >= 1
+
+
+def as_2d(name: str, a: Any, dtype: type) -> np.ndarray:
+    """``a`` as a finite (N, channels) array of ``dtype``; a 1-D signal becomes one column."""
+    try:
+        arr = np.asarray(a, dtype=dtype)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array, got {type(a).__name__}") from exc
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must have shape (N,) or (N, channels), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite; it holds NaN or inf")
+    return arr
+
+
+def as_recordings(u: Any, y: Any, dtype: type = np.float64) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Validate one recording or a list of recordings into (u (N, m), y (N, p)) pairs.
+
+    A list of arrays means separate recordings; regressors never span their boundaries.
+    """
+    many = is_recording_list(u)
+    us = list(u) if many else [u]
+    ys = list(y) if many else [y]
+    if len(us) != len(ys):
+        raise ValueError(f"got {len(us)} input recordings but {len(ys)} output recordings")
+    if not us:
+        raise ValueError("no recording given")
+    out = []
+    for i, (ui, yi) in enumerate(zip(us, ys, strict=True)):
+        ua = as_2d(f"u[{i}]" if many else "u", ui, dtype)
+        ya = as_2d(f"y[{i}]" if many else "y", yi, dtype)
+        if ua.shape[0] != ya.shape[0]:
+            raise ValueError(
+                f"recording {i}: u has {ua.shape[0]} samples but y has {ya.shape[0]}"
+            )
+        if out and (ua.shape[1] != out[0][0].shape[1] or ya.shape[1] != out[0][1].shape[1]):
+            raise ValueError(f"recording {i} has other channel counts than recording 0")
+        out.append((ua, ya))
+    return out
+
+
+@dataclass(frozen=True)
+class Lags:
+    """Layout of the regressor: ``ny`` output lags of ``n_out`` outputs, ``nu`` of ``n_in``."""
+
+    ny: int
+    nu: int
+    n_out: int = 1
+    n_in: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("ny", "nu"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+        for name in ("n_out", "n_in"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if self.ny + self.nu == 0:
+            raise ValueError("ny + nu must be >= 1: the unit needs at least one regressor")
+
+    @property
+    def max_lag(self) -> int:
+        """Samples needed before the first prediction: ``max(ny, nu, 1)``."""
+        return max(self.ny, self.nu, 1)
+
+    @property
+    def n(self) -> int:
+        """Length of x, the constant included."""
+        return 1 + self.ny * self.n_out + self.nu * self.n_in
+
+    @property
+    def y_slice(self) -> slice:
+        """Where the output lags sit in x."""
+        return slice(1, 1 + self.ny * self.n_out)
+
+    def names(self) -> list[str]:
+        """Regressor names, SysIdentPy style: ``["1", "y(k-1)", ..., "u1(k-1)", ...]``."""
+        ys = ["y"] if self.n_out == 1 else [f"y{o + 1}" for o in range(self.n_out)]
+        us = [f"u{i + 1}" for i in range(self.n_in)]
+        out = ["1"]
+        out += [f"{name}(k-{j + 1})" for j in range(self.ny) for name in ys]
+        out += [f"{name}(k-{j + 1})" for j in range(self.nu) for name in us]
+        return out
+
+    def matrix(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Regressors of one recording and their targets.
+
+        Parameters
+        ----------
+        u : ndarray, shape (N, n_in)
+        y : ndarray, shape (N, n_out)
+
+        Returns
+        -------
+        X : ndarray, shape (N - max_lag, n)
+            Row i is ``x_k`` for ``k = max_lag - 1 + i``.
+        Y : ndarray, shape (N - max_lag, n_out)
+            ``y_{k+1}``.
+        """
+        m, n_rows = self.max_lag, y.shape[0] - self.max_lag
+        if n_rows < 1:
+            raise ValueError(f"a recording needs more than {m} samples, got {y.shape[0]}")
+        dtype = np.result_type(u, y)
+        x = np.empty((n_rows, self.n), dtype=dtype)
+        x[:, 0] = 1.0
+        pos = 1
+        for j in range(self.ny):
+            x[:, pos : pos + self.n_out] = y[m - 1 - j : m - 1 - j + n_rows]
+            pos += self.n_out
+        for j in range(self.nu):
+            x[:, pos : pos + self.n_in] = u[m - 1 - j : m - 1 - j + n_rows]
+            pos += self.n_in
+        return x, y[m:]
+
+    def stacked(self, recordings: Sequence[tuple[np.ndarray, np.ndarray]]):
+        """:meth:`matrix` of every recording, stacked (no row spans two recordings)."""
+        parts = [self.matrix(u, y) for u, y in recordings]
+        return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from agents import HONU
+from agents.features import col_one, n_features
+from agents.recurrent import free_run
+from agents.regressors import Lags
+
+
+def manual_free_run(w, order, ny, nu, u, y0):
+    """An independent loop: y_{k+1} = w . col(x_k) with x_k from the unit's own outputs."""
+    n_out = w.shape[0]
+    m = max(ny, nu, 1)
+    y = list(y0[:m])
+    for k in range(m - 1, len(u) - 1):
+        x = [1.0]
+        for j in range(ny):
+            x.extend(y[k - j])
+        for j in range(nu):
+            x.extend(u[k - j])
+        y.append(w @ col_one(np.array(x), order))
+    return np.array(y).reshape(-1, n_out)
+
+
+def stable_weights(rng, order, lags, scale=0.05):
+    w = scale * rng.normal(size=(lags.n_out, n_features(lags.n, order)))
+    w[:, 1 : 1 + lags.n_out] += 0.6 * np.eye(lags.n_out)  # a contracting linear part
+    return w
+
+
+@pytest.mark.parametrize(
+    "order, ny, nu, n_out, n_in",
+    [(1, 2, 2, 1, 1), (3, 3, 2, 1, 1), (2, 2, 1, 2, 2), (3, 1, 3, 2, 1), (2, 0, 3, 1, 2)],
+)
+def test_free_run_equals_an_independent_loop(order, ny, nu, n_out, n_in):
+    rng = np.random.default_rng(0)
+    lags = Lags(ny, nu, n_out, n_in)
+    w = stable_weights(rng, order, lags)
+    u = rng.uniform(-1, 1, (60, n_in))
+    y0 = rng.uniform(-0.5, 0.5, (lags.max_lag, n_out))
+    run = free_run(w, order, lags, u, y0)
+    np.testing.assert_allclose(run.y, manual_free_run(w, order, ny, nu, u, y0), rtol=1e-12)
+    assert run.diverged_at is None
+
+
+@pytest.mark.parametrize(
+    "order, ny, nu, n_out, n_in",
+    [(1, 3, 2, 1, 1), (3, 2, 2, 1, 1), (2, 2, 1, 2, 1), (3, 2, 2, 2, 2)],
+)
+def test_recurrent_jacobian_matches_finite_differences(order, ny, nu, n_out, n_in):
+    rng = np.random.default_rng(1)
+    lags = Lags(ny, nu, n_out, n_in)
+    w = stable_weights(rng, order, lags)
+    u = rng.uniform(-1, 1, (40, n_in))
+    y0 = rng.uniform(-0.5, 0.5, (lags.max_lag, n_out))
+    jac = free_run(w, order, lags, u, y0, jacobian=True).jacobian
+    h = 1e-6
+    theta = w.ravel()
+    for p in range(theta.size):
+        tp, tm = theta.copy(), theta.copy()
+        tp[p] += h
+        tm[p] -= h
+        yp = free_run(tp.reshape(w.shape), order, lags, u, y0).y
+        ym = free_run(tm.reshape(w.shape), order, lags, u, y0).y
+        np.testing.assert_allclose(jac[:, :, p], (yp - ym) / (2 * h), rtol=1e-5, atol=1e-8)
+
+
+def test_divergence_is_reported_at_the_sample():
+    lags = Lags(1, 1)
+    w = np.zeros((1, n_features(lags.n, 1)))
+    w[0, 1] = 2.0  # y_{k+1} = 2 y_k: grows without bound
+    run = free_run(w, 1, lags, np.zeros((100, 1)), np.ones((1, 1)), limit=1e3)
+    assert run.diverged_at == 10  # 2^10 = 1024 > 1e3
+    assert np.all(np.isnan(run.y[10:])) and run.y[9, 0] == 512
+
+
+def test_static_jacobian_is_col_of_the_measured_regressors():
+    rng = np.random.default_rng(2)
+    unit = HONU(order=3, ny=2, nu=2, n_inputs=1, n_outputs=1)
+    u, y = rng.uniform(-1, 1, 50), rng.uniform(-1, 1, 50)
+    x, _ = unit.lags.matrix(u[:, None], y[:, None])
+    phi = unit.features(x)
+    w0 = rng.normal(size=unit.weights.shape)
+    # the one-step prediction is linear in w: its derivative is phi whatever w is
+    for w in (w0, 2 * w0 + 1):
+        unit.weights = w
+        pred = unit.predict(u, y)[2:]
+        np.testing.assert_allclose(pred, phi @ w[0], rtol=1e-12)
