@@ -8,8 +8,9 @@ A problem supplies, for flattened weights ``theta`` (P,):
 ``loss(theta)`` (half the sum of squared errors, ``inf`` after a divergence) and
 ``normal_equations(theta) -> (loss, A, b)`` with ``A = J^H J`` and ``b = J^H e``, J the
 Jacobian of the predictions and e the errors. :class:`StaticProblem` has a constant J
-(``col^r`` of the measured regressors), so A is computed once; the dynamic problem in
-:mod:`agents.units` recomputes J by the recurrent recursion.
+(``col^r`` of the measured regressors), factored once, and solves the damped step itself
+(``damped_step``); the dynamic problem in :mod:`agents.fitting` recomputes J by the
+recurrent recursion each epoch.
 """
 
 from __future__ import annotations
@@ -60,15 +61,19 @@ class LevenbergMarquardt:
 
     mu grows by ``mu_grow`` after a step that lowers the loss (towards Gauss-Newton) and
     shrinks by ``mu_shrink`` after one that does not (towards short gradient steps); a
-    step that raises the loss is never accepted. The linear system is solved by Cholesky.
+    step that raises the loss is never accepted. The damped system is solved by
+    Cholesky, never by inversion; for a unit linear in its weights (static mode) J is
+    constant, so ``J^H J`` is factored once (eigendecomposition) and every epoch costs
+    O(P^2).
 
     Parameters
     ----------
     max_epochs : int
         Accepted steps at most.
-    mu : float
-        Initial mu (large: Gauss-Newton; one step with large mu on a static unit is the
-        least-squares solution).
+    mu : float or None
+        Initial mu. None (default): ``1e3 / max(diag(J^H J))``, i.e. damping of 1e-3 of
+        the largest curvature (Marquardt's scale). One step with a large mu on a static
+        unit is the least-squares solution.
     mu_grow, mu_shrink : float
         Factors applied to mu after success and failure.
     max_tries : int
@@ -82,7 +87,7 @@ class LevenbergMarquardt:
     def __init__(
         self,
         max_epochs: int = 100,
-        mu: float = 1.0,
+        mu: float | None = None,
         mu_grow: float = 10.0,
         mu_shrink: float = 0.1,
         max_tries: int = 12,
@@ -90,14 +95,14 @@ class LevenbergMarquardt:
         ridge: float = 0.0,
     ) -> None:
         self.max_epochs = _check_int("max_epochs", max_epochs)
-        self.mu = _check_positive("mu", mu)
+        self.mu = None if mu is None else _check_positive("mu", mu)
         self.mu_grow = _check_positive("mu_grow", mu_grow)
         self.mu_shrink = _check_positive("mu_shrink", mu_shrink)
         if self.mu_grow < 1 or self.mu_shrink >= 1:
             raise ValueError(f"need mu_grow >= 1 and mu_shrink < 1, got {mu_grow}, {mu_shrink}")
         self.max_tries = _check_int("max_tries", max_tries)
         self.tol = float(tol)
-        if ridge < 0 or not np.isfinite(ridge):
+        if not (isinstance(ridge, (int, float)) and np.isfinite(ridge) and ridge >= 0):
             raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
         self.ridge = float(ridge)
 
@@ -106,27 +111,47 @@ class LevenbergMarquardt:
         keys = ("max_epochs", "mu", "mu_grow", "mu_shrink", "max_tries", "tol", "ridge")
         return {k: getattr(self, k) for k in keys}
 
-    def _loss(self, problem: Problem, theta: np.ndarray) -> float:
+    def _objective(self, problem: Problem, theta: np.ndarray):
+        """``(loss, A, b)`` of the objective, ridge included (None, None for a linear problem)."""
+        if hasattr(problem, "damped_step"):
+            return self._trial_loss(problem, theta), None, None
+        loss, a, b = problem.normal_equations(theta)
+        if self.ridge:
+            loss += 0.5 * self.ridge * float(np.sum(np.abs(theta) ** 2))
+            b = b - self.ridge * theta
+        return loss, a, b
+
+    def _trial_loss(self, problem: Problem, theta: np.ndarray) -> float:
+        if not np.all(np.isfinite(theta)):
+            return np.inf
         return problem.loss(theta) + 0.5 * self.ridge * float(np.sum(np.abs(theta) ** 2))
+
+    def _step(self, problem: Problem, theta, a, b, nu: float) -> np.ndarray:
+        """Solve ``(A + (ridge + nu) I) dw = b`` (the problem's own solver if it has one)."""
+        if hasattr(problem, "damped_step"):
+            return problem.damped_step(theta, nu, self.ridge)
+        return _solve_spd(a + (self.ridge + nu) * np.eye(b.size), b)
 
     def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
         """Run epochs from ``theta``, appending to ``result``."""
-        mu = self.mu
+        loss, a, b = self._objective(problem, theta)
+        if self.mu is not None:
+            mu = self.mu
+        else:
+            curvature = (
+                problem.max_curvature()
+                if hasattr(problem, "max_curvature")
+                else float(np.max(np.abs(np.diag(a))))
+            )
+            mu = 1e3 / max(curvature, 1e-300)
         epochs = 0
-        loss, a, b = problem.normal_equations(theta)
-        eye = np.eye(theta.size)
-        if self.ridge:
-            loss += 0.5 * self.ridge * float(np.sum(np.abs(theta) ** 2))
+        result.status = "max_epochs"
+        result.message = f"L-M: reached max_epochs={self.max_epochs}"
         while epochs < self.max_epochs:
-            if self.ridge:
-                a_r, b_r = a + self.ridge * eye, b - self.ridge * theta
-            else:
-                a_r, b_r = a, b
             for _ in range(self.max_tries):
                 # dw = (J^H J + I / mu)^{-1} J^H e
-                step = _solve_spd(a_r + eye / mu, b_r)
-                trial = theta + step
-                new_loss = self._loss(problem, trial) if np.all(np.isfinite(trial)) else np.inf
+                trial = theta + self._step(problem, theta, a, b, 1.0 / mu)
+                new_loss = self._trial_loss(problem, trial)
                 if new_loss < loss:
                     break
                 mu *= self.mu_shrink
@@ -135,21 +160,16 @@ class LevenbergMarquardt:
                 result.message = f"L-M: no step lowers the loss after {self.max_tries} tries"
                 break
             mu *= self.mu_grow
-            theta, improvement = trial, loss - new_loss
+            improvement = loss - new_loss
+            theta = trial
             epochs += 1
             result.thetas.append(theta.copy())
             result.loss.append(2.0 * new_loss / problem.n_residuals)
             if improvement <= self.tol * new_loss:
-                loss = new_loss
                 result.status = "converged"
                 result.message = f"L-M: relative improvement below tol={self.tol}"
                 break
-            loss, a, b = problem.normal_equations(theta)
-            if self.ridge:
-                loss += 0.5 * self.ridge * float(np.sum(np.abs(theta) ** 2))
-        else:
-            result.status = "max_epochs"
-            result.message = f"L-M: reached max_epochs={self.max_epochs}"
+            loss, a, b = self._objective(problem, theta)
         result.theta = theta
         result.n_epochs += epochs
         result.learners.append(f"LevenbergMarquardt({epochs} epochs)")
@@ -248,9 +268,16 @@ def fit_batch(problem: Problem, theta0: np.ndarray, learners: list) -> FitResult
 class StaticProblem:
     """One-step (series-parallel) least squares of a unit linear in its weights.
 
-    ``yhat = Phi W^T`` with ``Phi = col^r(X)`` (M, l) and ``W`` (n_out, l); the Jacobian
-    is block-diagonal with the constant block Phi, so ``A = I_{n_out} (x) Phi^H Phi`` is
-    computed once.
+    ``yhat = Phi W^T`` with ``Phi = col^r(X)`` (M, l) and ``W`` (n_out, l). The Jacobian
+    is the constant block Phi (the same for every output), so it is factored once: a
+    Householder QR of ``[Phi | Y]`` gives ``R``, ``Q^H Y`` and the unreachable residual,
+    and an SVD of the small ``R = U S V^H`` finishes it. In the rotated weights
+    ``z = V^H w`` the loss is ``1/2 (||y_perp||^2 + ||beta - S z||^2)`` with
+    ``beta = U^H Q^H y``, and the damped L-M step is diagonal,
+    ``dz = S (beta - S z) / (S^2 + nu)``, so each epoch costs O(l^2 n_out). Working on
+    Phi rather than ``Phi^H Phi`` keeps the precision of ``lstsq`` (the Gram matrix squares
+    the condition number). Singular values below ``eps max(M, l) S_max`` count as zero,
+    as in ``numpy.linalg.lstsq``.
     """
 
     linear = True
@@ -260,20 +287,52 @@ class StaticProblem:
         self.targets = targets  # (M, n_out)
         self.n_out, self.n_w = targets.shape[1], phi.shape[1]
         self.n_residuals = targets.size
-        gram = phi.conj().T @ phi
-        self._a = np.kron(np.eye(self.n_out), gram) if self.n_out > 1 else gram
-        # b = colX^H y, per output, flattened like theta = W.ravel()
-        self.rhs = (phi.conj().T @ targets).T.ravel()
+        augmented = np.empty(
+            (phi.shape[0], self.n_w + self.n_out), dtype=np.result_type(phi, targets), order="F"
+        )
+        augmented[:, : self.n_w], augmented[:, self.n_w :] = phi, targets
+        (r_full,) = scipy.linalg.qr(augmented, mode="r", overwrite_a=True, check_finite=False)
+        r_full = np.triu(r_full[: self.n_w + self.n_out])
+        # scipy's LAPACK for both factorizations: one BLAS thread pool, no contention
+        u_r, sv, vh = scipy.linalg.svd(r_full[: self.n_w, : self.n_w], check_finite=False)
+        cutoff = np.finfo(float).eps * max(phi.shape) * (sv[0] if sv.size else 0.0)
+        self.sv = np.where(sv > cutoff, sv, 0.0)
+        self.v = vh.conj().T  # (l, l)
+        self.beta = u_r.conj().T @ r_full[: self.n_w, self.n_w :]  # U^H Q^H y, (l, n_out)
+        # ||y - Q Q^H y||^2: the triangle of R below the weights, no cancellation
+        self.loss_floor = 0.5 * float(np.sum(np.abs(r_full[self.n_w :, self.n_w :]) ** 2))
+        self._a: np.ndarray | None = None
 
-    def _errors(self, theta: np.ndarray) -> np.ndarray:
-        return self.targets - self.phi @ theta.reshape(self.n_out, self.n_w).T
+    @property
+    def rhs(self) -> np.ndarray:
+        """``b = colX^H y`` per output, flattened like ``theta = W.ravel()`` (for CG)."""
+        return (self.phi.conj().T @ self.targets).T.ravel()
+
+    def max_curvature(self) -> float:
+        """Largest eigenvalue of ``J^H J``: ``S_max^2``."""
+        return float(self.sv[0] ** 2) if self.sv.size else 1.0
+
+    def _rotated(self, theta: np.ndarray) -> np.ndarray:
+        """``z = V^H w`` per output, shape (l, n_out)."""
+        return self.v.conj().T @ theta.reshape(self.n_out, self.n_w).T
 
     def loss(self, theta: np.ndarray) -> float:
         """Half the sum of squared one-step errors."""
-        return 0.5 * float(np.sum(np.abs(self._errors(theta)) ** 2))
+        resid = self.beta - self.sv[:, None] * self._rotated(theta)
+        return self.loss_floor + 0.5 * float(np.sum(np.abs(resid) ** 2))
+
+    def damped_step(self, theta: np.ndarray, nu: float, ridge: float = 0.0) -> np.ndarray:
+        """``(J^H J + (ridge + nu) I)^{-1} (J^H e - ridge theta)`` in O(l^2)."""
+        z = self._rotated(theta)
+        s = self.sv[:, None]
+        dz = (s * (self.beta - s * z) - ridge * z) / (s**2 + ridge + nu)
+        return (self.v @ dz).T.ravel()
 
     def normal_equations(self, theta: np.ndarray):
-        """``(loss, Phi^H Phi (block), Phi^H e)``."""
-        e = self._errors(theta)
+        """``(loss, Phi^H Phi (block), Phi^H e)``; the Gram matrix is built on first use."""
+        if self._a is None:
+            gram = self.phi.conj().T @ self.phi
+            self._a = np.kron(np.eye(self.n_out), gram) if self.n_out > 1 else gram
+        e = self.targets - self.phi @ theta.reshape(self.n_out, self.n_w).T
         b = (self.phi.conj().T @ e).T.ravel()
-        return 0.5 * float(np.sum(np.abs(e) ** 2)), self._a, b
+        return self.loss(theta), self._a, b

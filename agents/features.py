@@ -56,9 +56,11 @@ def _suffix_starts(n: int, order: int) -> tuple[tuple[int, ...], ...]:
 def col(x: np.ndarray, order: int) -> np.ndarray:
     """``col^r(x)`` of every row of ``x``: one multiplication per output entry.
 
-    Built degree by degree: the terms of ``col^d`` whose first factor is ``x_i`` are
-    ``x_i`` times the terms of ``col^(d-1)`` whose first index is ``>= i`` (a contiguous
-    suffix in lexicographic order), as sklearn's PolynomialFeatures does.
+    Built degree by degree in one array: because ``x_0 = 1``, ``col^(d-1)`` is the first
+    block of ``col^d``, so the array's first ``l_(d-1)`` columns already hold it; the
+    other blocks are ``x_i`` times the terms of ``col^(d-1)`` whose first index is
+    ``>= i`` (a contiguous suffix in lexicographic order). Column-major, so each block is
+    written contiguously (the result is a Fortran-ordered array).
 
     Parameters
     ----------
@@ -82,43 +84,70 @@ def col(x: np.ndarray, order: int) -> np.ndarray:
     if x2.ndim != 2:
         raise ValueError(f"x must have shape (N, n) or (n,), got {x.shape}")
     n = x2.shape[1]
+    x2 = np.asfortranarray(x2)  # contiguous columns x_i
     starts = _suffix_starts(n, order)
-    prev = x2
+    out = np.empty((x2.shape[0], n_features(n, order)), dtype=x2.dtype, order="F")
+    out[:, :n] = x2
     for d in range(2, order + 1):
         s = starts[d - 2]
-        out = np.empty((x2.shape[0], n_features(n, d)), dtype=np.result_type(x2, prev))
-        pos = 0
-        for i in range(n):
-            block = prev[:, s[i] :]
-            out[:, pos : pos + block.shape[1]] = block if i == 0 else x2[:, i : i + 1] * block
-            pos += block.shape[1]
-        prev = out
-    return prev[0] if single else prev
+        prev_len = n_features(n, d - 1)
+        pos = prev_len  # block i = 0 is col^(d-1) itself, already in place
+        for i in range(1, n):
+            width = prev_len - s[i]
+            np.multiply(x2[:, i : i + 1], out[:, s[i] : prev_len], out=out[:, pos : pos + width])
+            pos += width
+    return out[0] if single else out
 
 
 @lru_cache(maxsize=128)
-def _derivative_maps(n: int, order: int) -> tuple[np.ndarray, ...]:
-    """One-hot maps ``E_p`` (l, n): term t's p-th factor is ``x_{E_p[t]}``."""
-    table = index_table(n, order)
-    maps = []
-    for p in range(order):
-        onehot = np.zeros((table.shape[0], n))
-        onehot[np.arange(table.shape[0]), table[:, p]] = 1.0
-        onehot.setflags(write=False)
-        maps.append(onehot)
-    return tuple(maps)
+def _factor_rows(n: int, order: int) -> np.ndarray:
+    """``index_table(n, order).T`` contiguous: row p holds every term's p-th factor."""
+    rows = np.ascontiguousarray(index_table(n, order).T)
+    rows.setflags(write=False)
+    return rows
 
 
 def col_one(x: np.ndarray, order: int) -> np.ndarray:
     """``col^r(x)`` of one regressor (n,) by a cached gather: the fast path per sample."""
-    return np.prod(x[index_table(x.shape[0], order)], axis=1)
+    factors = x[_factor_rows(x.shape[0], order)]  # (r, l)
+    out = factors[0]
+    for p in range(1, order):
+        out = out * factors[p]
+    return out
 
 
-def output_gradient(x: np.ndarray, weights: np.ndarray, order: int) -> np.ndarray:
+@lru_cache(maxsize=128)
+def _derivative_tables(n: int, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where ``d col^r / dx_j`` reads ``col^(r-1)``: indices and multiplicities, (n, l) each.
+
+    ``d/dx_j (x_{i_1} ... x_{i_r}) = m_j x_{i_1} ... (x_j removed once) ... x_{i_r}``, with
+    ``m_j`` the multiplicity of j in the term: the reduced product is a term of
+    ``col^(r-1)`` (the constant 1 for r = 1).
+    """
+    table = index_table(n, order)
+    reduced_index = {}
+    if order > 1:
+        reduced_index = {tuple(t): k for k, t in enumerate(index_table(n, order - 1))}
+    red = np.zeros((n, table.shape[0]), dtype=np.intp)
+    mult = np.zeros((n, table.shape[0]))
+    for t, combo in enumerate(table):
+        for j in set(combo.tolist()):
+            rest = list(combo)
+            rest.remove(j)
+            red[j, t] = reduced_index[tuple(rest)] if order > 1 else 0
+            mult[j, t] = list(combo).count(j)
+    red.setflags(write=False)
+    mult.setflags(write=False)
+    return red, mult
+
+
+def output_gradient(
+    x: np.ndarray, weights: np.ndarray, order: int, entries: slice | None = None
+) -> np.ndarray:
     """``d(W col^r(x)) / dx`` for one regressor: the unit's sensitivity to its inputs.
 
-    ``d/dx_j prod_p x_{i_p} = sum_p [i_p = j] prod_{q != p} x_{i_q}``, so
-    ``dy/dx = sum_p (W * others_p) E_p`` with ``E_p`` the one-hot map of factor p.
+    ``d col^r / dx_j`` is ``col^(r-1)(x)`` gathered and scaled by multiplicities (see
+    :func:`_derivative_tables`), so ``dy/dx_j = W (m_j * col^(r-1)(x)[red_j])``.
 
     Parameters
     ----------
@@ -128,19 +157,19 @@ def output_gradient(x: np.ndarray, weights: np.ndarray, order: int) -> np.ndarra
         The unit's weights.
     order : int
         r.
+    entries : slice, optional
+        Only these entries of x (the recurrent Jacobian needs the output lags only).
 
     Returns
     -------
-    ndarray, shape (n_out, n)
+    ndarray, shape (n_out, n) or (n_out, len(entries))
     """
     n = x.shape[0]
-    factors = x[index_table(n, order)]  # (l, r)
-    maps = _derivative_maps(n, order)
-    grad = np.zeros((weights.shape[0], n), dtype=np.result_type(x, weights))
-    for p in range(order):
-        others = np.prod(np.delete(factors, p, axis=1), axis=1) if order > 1 else 1.0
-        grad += (weights * others) @ maps[p]
-    return grad
+    red, mult = _derivative_tables(n, order)
+    if entries is not None:
+        red, mult = red[entries], mult[entries]
+    lower = col_one(x, order - 1) if order > 1 else np.ones(1, dtype=x.dtype)
+    return weights @ (mult * lower[red]).T
 
 
 def term_names(order: int, regressor_names: list[str]) -> list[str]:

@@ -106,7 +106,7 @@ def fit_online(
         prepared = []
         for u, y in recordings:
             x, targets = lags.matrix(u, y)
-            prepared.append((col(x, order), targets))
+            prepared.append((np.ascontiguousarray(col(x, order)), targets))  # row access
     errors: list[np.ndarray] = []
     for _ in range(epochs):
         errors = []

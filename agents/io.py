@@ -51,8 +51,15 @@ def load_archive(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.
                 raise ValueError("it has no '__meta__' entry")
             meta = json.loads(data["__meta__"].tobytes().decode())
             arrays = {k: data[k] for k in data.files if k != "__meta__"}
-    except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError,
-            KeyError, ValueError) as exc:
+    except (
+        zipfile.BadZipFile,
+        OSError,
+        EOFError,
+        json.JSONDecodeError,
+        UnicodeDecodeError,
+        KeyError,
+        ValueError,
+    ) as exc:
         raise ValueError(f"{str(path)!r} is not a readable {FORMAT} file: {exc}") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ValueError(f"{str(path)!r} is not a {FORMAT} file (format={meta.get('format')!r})")

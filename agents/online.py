@@ -27,6 +27,16 @@ def _check_rate(name: str, value: float, upper: float | None = None) -> float:
     return float(value)
 
 
+def _identity(a: np.ndarray) -> np.ndarray:
+    """``conj`` of a real array, without the copy ``np.conj`` makes."""
+    return a
+
+
+def _conj(a: np.ndarray) -> np.ndarray:
+    """Complex conjugate; a real array is returned as it is (no copy)."""
+    return np.conj(a) if np.iscomplexobj(a) else a
+
+
 class OnlineLearner:
     """Base of the online learners: state, divergence guard, bookkeeping.
 
@@ -75,10 +85,14 @@ class OnlineLearner:
         """
         dw, next_state = self._increment(C, e)
         w_new = W + dw
-        e_post = e - np.sum(dw * C, axis=1)
-        if not np.all(np.isfinite(w_new)) or np.any(
-            np.abs(e_post) > self.explode * np.abs(e) + 1e-12
-        ):
+        # a finite sum means every weight is finite (inf or NaN would propagate)
+        if len(e) == 1:  # the common single-output unit: scalar arithmetic is cheaper
+            e_post = e[0] - dw[0] @ C[0]
+            ok = abs(e_post) <= self.explode * abs(e[0]) + 1e-12
+        else:
+            e_post = e - np.einsum("ij,ij->i", dw, C)
+            ok = bool(np.all(np.abs(e_post) <= self.explode * np.abs(e) + 1e-12))
+        if not (ok and np.isfinite(w_new.sum())):
             self.n_refused += 1
             return W, False
         if callable(next_state):
@@ -108,7 +122,7 @@ class GD(OnlineLearner):
 
     def _increment(self, C, e):  # noqa: N803
         # dw = mu e conj(c)
-        return self.mu * e[:, None] * np.conj(C), self.state
+        return (self.mu * e)[:, None] * _conj(C), self.state
 
 
 class NGD(GD):
@@ -123,8 +137,9 @@ class NGD(GD):
 
     def _increment(self, C, e):  # noqa: N803
         # dw = mu / (1 + ||c||^2) e conj(c)
-        norm2 = np.sum(np.abs(C) ** 2, axis=1, keepdims=True)
-        return (self.mu / (1.0 + norm2)) * e[:, None] * np.conj(C), self.state
+        cc = _conj(C)
+        norm2 = np.einsum("ij,ij->i", C, cc).real
+        return (self.mu / (1.0 + norm2) * e)[:, None] * cc, self.state
 
 
 class RLS(OnlineLearner):
@@ -132,9 +147,12 @@ class RLS(OnlineLearner):
 
     ``R_0 = I / delta``; with ``c = col^r(x_k)`` and ``R`` Hermitian:
     ``R_k = (R - R c* c^T R / (lam + c^T R c*)) / lam``, ``dw = R_k c* e``.
-    The rank-one update runs in BLAS (``syr``/``her``) on the upper triangle only, so
-    ``R`` is symmetric by construction; ``state["R"]`` is that triangle (read it with
-    :meth:`covariance`). One ``R`` per output.
+
+    Implementation: ``R = scale * S``. The rank-one update runs in BLAS (``syr``/``her``)
+    on the upper triangle of S only, so R is symmetric by construction, and the division
+    by lam only changes the scalar ``scale`` (a full pass over R would cost more than the
+    update). ``state`` holds ``S`` (its upper triangle is meaningful) and ``scale``; read
+    R with :meth:`covariance`. One R per output.
 
     Parameters
     ----------
@@ -155,33 +173,39 @@ class RLS(OnlineLearner):
 
     def _initial_state(self, shape, dtype):
         n_out, n_w = shape
-        r = np.zeros((n_out, n_w, n_w), dtype=dtype, order="C")
-        r[:, np.arange(n_w), np.arange(n_w)] = 1.0 / self.delta
-        return {"R": r}
+        s = np.zeros((n_out, n_w, n_w), dtype=dtype)
+        s[:, np.arange(n_w), np.arange(n_w)] = 1.0
+        return {"R": s, "scale": np.full(n_out, 1.0 / self.delta)}
 
     def covariance(self) -> np.ndarray:
         """The full Hermitian ``R`` of every output, shape (n_out, l, l)."""
         upper = np.triu(self.state["R"])
-        return upper + np.conj(np.swapaxes(np.triu(upper, 1), 1, 2))
+        full = upper + np.conj(np.swapaxes(np.triu(upper, 1), 1, 2))
+        return full * self.state["scale"][:, None, None]
 
     def _increment(self, C, e):  # noqa: N803
-        R = self.state["R"]  # noqa: N806
-        complex_ = np.iscomplexobj(R)
-        hemv = scipy.linalg.blas.zhemv if complex_ else scipy.linalg.blas.dsymv
-        her = scipy.linalg.blas.zher if complex_ else scipy.linalg.blas.dsyr
-        # R is C-ordered: its transpose is the Fortran array BLAS updates in place, and
-        # the upper triangle of R is the lower triangle of R^T
-        # R^T = conj(R) is Hermitian too, so R c* = conj(R^T c)
-        rc = np.stack([np.conj(hemv(1.0, R[o].T, C[o], lower=1)) for o in range(len(e))])
-        denom = self.lam + np.real(np.sum(C * rc, axis=1))  # lam + c^T R c*
+        S, scale = self.state["R"], self.state["scale"]  # noqa: N806
+        if np.iscomplexobj(S):
+            hemv, her, conj = scipy.linalg.blas.zhemv, scipy.linalg.blas.zher, np.conj
+        else:
+            hemv, her, conj = scipy.linalg.blas.dsymv, scipy.linalg.blas.dsyr, _identity
+        n_out = len(e)
+        # S is C-ordered: S^T is the Fortran array BLAS works on, and the upper triangle of
+        # S is the lower triangle of S^T. S^T = conj(S), so S c* = conj(S^T c).
+        rc = np.empty_like(C, dtype=np.result_type(S, C))
+        for o in range(n_out):
+            rc[o] = scale[o] * conj(hemv(1.0, S[o].T, C[o], lower=1))  # R c*
+        denom = self.lam + np.einsum("ij,ij->i", C, rc).real  # lam + c^T R c*
         dw = (rc / denom[:, None]) * e[:, None]  # dw = R_k c* e = R c* e / denom
 
         def commit() -> None:
-            for o in range(len(e)):
-                # R <- (R - (R c*)(R c*)^H / denom) / lam; on R^T the vector is conj(R c*)
-                her(-1.0 / denom[o], np.conj(rc[o]), lower=1, a=R[o].T, overwrite_a=1)
-                if self.lam != 1.0:
-                    R[o] /= self.lam
+            for o in range(n_out):
+                # R <- (R - (R c*)(R c*)^H / denom) / lam, as S -= ... / scale, scale /= lam
+                her(-1.0 / (denom[o] * scale[o]), conj(rc[o]), lower=1, a=S[o].T, overwrite_a=1)
+            scale[:] /= self.lam
+            for o in np.flatnonzero(scale > 1e100):  # fold the scale back before overflow
+                S[o] *= scale[o]
+                scale[o] = 1.0
 
         return dw, commit
 
@@ -223,7 +247,7 @@ class Adam(OnlineLearner):
         return {"m": np.zeros(shape, dtype=dtype), "v": np.zeros(shape), "t": np.zeros(())}
 
     def _increment(self, C, e):  # noqa: N803
-        g = -e[:, None] * np.conj(C)
+        g = -e[:, None] * _conj(C)
         t = self.state["t"] + 1
         m = self.beta1 * self.state["m"] + (1 - self.beta1) * g
         v = self.beta2 * self.state["v"] + (1 - self.beta2) * np.abs(g) ** 2

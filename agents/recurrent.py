@@ -66,7 +66,7 @@ def free_run(
     jacobian : bool
         Also compute ``S_k = dyhat_k / dtheta`` by the recursion above.
     limit : float
-        An output with ``|y| > limit`` counts as divergence: the run stops there.
+        An output with ``|y| >= limit`` (or NaN) counts as divergence: the run stops.
 
     Returns
     -------
@@ -93,7 +93,7 @@ def _advance(x, lags, y, u, k, W, order, jac, limit) -> int | None:  # noqa: N80
     fill_regressor(x, lags, y, u, k)
     c = col_one(x, order)
     y_next = W @ c
-    if not np.all(np.isfinite(y_next)) or np.any(np.abs(y_next) > limit):
+    if not np.all(np.abs(y_next) < limit):  # also catches NaN and inf
         return k + 1
     y[k + 1] = y_next
     if jac is not None:
@@ -103,13 +103,12 @@ def _advance(x, lags, y, u, k, W, order, jac, limit) -> int | None:  # noqa: N80
 
 def fill_regressor(x: np.ndarray, lags: Lags, y: np.ndarray, u: np.ndarray, k: int) -> None:
     """Write ``x_k = [1, y_k, ..., y_{k-ny+1}, u_k, ..., u_{k-nu+1}]`` into ``x`` in place."""
-    n_out, n_in = lags.n_out, lags.n_in
     x[0] = 1.0
-    for j in range(lags.ny):
-        x[1 + j * n_out : 1 + (j + 1) * n_out] = y[k - j]
-    pos = lags.y_slice.stop
-    for j in range(lags.nu):
-        x[pos + j * n_in : pos + (j + 1) * n_in] = u[k - j]
+    # lag-major: the rows y_k, y_{k-1}, ... are y[k-ny+1 : k+1] reversed, flattened
+    if lags.ny:
+        x[lags.y_slice] = y[k - lags.ny + 1 : k + 1][::-1].ravel()
+    if lags.nu:
+        x[lags.y_slice.stop :] = u[k - lags.nu + 1 : k + 1][::-1].ravel()
 
 
 def sensitivity_step(
@@ -132,7 +131,7 @@ def sensitivity_step(
     for o in range(n_out):
         s[o, o * n_w : (o + 1) * n_w] = c
     if lags.ny:
-        g = output_gradient(x, W, order)[:, lags.y_slice]  # (n_out, ny * n_out)
+        g = output_gradient(x, W, order, lags.y_slice)  # (n_out, ny * n_out)
         # lag-major stack [S_k; S_{k-1}; ...] matches the layout of the y entries of x
         past = jac[k - lags.ny + 1 : k + 1][::-1].reshape(lags.ny * n_out, -1)
         s += g @ past

@@ -50,9 +50,7 @@ def as_recordings(u: Any, y: Any, dtype: type = np.float64) -> list[tuple[np.nda
         ua = as_2d(f"u[{i}]" if many else "u", ui, dtype)
         ya = as_2d(f"y[{i}]" if many else "y", yi, dtype)
         if ua.shape[0] != ya.shape[0]:
-            raise ValueError(
-                f"recording {i}: u has {ua.shape[0]} samples but y has {ya.shape[0]}"
-            )
+            raise ValueError(f"recording {i}: u has {ua.shape[0]} samples but y has {ya.shape[0]}")
         if out and (ua.shape[1] != out[0][0].shape[1] or ya.shape[1] != out[0][1].shape[1]):
             raise ValueError(f"recording {i} has other channel counts than recording 0")
         out.append((ua, ya))

@@ -300,8 +300,8 @@ class HONU:
         return StaticProblem(self.features(x), targets)
 
     def _static_least_squares(self, recs: list) -> np.ndarray:
-        result = fit_batch(self._static_problem(recs), np.zeros(self.weights.size, self.dtype),
-                           [LevenbergMarquardt(max_epochs=3, mu=1e8)])
+        start = np.zeros(self.weights.size, self.dtype)
+        result = fit_batch(self._static_problem(recs), start, [LevenbergMarquardt()])
         return result.theta.reshape(self.weights.shape)
 
     def _fit_batch(self, recs: list, learners: list, mode: str) -> FitResult:
@@ -322,8 +322,9 @@ class HONU:
         if learner.shape != self.weights.shape:
             learner.reset(self.weights.shape, self.dtype)
         self.learner = learner
-        return fit_online(self.weights.copy(), self.order, self.lags, recs, learner, mode,
-                          epochs, jacobian)
+        return fit_online(
+            self.weights.copy(), self.order, self.lags, recs, learner, mode, epochs, jacobian
+        )
 
     # -- prediction --------------------------------------------------------------------
     def features(self, x: np.ndarray) -> np.ndarray:
@@ -471,8 +472,13 @@ class HONU:
     def _from_meta(cls, meta: dict[str, Any]) -> HONU:
         unit = cls.__new__(cls)
         HONU.__init__(
-            unit, order=meta["order"], ny=meta["ny"], nu=meta["nu"],
-            n_outputs=meta["n_outputs"], n_inputs=meta["n_inputs"], normalize=meta["normalize"],
+            unit,
+            order=meta["order"],
+            ny=meta["ny"],
+            nu=meta["nu"],
+            n_outputs=meta["n_outputs"],
+            n_inputs=meta["n_inputs"],
+            normalize=meta["normalize"],
         )
         return unit
 
