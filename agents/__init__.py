@@ -10,6 +10,7 @@ Knows nothing of ``honu_gym``: it works on any signals and any Gymnasium environ
 __version__ = "0.1.0"
 
 from agents.batch import ConjugateGradient, LevenbergMarquardt, fit_batch  # noqa: E402
+from agents.complex_units import CVHONU, ECVHONU, as_complex  # noqa: E402
 from agents.features import col, n_features, term_names  # noqa: E402
 from agents.online import GD, NGD, RLS, Adam, OnlineLearner  # noqa: E402
 from agents.results import FitResult  # noqa: E402
@@ -17,6 +18,8 @@ from agents.units import CNU, HONU, LNU, QNU  # noqa: E402
 
 __all__ = [
     "CNU",
+    "CVHONU",
+    "ECVHONU",
     "GD",
     "HONU",
     "LNU",
@@ -28,6 +31,7 @@ __all__ = [
     "FitResult",
     "LevenbergMarquardt",
     "OnlineLearner",
+    "as_complex",
     "col",
     "fit_batch",
     "n_features",

@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 
-from agents.features import col, col_one
 from agents.online import OnlineLearner
 from agents.recurrent import fill_regressor, free_run, sensitivity_step
 from agents.regressors import Lags
@@ -29,8 +28,8 @@ class DynamicProblem:
 
     linear = False
 
-    def __init__(self, order: int, lags: Lags, recordings, divergence_factor: float = 1e3):
-        self.order, self.lags = order, lags
+    def __init__(self, basis, lags: Lags, recordings, divergence_factor: float = 1e3):
+        self.basis, self.lags = basis, lags
         self.recordings = recordings
         m = lags.max_lag
         self.n_residuals = sum((y.shape[0] - m) * y.shape[1] for _, y in recordings)
@@ -46,7 +45,7 @@ class DynamicProblem:
         total = 0.0
         m = self.lags.max_lag
         for u, y in self.recordings:
-            run = free_run(self._w(theta), self.order, self.lags, u, y, limit=self.limit)
+            run = free_run(self.basis, self._w(theta), self.lags, u, y, limit=self.limit)
             if run.diverged_at is not None:
                 return np.inf
             total += 0.5 * float(np.sum(np.abs(y[m:] - run.y[m:]) ** 2))
@@ -60,7 +59,7 @@ class DynamicProblem:
         b = np.zeros(theta.size, dtype=theta.dtype)
         total = 0.0
         for u, y in self.recordings:
-            run = free_run(w, self.order, self.lags, u, y, jacobian=True, limit=self.limit)
+            run = free_run(self.basis, w, self.lags, u, y, jacobian=True, limit=self.limit)
             if run.diverged_at is not None:
                 raise FloatingPointError(
                     f"the free run diverged at sample {run.diverged_at} at the current weights"
@@ -74,8 +73,8 @@ class DynamicProblem:
 
 
 def fit_online(
-    W: np.ndarray,  # noqa: N803
-    order: int,
+    P: np.ndarray,  # noqa: N803
+    basis,
     lags: Lags,
     recordings,
     learner: OnlineLearner,
@@ -83,63 +82,58 @@ def fit_online(
     epochs: int,
     jacobian: str = "exact",
 ) -> FitResult:
-    """Adapt ``W`` sample by sample over ``epochs`` passes through ``recordings``.
+    """Adapt the parameters ``P`` (n_out, p) sample by sample over ``epochs`` passes.
 
-    Static mode: the regressors are measured, ``C = col^r(x_k)`` for every output.
-    Dynamic mode: the unit runs free from each recording's initial samples and adapts on
-    its simulation error; ``jacobian="exact"`` uses the real-time recurrent sensitivity
-    of each output to its own weights (exact for one output), ``"static"`` the
-    thesis's ``col^r(xhat_k)``.
+    Static mode: the regressors are measured and ``C = df_o/dP_o`` (``col^r(x_k)`` for a
+    HONU). Dynamic mode: the unit runs free from each recording's initial samples and
+    adapts on its simulation error; ``jacobian="exact"`` uses the real-time recurrent
+    sensitivity of each output to its own parameters (exact for one output), ``"static"``
+    the thesis's direct derivative at the unit's own regressor.
 
-    Returns a :class:`FitResult` (weights per pass, the mean squared a-priori error of
+    Returns a :class:`FitResult` (parameters per pass, the mean squared a-priori error of
     each pass, the errors of the last pass, refusals).
     """
     if jacobian not in JACOBIANS:
         raise ValueError(f"jacobian must be one of {JACOBIANS}, got {jacobian!r}")
     start = time.perf_counter()
-    n_out, n_w = W.shape
+    n_out, n_p = P.shape
     refused_before = learner.n_refused
-    result = FitResult(theta=W.ravel().copy(), mode=mode)
-    result.thetas.append(W.ravel().copy())
+    result = FitResult(theta=P.ravel().copy(), mode=mode)
+    result.thetas.append(P.ravel().copy())
     m = lags.max_lag
     if mode == "static":
-        prepared = []
-        for u, y in recordings:
-            x, targets = lags.matrix(u, y)
-            prepared.append((np.ascontiguousarray(col(x, order)), targets))  # row access
+        prepared = [lags.matrix(u, y) for u, y in recordings]
     errors: list[np.ndarray] = []
     for _ in range(epochs):
         errors = []
         if mode == "static":
-            for phi, targets in prepared:
-                for c, target in zip(phi, targets, strict=True):
-                    e = target - W @ c
-                    W, _ = learner.update(W, np.broadcast_to(c, (n_out, n_w)), e)
+            for xs, targets in prepared:
+                for x, target in zip(xs, targets, strict=True):
+                    y_hat, direct = basis.step(x, P)
+                    e = target - y_hat
+                    P, _ = learner.update(P, direct, e)  # noqa: N806
                     errors.append(e)
         else:
             for u, y in recordings:
-                yhat = np.array(y, dtype=np.result_type(W, y))
+                yhat = np.array(y, dtype=np.result_type(P, y))
                 yhat[m:] = np.nan
                 x = np.empty(lags.n, dtype=yhat.dtype)
-                jac = np.zeros((len(y), n_out, n_out * n_w), dtype=yhat.dtype)
+                jac = np.zeros((len(y), n_out, n_out * n_p), dtype=yhat.dtype)
                 for k in range(m - 1, len(y) - 1):
                     fill_regressor(x, lags, yhat, u, k)
-                    c = col_one(x, order)
-                    yhat[k + 1] = W @ c
+                    yhat[k + 1], direct = basis.step(x, P)
                     e = y[k + 1] - yhat[k + 1]
                     if jacobian == "exact":
-                        sensitivity_step(jac, k, c, x, W, order, lags)
-                        C = np.stack(  # noqa: N806
-                            [jac[k + 1, o, o * n_w : (o + 1) * n_w] for o in range(n_out)]
+                        sensitivity_step(jac, k, direct, x, P, basis, lags)
+                        direct = np.stack(
+                            [jac[k + 1, o, o * n_p : (o + 1) * n_p] for o in range(n_out)]
                         )
-                    else:
-                        C = np.broadcast_to(c, (n_out, n_w))  # noqa: N806
-                    W, _ = learner.update(W, C, e)
+                    P, _ = learner.update(P, direct, e)  # noqa: N806
                     errors.append(e)
-        result.thetas.append(W.ravel().copy())
+        result.thetas.append(P.ravel().copy())
         err = np.array(errors)
         result.loss.append(float(np.mean(np.abs(err) ** 2)) if err.size else np.nan)
-    result.theta = W.ravel().copy()
+    result.theta = P.ravel().copy()
     result.n_epochs = epochs
     result.errors = np.array(errors).reshape(-1, n_out)
     result.n_refused = learner.n_refused - refused_before
@@ -148,3 +142,43 @@ def fit_online(
     result.learners.append(f"{type(learner).__name__}({epochs} passes)")
     result.seconds = time.perf_counter() - start
     return result
+
+
+class NonlinearStaticProblem:
+    """One-step least squares of a unit not linear in its parameters (the ECV-HONU).
+
+    The Jacobian ``df_o/dP_o`` depends on P, so it is recomputed at every epoch; each
+    output's residuals depend on its own row only, so ``J^H J`` is block-diagonal.
+    """
+
+    linear = False
+
+    def __init__(self, basis, x: np.ndarray, targets: np.ndarray) -> None:
+        self.basis, self.x, self.targets = basis, x, targets
+        self.n_out = targets.shape[1]
+        self.n_residuals = targets.size
+
+    def _p(self, theta: np.ndarray) -> np.ndarray:
+        return theta.reshape(self.n_out, -1)
+
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared one-step errors (inf on overflow)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            e = self.targets - self.basis.outputs(self.x, self._p(theta))
+            value = 0.5 * float(np.sum(np.abs(e) ** 2))
+        return value if np.isfinite(value) else np.inf
+
+    def normal_equations(self, theta: np.ndarray):
+        """``(loss, blockdiag(J_o^H J_o), J^H e)`` at ``theta``."""
+        p = self._p(theta)
+        e = self.targets - self.basis.outputs(self.x, p)
+        jac = self.basis.jacobian(self.x, p)  # (N, n_out, p)
+        n_p = p.shape[1]
+        a = np.zeros((theta.size, theta.size), dtype=np.result_type(jac, theta))
+        b = np.zeros(theta.size, dtype=a.dtype)
+        for o in range(self.n_out):
+            jo = jac[:, o, :]
+            block = slice(o * n_p, (o + 1) * n_p)
+            a[block, block] = jo.conj().T @ jo
+            b[block] = jo.conj().T @ e[:, o]
+        return 0.5 * float(np.sum(np.abs(e) ** 2)), a, b

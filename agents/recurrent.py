@@ -1,14 +1,16 @@
 """Free-run simulation of a dynamic unit and its exact recurrent Jacobian.
 
 A dynamic (parallel, NOE) unit feeds its own outputs back:
-``yhat_{k+1} = W col^r(xhat_k)`` with ``xhat_k = [1, yhat_k, ..., yhat_{k-ny+1}, u_k, ...]``.
-Its sensitivity to the weights ``theta = W.ravel()`` is recurrent (real-time recurrent
-learning, SPEC section 1)::
+``yhat_{k+1} = f(xhat_k; P)`` with ``xhat_k = [1, yhat_k, ..., yhat_{k-ny+1}, u_k, ...]``
+(``f = W col^r`` for a HONU; any output map of :mod:`agents.basis`). Its sensitivity to
+the parameters ``theta = P.ravel()`` is recurrent (real-time recurrent learning, SPEC
+section 1)::
 
-    S_{k+1} = dyhat_{k+1}/dtheta = blockdiag_o(col^r(xhat_k))
+    S_{k+1} = dyhat_{k+1}/dtheta = blockdiag_o(df_o/dP_o (xhat_k))
               + sum_j (dyhat_{k+1}/dyhat_{k-j}) S_{k-j}
 
-where ``dyhat_{k+1}/dyhat_{k-j}`` is the unit's gradient in its output-lag entries.
+where ``dyhat_{k+1}/dyhat_{k-j}`` is the map's gradient in its output-lag entries
+(``blockdiag(col^r(xhat_k))`` for a HONU).
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.features import col_one, output_gradient
 from agents.regressors import Lags
 
 
@@ -29,7 +30,7 @@ class FreeRun:
     ----------
     y : ndarray, shape (N, n_out)
         The first ``max_lag`` rows are the given initial values; NaN after a divergence.
-    jacobian : ndarray, shape (N, n_out, n_out * l) or None
+    jacobian : ndarray, shape (N, n_out, n_out * p) or None
         ``dyhat_k / dtheta``; zero on the initial rows.
     diverged_at : int or None
         The first sample whose output was non-finite or beyond ``limit``.
@@ -41,8 +42,8 @@ class FreeRun:
 
 
 def free_run(
-    W: np.ndarray,  # noqa: N803
-    order: int,
+    basis,
+    P: np.ndarray,  # noqa: N803
     lags: Lags,
     u: np.ndarray,
     y_init: np.ndarray,
@@ -53,10 +54,10 @@ def free_run(
 
     Parameters
     ----------
-    W : ndarray, shape (n_out, l)
-        Weights.
-    order : int
-        r.
+    basis : output map
+        ``PolynomialBasis`` (HONU) or another map of :mod:`agents.basis`.
+    P : ndarray, shape (n_out, p)
+        Parameters, one row per output.
     lags : Lags
         Regressor layout.
     u : ndarray, shape (N, n_in)
@@ -73,32 +74,24 @@ def free_run(
     FreeRun
     """
     n_samples, m = u.shape[0], lags.max_lag
-    n_out, n_w = W.shape
-    dtype = np.result_type(W, u, y_init)
+    n_out, n_p = P.shape
+    dtype = np.result_type(P, u, y_init)
     y = np.full((n_samples, n_out), np.nan, dtype=dtype)
     y[:m] = y_init[:m]
-    jac = np.zeros((n_samples, n_out, n_out * n_w), dtype=dtype) if jacobian else None
+    jac = np.zeros((n_samples, n_out, n_out * n_p), dtype=dtype) if jacobian else None
     x = np.empty(lags.n, dtype=dtype)
     diverged = None
     with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected below
         for k in range(m - 1, n_samples - 1):
-            diverged = _advance(x, lags, y, u, k, W, order, jac, limit)
-            if diverged is not None:
+            fill_regressor(x, lags, y, u, k)
+            y_next, direct = basis.step(x, P)
+            if not np.all(np.abs(y_next) < limit):  # also catches NaN and inf
+                diverged = k + 1
                 break
+            y[k + 1] = y_next
+            if jac is not None:
+                sensitivity_step(jac, k, direct, x, P, basis, lags)
     return FreeRun(y=y, jacobian=jac, diverged_at=diverged)
-
-
-def _advance(x, lags, y, u, k, W, order, jac, limit) -> int | None:  # noqa: N803
-    """One free-run step: write y[k+1] (and S_{k+1}); return k+1 if it diverged."""
-    fill_regressor(x, lags, y, u, k)
-    c = col_one(x, order)
-    y_next = W @ c
-    if not np.all(np.abs(y_next) < limit):  # also catches NaN and inf
-        return k + 1
-    y[k + 1] = y_next
-    if jac is not None:
-        sensitivity_step(jac, k, c, x, W, order, lags)
-    return None
 
 
 def fill_regressor(x: np.ndarray, lags: Lags, y: np.ndarray, u: np.ndarray, k: int) -> None:
@@ -114,24 +107,25 @@ def fill_regressor(x: np.ndarray, lags: Lags, y: np.ndarray, u: np.ndarray, k: i
 def sensitivity_step(
     jac: np.ndarray,
     k: int,
-    c: np.ndarray,
+    direct: np.ndarray,
     x: np.ndarray,
-    W: np.ndarray,  # noqa: N803
-    order: int,
+    P: np.ndarray,  # noqa: N803
+    basis,
     lags: Lags,
 ) -> None:
-    """Write ``S_{k+1} = blockdiag(c) + sum_j dyhat_{k+1}/dyhat_{k-j} S_{k-j}`` into jac[k+1].
+    """Write ``S_{k+1} = blockdiag(direct) + sum_j dyhat_{k+1}/dyhat_{k-j} S_{k-j}``.
 
-    ``jac`` (N, n_out, n_out * l) holds ``S_0 .. S_k``; rows before the first
-    prediction are zero (measured initial values do not depend on the weights).
+    ``jac`` (N, n_out, n_out * p) holds ``S_0 .. S_k``; rows before the first prediction
+    are zero (measured initial values do not depend on the parameters). ``direct`` is
+    ``df_o / dP_o`` (n_out, p).
     """
-    n_out, n_w = W.shape
+    n_out, n_p = P.shape
     s = jac[k + 1]
     s[:] = 0.0
     for o in range(n_out):
-        s[o, o * n_w : (o + 1) * n_w] = c
+        s[o, o * n_p : (o + 1) * n_p] = direct[o]
     if lags.ny:
-        g = output_gradient(x, W, order, lags.y_slice)  # (n_out, ny * n_out)
+        g = basis.input_gradient(x, P, lags.y_slice)  # (n_out, ny * n_out)
         # lag-major stack [S_k; S_{k-1}; ...] matches the layout of the y entries of x
         past = jac[k - lags.ny + 1 : k + 1][::-1].reshape(lags.ny * n_out, -1)
         s += g @ past

@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 import agents
+from agents.basis import PolynomialBasis
 from agents.batch import (
     BATCH_LEARNERS,
     ConjugateGradient,
@@ -20,8 +21,8 @@ from agents.batch import (
     StaticProblem,
     fit_batch,
 )
-from agents.features import col, n_features, term_names
-from agents.fitting import DynamicProblem, fit_online
+from agents.features import n_features, term_names
+from agents.fitting import DynamicProblem, NonlinearStaticProblem, fit_online
 from agents.io import load_archive, save_archive
 from agents.online import ONLINE_LEARNERS, OnlineLearner
 from agents.recurrent import free_run
@@ -88,6 +89,7 @@ class HONU:
         self.ny, self.nu = int(ny), int(nu)
         self.normalize = bool(normalize)
         self._lags: Lags | None = None
+        self.basis: PolynomialBasis | None = None
         self._weights: np.ndarray | None = None
         self.scaling: dict[str, np.ndarray] | None = None
         self.result: FitResult | None = None
@@ -98,7 +100,12 @@ class HONU:
     # -- structure ---------------------------------------------------------------------
     def _configure(self, n_in: int, n_out: int) -> None:
         self._lags = Lags(self.ny, self.nu, n_out, n_in)
-        self._weights = np.zeros((n_out, n_features(self._lags.n, self.order)), dtype=self.dtype)
+        self.basis = self._make_basis(self._lags.n)
+        self._weights = np.zeros((n_out, self.basis.n_params), dtype=self.dtype)
+
+    def _make_basis(self, n: int) -> PolynomialBasis:
+        """The output map: ``W col^r(x)`` for a HONU."""
+        return PolynomialBasis(self.order, n)
 
     @property
     def lags(self) -> Lags:
@@ -295,9 +302,11 @@ class HONU:
                 )
         return seq
 
-    def _static_problem(self, recs: list) -> StaticProblem:
+    def _static_problem(self, recs: list):
         x, targets = self.lags.stacked(recs)
-        return StaticProblem(self.features(x), targets)
+        if self.basis.linear:
+            return StaticProblem(self.features(x), targets)
+        return NonlinearStaticProblem(self.basis, x, targets)
 
     def _static_least_squares(self, recs: list) -> np.ndarray:
         start = np.zeros(self.weights.size, self.dtype)
@@ -313,7 +322,7 @@ class HONU:
                     "ConjugateGradient solves the static normal equations; in dynamic mode "
                     "use LevenbergMarquardt"
                 )
-            problem = DynamicProblem(self.order, self.lags, recs)
+            problem = DynamicProblem(self.basis, self.lags, recs)
         result = fit_batch(problem, self.weights.ravel().copy(), learners)
         result.mode = mode
         return result
@@ -323,13 +332,13 @@ class HONU:
             learner.reset(self.weights.shape, self.dtype)
         self.learner = learner
         return fit_online(
-            self.weights.copy(), self.order, self.lags, recs, learner, mode, epochs, jacobian
+            self.weights.copy(), self.basis, self.lags, recs, learner, mode, epochs, jacobian
         )
 
     # -- prediction --------------------------------------------------------------------
     def features(self, x: np.ndarray) -> np.ndarray:
         """``col^r`` of regressors ``x`` (N, n): the unit's basis (the static Jacobian)."""
-        return col(np.asarray(x, dtype=self.dtype), self.order)
+        return self.basis.features(np.asarray(x, dtype=self.dtype))
 
     def predict(self, u: Any, y: Any, steps_ahead: int = 1) -> np.ndarray:
         """Predict ``steps_ahead`` samples ahead from measured outputs.
@@ -372,7 +381,7 @@ class HONU:
                 x[:, lags.y_slice] = hist.reshape(origins.size, -1)
             for j in range(lags.nu):
                 x[:, pos_u + j * lags.n_in : pos_u + (j + 1) * lags.n_in] = u[t - j]
-            pred = self.features(x) @ self.weights.T
+            pred = self.basis.outputs(x, self.weights)
             if s < steps - 1 and m + s < n_samples:
                 out[m + s] = pred[0]  # start-up: the first trajectory, s + 1 steps
             if lags.ny:
@@ -405,7 +414,7 @@ class HONU:
                 f"y_init must hold at least max_lag={self.max_lag} samples, got {y02.shape[0]}"
             )
         zu, zy = self._inward(u2, y02[: self.max_lag])
-        out = self._outward(free_run(self.weights, self.order, self.lags, zu, zy).y)
+        out = self._outward(free_run(self.basis, self.weights, self.lags, zu, zy).y)
         return out[:, 0] if np.ndim(y_init) == 1 else out
 
     # -- persistence -------------------------------------------------------------------

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from agents import HONU
+from agents.basis import PolynomialBasis
 from agents.features import col_one, n_features
 from agents.recurrent import free_run
 from agents.regressors import Lags
@@ -38,7 +39,7 @@ def test_free_run_equals_an_independent_loop(order, ny, nu, n_out, n_in):
     w = stable_weights(rng, order, lags)
     u = rng.uniform(-1, 1, (60, n_in))
     y0 = rng.uniform(-0.5, 0.5, (lags.max_lag, n_out))
-    run = free_run(w, order, lags, u, y0)
+    run = free_run(PolynomialBasis(order, lags.n), w, lags, u, y0)
     np.testing.assert_allclose(run.y, manual_free_run(w, order, ny, nu, u, y0), rtol=1e-12)
     assert run.diverged_at is None
 
@@ -53,15 +54,16 @@ def test_recurrent_jacobian_matches_finite_differences(order, ny, nu, n_out, n_i
     w = stable_weights(rng, order, lags)
     u = rng.uniform(-1, 1, (40, n_in))
     y0 = rng.uniform(-0.5, 0.5, (lags.max_lag, n_out))
-    jac = free_run(w, order, lags, u, y0, jacobian=True).jacobian
+    basis = PolynomialBasis(order, lags.n)
+    jac = free_run(basis, w, lags, u, y0, jacobian=True).jacobian
     h = 1e-6
     theta = w.ravel()
     for p in range(theta.size):
         tp, tm = theta.copy(), theta.copy()
         tp[p] += h
         tm[p] -= h
-        yp = free_run(tp.reshape(w.shape), order, lags, u, y0).y
-        ym = free_run(tm.reshape(w.shape), order, lags, u, y0).y
+        yp = free_run(basis, tp.reshape(w.shape), lags, u, y0).y
+        ym = free_run(basis, tm.reshape(w.shape), lags, u, y0).y
         np.testing.assert_allclose(jac[:, :, p], (yp - ym) / (2 * h), rtol=1e-5, atol=1e-8)
 
 
@@ -69,7 +71,9 @@ def test_divergence_is_reported_at_the_sample():
     lags = Lags(1, 1)
     w = np.zeros((1, n_features(lags.n, 1)))
     w[0, 1] = 2.0  # y_{k+1} = 2 y_k: grows without bound
-    run = free_run(w, 1, lags, np.zeros((100, 1)), np.ones((1, 1)), limit=1e3)
+    run = free_run(
+        PolynomialBasis(1, lags.n), w, lags, np.zeros((100, 1)), np.ones((1, 1)), limit=1e3
+    )
     assert run.diverged_at == 10  # 2^10 = 1024 > 1e3
     assert np.all(np.isnan(run.y[10:])) and run.y[9, 0] == 512
 

@@ -1,0 +1,101 @@
+"""Output maps of the units: what a unit computes from one regressor and how it changes.
+
+A unit with ``n_out`` outputs holds parameters ``P`` (n_out, p), one row per output; its
+output map gives, for a regressor ``x``:
+
+- ``step(x, P) -> (y, direct)``: the outputs (n_out,) and ``dy_o / dP_o`` (n_out, p),
+  the derivative of each output in its own row (the other rows do not enter it);
+- ``input_gradient(x, P, entries) -> dy/dx`` restricted to ``entries`` (the recurrent
+  Jacobian needs the output lags);
+- batched ``outputs(X, P)`` and ``jacobian(X, P)`` for the batch learners.
+
+:class:`PolynomialBasis` is the HONU, ``y = W col^r(x)``, linear in its parameters.
+:class:`ExponentialBasis` is the ECV-HONU (thesis eq 75-78), which is not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.features import col, col_one, n_features, output_gradient
+
+
+class PolynomialBasis:
+    """``y = W col^r(x)`` (thesis eq 4), ``P = W`` (n_out, l), ``l = C(n + r - 1, r)``."""
+
+    linear = True
+
+    def __init__(self, order: int, n: int) -> None:
+        self.order, self.n = order, n
+        self.n_params = n_features(n, order)
+
+    def features(self, x: np.ndarray) -> np.ndarray:
+        """``col^r`` of regressors (N, n): the constant Jacobian of every output."""
+        return col(x, self.order)
+
+    def step(self, x: np.ndarray, P: np.ndarray):  # noqa: N803
+        """Outputs ``W col(x)`` and their derivative ``col(x)`` for every output row."""
+        c = col_one(x, self.order)
+        return P @ c, np.broadcast_to(c, P.shape)
+
+    def input_gradient(self, x: np.ndarray, P: np.ndarray, entries: slice) -> np.ndarray:  # noqa: N803
+        """``d(W col(x)) / dx[entries]``, shape (n_out, len(entries))."""
+        return output_gradient(x, P, self.order, entries)
+
+    def outputs(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+        """Batched outputs (N, n_out)."""
+        return self.features(x) @ P.T
+
+    def jacobian(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+        """``dy_o / dP_o`` of every sample, (N, n_out, p)."""
+        phi = self.features(x)
+        return np.broadcast_to(phi[:, None, :], (phi.shape[0], P.shape[0], phi.shape[1]))
+
+
+class ExponentialBasis(PolynomialBasis):
+    """ECV-HONU, thesis eq 75-78: ``y = w col^r(x) + sum_i (exp(omega_i x_i) - 1)``.
+
+    The sum runs over the non-constant entries ``x_1 .. x_{n-1}`` (SPEC default), each
+    output with its own ``omega``; ``P = [W | Omega]``, (n_out, l + n - 1). Derivatives,
+    per element (SPEC erratum for eq 84/86): ``dy/domega_i = x_i exp(omega_i x_i)`` and
+    ``dy/dx_i = (W dcol/dx)_i + omega_i exp(omega_i x_i)``. The map is holomorphic in P
+    and x, so complex Gauss-Newton (``J^H J``) and Wirtinger gradients apply.
+    """
+
+    linear = False
+
+    def __init__(self, order: int, n: int) -> None:
+        super().__init__(order, n)
+        self.n_poly = self.n_params
+        self.n_params = self.n_poly + n - 1
+
+    def step(self, x: np.ndarray, P: np.ndarray):  # noqa: N803
+        """Outputs and ``[col(x), x exp(omega x)]`` per output row."""
+        c = col_one(x, self.order)
+        w, omega = P[:, : self.n_poly], P[:, self.n_poly :]
+        expo = np.exp(omega * x[1:])
+        y = w @ c + np.sum(expo - 1.0, axis=1)
+        direct = np.concatenate([np.broadcast_to(c, w.shape), x[1:] * expo], axis=1)
+        return y, direct
+
+    def input_gradient(self, x: np.ndarray, P: np.ndarray, entries: slice) -> np.ndarray:  # noqa: N803
+        """``(W dcol/dx)_i + omega_i exp(omega_i x_i)`` at ``entries``."""
+        w, omega = P[:, : self.n_poly], P[:, self.n_poly :]
+        grad = output_gradient(x, w, self.order, entries)
+        idx = np.arange(self.n)[entries]  # entries of x; omega_i belongs to x_i, i >= 1
+        om = omega[:, idx - 1]
+        return grad + om * np.exp(om * x[idx])
+
+    def outputs(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+        """Batched outputs (N, n_out)."""
+        w, omega = P[:, : self.n_poly], P[:, self.n_poly :]
+        expo = np.exp(x[:, None, 1:] * omega[None])  # (N, n_out, n - 1)
+        return self.features(x) @ w.T + np.sum(expo - 1.0, axis=2)
+
+    def jacobian(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+        """``[col(x), x exp(omega x)]`` of every sample and output, (N, n_out, p)."""
+        w, omega = P[:, : self.n_poly], P[:, self.n_poly :]
+        phi = self.features(x)
+        expo = x[:, None, 1:] * np.exp(x[:, None, 1:] * omega[None])
+        poly = np.broadcast_to(phi[:, None, :], (phi.shape[0], w.shape[0], phi.shape[1]))
+        return np.concatenate([poly, expo], axis=2)
