@@ -36,19 +36,19 @@ class PolynomialBasis:
     def step(self, x: np.ndarray, P: np.ndarray):  # noqa: N803
         """Outputs ``W col(x)`` and their derivative ``col(x)`` for every output row."""
         c = col_one(x, self.order)
-        return P @ c, np.broadcast_to(c, P.shape)
+        return P @ c, c[None, :] if P.shape[0] == 1 else np.broadcast_to(c, P.shape)
 
     def input_gradient(self, x: np.ndarray, P: np.ndarray, entries: slice) -> np.ndarray:  # noqa: N803
         """``d(W col(x)) / dx[entries]``, shape (n_out, len(entries))."""
         return output_gradient(x, P, self.order, entries)
 
-    def outputs(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
-        """Batched outputs (N, n_out)."""
-        return self.features(x) @ P.T
+    def outputs(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
+        """Batched outputs (N, n_out); ``phi`` may pass ``col^r(x)`` computed before."""
+        return (self.features(x) if phi is None else phi) @ P.T
 
-    def jacobian(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+    def jacobian(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
         """``dy_o / dP_o`` of every sample, (N, n_out, p)."""
-        phi = self.features(x)
+        phi = self.features(x) if phi is None else phi
         return np.broadcast_to(phi[:, None, :], (phi.shape[0], P.shape[0], phi.shape[1]))
 
 
@@ -86,16 +86,17 @@ class ExponentialBasis(PolynomialBasis):
         om = omega[:, idx - 1]
         return grad + om * np.exp(om * x[idx])
 
-    def outputs(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
-        """Batched outputs (N, n_out)."""
+    def outputs(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
+        """Batched outputs (N, n_out); ``phi`` may pass ``col^r(x)`` computed before."""
         w, omega = P[:, : self.n_poly], P[:, self.n_poly :]
         expo = np.exp(x[:, None, 1:] * omega[None])  # (N, n_out, n - 1)
-        return self.features(x) @ w.T + np.sum(expo - 1.0, axis=2)
+        phi = self.features(x) if phi is None else phi
+        return phi @ w.T + np.sum(expo - 1.0, axis=2)
 
-    def jacobian(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+    def jacobian(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
         """``[col(x), x exp(omega x)]`` of every sample and output, (N, n_out, p)."""
         w, omega = P[:, : self.n_poly], P[:, self.n_poly :]
-        phi = self.features(x)
+        phi = self.features(x) if phi is None else phi
         expo = x[:, None, 1:] * np.exp(x[:, None, 1:] * omega[None])
         poly = np.broadcast_to(phi[:, None, :], (phi.shape[0], w.shape[0], phi.shape[1]))
         return np.concatenate([poly, expo], axis=2)

@@ -28,6 +28,7 @@ class Problem(Protocol):
     """What a batch learner needs of a least-squares problem."""
 
     n_residuals: int
+    target_energy: float  # 1/2 sum |y|^2: a loss below 1e-24 of it is exact to rounding
 
     def loss(self, theta: np.ndarray) -> float:
         """Half the sum of squared errors at ``theta``."""
@@ -169,6 +170,10 @@ class LevenbergMarquardt:
                 result.status = "converged"
                 result.message = f"L-M: relative improvement below tol={self.tol}"
                 break
+            if new_loss <= 1e-24 * getattr(problem, "target_energy", 0.0):
+                result.status = "converged"
+                result.message = "L-M: the fit is exact to rounding"
+                break
             loss, a, b = self._objective(problem, theta)
         result.theta = theta
         result.n_epochs += epochs
@@ -287,6 +292,7 @@ class StaticProblem:
         self.targets = targets  # (M, n_out)
         self.n_out, self.n_w = targets.shape[1], phi.shape[1]
         self.n_residuals = targets.size
+        self.target_energy = 0.5 * float(np.sum(np.abs(targets) ** 2))
         augmented = np.empty(
             (phi.shape[0], self.n_w + self.n_out), dtype=np.result_type(phi, targets), order="F"
         )

@@ -21,6 +21,7 @@ from typing import ClassVar
 import numpy as np
 
 from agents.basis import ExponentialBasis, PolynomialBasis
+from agents.batch import LevenbergMarquardt, StaticProblem, fit_batch
 from agents.units import HONU
 
 
@@ -64,12 +65,59 @@ class ECVHONU(CVHONU):
     ``y = w . col^r(x) + sum_i (exp(omega_i x_i) - 1)`` over the non-constant regressor
     entries, complex w and omega. Not linear in its parameters: L-M recomputes the
     Jacobian ``[col^r(x), x exp(omega x)]`` every epoch, and ConjugateGradient is refused.
+    A batch fit from zero weights starts from ``omega = omega0`` (a constructor argument,
+    default 0.1) and the least-squares W for it.
     ``weights`` is ``[W | Omega]`` per output; :attr:`omega` is the second part.
     """
+
+    def __init__(
+        self,
+        order: int,
+        ny: int,
+        nu: int,
+        n_outputs: int | None = None,
+        n_inputs: int | None = None,
+        normalize: bool = False,
+        omega0: complex = 0.1,
+    ) -> None:
+        if not np.isfinite(omega0):
+            raise ValueError(f"omega0 must be a finite number, got {omega0!r}")
+        self.omega0 = complex(omega0)
+        super().__init__(order, ny, nu, n_outputs, n_inputs, normalize)
+
+    def _meta(self) -> dict:
+        return {**super()._meta(), "omega0": [self.omega0.real, self.omega0.imag]}
+
+    @classmethod
+    def _from_meta(cls, meta: dict) -> HONU:
+        unit = super()._from_meta(meta)
+        unit.omega0 = complex(*meta["omega0"])
+        return unit
 
     def _make_basis(self, n: int) -> PolynomialBasis:
         """The ECV output map."""
         return ExponentialBasis(self.order, n)
+
+    def _starts_from_static(self, mode: str, online: bool) -> bool:
+        """A batch fit from zero weights starts from :meth:`_static_least_squares`."""
+        return not online and not np.any(self.weights)
+
+    def _static_least_squares(self, recs: list) -> np.ndarray:
+        """``[W_ls(omega0) | omega0]``: least-squares W for small fixed exponents.
+
+        ``omega = 0`` with the least-squares W is a stationary point of the ECV cost
+        (``dy/domega_i = x_i`` lies in the span of the linear terms), from which L-M
+        cannot move omega; a small ``omega0`` breaks that, and for fixed omega W is a
+        linear least-squares problem (variable projection's inner step).
+        """
+        x, targets = self.lags.stacked(recs)
+        omega = np.full((targets.shape[1], self.basis.n - 1), self.omega0, dtype=self.dtype)
+        shift = np.sum(np.exp(x[:, None, 1:] * omega[None]) - 1.0, axis=2)
+        problem = StaticProblem(self.basis.features(x), targets - shift)
+        n_poly = self.basis.n_poly
+        start = np.zeros(n_poly * targets.shape[1], self.dtype)
+        w = fit_batch(problem, start, [LevenbergMarquardt()]).theta
+        return np.concatenate([w.reshape(targets.shape[1], n_poly), omega], axis=1)
 
     @property
     def omega(self) -> np.ndarray:

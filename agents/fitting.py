@@ -33,6 +33,7 @@ class DynamicProblem:
         self.recordings = recordings
         m = lags.max_lag
         self.n_residuals = sum((y.shape[0] - m) * y.shape[1] for _, y in recordings)
+        self.target_energy = sum(0.5 * float(np.sum(np.abs(y[m:]) ** 2)) for _, y in recordings)
         scale = max(float(np.max(np.abs(y))) for _, y in recordings)
         self.limit = divergence_factor * (1.0 + scale)
         self.n_out = recordings[0][1].shape[1]
@@ -155,8 +156,10 @@ class NonlinearStaticProblem:
 
     def __init__(self, basis, x: np.ndarray, targets: np.ndarray) -> None:
         self.basis, self.x, self.targets = basis, x, targets
+        self.phi = basis.features(x)  # the polynomial part does not change: computed once
         self.n_out = targets.shape[1]
         self.n_residuals = targets.size
+        self.target_energy = 0.5 * float(np.sum(np.abs(targets) ** 2))
 
     def _p(self, theta: np.ndarray) -> np.ndarray:
         return theta.reshape(self.n_out, -1)
@@ -164,15 +167,15 @@ class NonlinearStaticProblem:
     def loss(self, theta: np.ndarray) -> float:
         """Half the sum of squared one-step errors (inf on overflow)."""
         with np.errstate(over="ignore", invalid="ignore"):
-            e = self.targets - self.basis.outputs(self.x, self._p(theta))
+            e = self.targets - self.basis.outputs(self.x, self._p(theta), self.phi)
             value = 0.5 * float(np.sum(np.abs(e) ** 2))
         return value if np.isfinite(value) else np.inf
 
     def normal_equations(self, theta: np.ndarray):
         """``(loss, blockdiag(J_o^H J_o), J^H e)`` at ``theta``."""
         p = self._p(theta)
-        e = self.targets - self.basis.outputs(self.x, p)
-        jac = self.basis.jacobian(self.x, p)  # (N, n_out, p)
+        e = self.targets - self.basis.outputs(self.x, p, self.phi)
+        jac = self.basis.jacobian(self.x, p, self.phi)  # (N, n_out, p)
         n_p = p.shape[1]
         a = np.zeros((theta.size, theta.size), dtype=np.result_type(jac, theta))
         b = np.zeros(theta.size, dtype=a.dtype)

@@ -49,7 +49,8 @@ class OnlineLearner:
     ----------
     explode : float
         An update is refused when it makes a weight non-finite or when the a-posteriori
-        error ``e - dw . c`` exceeds ``explode`` times the a-priori error (plus 1e-12):
+        error ``e - dw . c`` exceeds ``explode`` times the error's scale, ``|e|`` plus its
+        running mean ``err_scale`` (so that small steps on an already small error pass):
         the last good weights and state are kept and ``n_refused`` counts it.
     """
 
@@ -57,6 +58,7 @@ class OnlineLearner:
         self.explode = _check_rate("explode", explode)
         self.state: dict[str, np.ndarray] = {}
         self.shape: tuple[int, int] | None = None  # the weights' shape since reset
+        self.err_scale = 0.0  # running mean of |e|, the guard's absolute floor
         self.n_updates = 0
         self.n_refused = 0
 
@@ -68,6 +70,7 @@ class OnlineLearner:
         """Create the state for weights of ``shape`` (n_out, l) and zero the counters."""
         self.shape = (int(shape[0]), int(shape[1]))
         self.state = self._initial_state(self.shape, np.dtype(dtype))
+        self.err_scale = 0.0
         self.n_updates = 0
         self.n_refused = 0
 
@@ -85,13 +88,16 @@ class OnlineLearner:
         """
         dw, next_state = self._increment(C, e)
         w_new = W + dw
-        # a finite sum means every weight is finite (inf or NaN would propagate)
         if len(e) == 1:  # the common single-output unit: scalar arithmetic is cheaper
-            e_post = e[0] - dw[0] @ C[0]
-            ok = abs(e_post) <= self.explode * abs(e[0]) + 1e-12
+            size = abs(e[0])
+            e_post = abs(e[0] - dw[0] @ C[0])
         else:
-            e_post = e - np.einsum("ij,ij->i", dw, C)
-            ok = bool(np.all(np.abs(e_post) <= self.explode * np.abs(e) + 1e-12))
+            size = float(np.max(np.abs(e)))
+            e_post = float(np.max(np.abs(e - np.einsum("ij,ij->i", dw, C))))
+        # |e_post| <= explode (|e| + mean |e|); a finite sum means every weight is finite
+        ok = e_post <= self.explode * (size + self.err_scale) + 1e-12
+        if size == size:  # not NaN
+            self.err_scale += 0.01 * (size - self.err_scale)
         if not (ok and np.isfinite(w_new.sum())):
             self.n_refused += 1
             return W, False

@@ -85,7 +85,7 @@ def free_run(
         for k in range(m - 1, n_samples - 1):
             fill_regressor(x, lags, y, u, k)
             y_next, direct = basis.step(x, P)
-            if not np.all(np.abs(y_next) < limit):  # also catches NaN and inf
+            if not (np.abs(y_next) < limit).all():  # also catches NaN and inf
                 diverged = k + 1
                 break
             y[k + 1] = y_next
@@ -97,11 +97,12 @@ def free_run(
 def fill_regressor(x: np.ndarray, lags: Lags, y: np.ndarray, u: np.ndarray, k: int) -> None:
     """Write ``x_k = [1, y_k, ..., y_{k-ny+1}, u_k, ..., u_{k-nu+1}]`` into ``x`` in place."""
     x[0] = 1.0
+    ys = lags.y_slice
     # lag-major: the rows y_k, y_{k-1}, ... are y[k-ny+1 : k+1] reversed, flattened
     if lags.ny:
-        x[lags.y_slice] = y[k - lags.ny + 1 : k + 1][::-1].ravel()
+        x[ys] = y[k - lags.ny + 1 : k + 1][::-1].ravel()
     if lags.nu:
-        x[lags.y_slice.stop :] = u[k - lags.nu + 1 : k + 1][::-1].ravel()
+        x[ys.stop :] = u[k - lags.nu + 1 : k + 1][::-1].ravel()
 
 
 def sensitivity_step(

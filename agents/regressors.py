@@ -77,6 +77,8 @@ class Lags:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         if self.ny + self.nu == 0:
             raise ValueError("ny + nu must be >= 1: the unit needs at least one regressor")
+        # fixed slices, read in every step of a free run
+        object.__setattr__(self, "_y_slice", slice(1, 1 + self.ny * self.n_out))
 
     @property
     def max_lag(self) -> int:
@@ -91,7 +93,7 @@ class Lags:
     @property
     def y_slice(self) -> slice:
         """Where the output lags sit in x."""
-        return slice(1, 1 + self.ny * self.n_out)
+        return self._y_slice
 
     def names(self) -> list[str]:
         """Regressor names, SysIdentPy style: ``["1", "y(k-1)", ..., "u1(k-1)", ...]``."""

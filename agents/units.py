@@ -252,7 +252,8 @@ class HONU:
             ``col^r(xhat_k)``.
         init : {"auto", "static", "current"}
             Starting weights. ``"auto"``: a dynamic batch fit starts from the static
-            least-squares solution, everything else from the current weights.
+            least-squares solution (an ECV-HONU: every batch fit from scratch starts from
+            its polynomial part's), everything else from the current weights.
 
         Returns
         -------
@@ -276,7 +277,7 @@ class HONU:
             self._fit_scaling(recs)
         recs = [self._inward(ui, yi) for ui, yi in recs]
         online = isinstance(learners, OnlineLearner)
-        if init == "static" or (init == "auto" and mode == "dynamic" and not online):
+        if init == "static" or (init == "auto" and self._starts_from_static(mode, online)):
             self._weights = self._static_least_squares(recs)
         if online:
             result = self._fit_online(recs, learners, mode, epochs, jacobian)
@@ -301,6 +302,10 @@ class HONU:
                     f"got {type(item).__name__}"
                 )
         return seq
+
+    def _starts_from_static(self, mode: str, online: bool) -> bool:
+        """Whether ``init="auto"`` starts from the static solution: dynamic batch fits."""
+        return mode == "dynamic" and not online
 
     def _static_problem(self, recs: list):
         x, targets = self.lags.stacked(recs)

@@ -142,7 +142,10 @@ def test_ecv_trains_by_lm_and_refuses_cg():
         y[k + 1] = 0.8 * y[k] + 0.2 * u[k] + 0.05 * (np.exp(0.7 * y[k]) - 1)
     unit = ECVHONU(order=1, ny=1, nu=1)
     result = unit.fit(u, y)
-    assert result.loss[-1] < 1e-3 * result.loss[0]
+    linear = CVHONU(order=1, ny=1, nu=1)
+    linear.fit(u, y)
+    # the exponential terms explain what the linear unit cannot
+    assert result.loss[-1] < 0.1 * linear.result.loss[-1]
     assert np.all(np.diff(result.loss) < 0)
     with pytest.raises(
         ValueError, match="ConjugateGradient solves the normal equations of a unit linear"

@@ -1,0 +1,33 @@
+"""Experiments on the plants: excite an environment, record its outputs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+import honu_gym
+
+
+def record(env_id: str, u: np.ndarray, seed: int = 0, **env_kwargs: Any) -> np.ndarray:
+    """Apply the input sequence ``u`` (N,) or (N, m) to a fresh plant; return its outputs.
+
+    The outputs are aligned with the inputs: ``y[0]`` is the observation after reset and
+    ``y[k+1]`` follows the action ``u[k]`` (the HONU regressor convention). No time limit.
+    """
+    env = gymnasium.make(env_id, max_episode_steps=None, **env_kwargs)
+    u2 = np.asarray(u, dtype=np.float64)
+    u2 = u2[:, None] if u2.ndim == 1 else u2
+    obs, _ = env.reset(seed=seed)
+    y = np.empty((u2.shape[0], obs.shape[0]))
+    y[0] = obs
+    for k in range(u2.shape[0] - 1):
+        y[k + 1] = env.step(u2[k])[0]
+    env.close()
+    return y[:, 0] if y.shape[1] == 1 else y
+
+
+def steps(seed: int, n: int, low: float, high: float, hold: tuple[int, int]) -> np.ndarray:
+    """The thesis's training signal: random steps (:func:`honu_gym.random_steps`)."""
+    return honu_gym.random_steps(np.random.default_rng(seed), n, low, high, *hold)

@@ -1,0 +1,282 @@
+"""The thesis's experiments (SPEC section 6), each reproduced with its claim checked.
+
+Every experiment returns a record: what the thesis claims, the figures measured here and
+whether the claim holds, judged by :data:`VERDICTS` from the measured numbers only.
+``size="reduced"`` shortens the records for tests; ``"full"`` is the benchmark.
+
+Run: ``python -m benchmarks.thesis [--out DIR] [--size full|reduced]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from agents import CNU, CVHONU, ECVHONU, HONU, LNU, NGD, RLS, Adam, ConjugateGradient, as_complex
+from agents import LevenbergMarquardt as LM
+from benchmarks.metrics import free_run_score, nrmse
+from benchmarks.plants import record, steps
+
+SIZES = {"full": 1.0, "reduced": 0.25}
+
+
+def _n(size: str, n: int) -> int:
+    if size not in SIZES:
+        raise ValueError(f"size must be one of {sorted(SIZES)}, got {size!r}")
+    return max(200, int(n * SIZES[size]))
+
+
+def settle_sample(errors: np.ndarray, threshold: float, window: int = 50) -> int | None:
+    """First sample from which every moving-RMS window of ``errors`` is below ``threshold``."""
+    e2 = np.abs(np.asarray(errors).ravel()) ** 2
+    if e2.size < window:
+        return None
+    rms = np.sqrt(np.convolve(e2, np.ones(window) / window, mode="valid"))
+    above = np.flatnonzero(rms >= threshold)  # rms[i] covers samples i .. i + window - 1
+    if above.size == 0:
+        return 0
+    first_clean = int(above[-1]) + 1
+    return first_clean if first_clean < rms.size else None
+
+
+def _free(unit: HONU, u: np.ndarray, y: np.ndarray) -> dict[str, Any]:
+    score = free_run_score(unit.simulate(u, y), y, unit.max_lag)
+    return {"free_run_nrmse": score.nrmse, "diverged_at": score.diverged_at}
+
+
+# -- experiments ---------------------------------------------------------------------------
+
+
+def second_order_online(size: str = "full") -> dict[str, Any]:
+    """Fig 9-12: a dynamic LNU (ny = nu = 6) adapting online on eq 49, NGD against Adam."""
+    n = _n(size, 4000)
+    u, u_test = steps(0, n, -1, 1, (10, 40)), steps(1, 800, -1, 1, (10, 40))
+    y, y_test = record("honu_gym/SecondOrder-v0", u), record("honu_gym/SecondOrder-v0", u_test)
+    out: dict[str, Any] = {}
+    threshold = 0.05 * float(np.std(y))
+    for name, learner in (("NGD", NGD()), ("Adam", Adam())):
+        unit = LNU(ny=6, nu=6)
+        result = unit.fit(u, y, learner=learner, mode="dynamic")
+        out[name] = {
+            "settle_sample": settle_sample(result.errors, threshold),
+            "test": _free(unit, u_test, y_test),
+            "seconds": result.seconds,
+        }
+    return out
+
+
+def p_controlled_pendulum(size: str = "full") -> dict[str, Any]:
+    """Fig 13-15: a dynamic CNU (ny = 6, nu = 4) by L-M on the P-controlled pendulum."""
+    n = _n(size, 3000)
+    u, u_test = steps(2, n, -1.0, 1.0, (20, 60)), steps(3, 1500, -1.0, 1.0, (20, 60))
+    plant = "honu_gym/PControlledPendulum-v0"
+    y, y_test = record(plant, u), record(plant, u_test)
+    unit = CNU(ny=6, nu=4, normalize=True)
+    result = unit.fit(u, y, mode="dynamic", learner=LM(max_epochs=20))
+    return {
+        "test": _free(unit, u_test, y_test),
+        "seconds": result.seconds,
+        "epochs": result.n_epochs,
+    }
+
+
+def torsional_pendulum(size: str = "full") -> dict[str, Any]:
+    """Fig 16-19: CNU (ny = 6, nu = 4) by L-M on the pendulum, dynamic and static."""
+    n = _n(size, 4000)
+    u, u_test = steps(4, n, -2.0, 2.0, (20, 60)), steps(5, 2000, -2.5, 2.5, (20, 60))
+    plant = "honu_gym/TorsionalPendulum-v0"
+    y, y_test = record(plant, u), record(plant, u_test)
+    static, dynamic = CNU(ny=6, nu=4), CNU(ny=6, nu=4)
+    static.fit(u, y)
+    dyn = dynamic.fit(u, y, mode="dynamic", learner=LM(max_epochs=20))
+    return {
+        "static_one_step_nrmse": float(nrmse(static.predict(u_test, y_test), y_test, 6)[0]),
+        "static_free_run": _free(static, u_test, y_test),
+        "dynamic_free_run": _free(dynamic, u_test, y_test),
+        "dynamic_seconds": dyn.seconds,
+    }
+
+
+def manipulator(size: str = "full") -> dict[str, Any]:
+    """Fig 20-24: the 2-DOF arm, joint 1 driven; a CNU over both joints by L-M then CG.
+
+    One MIMO CNU (ny = 3 lags of both joints, nu = 3 of tau1) holds a weight row per
+    joint, as the thesis's unit per joint with the other joint's signals (eq 63-66).
+    """
+    n = _n(size, 3000)
+    u, u_test = steps(6, n, -3.0, 3.0, (20, 60)), steps(7, 1500, -4.0, 4.0, (20, 60))
+    plant, kwargs = "honu_gym/PlanarManipulator-v0", {"drive": "joint1"}
+    y, y_test = record(plant, u, **kwargs), record(plant, u_test, **kwargs)
+    learners = [LM(max_epochs=10), ConjugateGradient(max_epochs=50)]
+    static = CNU(ny=3, nu=3, normalize=True)
+    static.fit(u, y, learner=learners)
+    one_step = nrmse(static.predict(u_test, y_test), y_test, 3)
+    return {
+        "static_one_step_nrmse": [float(v) for v in one_step],
+        "static_free_run": _free(static, u_test, y_test),
+        "learners": static.result.learners,
+    }
+
+
+def impedance(size: str = "full") -> dict[str, Any]:
+    """Fig 25-27: a dynamic CV-HONU (r = 1, ny = nu = 2) on temperature steps."""
+    n = _n(size, 6000)
+    u, u_test = steps(8, n, 0, 100, (200, 600)), steps(9, 3000, 0, 100, (150, 500))
+    z = as_complex(record("honu_gym/Impedance-v0", u))
+    z_test = as_complex(record("honu_gym/Impedance-v0", u_test))
+    out: dict[str, Any] = {}
+    for name, learner, mode, epochs in (
+        ("L-M dynamic", None, "dynamic", 1),
+        ("RLS online", RLS(delta=1e-6), "static", 1),
+    ):
+        unit = CVHONU(order=1, ny=2, nu=2, normalize=True)
+        result = unit.fit(u, z, learner=learner, mode=mode, epochs=epochs)
+        z_sim = unit.simulate(u_test, z_test)
+        out[name] = {
+            "free_run_nrmse_real": float(nrmse(z_sim.real, z_test.real, 2)[0]),
+            "free_run_nrmse_imag": float(nrmse(z_sim.imag, z_test.imag, 2)[0]),
+            "seconds": result.seconds,
+        }
+    return out
+
+
+def table1(size: str = "full") -> dict[str, Any]:
+    """Table 1: static HONU r = 1 against static ECV-HONU r = 1 by L-M on the pendulum."""
+    n = _n(size, 4000)
+    u, u_test = steps(4, n, -2.0, 2.0, (20, 60)), steps(5, 2000, -2.5, 2.5, (20, 60))
+    plant = "honu_gym/TorsionalPendulum-v0"
+    y, y_test = record(plant, u), record(plant, u_test)
+    out: dict[str, Any] = {}
+    for name, unit in (("HONU r=1", HONU(1, 6, 4)), ("ECV-HONU r=1", ECVHONU(1, 6, 4))):
+        start = time.perf_counter()
+        result = unit.fit(u, y)
+        seconds = time.perf_counter() - start
+        err = np.abs(unit.predict(u_test, y_test) - y_test)[6:]
+        out[name] = {
+            "mean_abs_error": float(np.mean(err)),
+            "std_abs_error": float(np.std(err)),
+            "seconds": seconds,
+            "epochs": result.n_epochs,
+        }
+    return out
+
+
+def _free_ok(run: dict, bound: float) -> bool:
+    return run["diverged_at"] is None and max(run["free_run_nrmse"]) <= bound
+
+
+def _fails(run: dict, bound: float = 0.1) -> bool:
+    return run["diverged_at"] is not None or max(run["free_run_nrmse"]) > bound
+
+
+# claim text and verdict from the measured figures, per experiment
+VERDICTS: dict[str, tuple[str, str, Callable[[dict], bool]]] = {
+    "second_order_online": (
+        "fig 9-12",
+        "NGD and Adam both adapt; Adam converges in about half the time; the frozen unit "
+        "follows new steps (free-run NRMSE <= 0.05)",
+        lambda m: (
+            all(m[k]["settle_sample"] is not None for k in ("NGD", "Adam"))
+            and m["Adam"]["settle_sample"] <= 0.6 * m["NGD"]["settle_sample"]
+            and all(_free_ok(m[k]["test"], 0.05) for k in ("NGD", "Adam"))
+        ),
+    ),
+    "p_controlled_pendulum": (
+        "fig 13-15",
+        "the dynamic CNU follows the P-controlled pendulum on new steps (free-run NRMSE <= 0.1)",
+        lambda m: _free_ok(m["test"], 0.1),
+    ),
+    "torsional_pendulum": (
+        "fig 16-19",
+        "the dynamic CNU fails in free run at large inputs (diverges or NRMSE > 0.1); the "
+        "static CNU predicts one step ahead (NRMSE <= 0.01)",
+        lambda m: _fails(m["dynamic_free_run"]) and m["static_one_step_nrmse"] <= 0.01,
+    ),
+    "manipulator": (
+        "fig 20-24",
+        "units fail in free run at large inputs; the static units predict one step ahead "
+        "(NRMSE <= 0.01 on both joints)",
+        lambda m: _fails(m["static_free_run"]) and max(m["static_one_step_nrmse"]) <= 0.01,
+    ),
+    "impedance": (
+        "fig 25-27",
+        "the dynamic CV-HONU learns the real and the imaginary part (free-run NRMSE <= 0.05)",
+        lambda m: all(
+            max(r["free_run_nrmse_real"], r["free_run_nrmse_imag"]) <= 0.05 for r in m.values()
+        ),
+    ),
+    "table1": (
+        "table 1",
+        "the ECV-HONU trains but is less accurate and far slower than the HONU",
+        lambda m: (
+            m["ECV-HONU r=1"]["mean_abs_error"] > m["HONU r=1"]["mean_abs_error"]
+            and m["ECV-HONU r=1"]["seconds"] > 10 * m["HONU r=1"]["seconds"]
+        ),
+    ),
+}
+
+EXPERIMENTS: dict[str, Callable[[str], dict]] = {
+    "second_order_online": second_order_online,
+    "p_controlled_pendulum": p_controlled_pendulum,
+    "torsional_pendulum": torsional_pendulum,
+    "manipulator": manipulator,
+    "impedance": impedance,
+    "table1": table1,
+}
+
+
+def verdict(name: str, measured: dict[str, Any]) -> dict[str, Any]:
+    """The record of one experiment: thesis reference, claim, figures, holds or not."""
+    thesis, claim, check = VERDICTS[name]
+    try:
+        holds = bool(check(measured))
+    except (KeyError, TypeError):  # a diverged run leaves figures missing
+        holds = False
+    return {
+        "experiment": name,
+        "thesis": thesis,
+        "claim": claim,
+        "measured": measured,
+        "holds": holds,
+    }
+
+
+def run(names: list[str] | None = None, size: str = "full") -> list[dict[str, Any]]:
+    """Run experiments (all by default); return their records."""
+    records = []
+    for name in names or list(EXPERIMENTS):
+        start = time.perf_counter()
+        measured = EXPERIMENTS[name](size)
+        rec = verdict(name, measured)
+        rec["seconds"] = time.perf_counter() - start
+        records.append(rec)
+    return records
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    """Command line: run and print the verdict table."""
+    parser = argparse.ArgumentParser(description="Reproduce the thesis's experiments.")
+    parser.add_argument("--size", choices=sorted(SIZES), default="full")
+    parser.add_argument("--only", nargs="*", choices=sorted(EXPERIMENTS))
+    parser.add_argument("--out", type=Path, default=None, help="write records as JSON here")
+    args = parser.parse_args(argv)
+    records = run(args.only, args.size)
+    for rec in records:
+        print(
+            f"{rec['thesis']:10s} {'holds' if rec['holds'] else 'does not hold':14s} "
+            f"{rec['experiment']}: {rec['measured']}"
+        )
+    if args.out:
+        import json
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "thesis.json").write_text(json.dumps(records, indent=2, default=str))
+    return records
+
+
+if __name__ == "__main__":
+    main()
