@@ -73,6 +73,20 @@ class DynamicProblem:
         return total, a, b
 
 
+def windows(recordings, max_lag: int, horizon: int) -> list:
+    """Cut recordings into windows of ``max_lag + horizon`` samples, every ``horizon``.
+
+    Each window is a recording of its own, simulated from its first ``max_lag`` measured
+    samples: the free-run error over ``horizon`` steps (multiple shooting).
+    """
+    out = []
+    for u, y in recordings:
+        for start in range(0, y.shape[0] - max_lag - 1, horizon):
+            stop = min(start + max_lag + horizon, y.shape[0])
+            out.append((u[start:stop], y[start:stop]))
+    return out
+
+
 def fit_online(
     P: np.ndarray,  # noqa: N803
     basis,

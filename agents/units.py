@@ -22,7 +22,7 @@ from agents.batch import (
     fit_batch,
 )
 from agents.features import n_features, term_names
-from agents.fitting import DynamicProblem, NonlinearStaticProblem, fit_online
+from agents.fitting import DynamicProblem, NonlinearStaticProblem, fit_online, windows
 from agents.io import load_archive, save_archive
 from agents.online import ONLINE_LEARNERS, OnlineLearner
 from agents.recurrent import free_run
@@ -327,9 +327,51 @@ class HONU:
                     "ConjugateGradient solves the static normal equations; in dynamic mode "
                     "use LevenbergMarquardt"
                 )
-            problem = DynamicProblem(self.basis, self.lags, recs)
+            return self._fit_dynamic(recs, learners)
         result = fit_batch(problem, self.weights.ravel().copy(), learners)
         result.mode = mode
+        return result
+
+    def _fit_dynamic(self, recs: list, learners: list) -> FitResult:
+        """L-M on the free-run error; from an unstable start, on growing horizons.
+
+        When the starting weights already diverge in free run on the training data, the
+        loss is infinite and has no Jacobian. The fit then runs on windows of ``H`` samples,
+        each simulated from its own measured initial values (multiple shooting), with H
+        growing 4x per stage from 2 until a stage's weights run stably on the whole
+        records, which the last stage fits.
+        """
+        theta = self.weights.ravel().copy()
+        full = DynamicProblem(self.basis, self.lags, recs)
+        if np.isfinite(full.loss(theta)):
+            result = fit_batch(full, theta, learners)
+            result.mode = "dynamic"
+            return result
+        longest = max(u.shape[0] for u, _ in recs)
+        stages, horizon, result = [], 2, None
+        while horizon < longest:
+            windowed = DynamicProblem(self.basis, self.lags, windows(recs, self.max_lag, horizon))
+            if not np.isfinite(windowed.loss(theta)):
+                break  # even this horizon diverges from the current weights
+            result = fit_batch(windowed, theta, learners)
+            theta = result.theta
+            stages.append(f"H={horizon}: " + ", ".join(result.learners))
+            if np.isfinite(full.loss(theta)):
+                break
+            horizon *= 4
+        if np.isfinite(full.loss(theta)):
+            result = fit_batch(full, theta, learners)
+            stages.append("full records: " + ", ".join(result.learners))
+        else:
+            if result is None:
+                result = FitResult(theta=theta, loss=[np.inf], thetas=[theta.copy()])
+            result.status = "diverged"
+            result.message = (
+                f"the free run diverges on the whole records; fitted on windows up to "
+                f"H={horizon // 4 if stages else 0} samples"
+            )
+        result.learners = stages
+        result.mode = "dynamic"
         return result
 
     def _fit_online(self, recs, learner, mode, epochs, jacobian) -> FitResult:

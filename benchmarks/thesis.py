@@ -245,13 +245,19 @@ def verdict(name: str, measured: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def run_one(name: str, size: str = "full") -> dict[str, Any]:
+    """One experiment's verdict record (the ``thesis`` suite's task)."""
+    if name not in EXPERIMENTS:
+        raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {name!r}")
+    return verdict(name, EXPERIMENTS[name](size))
+
+
 def run(names: list[str] | None = None, size: str = "full") -> list[dict[str, Any]]:
     """Run experiments (all by default); return their records."""
     records = []
     for name in names or list(EXPERIMENTS):
         start = time.perf_counter()
-        measured = EXPERIMENTS[name](size)
-        rec = verdict(name, measured)
+        rec = run_one(name, size)
         rec["seconds"] = time.perf_counter() - start
         records.append(rec)
     return records

@@ -1,0 +1,72 @@
+"""``honu-bench``: run benchmark suites, write results.json, results.md and figures.
+
+Examples: ``honu-bench quick``, ``honu-bench units thesis --out out/``,
+``honu-bench speed --backend joblib``, ``honu-bench units --backend dask --scheduler tcp://host:8786``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from benchmarks import report
+from benchmarks.runner import BACKENDS, run_tasks
+from benchmarks.suites import SUITES, build
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the process exit code (1 if a run failed)."""
+    parser = argparse.ArgumentParser(prog="honu-bench", description=__doc__.splitlines()[0])
+    parser.add_argument("suites", nargs="+", choices=SUITES, help="suites to run, in order")
+    parser.add_argument("--out", type=Path, default=Path("honu-bench-results"))
+    parser.add_argument("--size", choices=("full", "reduced"), default="full")
+    parser.add_argument("--backend", choices=BACKENDS, default="serial")
+    parser.add_argument("--jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
+    parser.add_argument("--scheduler", default=None, help="Dask scheduler address (dask backend)")
+    parser.add_argument("--data-dir", default=None, help="directory of the measured benchmarks")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    if args.backend == "dask" and not args.scheduler:
+        parser.error("--backend dask needs --scheduler ADDRESS")
+    if args.data_dir:
+        import os
+
+        os.environ["HONU_DATA"] = args.data_dir
+    tasks = [t for suite in args.suites for t in build(suite, args.size)]
+    done: list[dict] = []
+    partial = args.out / "results.partial.jsonl"
+    args.out.mkdir(parents=True, exist_ok=True)
+    with partial.open("w") as f:
+
+        def keep(rec: dict) -> None:  # nothing finished is lost on a crash
+            done.append(rec)
+            f.write(json.dumps(rec, default=report._default) + "\n")
+            f.flush()
+
+        records = run_tasks(
+            tasks,
+            backend=args.backend,
+            n_jobs=args.jobs,
+            scheduler=args.scheduler,
+            progress=not args.no_progress,
+            on_record=keep,
+        )
+    command = ["honu-bench", *(argv if argv is not None else sys.argv[1:])]
+    path = report.write_json(args.out, records, command)
+    (args.out / "results.md").write_text(report.markdown(records))
+    figs = report.figures(records, args.out / "figures")
+    partial.unlink()
+    failed = [r for r in records if r["status"] == "error"]
+    print(
+        f"{len(records)} runs, {len(failed)} failed: {path}, {args.out / 'results.md'}, "
+        f"{len(figs)} figure(s)"
+    )
+    for r in failed:
+        print(f"  error in {r['name']}: {r['error'].splitlines()[0]}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,192 @@
+"""Loaders for measured benchmarks (nonlinearbenchmark.org) and the ``data`` suite.
+
+The data are third-party and not shipped: every loader reads from a directory the user
+names (``HONU_DATA`` or ``--data-dir``; tests use ``../shared/data``). Splits and
+initialization windows follow ``shared/data/README.md``; the score is the free-run RMSE
+on the test record after the initialization samples, in the output's unit.
+
+Cite: Janot, Gautier, Brunot (2019) EMPS; Schoukens, Mattsson, Wigren, Noel (2016)
+Cascaded Tanks; Wigren, Schoukens (2013) Silverbox; Wigren, Schoukens (2017) Coupled
+Electric Drives.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DATASETS = ("emps", "cascaded_tanks", "silverbox", "coupled_drives")
+
+
+@dataclass
+class Benchmark:
+    """A measured benchmark: training and test records, and how to score.
+
+    Attributes
+    ----------
+    name : str
+    train : list of (u, y)
+        Training records, each (N,) arrays.
+    test : list of (u, y)
+        Test records, scored separately.
+    n_init : int
+        Test samples that may initialize the model's state (excluded from the score).
+    unit : str
+        Unit of the score (``V``, ``m``, ``mV``...); ``scale`` converts y to it.
+    scale : float
+    ts : float
+        Sampling period (s).
+    """
+
+    name: str
+    train: list[tuple[np.ndarray, np.ndarray]]
+    test: list[tuple[np.ndarray, np.ndarray]]
+    n_init: int
+    unit: str
+    scale: float
+    ts: float
+
+
+def data_dir(path: str | os.PathLike | None = None) -> Path:
+    """The data directory: ``path``, else ``$HONU_DATA``, else ``../shared/data``."""
+    candidate = Path(path or os.environ.get("HONU_DATA", "../shared/data"))
+    if not candidate.is_dir():
+        raise FileNotFoundError(
+            f"no data directory at {str(candidate)!r}: pass --data-dir or set HONU_DATA"
+        )
+    return candidate
+
+
+def _need(path: Path) -> Path:
+    if not path.is_file():
+        raise FileNotFoundError(f"benchmark file missing: {str(path)!r}")
+    return path
+
+
+def _mat(path: Path) -> dict[str, np.ndarray]:
+    import scipy.io
+
+    return scipy.io.loadmat(_need(path))
+
+
+def _csv(path: Path) -> np.ndarray:
+    # rows end with a comma: genfromtxt makes an empty last column, dropped here
+    table = np.genfromtxt(_need(path), delimiter=",", names=True)
+    return table
+
+
+def load(name: str, directory: str | os.PathLike | None = None) -> Benchmark:
+    """Load benchmark ``name`` (one of :data:`DATASETS`) with its official split."""
+    root = data_dir(directory)
+    if name == "emps":
+        est, val = (
+            _mat(root / "EMPS" / "DATA_EMPS.mat"),
+            _mat(root / "EMPS" / "DATA_EMPS_PULSES.mat"),
+        )
+        pair = lambda m: (m["vir"].ravel().astype(float), m["qm"].ravel().astype(float))  # noqa: E731
+        return Benchmark("emps", [pair(est)], [pair(val)], 20, "m", 1.0, 1e-3)
+    if name == "cascaded_tanks":
+        m = _mat(root / "CascadedTanks" / "dataBenchmark.mat")
+        return Benchmark(
+            "cascaded_tanks",
+            [(m["uEst"].ravel(), m["yEst"].ravel())],
+            [(m["uVal"].ravel(), m["yVal"].ravel())],
+            5,
+            "V",
+            1.0,
+            4.0,
+        )
+    if name == "silverbox":
+        t = _csv(root / "Silverbox" / "SNLS80mV.csv")
+        u, y = np.asarray(t["V1"], float), np.asarray(t["V2"], float)
+        multi_u, multi_y = u[40650:127400], y[40650:127400]
+        cut = int(0.75 * multi_u.size)
+        arrow = (u[100:40575], y[100:40575])
+        arrow_no_extrapolation = (u[100:32100], y[100:32100])
+        return Benchmark(
+            "silverbox",
+            [(multi_u[:cut], multi_y[:cut])],
+            [arrow_no_extrapolation, arrow, (multi_u[cut:], multi_y[cut:])],
+            50,
+            "mV",
+            1e3,
+            1 / 610.35,
+        )
+    if name == "coupled_drives":
+        t = _csv(root / "CoupledElectricDrives" / "DATAUNIF.csv")
+        recs = [(np.asarray(t[f"u1{i}"], float), np.asarray(t[f"z1{i}"], float)) for i in (1, 2)]
+        return Benchmark(
+            "coupled_drives",
+            [(u[:400], y[:400]) for u, y in recs],
+            [(u[400:], y[400:]) for u, y in recs],
+            4,
+            "ticks/s",
+            1.0,
+            0.02,
+        )
+    raise ValueError(f"dataset must be one of {DATASETS}, got {name!r}")
+
+
+TEST_NAMES = {
+    "silverbox": ["arrow, no extrapolation", "arrow (full)", "multisine"],
+    "coupled_drives": ["DATAUNIF u11", "DATAUNIF u12"],
+}
+
+MODELS = {
+    # name: (order, ny, nu, mode)
+    "ARX (LNU, static)": (1, 4, 4, "static"),
+    "LNU dynamic": (1, 4, 4, "dynamic"),
+    "QNU static": (2, 3, 3, "static"),
+    "QNU dynamic": (2, 3, 3, "dynamic"),
+    "CNU static": (3, 3, 3, "static"),
+}
+
+
+def score_on(name: str, model: str, directory: str | None = None, max_train: int | None = None):
+    """Fit ``model`` (a key of :data:`MODELS`) on benchmark ``name``; free-run test RMSE."""
+    from agents import HONU, LevenbergMarquardt
+
+    bench = load(name, directory)
+    order, ny, nu, mode = MODELS[model]
+    unit = HONU(order, ny, nu, normalize=True)
+    train_u = [u[:max_train] for u, _ in bench.train]
+    train_y = [y[:max_train] for _, y in bench.train]
+    start = time.perf_counter()
+    unit.fit(train_u, train_y, mode=mode, learner=LevenbergMarquardt(max_epochs=20))
+    seconds = time.perf_counter() - start
+    scores = []
+    for (u, y), label in zip(
+        bench.test, TEST_NAMES.get(name, ["test"] * len(bench.test)), strict=True
+    ):
+        with np.errstate(all="ignore"):
+            sim = unit.simulate(u, y[: bench.n_init])
+        err = (sim - y)[bench.n_init :]
+        finite = bool(np.all(np.isfinite(err)))
+        rmse = float(np.sqrt(np.mean(err**2)) * bench.scale) if finite else None
+        r2 = float(1 - np.mean(err**2) / np.var(y[bench.n_init :])) if finite else None
+        scores.append({"test": label, "rmse": rmse, "unit": bench.unit, "r2": r2})
+    return {"scores": scores, "fit_seconds": seconds, "model": model}
+
+
+def tasks(size: str = "full"):
+    """The data suite: every model on every benchmark present (absent data: no task)."""
+    from benchmarks.runner import Task
+
+    try:
+        root = data_dir()
+    except FileNotFoundError:
+        return []
+    out = []
+    names = DATASETS if size == "full" else ("cascaded_tanks",)
+    models = list(MODELS) if size == "full" else ["ARX (LNU, static)"]
+    for name, model in ((n, m) for n in names for m in models):
+        kwargs: dict[str, Any] = {"name": name, "model": model, "directory": str(root)}
+        if name in ("silverbox", "emps") and size != "full":
+            kwargs["max_train"] = 5000
+        out.append(Task("data", f"{model} on {name}", "benchmarks.datasets:score_on", kwargs))
+    return out

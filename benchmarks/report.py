@@ -1,0 +1,178 @@
+"""Write a run's results: results.json, results.md (tables) and figures/*.png.
+
+The JSON schema is in :mod:`benchmarks.schema`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.schema import SCHEMA_VERSION, validate
+
+
+def _default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, tuple):
+        return list(obj)
+    return str(obj)
+
+
+def write_json(out: Path, records: list[dict], command: list[str]) -> Path:
+    """Validate and write ``results.json`` atomically; return its path."""
+    document = {
+        "schema_version": SCHEMA_VERSION,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "command": command,
+        "records": json.loads(json.dumps(records, default=_default)),
+    }
+    validate(document)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "results.json"
+    fd, tmp = tempfile.mkstemp(dir=out, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(document, f, indent=1)
+    os.replace(tmp, path)
+    return path
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    if isinstance(value, list):
+        return " / ".join(_fmt(v) for v in value)
+    return str(value)
+
+
+def _free_run_cell(metrics: dict) -> str:
+    if metrics.get("diverged_at") is not None:
+        return f"diverged at {metrics['diverged_at']}"
+    return _fmt(metrics.get("free_run_nrmse"))
+
+
+def markdown(records: list[dict]) -> str:
+    """Tables per suite, from the records only."""
+    lines = ["# honu-bench results", ""]
+    for suite in dict.fromkeys(r["suite"] for r in records):
+        rows = [r for r in records if r["suite"] == suite]
+        lines += [f"## {suite}", ""]
+        units = [
+            r for r in rows if "one_step_nrmse" in r["metrics"] or "free_run_nrmse" in r["metrics"]
+        ]
+        if units:
+            lines += [
+                "| run | one-step NRMSE | free-run NRMSE | H20 | H100 | fit s | us/sample |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for r in units:
+                m = r["metrics"]
+                lines.append(
+                    f"| {r['name']} | {_fmt(m.get('one_step_nrmse'))} | {_free_run_cell(m)} | "
+                    f"{_fmt(m.get('h20_nrmse'))} | {_fmt(m.get('h100_nrmse'))} | "
+                    f"{_fmt(m.get('fit_seconds'))} | {_fmt(m.get('us_per_sample'))} |"
+                )
+            lines.append("")
+        verdicts = [r for r in rows if "holds" in r["metrics"]]
+        if verdicts:
+            lines += ["| thesis | claim | measured | verdict |", "|---|---|---|---|"]
+            for r in verdicts:
+                m = r["metrics"]
+                measured = json.dumps(m["measured"], default=_default)[:300]
+                verdict = "holds" if m["holds"] else "does not hold"
+                lines.append(f"| {m['thesis']} | {m['claim']} | `{measured}` | {verdict} |")
+            lines.append("")
+        data = [r for r in rows if "scores" in r["metrics"]]
+        if data:
+            lines += [
+                "| model | benchmark test | free-run RMSE | R^2 | fit s |",
+                "|---|---|---|---|---|",
+            ]
+            for r in data:
+                for sc in r["metrics"]["scores"]:
+                    lines.append(
+                        f"| {r['metrics']['model']} | {r['params']['name']}: {sc['test']} | "
+                        f"{_fmt(sc['rmse'])} {sc['unit']} | {_fmt(sc['r2'])} | "
+                        f"{_fmt(r['metrics']['fit_seconds'])} |"
+                    )
+            lines.append("")
+        other = [r for r in rows if r not in units and r not in verdicts and r not in data]
+        for r in other:
+            body = json.dumps(r["metrics"], default=_default)
+            lines.append(f"- **{r['name']}** ({r['status']}): `{body[:600]}`")
+        if other:
+            lines.append("")
+        errors = [r for r in rows if r["status"] == "error"]
+        for r in errors:
+            lines.append(f"- error in **{r['name']}**: {r['error'].splitlines()[0]}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def figures(records: list[dict], out: Path) -> list[Path]:
+    """Log-log cost curves of the speed suite and a bar chart of free-run scores (PNG)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    curves = {
+        "fit time vs samples": ("n_samples", ["seconds"]),
+        "features vs samples": ("n_samples", ["seconds"]),
+        "fit time vs order": ("n_weights", ["seconds"]),
+        "update cost vs weights": ("n_weights", ["NGD_us", "RLS_us"]),
+        "free run vs horizon": ("horizons", ["seconds"]),
+    }
+    for r in records:
+        if r["suite"] != "speed" or r["name"] not in curves or r["status"] != "ok":
+            continue
+        xkey, ykeys = curves[r["name"]]
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        for ykey in ykeys:
+            ax.loglog(r["metrics"][xkey], r["metrics"][ykey], "o-", label=ykey)
+        slopes = {k: v for k, v in r["metrics"].items() if "exponent" in k}
+        ax.set_title(
+            f"{r['name']} ({', '.join(f'{k}={v:.2f}' for k, v in slopes.items())})", fontsize=8
+        )
+        ax.set_xlabel(xkey)
+        ax.legend(fontsize=7)
+        path = out / f"speed_{r['name'].replace(' ', '_')}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    scored = [r for r in records if r["status"] == "ok" and "free_run_nrmse" in r["metrics"]]
+    if scored:
+        fig, ax = plt.subplots(figsize=(7, max(3, 0.25 * len(scored))))
+        values = [
+            max(r["metrics"]["free_run_nrmse"]) if r["metrics"]["free_run_nrmse"] else np.nan
+            for r in scored
+        ]
+        ax.barh(
+            range(len(scored)),
+            np.nan_to_num(values, nan=0.0),
+            color=["C3" if np.isnan(v) else "C0" for v in values],
+        )
+        ax.set_xscale("log")
+        ax.set_yticks(range(len(scored)), [r["name"][:50] for r in scored], fontsize=6)
+        ax.set_xlabel("free-run NRMSE (red: diverged)")
+        fig.tight_layout()
+        path = out / "free_run_nrmse.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths

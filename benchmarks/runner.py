@@ -1,0 +1,155 @@
+"""Run benchmark tasks serially, on local cores (joblib) or on a Dask cluster.
+
+A :class:`Task` names a module-level function and its keyword arguments, so it pickles
+to any worker; every task returns a record (a dict, see :mod:`benchmarks.schema`). The
+records are returned in task order whatever the backend, and a task carries its own seed,
+so the results are the same on every backend.
+"""
+
+from __future__ import annotations
+
+import importlib
+import platform
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+BACKENDS = ("serial", "joblib", "dask")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One benchmark run: ``module:function(**kwargs)`` under a suite and a name."""
+
+    suite: str
+    name: str
+    function: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages that shape the results."""
+    out = {"python": sys.version.split()[0]}
+    for name in ("numpy", "scipy", "gymnasium", "control", "honu_gym", "agents"):
+        try:
+            out[name] = str(importlib.import_module(name).__version__)
+        except (ImportError, AttributeError):
+            out[name] = "missing"
+    return out
+
+
+def machine() -> dict[str, Any]:
+    """The machine the results come from."""
+    import os
+
+    return {
+        "platform": platform.platform(),
+        "processor": platform.machine(),
+        "cpus": os.cpu_count(),
+    }
+
+
+def execute(task: Task) -> dict[str, Any]:
+    """Run one task; a failure becomes a record with ``status="error"``, never a crash."""
+    module, func = task.function.split(":")
+    start = time.perf_counter()
+    try:
+        metrics = getattr(importlib.import_module(module), func)(**task.kwargs)
+        status, error = "ok", None
+    except Exception as exc:  # noqa: BLE001 - one broken run must not end the suite
+        metrics, status = {}, "error"
+        error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
+    return {
+        "suite": task.suite,
+        "name": task.name,
+        "params": dict(task.kwargs),
+        "seed": task.kwargs.get("seed"),
+        "metrics": metrics,
+        "seconds": time.perf_counter() - start,
+        "status": status,
+        "error": error,
+        "versions": versions(),
+        "machine": machine(),
+    }
+
+
+class Progress:
+    """A one-line progress bar on stderr (no dependency)."""
+
+    def __init__(self, total: int, enabled: bool = True) -> None:
+        self.total, self.done, self.enabled = total, 0, enabled and total > 0
+        self.start = time.perf_counter()
+
+    def step(self, label: str = "") -> None:
+        """Count one finished task and redraw."""
+        self.done += 1
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * self.done / self.total)
+        elapsed = time.perf_counter() - self.start
+        sys.stderr.write(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
+            f"{elapsed:6.1f}s {label[:40]:40s}"
+        )
+        if self.done == self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def run_tasks(
+    tasks: Iterable[Task],
+    backend: str = "serial",
+    n_jobs: int = -1,
+    scheduler: str | Any | None = None,
+    progress: bool = True,
+    on_record: Callable[[dict], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run ``tasks`` on ``backend``; return their records in task order.
+
+    Parameters
+    ----------
+    backend : {"serial", "joblib", "dask"}
+        ``joblib`` uses the local cores; ``dask`` needs ``scheduler``, an address
+        (``tcp://host:8786``) or a ``distributed.Client``.
+    on_record : callable, optional
+        Called with each record as it arrives (the CLI saves partial results with it,
+        so a crash loses nothing finished).
+    """
+    tasks = list(tasks)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    bar = Progress(len(tasks), progress)
+    records: list[dict[str, Any] | None] = [None] * len(tasks)
+
+    def collect(i: int, rec: dict) -> None:
+        records[i] = rec
+        if on_record is not None:
+            on_record(rec)
+        bar.step(rec["name"])
+
+    if backend == "serial":
+        for i, task in enumerate(tasks):
+            collect(i, execute(task))
+    elif backend == "joblib":
+        from joblib import Parallel, delayed
+
+        results = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(execute)(t) for t in tasks)
+        for i, rec in enumerate(results):
+            collect(i, rec)
+    else:
+        if scheduler is None:
+            raise ValueError("the dask backend needs scheduler=ADDRESS or a distributed.Client")
+        from distributed import Client, as_completed
+
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        try:
+            futures = {client.submit(execute, t, pure=False): i for i, t in enumerate(tasks)}
+            for future in as_completed(futures):
+                collect(futures[future], future.result())
+        finally:
+            if client is not scheduler:
+                client.close()
+    return [r for r in records if r is not None]

@@ -1,0 +1,155 @@
+"""Score one unit type, learner and mode on one plant: the ``units`` suite's run.
+
+The plants are excited by the thesis's random steps (training amplitude below the
+test's, so the test probes larger inputs), every signal seeded.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from agents import CNU, CVHONU, ECVHONU, HONU, LNU, NGD, QNU, RLS, Adam, as_complex
+from agents import LevenbergMarquardt as LM
+from benchmarks.metrics import free_run_score, nrmse
+from benchmarks.plants import record, steps
+
+# env id, kwargs, train range, test range, hold range, ny, nu, complex output
+PLANTS: dict[str, dict[str, Any]] = {
+    "pendulum": dict(
+        env="honu_gym/TorsionalPendulum-v0",
+        kwargs={},
+        train=(-2.0, 2.0),
+        test=(-2.5, 2.5),
+        hold=(20, 60),
+        ny=6,
+        nu=4,
+    ),
+    "p_pendulum": dict(
+        env="honu_gym/PControlledPendulum-v0",
+        kwargs={},
+        train=(-1.0, 1.0),
+        test=(-1.2, 1.2),
+        hold=(20, 60),
+        ny=6,
+        nu=4,
+    ),
+    "second_order": dict(
+        env="honu_gym/SecondOrder-v0",
+        kwargs={},
+        train=(-1.0, 1.0),
+        test=(-1.0, 1.0),
+        hold=(10, 40),
+        ny=6,
+        nu=6,
+    ),
+    "first_order": dict(
+        env="honu_gym/FirstOrder-v0",
+        kwargs={},
+        train=(-1.0, 1.0),
+        test=(-1.5, 1.5),
+        hold=(10, 40),
+        ny=2,
+        nu=2,
+    ),
+    "manipulator": dict(
+        env="honu_gym/PlanarManipulator-v0",
+        kwargs={"drive": "joint1"},
+        train=(-3.0, 3.0),
+        test=(-4.0, 4.0),
+        hold=(20, 60),
+        ny=3,
+        nu=3,
+    ),
+    "impedance": dict(
+        env="honu_gym/Impedance-v0",
+        kwargs={},
+        train=(0.0, 100.0),
+        test=(0.0, 100.0),
+        hold=(200, 600),
+        ny=2,
+        nu=2,
+        complex=True,
+    ),
+}
+
+UNITS = {
+    "LNU": lambda ny, nu: LNU(ny, nu, normalize=True),
+    "QNU": lambda ny, nu: QNU(ny, nu, normalize=True),
+    "CNU": lambda ny, nu: CNU(ny, nu, normalize=True),
+    "CV-LNU": lambda ny, nu: CVHONU(1, ny, nu, normalize=True),
+    "ECV-LNU": lambda ny, nu: ECVHONU(1, ny, nu, normalize=True),
+}
+
+LEARNERS = {
+    "LM": lambda: LM(max_epochs=30),
+    "NGD": lambda: NGD(),
+    "RLS": lambda: RLS(),
+    "Adam": lambda: Adam(),
+}
+
+
+def plant_data(plant: str, seed: int, n_train: int, n_test: int):
+    """Training and test records of ``plant``: ((u, y), (u_test, y_test)); seeded."""
+    if plant not in PLANTS:
+        raise ValueError(f"plant must be one of {sorted(PLANTS)}, got {plant!r}")
+    spec = PLANTS[plant]
+    u = steps(seed, n_train, *spec["train"], spec["hold"])
+    u_test = steps(seed + 1000, n_test, *spec["test"], spec["hold"])
+    y = record(spec["env"], u, **spec["kwargs"])
+    y_test = record(spec["env"], u_test, **spec["kwargs"])
+    if spec.get("complex"):
+        y, y_test = as_complex(y), as_complex(y_test)
+    return (u, y), (u_test, y_test)
+
+
+def score_unit(
+    unit: str,
+    learner: str,
+    mode: str,
+    plant: str,
+    seed: int = 0,
+    n_train: int = 3000,
+    n_test: int = 1500,
+    horizons: tuple[int, ...] = (20, 100),
+) -> dict[str, Any]:
+    """Fit ``unit`` with ``learner`` in ``mode`` on ``plant``; score it on the test record.
+
+    Returns one-step, free-run (or the divergence sample) and H-step NRMSE, fit seconds
+    and microseconds per training sample.
+    """
+    if unit not in UNITS:
+        raise ValueError(f"unit must be one of {sorted(UNITS)}, got {unit!r}")
+    if learner not in LEARNERS:
+        raise ValueError(f"learner must be one of {sorted(LEARNERS)}, got {learner!r}")
+    spec = PLANTS[plant]
+    (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
+    model: HONU = UNITS[unit](spec["ny"], spec["nu"])
+    start = time.perf_counter()
+    result = model.fit(u, y, learner=LEARNERS[learner](), mode=mode)
+    fit_seconds = time.perf_counter() - start
+    m = model.max_lag
+    real = not spec.get("complex")
+
+    def part(a):
+        return np.real(a) if real else a
+
+    with np.errstate(all="ignore"):  # a diverging free run is scored, not warned about
+        free = free_run_score(part(model.simulate(u_test, y_test)), y_test, m)
+    out = {
+        "one_step_nrmse": [float(v) for v in nrmse(part(model.predict(u_test, y_test)), y_test, m)],
+        "free_run_nrmse": free.nrmse,
+        "diverged_at": free.diverged_at,
+        "fit_seconds": fit_seconds,
+        "us_per_sample": fit_seconds / n_train * 1e6,
+        "fit_status": result.status,
+        "n_weights": int(model.weights.size),
+    }
+    for h in horizons:
+        with np.errstate(all="ignore"):
+            pred = part(model.predict(u_test, y_test, steps_ahead=h))
+        ok = np.all(np.isfinite(pred))
+        out[f"h{h}_nrmse"] = [float(v) for v in nrmse(pred, y_test, m)] if ok else None
+    return out

@@ -1,0 +1,174 @@
+"""The suites of ``honu-bench``: each a list of :class:`benchmarks.runner.Task`.
+
+``size="reduced"`` shrinks every suite for tests; ``"full"`` is the benchmark.
+"""
+
+from __future__ import annotations
+
+from itertools import product
+
+from benchmarks import thesis
+from benchmarks.runner import Task
+
+SUITES = ("quick", "thesis", "units", "speed", "peers", "data")
+
+
+def _unit_task(
+    suite: str, unit: str, learner: str, mode: str, plant: str, seed: int, n_train: int, n_test: int
+) -> Task:
+    return Task(
+        suite,
+        f"{unit} {mode} {learner} on {plant} (seed {seed})",
+        "benchmarks.scoring:score_unit",
+        {
+            "unit": unit,
+            "learner": learner,
+            "mode": mode,
+            "plant": plant,
+            "seed": seed,
+            "n_train": n_train,
+            "n_test": n_test,
+        },
+    )
+
+
+def quick(size: str = "full") -> list[Task]:
+    """Under two minutes: LNU and CNU by L-M on two plants, two thesis checks."""
+    n_train, n_test = (3000, 1500) if size == "full" else (600, 300)
+    tasks = [
+        _unit_task("quick", unit, "LM", mode, plant, 0, n_train, n_test)
+        for unit, mode, plant in product(
+            ("LNU", "CNU"), ("static", "dynamic"), ("second_order", "pendulum")
+        )
+    ]
+    tasks.append(_unit_task("quick", "LNU", "NGD", "dynamic", "second_order", 0, n_train, n_test))
+    tasks += [
+        Task(
+            "quick",
+            f"thesis {name}",
+            "benchmarks.thesis:run_one",
+            {"name": name, "size": "reduced"},
+        )
+        for name in ("impedance", "table1")
+    ]
+    return tasks
+
+
+def thesis_suite(size: str = "full") -> list[Task]:
+    """Every experiment of SPEC section 6, with its verdict."""
+    return [
+        Task("thesis", name, "benchmarks.thesis:run_one", {"name": name, "size": size})
+        for name in thesis.EXPERIMENTS
+    ]
+
+
+def units(size: str = "full") -> list[Task]:
+    """Unit types x modes x learners x plants x seeds."""
+    seeds = (0, 1, 2) if size == "full" else (0,)
+    n_train, n_test = (3000, 1500) if size == "full" else (500, 300)
+    plants = ("pendulum", "p_pendulum", "second_order", "first_order", "manipulator")
+    if size != "full":
+        plants = ("second_order", "pendulum")
+    combos = [
+        ("LNU", "LM"),
+        ("QNU", "LM"),
+        ("CNU", "LM"),
+        ("LNU", "NGD"),
+        ("LNU", "RLS"),
+        ("CNU", "RLS"),
+        ("LNU", "Adam"),
+        ("CV-LNU", "LM"),
+        ("ECV-LNU", "LM"),
+    ]
+    tasks = []
+    for (unit, learner), plant, seed in product(combos, plants, seeds):
+        modes = ("static", "dynamic") if learner == "LM" or unit == "LNU" else ("static",)
+        if size != "full" and unit in ("QNU", "CNU", "ECV-LNU") and learner != "LM":
+            continue
+        for mode in modes:
+            tasks.append(_unit_task("units", unit, learner, mode, plant, seed, n_train, n_test))
+    for learner, mode in (("LM", "dynamic"), ("RLS", "static")):
+        tasks.append(_unit_task("units", "CV-LNU", learner, mode, "impedance", 0, n_train, n_test))
+    return tasks
+
+
+def speed(size: str = "full") -> list[Task]:
+    """Micro-benchmarks with their anchors, and cost against size (log-log exponents)."""
+    if size != "full":
+        return [
+            Task(
+                "speed",
+                "fit time vs samples",
+                "benchmarks.speed:fit_time_vs_samples",
+                {"sizes": (500, 2000, 8000)},
+            ),
+            Task(
+                "speed",
+                "update cost vs weights",
+                "benchmarks.speed:update_cost_vs_weights",
+                {"lengths": (10, 35, 120)},
+            ),
+            Task(
+                "speed",
+                "free run vs horizon",
+                "benchmarks.speed:free_run_vs_horizon",
+                {"horizons": (200, 800)},
+            ),
+        ]
+    return [
+        Task("speed", "anchors", "benchmarks.speed:anchors", {}),
+        Task("speed", "features vs samples", "benchmarks.speed:features_vs_samples", {}),
+        Task("speed", "fit time vs samples", "benchmarks.speed:fit_time_vs_samples", {}),
+        Task("speed", "fit time vs order", "benchmarks.speed:fit_time_vs_order", {}),
+        Task("speed", "update cost vs weights", "benchmarks.speed:update_cost_vs_weights", {}),
+        Task("speed", "free run vs horizon", "benchmarks.speed:free_run_vs_horizon", {}),
+    ]
+
+
+def peers(size: str = "full") -> list[Task]:
+    """SysIdentPy FROLS, PySINDy and padasip on the plants' splits, beside our units."""
+    n_train, n_test = (3000, 1500) if size == "full" else (600, 300)
+    plants = ("pendulum", "p_pendulum", "second_order") if size == "full" else ("second_order",)
+    runs = [
+        ("SysIdentPy FROLS poly-2", "benchmarks.peers:sysidentpy_frols", {"degree": 2}),
+        (
+            "SysIdentPy FROLS Fourier",
+            "benchmarks.peers:sysidentpy_frols",
+            {"basis": "fourier", "degree": 1, "n_terms": 15},
+        ),
+        ("PySINDy poly-2 + Fourier", "benchmarks.peers:pysindy_discrete", {}),
+        ("padasip NLMS on CNU features", "benchmarks.peers:padasip_nlms", {}),
+    ]
+    return [
+        Task(
+            "peers",
+            f"{label} on {plant}",
+            func,
+            {**kw, "plant": plant, "seed": 0, "n_train": n_train, "n_test": n_test},
+        )
+        for (label, func, kw), plant in product(runs, plants)
+    ]
+
+
+def data(size: str = "full") -> list[Task]:
+    """The measured benchmarks (see :mod:`benchmarks.datasets`)."""
+    from benchmarks import datasets
+
+    return datasets.tasks(size)
+
+
+BUILDERS = {
+    "quick": quick,
+    "thesis": thesis_suite,
+    "units": units,
+    "speed": speed,
+    "peers": peers,
+    "data": data,
+}
+
+
+def build(suite: str, size: str = "full") -> list[Task]:
+    """The tasks of ``suite``."""
+    if suite not in BUILDERS:
+        raise ValueError(f"suite must be one of {SUITES}, got {suite!r}")
+    return BUILDERS[suite](size)

@@ -1,0 +1,110 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from benchmarks import cli, suites
+from benchmarks.runner import Task, execute, run_tasks
+from benchmarks.schema import validate
+
+TIMING = ("fit_seconds", "us_per_sample", "seconds")
+
+
+def strip_timing(metrics):
+    if isinstance(metrics, dict):
+        return {k: strip_timing(v) for k, v in metrics.items() if k not in TIMING}
+    return metrics
+
+
+@pytest.mark.parametrize("suite", ["quick", "units", "speed", "peers", "thesis"])
+def test_every_suite_runs_reduced_and_validates(tmp_path, suite):
+    if suite == "peers":
+        pytest.importorskip("sysidentpy")
+        pytest.importorskip("pysindy")
+        pytest.importorskip("padasip")
+    tasks = suites.build(suite, "reduced")
+    if suite == "thesis":  # the cheap experiments; the others run in the benchmark
+        tasks = [t for t in tasks if t.name in ("impedance", "table1", "p_controlled_pendulum")]
+    assert tasks
+    records = run_tasks(tasks, progress=False)
+    assert [r["name"] for r in records] == [t.name for t in tasks]
+    assert all(r["status"] == "ok" for r in records), [r["error"] for r in records if r["error"]]
+    doc = {
+        "schema_version": 1,
+        "created": "now",
+        "command": [],
+        "records": json.loads(json.dumps(records, default=str)),
+    }
+    validate(doc)
+
+
+def test_data_suite_reduced(tmp_path):
+    data = Path("../shared/data")
+    if not (data / "CascadedTanks" / "dataBenchmark.mat").is_file():
+        pytest.skip("measured data not present at ../shared/data")
+    (rec,) = run_tasks(suites.build("data", "reduced"), progress=False)
+    assert rec["status"] == "ok", rec["error"]
+    score = rec["metrics"]["scores"][0]
+    assert score["unit"] == "V" and score["rmse"] > 0
+
+
+def test_cli_writes_json_markdown_and_figures(tmp_path):
+    code = cli.main(["speed", "--size", "reduced", "--out", str(tmp_path), "--no-progress"])
+    assert code == 0
+    doc = json.loads((tmp_path / "results.json").read_text())
+    validate(doc)
+    assert {r["name"] for r in doc["records"]} >= {"fit time vs samples", "free run vs horizon"}
+    assert "## speed" in (tmp_path / "results.md").read_text()
+    assert list((tmp_path / "figures").glob("speed_*.png"))
+    assert not (tmp_path / "results.partial.jsonl").exists()
+
+
+def test_a_failing_run_is_recorded_not_raised():
+    rec = execute(
+        Task(
+            "units",
+            "bad",
+            "benchmarks.scoring:score_unit",
+            {"unit": "XNU", "learner": "LM", "mode": "static", "plant": "pendulum"},
+        )
+    )
+    assert rec["status"] == "error" and "unit must be one of" in rec["error"]
+
+
+def test_dask_backend_gives_the_same_records_as_local():
+    distributed = pytest.importorskip("distributed")
+    tasks = suites.build("quick", "reduced")[:3]
+    local = run_tasks(tasks, progress=False)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        with distributed.Client(cluster) as client:
+            remote = run_tasks(tasks, backend="dask", scheduler=client, progress=False)
+    assert [r["name"] for r in remote] == [r["name"] for r in local]
+    for a, b in zip(local, remote, strict=True):
+        assert strip_timing(a["metrics"]) == strip_timing(b["metrics"])
+
+
+def test_joblib_backend_gives_the_same_records_as_serial():
+    tasks = suites.build("quick", "reduced")[:2]
+    a = run_tasks(tasks, progress=False)
+    b = run_tasks(tasks, backend="joblib", n_jobs=2, progress=False)
+    assert [strip_timing(r["metrics"]) for r in a] == [strip_timing(r["metrics"]) for r in b]
+
+
+def test_schema_rejects_broken_documents():
+    with pytest.raises(ValueError, match="schema_version must be 1"):
+        validate({"schema_version": 2, "records": []})
+    with pytest.raises(ValueError, match=r"records\[0\] lacks 'metrics'"):
+        validate(
+            {"schema_version": 1, "records": [{"suite": "x", "name": "y", "params": {}, "seed": 0}]}
+        )
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="suite must be one of"):
+        suites.build("everything")
+    with pytest.raises(ValueError, match="backend must be one of"):
+        run_tasks([], backend="mpi")
+    with pytest.raises(ValueError, match="the dask backend needs scheduler"):
+        run_tasks([], backend="dask")
