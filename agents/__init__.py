@@ -12,6 +12,8 @@ __version__ = "0.1.0"
 from agents.batch import ConjugateGradient, LevenbergMarquardt, fit_batch  # noqa: E402
 from agents.complex_units import CVHONU, ECVHONU, as_complex  # noqa: E402
 from agents.features import col, n_features, term_names  # noqa: E402
+from agents.identifier import HonuIdentifier, VectorHonuIdentifier  # noqa: E402
+from agents.novelty import LearningEntropy  # noqa: E402
 from agents.online import GD, NGD, RLS, Adam, OnlineLearner  # noqa: E402
 from agents.results import FitResult  # noqa: E402
 from agents.units import CNU, HONU, LNU, QNU  # noqa: E402
@@ -22,6 +24,8 @@ __all__ = [
     "ECVHONU",
     "GD",
     "HONU",
+    "HonuIdentifier",
+    "LearningEntropy",
     "LNU",
     "NGD",
     "QNU",
@@ -31,6 +35,7 @@ __all__ = [
     "FitResult",
     "LevenbergMarquardt",
     "OnlineLearner",
+    "VectorHonuIdentifier",
     "as_complex",
     "col",
     "fit_batch",

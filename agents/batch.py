@@ -106,6 +106,7 @@ class LevenbergMarquardt:
         if not (isinstance(ridge, (int, float)) and np.isfinite(ridge) and ridge >= 0):
             raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
         self.ridge = float(ridge)
+        self.last_mu: float | None = None
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments."""
@@ -178,6 +179,7 @@ class LevenbergMarquardt:
         result.theta = theta
         result.n_epochs += epochs
         result.learners.append(f"LevenbergMarquardt({epochs} epochs)")
+        self.last_mu = mu  # where the damping ended: a later run may continue from it
 
 
 class ConjugateGradient:

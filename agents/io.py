@@ -19,12 +19,20 @@ FORMAT = "honu-gym-unit"
 FORMAT_VERSION = 1
 
 
-def save_archive(path: str | os.PathLike, meta: dict[str, Any], arrays: dict[str, np.ndarray]):
-    """Write ``meta`` and ``arrays`` to ``path`` atomically; return the Path."""
+def save_archive(
+    path: str | os.PathLike,
+    meta: dict[str, Any],
+    arrays: dict[str, np.ndarray],
+    kind: str = FORMAT,
+):
+    """Write ``meta`` and ``arrays`` to ``path`` atomically; return the Path.
+
+    ``kind`` names the content (``honu-gym-unit``, ``honu-gym-episode``); readers check it.
+    """
     path = Path(path)
     if "__meta__" in arrays:
         raise ValueError("the array name '__meta__' is reserved")
-    header = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta}
+    header = {"format": kind, "format_version": FORMAT_VERSION, **meta}
     blob = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=".tmp")
     try:
@@ -40,11 +48,13 @@ def save_archive(path: str | os.PathLike, meta: dict[str, Any], arrays: dict[str
     return path
 
 
-def load_archive(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Read an archive written by :func:`save_archive`; raise ``ValueError`` if it is not one."""
+def load_archive(
+    path: str | os.PathLike, kind: str = FORMAT
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Read an archive of ``kind`` written by :func:`save_archive`; else ``ValueError``."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"no unit file at {str(path)!r}")
+        raise FileNotFoundError(f"no {kind} file at {str(path)!r}")
     try:
         with np.load(path, allow_pickle=False) as data:
             if "__meta__" not in data.files:
@@ -60,9 +70,10 @@ def load_archive(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.
         KeyError,
         ValueError,
     ) as exc:
-        raise ValueError(f"{str(path)!r} is not a readable {FORMAT} file: {exc}") from exc
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ValueError(f"{str(path)!r} is not a {FORMAT} file (format={meta.get('format')!r})")
+        raise ValueError(f"{str(path)!r} is not a readable {kind} file: {exc}") from exc
+    found = meta.get("format") if isinstance(meta, dict) else None
+    if found != kind:
+        raise ValueError(f"{str(path)!r} is not a {kind} file (format={found!r})")
     if meta.get("format_version", 0) > FORMAT_VERSION:
         raise ValueError(
             f"{str(path)!r} has format version {meta['format_version']}; this version of "

@@ -16,6 +16,8 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
+from agents.progress import Progress
+
 BACKENDS = ("serial", "joblib", "dask")
 
 
@@ -73,30 +75,6 @@ def execute(task: Task) -> dict[str, Any]:
         "versions": versions(),
         "machine": machine(),
     }
-
-
-class Progress:
-    """A one-line progress bar on stderr (no dependency)."""
-
-    def __init__(self, total: int, enabled: bool = True) -> None:
-        self.total, self.done, self.enabled = total, 0, enabled and total > 0
-        self.start = time.perf_counter()
-
-    def step(self, label: str = "") -> None:
-        """Count one finished task and redraw."""
-        self.done += 1
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * self.done / self.total)
-        elapsed = time.perf_counter() - self.start
-        sys.stderr.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-            f"{elapsed:6.1f}s {label[:40]:40s}"
-        )
-        if self.done == self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def run_tasks(

@@ -89,6 +89,20 @@ def units(size: str = "full") -> list[Task]:
             tasks.append(_unit_task("units", unit, learner, mode, plant, seed, n_train, n_test))
     for learner, mode in (("LM", "dynamic"), ("RLS", "static")):
         tasks.append(_unit_task("units", "CV-LNU", learner, mode, "impedance", 0, n_train, n_test))
+    for seed in seeds:
+        tasks.append(
+            Task(
+                "units",
+                f"learning entropy on the payload switch (seed {seed})",
+                "benchmarks.online:payload_novelty",
+                {
+                    "seed": seed,
+                    "n_steps": 4000 if size == "full" else 1500,
+                    "switch_time": 20.0 if size == "full" else 12.0,
+                    "window": 1000 if size == "full" else 300,
+                },
+            )
+        )
     return tasks
 
 
@@ -122,6 +136,7 @@ def speed(size: str = "full") -> list[Task]:
         Task("speed", "fit time vs order", "benchmarks.speed:fit_time_vs_order", {}),
         Task("speed", "update cost vs weights", "benchmarks.speed:update_cost_vs_weights", {}),
         Task("speed", "free run vs horizon", "benchmarks.speed:free_run_vs_horizon", {}),
+        Task("speed", "identifier wrapper cost", "benchmarks.online:wrapper_cost", {}),
     ]
 
 

@@ -68,7 +68,7 @@ def test_foreign_files_are_rejected(tmp_path):
     other = save_archive(tmp_path / "other.honu", {"class": "Pendulum"}, {"weights": np.zeros(2)})
     with pytest.raises(ValueError, match="holds a 'Pendulum', not a unit"):
         HONU.load(other)
-    with pytest.raises(FileNotFoundError, match="no unit file at"):
+    with pytest.raises(FileNotFoundError, match="no honu-gym-unit file at"):
         HONU.load(tmp_path / "missing.honu")
 
 
