@@ -7,6 +7,7 @@ import gymnasium
 import numpy as np
 import pytest
 
+import honu_gym  # noqa: F401 - registers the plants
 from agents import LNU, NGD, LevenbergMarquardt
 from agents.offline import episode_signals, fit_episodes
 from agents.recording import RolloutRecorder, read_episode, read_episodes
