@@ -5,18 +5,32 @@ Knows nothing of ``honu_gym``: it works on any signals and any Gymnasium environ
 >>> from agents import CNU, NGD
 >>> CNU(ny=6, nu=4, n_inputs=1, n_outputs=1).n_weights  # C(11 + 3 - 1, 3)
 286
+
+Importing it registers ``agents/HonuModel-v0``: a Gymnasium environment stepping a saved
+unit in place of its plant (:class:`agents.model_env.ModelEnv`).
 """
 
 __version__ = "0.1.0"
 
-from agents.batch import ConjugateGradient, LevenbergMarquardt, fit_batch  # noqa: E402
+import gymnasium as _gymnasium  # noqa: E402
+
+from agents.batch import (  # noqa: E402
+    ConjugateGradient,
+    LevenbergMarquardt,
+    SequentialThreshold,
+    fit_batch,
+)
 from agents.complex_units import CVHONU, ECVHONU, as_complex  # noqa: E402
 from agents.features import col, n_features, term_names  # noqa: E402
 from agents.identifier import HonuIdentifier, VectorHonuIdentifier  # noqa: E402
 from agents.novelty import LearningEntropy  # noqa: E402
 from agents.online import GD, NGD, RLS, Adam, OnlineLearner  # noqa: E402
 from agents.results import FitResult  # noqa: E402
+from agents.sinusoidal import SinusoidalHONU  # noqa: E402
 from agents.units import CNU, HONU, LNU, QNU  # noqa: E402
+
+if "agents/HonuModel-v0" not in _gymnasium.registry:
+    _gymnasium.register(id="agents/HonuModel-v0", entry_point="agents.model_env:ModelEnv")
 
 __all__ = [
     "CNU",
@@ -29,6 +43,8 @@ __all__ = [
     "LNU",
     "NGD",
     "QNU",
+    "SequentialThreshold",
+    "SinusoidalHONU",
     "RLS",
     "Adam",
     "ConjugateGradient",

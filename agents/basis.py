@@ -100,3 +100,70 @@ class ExponentialBasis(PolynomialBasis):
         expo = x[:, None, 1:] * np.exp(x[:, None, 1:] * omega[None])
         poly = np.broadcast_to(phi[:, None, :], (phi.shape[0], w.shape[0], phi.shape[1]))
         return np.concatenate([poly, expo], axis=2)
+
+
+class SinusoidalBasis(PolynomialBasis):
+    """A HONU over sines and cosines too: ``y = W col^r(z)``, linear in W.
+
+    ``z = [x, sin(a x_j), cos(a x_j)]`` for the chosen regressor entries j and
+    frequencies a (thesis motivation: plants with sinusoidal nonlinearity), so
+    ``col^r(z)`` holds the polynomial terms, the sinusoids and their products up to
+    order r. The input gradient follows the chain rule,
+    ``dy/dx_j = dy/dz_j + sum_a a (cos(a x_j) dy/dsin_ja - sin(a x_j) dy/dcos_ja)``.
+
+    Parameters
+    ----------
+    order : int
+        r.
+    n : int
+        Length of x (constant first).
+    entries : sequence of int
+        Entries of x (>= 1) that get sinusoids.
+    frequencies : sequence of float
+        Frequencies a (rad per unit of the entry).
+    """
+
+    def __init__(self, order: int, n: int, entries, frequencies=(1.0,)) -> None:
+        self.entries = np.asarray(entries, dtype=np.intp).reshape(-1)
+        self.freqs = np.asarray(frequencies, dtype=float).reshape(-1)
+        if self.entries.size == 0 or self.entries.min() < 1 or self.entries.max() >= n:
+            raise ValueError(
+                f"entries must be regressor entries in 1..{n - 1}, got {list(self.entries)}"
+            )
+        if self.freqs.size == 0 or not np.all(np.isfinite(self.freqs)) or np.any(self.freqs == 0):
+            raise ValueError(f"frequencies must be finite and non-zero, got {list(self.freqs)}")
+        self.n_x = n
+        n_sin = self.entries.size * self.freqs.size
+        super().__init__(order, n + 2 * n_sin)
+        # a x_j for every (frequency, entry) pair, frequency-major
+        self._ent = np.tile(self.entries, self.freqs.size)
+        self._freq = np.repeat(self.freqs, self.entries.size)
+
+    def augment(self, x: np.ndarray) -> np.ndarray:
+        """``z = [x, sin(a x_j), cos(a x_j)]`` of regressors (N, n) or (n,)."""
+        phase = x[..., self._ent] * self._freq
+        return np.concatenate([x, np.sin(phase), np.cos(phase)], axis=-1)
+
+    def features(self, x: np.ndarray) -> np.ndarray:
+        """``col^r(z(x))``, (N, l)."""
+        return col(self.augment(x), self.order)
+
+    def step(self, x: np.ndarray, P: np.ndarray):  # noqa: N803
+        """Outputs ``W col(z)`` and their derivative ``col(z)``."""
+        return super().step(self.augment(x), P)
+
+    def input_gradient(self, x: np.ndarray, P: np.ndarray, entries: slice) -> np.ndarray:  # noqa: N803
+        """``dy/dx[entries]`` by the chain rule through the sinusoids."""
+        z = self.augment(x)
+        gz = output_gradient(z, P, self.order)  # (n_out, n_z)
+        g = gz[:, : self.n_x].copy()
+        k = self._ent.size
+        phase = x[self._ent] * self._freq
+        d_sin = gz[:, self.n_x : self.n_x + k] * (self._freq * np.cos(phase))
+        d_cos = gz[:, self.n_x + k :] * (-self._freq * np.sin(phase))
+        np.add.at(g, (slice(None), self._ent), d_sin + d_cos)
+        return g[:, entries]
+
+    def outputs(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
+        """Batched outputs (N, n_out)."""
+        return (self.features(x) if phi is None else phi) @ P.T

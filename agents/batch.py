@@ -242,7 +242,67 @@ class ConjugateGradient:
         result.learners.append(f"ConjugateGradient({epochs} epochs)")
 
 
-BATCH_LEARNERS = {cls.__name__: cls for cls in (LevenbergMarquardt, ConjugateGradient)}
+class SequentialThreshold:
+    """Sequentially thresholded least squares (STLSQ, as SINDy's), for sparse units.
+
+    Solve least squares, drop every term whose contribution ``|w_j| rms(phi_j)`` is below
+    ``threshold * std(y)``, solve again on the terms kept, until the support stops
+    changing. Scale-free (contributions, not raw weights). Static units linear in their
+    weights only. The support is kept in ``result.support``; ``HONU.fit`` then trains only
+    those weights in a later dynamic fit (``unit.trainable``).
+
+    Parameters
+    ----------
+    threshold : float
+        Relative contribution below which a term is dropped.
+    max_iter : int
+        Solve-and-threshold rounds at most.
+    """
+
+    requires_linear = True
+
+    def __init__(self, threshold: float = 1e-3, max_iter: int = 20) -> None:
+        self.threshold = _check_positive("threshold", threshold)
+        self.max_iter = _check_int("max_iter", max_iter)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments."""
+        return {"threshold": self.threshold, "max_iter": self.max_iter}
+
+    def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
+        """Fit the sparse least-squares weights; appends one epoch per round."""
+        if not hasattr(problem, "phi") or not getattr(problem, "linear", False):
+            raise ValueError("SequentialThreshold needs a unit linear in its weights, static mode")
+        phi, targets = problem.phi, problem.targets
+        rms = np.sqrt(np.mean(np.abs(phi) ** 2, axis=0))
+        w = np.zeros((targets.shape[1], phi.shape[1]), dtype=np.result_type(phi, targets))
+        support = np.ones(w.shape, dtype=bool)
+        rounds = 0
+        while rounds < self.max_iter:
+            rounds += 1
+            for o in range(targets.shape[1]):
+                cols = np.flatnonzero(support[o])
+                w[o] = 0.0
+                if cols.size:
+                    w[o, cols] = np.linalg.lstsq(phi[:, cols], targets[:, o], rcond=None)[0]
+            scale = np.std(targets, axis=0)[:, None]
+            keep = np.abs(w) * rms[None, :] >= self.threshold * np.where(scale > 0, scale, 1.0)
+            keep &= support
+            result.thetas.append(w.ravel().copy())
+            result.loss.append(2.0 * problem.loss(w.ravel()) / problem.n_residuals)
+            if np.array_equal(keep, support):
+                break
+            support = keep
+        result.theta = w.ravel().copy()
+        result.support = support.ravel().copy()
+        result.n_epochs += rounds
+        result.status, result.message = "converged", f"STLSQ: {int(support.sum())} terms kept"
+        result.learners.append(f"SequentialThreshold({rounds} rounds)")
+
+
+BATCH_LEARNERS = {
+    cls.__name__: cls for cls in (LevenbergMarquardt, ConjugateGradient, SequentialThreshold)
+}
 
 
 def fit_batch(problem: Problem, theta0: np.ndarray, learners: list) -> FitResult:
@@ -257,7 +317,8 @@ def fit_batch(problem: Problem, theta0: np.ndarray, learners: list) -> FitResult
     for learner in learners:
         if not isinstance(learner, tuple(BATCH_LEARNERS.values())):
             raise TypeError(
-                f"batch learners must be LevenbergMarquardt or ConjugateGradient, "
+                f"batch learners must be LevenbergMarquardt, ConjugateGradient or "
+                f"SequentialThreshold, "
                 f"got {type(learner).__name__}"
             )
     start = time.perf_counter()

@@ -28,9 +28,19 @@ class DynamicProblem:
 
     linear = False
 
-    def __init__(self, basis, lags: Lags, recordings, divergence_factor: float = 1e3):
+    def __init__(
+        self,
+        basis,
+        lags: Lags,
+        recordings,
+        divergence_factor: float = 1e3,
+        mask: np.ndarray | None = None,
+        template: np.ndarray | None = None,
+    ):
         self.basis, self.lags = basis, lags
         self.recordings = recordings
+        # mask: which entries of P.ravel() are fitted; the others stay as in template
+        self.mask, self.template = mask, template
         m = lags.max_lag
         self.n_residuals = sum((y.shape[0] - m) * y.shape[1] for _, y in recordings)
         self.target_energy = sum(0.5 * float(np.sum(np.abs(y[m:]) ** 2)) for _, y in recordings)
@@ -38,8 +48,16 @@ class DynamicProblem:
         self.limit = divergence_factor * (1.0 + scale)
         self.n_out = recordings[0][1].shape[1]
 
+    def expand(self, theta: np.ndarray) -> np.ndarray:
+        """Full flattened parameters from the fitted ones (all of them without a mask)."""
+        if self.mask is None:
+            return theta
+        full = self.template.ravel().copy()
+        full[self.mask] = theta
+        return full
+
     def _w(self, theta: np.ndarray) -> np.ndarray:
-        return theta.reshape(self.n_out, -1)
+        return self.expand(theta).reshape(self.n_out, -1)
 
     def loss(self, theta: np.ndarray) -> float:
         """Half the sum of squared free-run errors; ``inf`` if a run diverges."""
@@ -66,10 +84,15 @@ class DynamicProblem:
                     f"the free run diverged at sample {run.diverged_at} at the current weights"
                 )
             e = (y[m:] - run.y[m:]).reshape(-1)
-            jac = run.jacobian[m:].reshape(-1, theta.size)
-            a += jac.conj().T @ jac
-            b += jac.conj().T @ e
+            jac = run.jacobian[m:].reshape(-1, w.size)
+            if self.mask is not None:
+                jac = jac[:, self.mask]
+            with np.errstate(over="ignore", invalid="ignore"):
+                a += jac.conj().T @ jac
+                b += jac.conj().T @ e
             total += 0.5 * float(np.sum(np.abs(e) ** 2))
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise FloatingPointError("the recurrent Jacobian overflows at the current weights")
         return total, a, b
 
 

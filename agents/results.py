@@ -37,6 +37,8 @@ class FitResult:
         Online only: updates refused by the divergence guard.
     mode : str
         ``"static"`` or ``"dynamic"``.
+    support : ndarray of bool or None
+        Sparse fits: which of ``theta`` are kept (the others are zero).
     """
 
     theta: np.ndarray
@@ -50,6 +52,7 @@ class FitResult:
     errors: np.ndarray | None = None
     n_refused: int = 0
     mode: str = "static"
+    support: np.ndarray | None = None
 
     def weights_history(self, n_out: int) -> np.ndarray:
         """Weights per epoch, shape (n_epochs + 1, n_out, l): the thesis's weight plots."""

@@ -16,7 +16,6 @@ import agents
 from agents.basis import PolynomialBasis
 from agents.batch import (
     BATCH_LEARNERS,
-    ConjugateGradient,
     LevenbergMarquardt,
     StaticProblem,
     fit_batch,
@@ -94,6 +93,8 @@ class HONU:
         self.scaling: dict[str, np.ndarray] | None = None
         self.result: FitResult | None = None
         self.learner: OnlineLearner | None = None
+        # dynamic L-M fits only these weights when set (a sparse structure), (n_out, l) bool
+        self.trainable: np.ndarray | None = None
         if n_outputs is not None or n_inputs is not None:
             self._configure(n_inputs or 1, n_outputs or 1)
 
@@ -284,6 +285,8 @@ class HONU:
         else:
             result = self._fit_batch(recs, learners, mode)
         self._weights = result.theta.reshape(self.weights.shape).astype(self.dtype)
+        if result.support is not None:
+            self.trainable = result.support.reshape(self.weights.shape)
         self.result = result
         return result
 
@@ -298,7 +301,8 @@ class HONU:
             if not isinstance(item, allowed):
                 raise TypeError(
                     "learner must be an online learner (GD, NGD, RLS, Adam), a batch learner "
-                    f"(LevenbergMarquardt, ConjugateGradient) or a list of batch learners, "
+                    "(LevenbergMarquardt, ConjugateGradient, SequentialThreshold) or a list of "
+                    "batch learners, "
                     f"got {type(item).__name__}"
                 )
         return seq
@@ -322,10 +326,10 @@ class HONU:
         if mode == "static":
             problem = self._static_problem(recs)
         else:
-            if any(isinstance(item, ConjugateGradient) for item in learners):
+            if any(getattr(item, "requires_linear", False) for item in learners):
                 raise ValueError(
-                    "ConjugateGradient solves the static normal equations; in dynamic mode "
-                    "use LevenbergMarquardt"
+                    "ConjugateGradient and SequentialThreshold solve the static normal "
+                    "equations; in dynamic mode use LevenbergMarquardt"
                 )
             return self._fit_dynamic(recs, learners)
         result = fit_batch(problem, self.weights.ravel().copy(), learners)
@@ -335,34 +339,49 @@ class HONU:
     def _fit_dynamic(self, recs: list, learners: list) -> FitResult:
         """L-M on the free-run error; from an unstable start, on growing horizons.
 
-        When the starting weights already diverge in free run on the training data, the
-        loss is infinite and has no Jacobian. The fit then runs on windows of ``H`` samples,
-        each simulated from its own measured initial values (multiple shooting), with H
+        When the starting weights already diverge in free run on the training data (or
+        their recurrent sensitivities overflow), the loss has no usable Jacobian. The fit
+        then runs on windows of ``H`` samples, each simulated from its own measured initial values (multiple shooting), with H
         growing 4x per stage from 2 until a stage's weights run stably on the whole
         records, which the last stage fits.
         """
-        theta = self.weights.ravel().copy()
-        full = DynamicProblem(self.basis, self.lags, recs)
+        mask = None if self.trainable is None else self.trainable.ravel()
+        template = self.weights.copy()
+
+        def problem(records) -> DynamicProblem:
+            return DynamicProblem(self.basis, self.lags, records, mask=mask, template=template)
+
+        theta = self.weights.ravel().copy() if mask is None else self.weights.ravel()[mask]
+        full = problem(recs)
         if np.isfinite(full.loss(theta)):
-            result = fit_batch(full, theta, learners)
-            result.mode = "dynamic"
-            return result
+            try:
+                return self._expanded(fit_batch(full, theta, learners), full)
+            except FloatingPointError:  # sensitivities overflow: unstable, start on windows
+                pass
         longest = max(u.shape[0] for u, _ in recs)
         stages, horizon, result = [], 2, None
         while horizon < longest:
-            windowed = DynamicProblem(self.basis, self.lags, windows(recs, self.max_lag, horizon))
+            windowed = problem(windows(recs, self.max_lag, horizon))
             if not np.isfinite(windowed.loss(theta)):
                 break  # even this horizon diverges from the current weights
-            result = fit_batch(windowed, theta, learners)
+            try:
+                result = fit_batch(windowed, theta, learners)
+            except FloatingPointError:
+                break
             theta = result.theta
             stages.append(f"H={horizon}: " + ", ".join(result.learners))
             if np.isfinite(full.loss(theta)):
                 break
             horizon *= 4
+        finished = False
         if np.isfinite(full.loss(theta)):
-            result = fit_batch(full, theta, learners)
-            stages.append("full records: " + ", ".join(result.learners))
-        else:
+            try:
+                result = fit_batch(full, theta, learners)
+                stages.append("full records: " + ", ".join(result.learners))
+                finished = True
+            except FloatingPointError:
+                pass
+        if not finished:
             if result is None:
                 result = FitResult(theta=theta, loss=[np.inf], thetas=[theta.copy()])
             result.status = "diverged"
@@ -371,6 +390,13 @@ class HONU:
                 f"H={horizon // 4 if stages else 0} samples"
             )
         result.learners = stages
+        return self._expanded(result, full)
+
+    @staticmethod
+    def _expanded(result: FitResult, problem: DynamicProblem) -> FitResult:
+        """Map a masked fit's parameters back to full weights."""
+        result.theta = problem.expand(result.theta)
+        result.thetas = [problem.expand(t) for t in result.thetas]
         result.mode = "dynamic"
         return result
 

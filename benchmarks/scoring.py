@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from agents import CNU, CVHONU, ECVHONU, HONU, LNU, NGD, QNU, RLS, Adam, as_complex
+from agents import CNU, CVHONU, ECVHONU, HONU, LNU, NGD, QNU, RLS, Adam, SinusoidalHONU, as_complex
 from agents import LevenbergMarquardt as LM
 from benchmarks.metrics import free_run_score, nrmse
 from benchmarks.plants import record, steps
@@ -81,6 +81,10 @@ UNITS = {
     "CNU": lambda ny, nu: CNU(ny, nu, normalize=True),
     "CV-LNU": lambda ny, nu: CVHONU(1, ny, nu, normalize=True),
     "ECV-LNU": lambda ny, nu: ECVHONU(1, ny, nu, normalize=True),
+    # sinusoids of the raw output lags (angles in radians): no normalization
+    "SIN-LNU": lambda ny, nu: SinusoidalHONU(1, ny, nu),
+    "SIN-LNU(2,2)": lambda ny, nu: SinusoidalHONU(1, 2, 2),
+    "SIN-LNU(3,3)": lambda ny, nu: SinusoidalHONU(1, 3, 3),
 }
 
 LEARNERS = {
@@ -114,11 +118,13 @@ def score_unit(
     n_train: int = 3000,
     n_test: int = 1500,
     horizons: tuple[int, ...] = (20, 100),
+    noise: float = 0.0,
 ) -> dict[str, Any]:
     """Fit ``unit`` with ``learner`` in ``mode`` on ``plant``; score it on the test record.
 
-    Returns one-step, free-run (or the divergence sample) and H-step NRMSE, fit seconds
-    and microseconds per training sample.
+    ``noise`` adds Gaussian noise of ``noise * std(y)`` to the training outputs (seeded);
+    the test record stays noise-free. Returns one-step, free-run (or the divergence
+    sample) and H-step NRMSE, fit seconds and microseconds per training sample.
     """
     if unit not in UNITS:
         raise ValueError(f"unit must be one of {sorted(UNITS)}, got {unit!r}")
@@ -126,6 +132,9 @@ def score_unit(
         raise ValueError(f"learner must be one of {sorted(LEARNERS)}, got {learner!r}")
     spec = PLANTS[plant]
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
+    if noise:
+        rng = np.random.default_rng(seed + 7)
+        y = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
     model: HONU = UNITS[unit](spec["ny"], spec["nu"])
     start = time.perf_counter()
     result = model.fit(u, y, learner=LEARNERS[learner](), mode=mode)

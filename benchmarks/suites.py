@@ -10,7 +10,7 @@ from itertools import product
 from benchmarks import thesis
 from benchmarks.runner import Task
 
-SUITES = ("quick", "thesis", "units", "speed", "peers", "data")
+SUITES = ("quick", "thesis", "units", "speed", "peers", "data", "rl")
 
 
 def _unit_task(

@@ -289,6 +289,30 @@ class PlantEnv(gym.Env):
         info = self._stepper.info(self._t, self._x)
         return {k: (float(v[0]) if v.ndim == 1 else v[0]) for k, v in info.items()}
 
+    @property
+    def task(self) -> np.ndarray:
+        """The episode's task vector (reference or target), a copy."""
+        return self._task[0].copy()
+
+    def reward_from_observation(self, obs: np.ndarray, action: Any, task: np.ndarray) -> float:
+        """The reward this plant gives for reaching ``obs`` under ``action``.
+
+        For a model of the plant (an environment stepping a learned unit): it needs the
+        observation to determine the reward, so ``observe="state"``, or a plant whose
+        reward depends on its outputs only (the linear plants and the impedance).
+        """
+        u = self._stepper.physical_action(action, batch=None)
+        obs = np.asarray(obs, dtype=np.float64).reshape(1, -1)
+        if self._stepper.observe == "state":
+            return float(self.plant.reward(obs, u, task[None, :])[0])
+        output_reward = getattr(self.plant, "output_reward", None)
+        if output_reward is None:
+            raise ValueError(
+                f"{type(self.plant).__name__}'s reward needs its full state: make the plant "
+                "with observe='state', or pass a reward function"
+            )
+        return float(output_reward(obs, u, task[None, :])[0])
+
     def render(self) -> np.ndarray | None:
         """Return an RGB frame (``"rgb_array"``) or show it in a window (``"human"``)."""
         if self.render_mode is None:

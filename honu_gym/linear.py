@@ -124,7 +124,11 @@ class LinearPlant(Plant):
 
     def reward(self, x: np.ndarray, u: np.ndarray, task: np.ndarray) -> np.ndarray:
         """Tracking reward ``-|y - reference|^2``."""
-        return -np.sum((self.output(x) - task) ** 2, axis=1)
+        return self.output_reward(self.output(x), u, task)
+
+    def output_reward(self, y: np.ndarray, u: np.ndarray, task: np.ndarray) -> np.ndarray:
+        """The same reward from the outputs ``y`` (B, ny)."""
+        return -np.sum((y - task) ** 2, axis=1)
 
 
 @dataclass(frozen=True)

@@ -215,7 +215,10 @@ def test_errors_are_named(eq49_data):
         LNU(ny=1, nu=1).fit(u, y, mode="parallel")
     with pytest.raises(TypeError, match="learner must be an online learner"):
         LNU(ny=1, nu=1).fit(u, y, learner="lm")
-    with pytest.raises(ValueError, match="ConjugateGradient solves the static normal equations"):
+    with pytest.raises(
+        ValueError,
+        match="ConjugateGradient and SequentialThreshold solve the static normal equations",
+    ):
         LNU(ny=1, nu=1).fit(u, y, learner=ConjugateGradient(), mode="dynamic")
     with pytest.raises(ValueError, match="u has 1500 samples but y has 10"):
         LNU(ny=1, nu=1).fit(u, y[:10])

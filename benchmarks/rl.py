@@ -1,0 +1,141 @@
+"""The ``rl`` suite: an agent trained on a learned model against one trained on the plant.
+
+Identify the torsional pendulum (its state observed, actions normalized) from a budget of
+real steps, train an SB3 agent on the learned model (``agents/HonuModel-v0``), evaluate
+it on the real plant; compare with the same agent trained on the plant, evaluated as it
+learns (return against real steps used). Needs the ``rl`` extra.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+import honu_gym
+from agents import SinusoidalHONU
+
+PLANT = "honu_gym/TorsionalPendulum-v0"
+PLANT_KWARGS = {"observe": "state", "normalize_actions": True}
+
+
+def evaluate(policy, n_episodes: int = 5, seed: int = 100) -> float:
+    """Mean return of a deterministic ``policy`` on the real plant."""
+    env = gymnasium.make(PLANT, **PLANT_KWARGS)
+    returns = []
+    for ep in range(n_episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        total, done = 0.0, False
+        while not done:
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += reward
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def identify(real_steps: int, seed: int) -> tuple[SinusoidalHONU, float]:
+    """Fit a sinusoidal state model from ``real_steps`` random-step transitions."""
+    env = gymnasium.make(PLANT, max_episode_steps=None, initial_spread=np.pi, **PLANT_KWARGS)
+    a = honu_gym.random_steps(np.random.default_rng(seed), real_steps, -1.0, 1.0, 1, 10)
+    obs, _ = env.reset(seed=seed)
+    xs = [obs]
+    for k in range(real_steps - 1):
+        xs.append(env.step(a[k : k + 1])[0])
+    unit = SinusoidalHONU(order=2, ny=1, nu=1, sin_entries=[1])
+    start = time.perf_counter()
+    unit.fit(a[:, None], np.array(xs))
+    return unit, time.perf_counter() - start
+
+
+def model_vs_plant(
+    real_steps: int = 2000,
+    agent_steps: int = 15000,
+    checkpoints: int = 5,
+    seed: int = 0,
+    algo: str = "SAC",
+) -> dict[str, Any]:
+    """Real-plant return of an agent trained on the model vs one trained on the plant."""
+    import stable_baselines3 as sb3
+
+    agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
+    unit, fit_seconds = identify(real_steps, seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = unit.save(Path(tmp) / "pendulum.honu")
+        model_env = gymnasium.make(
+            "agents/HonuModel-v0", unit=str(path), plant=PLANT, plant_kwargs=PLANT_KWARGS
+        )
+        start = time.perf_counter()
+        on_model = agent_cls("MlpPolicy", model_env, seed=seed, verbose=0)
+        on_model.learn(total_timesteps=agent_steps)
+        model_train_seconds = time.perf_counter() - start
+    model_return = evaluate(on_model)
+    on_plant = agent_cls("MlpPolicy", gymnasium.make(PLANT, **PLANT_KWARGS), seed=seed, verbose=0)
+    curve = []
+    chunk = agent_steps // checkpoints
+    start = time.perf_counter()
+    for i in range(checkpoints):
+        on_plant.learn(total_timesteps=chunk, reset_num_timesteps=False)
+        curve.append({"real_steps": (i + 1) * chunk, "return": evaluate(on_plant)})
+    plant_train_seconds = time.perf_counter() - start
+    return {
+        "algo": algo,
+        "on_model": {
+            "real_steps": real_steps,
+            "return": model_return,
+            "agent_steps": agent_steps,
+            "identify_seconds": fit_seconds,
+            "train_seconds": model_train_seconds,
+        },
+        "on_plant": {"curve": curve, "train_seconds": plant_train_seconds},
+        "random_policy_return": evaluate(_RandomPolicy(seed)),
+    }
+
+
+class _RandomPolicy:
+    """Uniform random actions in [-1, 1]: the floor of the return scale."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, obs, deterministic: bool = True):
+        return self.rng.uniform(-1, 1, 1), None
+
+
+def figure(metrics: dict[str, Any], path: Path) -> Path | None:
+    """Return against real steps: the plant-trained curve and the model-trained point."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    curve = metrics["on_plant"]["curve"]
+    ax.plot(
+        [c["real_steps"] for c in curve],
+        [c["return"] for c in curve],
+        "o-",
+        label="trained on plant",
+    )
+    ax.plot(
+        [metrics["on_model"]["real_steps"]],
+        [metrics["on_model"]["return"]],
+        "r*",
+        ms=12,
+        label="trained on the HONU model",
+    )
+    ax.axhline(metrics["random_policy_return"], color="grey", ls=":", label="random policy")
+    ax.set_xlabel("real plant steps used")
+    ax.set_ylabel("return on the real plant")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,51 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import datasets
+
+DATA = Path("../shared/data")
+needs_data = pytest.mark.skipif(
+    not DATA.is_dir(), reason="measured data not present at ../shared/data"
+)
+
+
+@needs_data
+@pytest.mark.parametrize(
+    "name, n_train, n_test, n_init, unit",
+    [
+        ("emps", 1, 1, 20, "m"),
+        ("cascaded_tanks", 1, 1, 5, "V"),
+        ("silverbox", 1, 3, 50, "mV"),
+        ("coupled_drives", 2, 2, 4, "ticks/s"),
+    ],
+)
+def test_loaders_give_the_official_splits(name, n_train, n_test, n_init, unit):
+    bench = datasets.load(name, DATA)
+    assert len(bench.train) == n_train and len(bench.test) == n_test
+    assert bench.n_init == n_init and bench.unit == unit
+    for u, y in bench.train + bench.test:
+        assert (
+            u.shape == y.shape and u.ndim == 1 and np.all(np.isfinite(u)) and np.all(np.isfinite(y))
+        )
+
+
+@needs_data
+def test_split_sizes_match_the_readme():
+    assert datasets.load("cascaded_tanks", DATA).train[0][0].size == 1024
+    silver = datasets.load("silverbox", DATA)
+    assert silver.test[1][0].size == 40575 - 100 and silver.test[0][0].size == 32000
+    drives = datasets.load("coupled_drives", DATA)
+    assert drives.train[0][0].size == 400 and drives.test[0][0].size == 100
+    emps = datasets.load("emps", DATA)
+    assert emps.train[0][0].size == 24841
+
+
+def test_missing_directory_and_unknown_dataset_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no data directory at"):
+        datasets.load("emps", tmp_path / "nowhere")
+    with pytest.raises(FileNotFoundError, match="benchmark file missing"):
+        datasets.load("emps", tmp_path)
+    with pytest.raises(ValueError, match="dataset must be one of"):
+        datasets.load("mnist", tmp_path)
