@@ -341,9 +341,9 @@ class HONU:
 
         When the starting weights already diverge in free run on the training data (or
         their recurrent sensitivities overflow), the loss has no usable Jacobian. The fit
-        then runs on windows of ``H`` samples, each simulated from its own measured initial values (multiple shooting), with H
-        growing 4x per stage from 2 until a stage's weights run stably on the whole
-        records, which the last stage fits.
+        then runs on windows of ``H`` samples, each simulated from its own measured
+        initial values (multiple shooting), with H growing 4x per stage from 2 until a
+        stage's weights run stably on the whole records, which the last stage fits.
         """
         mask = None if self.trainable is None else self.trainable.ravel()
         template = self.weights.copy()
