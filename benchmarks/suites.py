@@ -172,6 +172,17 @@ def data(size: str = "full") -> list[Task]:
     return datasets.tasks(size)
 
 
+def rl(size: str = "full") -> list[Task]:
+    """SB3 on the learned model against SB3 on the plant (needs the ``rl`` extra)."""
+    kwargs = {"real_steps": 2000, "agent_steps": 15000, "checkpoints": 5}
+    if size != "full":
+        kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
+    return [
+        Task("rl", "agent on the HONU model vs on the plant", "benchmarks.rl:model_vs_plant",
+             {**kwargs, "seed": 0})
+    ]
+
+
 BUILDERS = {
     "quick": quick,
     "thesis": thesis_suite,
@@ -179,6 +190,7 @@ BUILDERS = {
     "speed": speed,
     "peers": peers,
     "data": data,
+    "rl": rl,
 }
 
 

@@ -16,8 +16,10 @@ def strip_timing(metrics):
     return metrics
 
 
-@pytest.mark.parametrize("suite", ["quick", "units", "speed", "peers", "thesis"])
+@pytest.mark.parametrize("suite", ["quick", "units", "speed", "peers", "thesis", "rl"])
 def test_every_suite_runs_reduced_and_validates(tmp_path, suite):
+    if suite == "rl":
+        pytest.importorskip("stable_baselines3")
     if suite == "peers":
         pytest.importorskip("sysidentpy")
         pytest.importorskip("pysindy")
