@@ -34,7 +34,8 @@ def main(argv: list[str] | None = None) -> int:
         import os
 
         os.environ["HONU_DATA"] = args.data_dir
-    tasks = [t for suite in args.suites for t in build(suite, args.size)]
+    figures = str(args.out / "figures")
+    tasks = [t for suite in args.suites for t in build(suite, args.size, figures)]
     done: list[dict] = []
     partial = args.out / "results.partial.jsonl"
     args.out.mkdir(parents=True, exist_ok=True)

@@ -32,7 +32,7 @@ def _unit_task(
     )
 
 
-def quick(size: str = "full") -> list[Task]:
+def quick(size: str = "full", figures: str | None = None) -> list[Task]:
     """Under two minutes: LNU and CNU by L-M on two plants, two thesis checks."""
     n_train, n_test = (3000, 1500) if size == "full" else (600, 300)
     tasks = [
@@ -178,8 +178,12 @@ def rl(size: str = "full") -> list[Task]:
     if size != "full":
         kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
     return [
-        Task("rl", "agent on the HONU model vs on the plant", "benchmarks.rl:model_vs_plant",
-             {**kwargs, "seed": 0})
+        Task(
+            "rl",
+            "agent on the HONU model vs on the plant",
+            "benchmarks.rl:model_vs_plant",
+            {**kwargs, "seed": 0},
+        )
     ]
 
 
@@ -194,8 +198,10 @@ BUILDERS = {
 }
 
 
-def build(suite: str, size: str = "full") -> list[Task]:
-    """The tasks of ``suite``."""
+def build(suite: str, size: str = "full", figures: str | None = None) -> list[Task]:
+    """The tasks of ``suite``; experiments that draw figures write them into ``figures``."""
     if suite not in BUILDERS:
         raise ValueError(f"suite must be one of {SUITES}, got {suite!r}")
+    if suite in ("quick", "thesis"):
+        return BUILDERS[suite](size, figures)
     return BUILDERS[suite](size)

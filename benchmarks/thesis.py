@@ -18,6 +18,7 @@ import numpy as np
 
 from agents import CNU, CVHONU, ECVHONU, HONU, LNU, NGD, RLS, Adam, ConjugateGradient, as_complex
 from agents import LevenbergMarquardt as LM
+from benchmarks.figures import draw, loss_panel, weights_panel, ylim_of
 from benchmarks.metrics import free_run_score, nrmse
 from benchmarks.plants import record, steps
 
@@ -51,13 +52,14 @@ def _free(unit: HONU, u: np.ndarray, y: np.ndarray) -> dict[str, Any]:
 # -- experiments ---------------------------------------------------------------------------
 
 
-def second_order_online(size: str = "full") -> dict[str, Any]:
+def second_order_online(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Fig 9-12: a dynamic LNU (ny = nu = 6) adapting online on eq 49, NGD against Adam."""
     n = _n(size, 4000)
     u, u_test = steps(0, n, -1, 1, (10, 40)), steps(1, 800, -1, 1, (10, 40))
     y, y_test = record("honu_gym/SecondOrder-v0", u), record("honu_gym/SecondOrder-v0", u_test)
     out: dict[str, Any] = {}
     threshold = 0.05 * float(np.std(y))
+    errors, tests = [], [(None, y_test, "plant")]
     for name, learner in (("NGD", NGD()), ("Adam", Adam())):
         unit = LNU(ny=6, nu=6)
         result = unit.fit(u, y, learner=learner, mode="dynamic")
@@ -66,10 +68,22 @@ def second_order_online(size: str = "full") -> dict[str, Any]:
             "test": _free(unit, u_test, y_test),
             "seconds": result.seconds,
         }
+        errors.append((None, result.errors[:, 0], f"{name} a-priori error"))
+        tests.append((None, unit.simulate(u_test, y_test), f"frozen {name} LNU"))
+    if figures:
+        draw(
+            Path(figures) / "thesis_fig09-12_second_order.png",
+            "eq 49, dynamic LNU online",
+            [
+                ("training data", [(None, u, "u"), (None, y, "y")], {}),
+                ("adaptation (fig 10-11)", errors, {"log": True}),
+                ("frozen units on new steps (fig 12)", tests, {}),
+            ],
+        )
     return out
 
 
-def p_controlled_pendulum(size: str = "full") -> dict[str, Any]:
+def p_controlled_pendulum(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Fig 13-15: a dynamic CNU (ny = 6, nu = 4) by L-M on the P-controlled pendulum."""
     n = _n(size, 3000)
     u, u_test = steps(2, n, -1.0, 1.0, (20, 60)), steps(3, 1500, -1.0, 1.0, (20, 60))
@@ -77,6 +91,14 @@ def p_controlled_pendulum(size: str = "full") -> dict[str, Any]:
     y, y_test = record(plant, u), record(plant, u_test)
     unit = CNU(ny=6, nu=4, normalize=True)
     result = unit.fit(u, y, mode="dynamic", learner=LM(max_epochs=20))
+    if figures:
+        sim = unit.simulate(u_test, y_test)
+        draw(Path(figures) / "thesis_fig13-15_p_controlled.png", "P-controlled pendulum, CNU", [
+            ("training data (fig 13)", [(None, u, "theta_d"), (None, y, "theta")], {}),
+            weights_panel(result, title="weights per epoch (fig 14)"),
+            ("test on new steps (fig 15)", [(None, y_test, "plant"), (None, sim, "CNU free run")],
+             {"ylim": ylim_of(y_test)}),
+        ])
     return {
         "test": _free(unit, u_test, y_test),
         "seconds": result.seconds,
@@ -84,7 +106,7 @@ def p_controlled_pendulum(size: str = "full") -> dict[str, Any]:
     }
 
 
-def torsional_pendulum(size: str = "full") -> dict[str, Any]:
+def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Fig 16-19: CNU (ny = 6, nu = 4) by L-M on the pendulum, dynamic and static."""
     n = _n(size, 4000)
     u, u_test = steps(4, n, -2.0, 2.0, (20, 60)), steps(5, 2000, -2.5, 2.5, (20, 60))
@@ -93,6 +115,27 @@ def torsional_pendulum(size: str = "full") -> dict[str, Any]:
     static, dynamic = CNU(ny=6, nu=4), CNU(ny=6, nu=4)
     static.fit(u, y)
     dyn = dynamic.fit(u, y, mode="dynamic", learner=LM(max_epochs=20))
+    if figures:
+        with np.errstate(all="ignore"):
+            sim = dynamic.simulate(u_test, y_test)
+        draw(
+            Path(figures) / "thesis_fig16-19_pendulum.png",
+            "torsional pendulum, CNU",
+            [
+                ("training data (fig 16)", [(None, u, "torque"), (None, y, "theta")], {}),
+                weights_panel(dyn, title="dynamic CNU weights per epoch (fig 17)"),
+                (
+                    "dynamic CNU on larger steps (fig 18)",
+                    [(None, y_test, "plant"), (None, sim, "free run")],
+                    {"ylim": ylim_of(y_test)},
+                ),
+                (
+                    "static CNU, one step ahead (fig 19)",
+                    [(None, y_test, "plant"), (None, static.predict(u_test, y_test), "one-step")],
+                    {},
+                ),
+            ],
+        )
     return {
         "static_one_step_nrmse": float(nrmse(static.predict(u_test, y_test), y_test, 6)[0]),
         "static_free_run": _free(static, u_test, y_test),
@@ -101,7 +144,7 @@ def torsional_pendulum(size: str = "full") -> dict[str, Any]:
     }
 
 
-def manipulator(size: str = "full") -> dict[str, Any]:
+def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Fig 20-24: the 2-DOF arm, joint 1 driven; a CNU over both joints by L-M then CG.
 
     One MIMO CNU (ny = 3 lags of both joints, nu = 3 of tau1) holds a weight row per
@@ -114,7 +157,35 @@ def manipulator(size: str = "full") -> dict[str, Any]:
     learners = [LM(max_epochs=10), ConjugateGradient(max_epochs=50)]
     static = CNU(ny=3, nu=3, normalize=True)
     static.fit(u, y, learner=learners)
-    one_step = nrmse(static.predict(u_test, y_test), y_test, 3)
+    pred = static.predict(u_test, y_test)
+    one_step = nrmse(pred, y_test, 3)
+    if figures:
+        draw(
+            Path(figures) / "thesis_fig20-24_manipulator.png",
+            "2-DOF manipulator, CNU",
+            [
+                (
+                    "training data (fig 20)",
+                    [(None, u, "tau1"), (None, y[:, 0], "q1"), (None, y[:, 1], "q2")],
+                    {},
+                ),
+                weights_panel(
+                    static.result,
+                    n_out=2,
+                    title="joint-1 weights per epoch, L-M then CG (fig 21-22)",
+                ),
+                (
+                    "one step ahead on larger torques (fig 23-24)",
+                    [
+                        (None, y_test[:, 0], "q1"),
+                        (None, pred[:, 0], "q1 CNU"),
+                        (None, y_test[:, 1], "q2"),
+                        (None, pred[:, 1], "q2 CNU"),
+                    ],
+                    {},
+                ),
+            ],
+        )
     return {
         "static_one_step_nrmse": [float(v) for v in one_step],
         "static_free_run": _free(static, u_test, y_test),
@@ -122,13 +193,14 @@ def manipulator(size: str = "full") -> dict[str, Any]:
     }
 
 
-def impedance(size: str = "full") -> dict[str, Any]:
+def impedance(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Fig 25-27: a dynamic CV-HONU (r = 1, ny = nu = 2) on temperature steps."""
     n = _n(size, 6000)
     u, u_test = steps(8, n, 0, 100, (200, 600)), steps(9, 3000, 0, 100, (150, 500))
     z = as_complex(record("honu_gym/Impedance-v0", u))
     z_test = as_complex(record("honu_gym/Impedance-v0", u_test))
     out: dict[str, Any] = {}
+    tests = [(None, z_test.real, "Re z plant"), (None, z_test.imag, "Im z plant")]
     for name, learner, mode, epochs in (
         ("L-M dynamic", None, "dynamic", 1),
         ("RLS online", RLS(delta=1e-6), "static", 1),
@@ -141,19 +213,33 @@ def impedance(size: str = "full") -> dict[str, Any]:
             "free_run_nrmse_imag": float(nrmse(z_sim.imag, z_test.imag, 2)[0]),
             "seconds": result.seconds,
         }
+        tests += [(None, z_sim.real, f"Re z, {name}"), (None, z_sim.imag, f"Im z, {name}")]
+    if figures:
+        draw(
+            Path(figures) / "thesis_fig25-27_impedance.png",
+            "impedance, dynamic CV-HONU",
+            [
+                ("training data (fig 25)", [(None, u, "T (C)")], {}),
+                ("", [(None, z.real, "Re z"), (None, z.imag, "Im z")], {}),
+                ("test on new steps (fig 27)", tests, {}),
+            ],
+        )
     return out
 
 
-def table1(size: str = "full") -> dict[str, Any]:
+def table1(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Table 1: static HONU r = 1 against static ECV-HONU r = 1 by L-M on the pendulum."""
     n = _n(size, 4000)
     u, u_test = steps(4, n, -2.0, 2.0, (20, 60)), steps(5, 2000, -2.5, 2.5, (20, 60))
     plant = "honu_gym/TorsionalPendulum-v0"
     y, y_test = record(plant, u), record(plant, u_test)
     out: dict[str, Any] = {}
+    results, preds = {}, [(None, y_test, "plant")]
     for name, unit in (("HONU r=1", HONU(1, 6, 4)), ("ECV-HONU r=1", ECVHONU(1, 6, 4))):
         start = time.perf_counter()
         result = unit.fit(u, y)
+        results[name] = result
+        preds.append((None, np.real(unit.predict(u_test, y_test)), name))
         seconds = time.perf_counter() - start
         err = np.abs(unit.predict(u_test, y_test) - y_test)[6:]
         out[name] = {
@@ -162,6 +248,18 @@ def table1(size: str = "full") -> dict[str, Any]:
             "seconds": seconds,
             "epochs": result.n_epochs,
         }
+    if figures:
+        draw(
+            Path(figures) / "thesis_fig28-30_table1.png",
+            "static HONU vs ECV-HONU (r = 1), L-M",
+            [
+                weights_panel(
+                    results["ECV-HONU r=1"], title="ECV-HONU weights per epoch (fig 28), real parts"
+                ),
+                ("test, one step ahead (fig 29)", preds, {}),
+                loss_panel(results, title="convergence (fig 30)"),
+            ],
+        )
     return out
 
 
@@ -219,7 +317,7 @@ VERDICTS: dict[str, tuple[str, str, Callable[[dict], bool]]] = {
     ),
 }
 
-EXPERIMENTS: dict[str, Callable[[str], dict]] = {
+EXPERIMENTS: dict[str, Callable[[str, str | None], dict]] = {
     "second_order_online": second_order_online,
     "p_controlled_pendulum": p_controlled_pendulum,
     "torsional_pendulum": torsional_pendulum,
@@ -245,19 +343,21 @@ def verdict(name: str, measured: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def run_one(name: str, size: str = "full") -> dict[str, Any]:
-    """One experiment's verdict record (the ``thesis`` suite's task)."""
+def run_one(name: str, size: str = "full", figures: str | None = None) -> dict[str, Any]:
+    """One experiment's verdict record (the ``thesis`` suite's task); PNGs into ``figures``."""
     if name not in EXPERIMENTS:
         raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {name!r}")
-    return verdict(name, EXPERIMENTS[name](size))
+    return verdict(name, EXPERIMENTS[name](size, figures))
 
 
-def run(names: list[str] | None = None, size: str = "full") -> list[dict[str, Any]]:
+def run(
+    names: list[str] | None = None, size: str = "full", figures: str | None = None
+) -> list[dict[str, Any]]:
     """Run experiments (all by default); return their records."""
     records = []
     for name in names or list(EXPERIMENTS):
         start = time.perf_counter()
-        rec = run_one(name, size)
+        rec = run_one(name, size, figures)
         rec["seconds"] = time.perf_counter() - start
         records.append(rec)
     return records
@@ -268,9 +368,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser = argparse.ArgumentParser(description="Reproduce the thesis's experiments.")
     parser.add_argument("--size", choices=sorted(SIZES), default="full")
     parser.add_argument("--only", nargs="*", choices=sorted(EXPERIMENTS))
-    parser.add_argument("--out", type=Path, default=None, help="write records as JSON here")
+    parser.add_argument("--out", type=Path, default=None, help="write records and figures here")
     args = parser.parse_args(argv)
-    records = run(args.only, args.size)
+    records = run(args.only, args.size, None if args.out is None else str(args.out / "figures"))
     for rec in records:
         print(
             f"{rec['thesis']:10s} {'holds' if rec['holds'] else 'does not hold':14s} "

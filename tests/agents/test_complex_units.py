@@ -170,3 +170,16 @@ def test_as_complex_checks_its_input():
     np.testing.assert_array_equal(as_complex([[1.0, 2.0]]), [1 + 2j])
     with pytest.raises(ValueError, match="pairs must end in a \\(real, imaginary\\) axis of 2"):
         as_complex(np.zeros((3, 3)))
+
+
+def test_ecv_adapts_online_with_wirtinger_ngd():
+    rng = np.random.default_rng(6)
+    u = np.repeat(rng.uniform(-1, 1, 100), 10)
+    y = np.zeros(1000)
+    for k in range(999):
+        y[k + 1] = 0.8 * y[k] + 0.2 * u[k] + 0.05 * (np.exp(0.7 * y[k]) - 1)
+    unit = ECVHONU(order=1, ny=1, nu=1)
+    result = unit.fit(u, y, learner=NGD(mu=0.5), epochs=3)
+    e = np.abs(result.errors[:, 0])
+    assert np.mean(e[-200:]) < 0.1 * np.mean(np.abs(np.diff(y)))
+    assert result.n_refused == 0 and unit.weights.dtype == np.complex128
