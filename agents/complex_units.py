@@ -88,11 +88,8 @@ class ECVHONU(CVHONU):
     def _meta(self) -> dict:
         return {**super()._meta(), "omega0": [self.omega0.real, self.omega0.imag]}
 
-    @classmethod
-    def _from_meta(cls, meta: dict) -> HONU:
-        unit = super()._from_meta(meta)
-        unit.omega0 = complex(*meta["omega0"])
-        return unit
+    def _restore_settings(self, meta: dict) -> None:
+        self.omega0 = complex(*meta["omega0"])
 
     def _make_basis(self, n: int) -> PolynomialBasis:
         """The ECV output map."""

@@ -71,17 +71,5 @@ class SinusoidalHONU(HONU):
     def _meta(self) -> dict[str, Any]:
         return {**super()._meta(), "sin_entries": self.sin_entries, "frequencies": self.frequencies}
 
-    @classmethod
-    def _from_meta(cls, meta: dict[str, Any]) -> HONU:
-        unit = cls.__new__(cls)
-        unit.sin_entries, unit.frequencies = meta["sin_entries"], meta["frequencies"]
-        HONU.__init__(
-            unit,
-            order=meta["order"],
-            ny=meta["ny"],
-            nu=meta["nu"],
-            n_outputs=meta["n_outputs"],
-            n_inputs=meta["n_inputs"],
-            normalize=meta["normalize"],
-        )
-        return unit
+    def _restore_settings(self, meta: dict[str, Any]) -> None:
+        self.sin_entries, self.frequencies = meta["sin_entries"], meta["frequencies"]

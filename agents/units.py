@@ -491,6 +491,9 @@ class HONU:
         return out[:, 0] if np.ndim(y_init) == 1 else out
 
     # -- persistence -------------------------------------------------------------------
+    def _restore_settings(self, meta: dict[str, Any]) -> None:
+        """Set a subclass's own constructor settings from saved metadata (none here)."""
+
     def _meta(self) -> dict[str, Any]:
         meta: dict[str, Any] = {
             "class": type(self).__name__,
@@ -553,6 +556,7 @@ class HONU:
     @classmethod
     def _from_meta(cls, meta: dict[str, Any]) -> HONU:
         unit = cls.__new__(cls)
+        unit._restore_settings(meta)
         HONU.__init__(
             unit,
             order=meta["order"],

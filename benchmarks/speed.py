@@ -6,21 +6,12 @@ exponent ``b`` of ``cost = a n^b``.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 
 from agents import HONU, NGD, QNU, RLS, col, n_features
-
-
-def _best(fn, repeat: int = 3) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+from benchmarks.unit_speed import best_of
 
 
 def loglog_exponent(x: list[float], cost: list[float]) -> float:
@@ -54,7 +45,7 @@ def fit_time_vs_samples(
         u = rng.uniform(-1, 1, n)
         y = np.zeros(n)
         y[1:] = 0.5 * u[:-1] + 0.1 * u[:-1] ** 2
-        seconds.append(_best(lambda u=u, y=y: QNU(2, 2).fit(u, y), repeat=1 if n > 1e5 else 3))
+        seconds.append(best_of(lambda u=u, y=y: QNU(2, 2).fit(u, y), repeat=1 if n > 1e5 else 3))
     return {
         "n_samples": list(sizes),
         "seconds": seconds,
@@ -68,7 +59,7 @@ def fit_time_vs_order(orders: tuple[int, ...] = (1, 2, 3, 4, 5), n: int = 4000, 
     u = rng.uniform(-1, 1, n)
     y = np.zeros(n)
     y[1:] = 0.5 * u[:-1] + 0.1 * u[:-1] ** 2
-    seconds = [_best(lambda r=r: HONU(r, 2, 2).fit(u, y)) for r in orders]
+    seconds = [best_of(lambda r=r: HONU(r, 2, 2).fit(u, y)) for r in orders]
     weights = [n_features(5, r) for r in orders]
     return {
         "orders": list(orders),
@@ -94,7 +85,7 @@ def update_cost_vs_weights(lengths: tuple[int, ...] = (10, 35, 120, 286, 680), s
                 for ck in c:
                     learner.update(w, ck, np.array([0.01]))
 
-            costs.append(_best(run) / 200 * 1e6)
+            costs.append(best_of(run) / 200 * 1e6)
         out[f"{name}_us"] = costs
         out[f"{name}_exponent"] = loglog_exponent(lengths, costs)
     return out
@@ -111,7 +102,7 @@ def free_run_vs_horizon(horizons: tuple[int, ...] = (1_000, 4_000, 16_000, 64_00
     seconds = []
     for n in horizons:
         u = rng.uniform(-1, 1, n)
-        seconds.append(_best(lambda u=u: unit.simulate(u, np.zeros(6)), repeat=1))
+        seconds.append(best_of(lambda u=u: unit.simulate(u, np.zeros(6)), repeat=1))
     return {
         "horizons": list(horizons),
         "seconds": seconds,
@@ -127,7 +118,7 @@ def features_vs_samples(sizes: tuple[int, ...] = (1_000, 10_000, 100_000), seed:
     for n in sizes:
         x = rng.normal(size=(n, 11))
         x[:, 0] = 1
-        seconds.append(_best(lambda x=x: col(x, 3)))
+        seconds.append(best_of(lambda x=x: col(x, 3)))
     return {
         "n_samples": list(sizes),
         "seconds": seconds,

@@ -93,12 +93,19 @@ def p_controlled_pendulum(size: str = "full", figures: str | None = None) -> dic
     result = unit.fit(u, y, mode="dynamic", learner=LM(max_epochs=20))
     if figures:
         sim = unit.simulate(u_test, y_test)
-        draw(Path(figures) / "thesis_fig13-15_p_controlled.png", "P-controlled pendulum, CNU", [
-            ("training data (fig 13)", [(None, u, "theta_d"), (None, y, "theta")], {}),
-            weights_panel(result, title="weights per epoch (fig 14)"),
-            ("test on new steps (fig 15)", [(None, y_test, "plant"), (None, sim, "CNU free run")],
-             {"ylim": ylim_of(y_test)}),
-        ])
+        draw(
+            Path(figures) / "thesis_fig13-15_p_controlled.png",
+            "P-controlled pendulum, CNU",
+            [
+                ("training data (fig 13)", [(None, u, "theta_d"), (None, y, "theta")], {}),
+                weights_panel(result, title="weights per epoch (fig 14)"),
+                (
+                    "test on new steps (fig 15)",
+                    [(None, y_test, "plant"), (None, sim, "CNU free run")],
+                    {"ylim": ylim_of(y_test)},
+                ),
+            ],
+        )
     return {
         "test": _free(unit, u_test, y_test),
         "seconds": result.seconds,
