@@ -57,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     command = ["honu-bench", *(argv if argv is not None else sys.argv[1:])]
     path = report.write_json(args.out, records, command)
     (args.out / "results.md").write_text(report.markdown(records))
-    figs = report.figures(records, args.out / "figures")
+    report.figures(records, args.out / "figures")
+    figs = sorted((args.out / "figures").glob("*.png"))
     partial.unlink()
     failed = [r for r in records if r["status"] == "error"]
     print(

@@ -47,17 +47,22 @@ def quick(size: str = "full", figures: str | None = None) -> list[Task]:
             "quick",
             f"thesis {name}",
             "benchmarks.thesis:run_one",
-            {"name": name, "size": "reduced"},
+            {"name": name, "size": "reduced", "figures": figures},
         )
         for name in ("impedance", "table1")
     ]
     return tasks
 
 
-def thesis_suite(size: str = "full") -> list[Task]:
-    """Every experiment of SPEC section 6, with its verdict."""
+def thesis_suite(size: str = "full", figures: str | None = None) -> list[Task]:
+    """Every experiment of SPEC section 6, with its verdict (and figure, given a folder)."""
     return [
-        Task("thesis", name, "benchmarks.thesis:run_one", {"name": name, "size": size})
+        Task(
+            "thesis",
+            name,
+            "benchmarks.thesis:run_one",
+            {"name": name, "size": size, "figures": figures},
+        )
         for name in thesis.EXPERIMENTS
     ]
 

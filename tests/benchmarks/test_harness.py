@@ -110,3 +110,11 @@ def test_bad_arguments_are_named():
         run_tasks([], backend="mpi")
     with pytest.raises(ValueError, match="the dask backend needs scheduler"):
         run_tasks([], backend="dask")
+
+
+def test_thesis_experiments_draw_their_figures(tmp_path):
+    pytest.importorskip("matplotlib")
+    tasks = [t for t in suites.build("thesis", "reduced", str(tmp_path)) if t.name == "impedance"]
+    (rec,) = run_tasks(tasks, progress=False)
+    assert rec["status"] == "ok" and rec["metrics"]["thesis"] == "fig 25-27"
+    assert (tmp_path / "thesis_fig25-27_impedance.png").stat().st_size > 1000
