@@ -167,3 +167,44 @@ class SinusoidalBasis(PolynomialBasis):
     def outputs(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
         """Batched outputs (N, n_out)."""
         return (self.features(x) if phi is None else phi) @ P.T
+
+
+def _input_gradient_batch(z: np.ndarray, P: np.ndarray, order: int) -> np.ndarray:  # noqa: N803
+    """``d(W col^r(z)) / dz`` for a batch of regressors (B, n): (B, n_out, n)."""
+    from agents.features import _derivative_tables
+
+    red, mult = _derivative_tables(z.shape[1], order)
+    lower = col(z, order - 1) if order > 1 else np.ones((z.shape[0], 1), dtype=z.dtype)
+    # dcol/dz_j for every sample: (B, n, l) = mult_j * lower[:, red_j]
+    dcol = mult[None, :, :] * lower[:, red]
+    return np.einsum("ol,bjl->boj", P, dcol)
+
+
+def step_batch(basis: PolynomialBasis, x: np.ndarray, P: np.ndarray):  # noqa: N803
+    """Outputs (B, n_out) and direct derivatives (B, p) of a batch of regressors (B, n).
+
+    For the maps linear in their parameters (polynomial, sinusoidal) the derivative of
+    every output in its own row is the same feature vector, so one (B, p) array holds it.
+    """
+    if not basis.linear:
+        raise TypeError(
+            f"batched steps need a map linear in its parameters, got {type(basis).__name__}"
+        )
+    phi = basis.features(x)
+    return phi @ P.T, phi
+
+
+def input_gradient_batch(basis: PolynomialBasis, x: np.ndarray, P: np.ndarray, entries: slice):  # noqa: N803
+    """``dy/dx[entries]`` for a batch of regressors (B, n): (B, n_out, len(entries))."""
+    if isinstance(basis, SinusoidalBasis):
+        z = basis.augment(x)
+        gz = _input_gradient_batch(z, P, basis.order)
+        g = gz[:, :, : basis.n_x].copy()
+        k = basis._ent.size
+        phase = x[:, basis._ent] * basis._freq
+        chain = gz[:, :, basis.n_x : basis.n_x + k] * (basis._freq * np.cos(phase))[:, None, :]
+        chain -= gz[:, :, basis.n_x + k :] * (basis._freq * np.sin(phase))[:, None, :]
+        for i, j in enumerate(basis._ent):
+            g[:, :, j] += chain[:, :, i]
+        return g[:, :, entries]
+    return _input_gradient_batch(x, P, basis.order)[:, :, entries]

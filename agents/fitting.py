@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from agents.online import OnlineLearner
-from agents.recurrent import fill_regressor, free_run, sensitivity_step
+from agents.recurrent import fill_regressor, free_run, free_run_batch, sensitivity_step
 from agents.regressors import Lags
 from agents.results import FitResult
 
@@ -47,6 +47,12 @@ class DynamicProblem:
         scale = max(float(np.max(np.abs(y))) for _, y in recordings)
         self.limit = divergence_factor * (1.0 + scale)
         self.n_out = recordings[0][1].shape[1]
+        # equal-length recordings of a linear-in-parameters map run as one batch
+        lengths = {y.shape[0] for _, y in recordings}
+        self.batched = len(recordings) > 1 and len(lengths) == 1 and basis.linear
+        if self.batched:
+            self._u = np.stack([u for u, _ in recordings])
+            self._y = np.stack([y for _, y in recordings])
 
     def expand(self, theta: np.ndarray) -> np.ndarray:
         """Full flattened parameters from the fitted ones (all of them without a mask)."""
@@ -63,6 +69,13 @@ class DynamicProblem:
         """Half the sum of squared free-run errors; ``inf`` if a run diverges."""
         total = 0.0
         m = self.lags.max_lag
+        if self.batched:
+            run = free_run_batch(
+                self.basis, self._w(theta), self.lags, self._u, self._y, limit=self.limit
+            )
+            if run.diverged_at is not None:
+                return np.inf
+            return 0.5 * float(np.sum(np.abs(self._y[:, m:] - run.y[:, m:]) ** 2))
         for u, y in self.recordings:
             run = free_run(self.basis, self._w(theta), self.lags, u, y, limit=self.limit)
             if run.diverged_at is not None:
@@ -77,14 +90,27 @@ class DynamicProblem:
         a = np.zeros((theta.size, theta.size), dtype=theta.dtype)
         b = np.zeros(theta.size, dtype=theta.dtype)
         total = 0.0
-        for u, y in self.recordings:
-            run = free_run(self.basis, w, self.lags, u, y, jacobian=True, limit=self.limit)
+        if self.batched:
+            run = free_run_batch(
+                self.basis, w, self.lags, self._u, self._y, jacobian=True, limit=self.limit
+            )
+            runs = [(run.y[i], run.jacobian[i], self._y[i]) for i in range(self._y.shape[0])]
             if run.diverged_at is not None:
                 raise FloatingPointError(
                     f"the free run diverged at sample {run.diverged_at} at the current weights"
                 )
-            e = (y[m:] - run.y[m:]).reshape(-1)
-            jac = run.jacobian[m:].reshape(-1, w.size)
+        else:
+            runs = []
+            for u, y in self.recordings:
+                one = free_run(self.basis, w, self.lags, u, y, jacobian=True, limit=self.limit)
+                if one.diverged_at is not None:
+                    raise FloatingPointError(
+                        f"the free run diverged at sample {one.diverged_at} at the current weights"
+                    )
+                runs.append((one.y, one.jacobian, y))
+        for y_sim, jacobian, y in runs:
+            e = (y[m:] - y_sim[m:]).reshape(-1)
+            jac = jacobian[m:].reshape(-1, w.size)
             if self.mask is not None:
                 jac = jac[:, self.mask]
             with np.errstate(over="ignore", invalid="ignore"):
@@ -100,14 +126,19 @@ def windows(recordings, max_lag: int, horizon: int) -> list:
     """Cut recordings into windows of ``max_lag + horizon`` samples, every ``horizon``.
 
     Each window is a recording of its own, simulated from its first ``max_lag`` measured
-    samples: the free-run error over ``horizon`` steps (multiple shooting).
+    samples: the free-run error over ``horizon`` steps (multiple shooting). Windows cut
+    short by a recording's end are dropped (unless no full one exists), so the rest share
+    one length and run as one batch.
     """
     out = []
+    length = max_lag + horizon
     for u, y in recordings:
         for start in range(0, y.shape[0] - max_lag - 1, horizon):
-            stop = min(start + max_lag + horizon, y.shape[0])
+            stop = min(start + length, y.shape[0])
             out.append((u[start:stop], y[start:stop]))
-    return out
+    full = [w for w in out if w[1].shape[0] == length]
+    # equal lengths run as one batch: drop the short tail windows when others exist
+    return full if full else out
 
 
 def fit_online(

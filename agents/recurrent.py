@@ -130,3 +130,53 @@ def sensitivity_step(
         # lag-major stack [S_k; S_{k-1}; ...] matches the layout of the y entries of x
         past = jac[k - lags.ny + 1 : k + 1][::-1].reshape(lags.ny * n_out, -1)
         s += g @ past
+
+
+def free_run_batch(
+    basis,
+    P: np.ndarray,  # noqa: N803
+    lags: Lags,
+    u: np.ndarray,
+    y_init: np.ndarray,
+    jacobian: bool = False,
+    limit: float = np.inf,
+) -> FreeRun:
+    """:func:`free_run` of B equal-length recordings at once (one numpy call per step).
+
+    ``u`` (B, N, n_in), ``y_init`` (B, >= max_lag, n_out); the result's ``y`` is
+    (B, N, n_out), ``jacobian`` (B, N, n_out, n_out * p), and ``diverged_at`` the first
+    sample at which any recording diverged (None if none did). For output maps linear in
+    their parameters; multiple shooting runs its windows through it.
+    """
+    from agents.basis import input_gradient_batch, step_batch
+
+    n_b, n_samples, m = u.shape[0], u.shape[1], lags.max_lag
+    n_out, n_p = P.shape
+    dtype = np.result_type(P, u, y_init)
+    y = np.full((n_b, n_samples, n_out), np.nan, dtype=dtype)
+    y[:, :m] = y_init[:, :m]
+    jac = np.zeros((n_b, n_samples, n_out, n_out * n_p), dtype=dtype) if jacobian else None
+    x = np.empty((n_b, lags.n), dtype=dtype)
+    x[:, 0] = 1.0
+    ys, n_y = lags.y_slice, lags.ny * n_out
+    diverged = None
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(m - 1, n_samples - 1):
+            if lags.ny:  # lag-major, newest first, as fill_regressor
+                x[:, ys] = y[:, k - lags.ny + 1 : k + 1][:, ::-1].reshape(n_b, n_y)
+            if lags.nu:
+                x[:, ys.stop :] = u[:, k - lags.nu + 1 : k + 1][:, ::-1].reshape(n_b, -1)
+            y_next, phi = step_batch(basis, x, P)
+            if not (np.abs(y_next) < limit).all():
+                diverged = k + 1
+                break
+            y[:, k + 1] = y_next
+            if jac is not None:
+                s = jac[:, k + 1]
+                for o in range(n_out):
+                    s[:, o, o * n_p : (o + 1) * n_p] = phi
+                if lags.ny:
+                    g = input_gradient_batch(basis, x, P, ys)  # (B, n_out, ny * n_out)
+                    past = jac[:, k - lags.ny + 1 : k + 1][:, ::-1].reshape(n_b, n_y, -1)
+                    s += np.einsum("boj,bjq->boq", g, past)
+    return FreeRun(y=y, jacobian=jac, diverged_at=diverged)

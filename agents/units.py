@@ -229,6 +229,7 @@ class HONU:
         epochs: int = 1,
         jacobian: str = "exact",
         init: str = "auto",
+        horizon: int | None = None,
     ) -> FitResult:
         """Fit the weights on one recording or a list of recordings.
 
@@ -251,6 +252,11 @@ class HONU:
         jacobian : {"exact", "static"}
             Online dynamic mode only: the recurrent sensitivity or the thesis's
             ``col^r(xhat_k)``.
+        horizon : int, optional
+            Dynamic batch fits only: minimize the free-run error over windows of
+            ``horizon`` samples, each started from its measured values (multiple
+            shooting), run as one batch (much faster than one long free run, and robust
+            to slowly drifting models); None: the whole records.
         init : {"auto", "static", "current"}
             Starting weights. ``"auto"``: a dynamic batch fit starts from the static
             least-squares solution (an ECV-HONU: every batch fit from scratch starts from
@@ -278,11 +284,22 @@ class HONU:
             self._fit_scaling(recs)
         recs = [self._inward(ui, yi) for ui, yi in recs]
         online = isinstance(learners, OnlineLearner)
+        if horizon is not None:
+            if mode != "dynamic" or online:
+                raise ValueError("horizon applies to dynamic batch fits (mode='dynamic', L-M)")
+            if (
+                isinstance(horizon, bool)
+                or not isinstance(horizon, (int, np.integer))
+                or horizon < 1
+            ):
+                raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
         if init == "static" or (init == "auto" and self._starts_from_static(mode, online)):
             self._weights = self._static_least_squares(recs)
         if online:
             result = self._fit_online(recs, learners, mode, epochs, jacobian)
         else:
+            if horizon is not None:
+                recs = windows(recs, self.max_lag, int(horizon))
             result = self._fit_batch(recs, learners, mode)
         self._weights = result.theta.reshape(self.weights.shape).astype(self.dtype)
         if result.support is not None:

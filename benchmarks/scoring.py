@@ -85,6 +85,7 @@ UNITS = {
     "SIN-LNU": lambda ny, nu: SinusoidalHONU(1, ny, nu),
     "SIN-LNU(2,2)": lambda ny, nu: SinusoidalHONU(1, 2, 2),
     "SIN-LNU(3,3)": lambda ny, nu: SinusoidalHONU(1, 3, 3),
+    "SIN-LNU(6,4)": lambda ny, nu: SinusoidalHONU(1, 6, 4),
 }
 
 LEARNERS = {
@@ -119,11 +120,13 @@ def score_unit(
     n_test: int = 1500,
     horizons: tuple[int, ...] = (20, 100),
     noise: float = 0.0,
+    horizon: int | None = None,
 ) -> dict[str, Any]:
     """Fit ``unit`` with ``learner`` in ``mode`` on ``plant``; score it on the test record.
 
     ``noise`` adds Gaussian noise of ``noise * std(y)`` to the training outputs (seeded);
-    the test record stays noise-free. Returns one-step, free-run (or the divergence
+    the test record stays noise-free. ``horizon`` trains a dynamic L-M fit on windows of
+    that many samples (multiple shooting). Returns one-step, free-run (or the divergence
     sample) and H-step NRMSE, fit seconds and microseconds per training sample.
     """
     if unit not in UNITS:
@@ -137,7 +140,7 @@ def score_unit(
         y = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
     model: HONU = UNITS[unit](spec["ny"], spec["nu"])
     start = time.perf_counter()
-    result = model.fit(u, y, learner=LEARNERS[learner](), mode=mode)
+    result = model.fit(u, y, learner=LEARNERS[learner](), mode=mode, horizon=horizon)
     fit_seconds = time.perf_counter() - start
     m = model.max_lag
     real = not spec.get("complex")

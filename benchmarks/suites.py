@@ -94,6 +94,24 @@ def units(size: str = "full") -> list[Task]:
             tasks.append(_unit_task("units", unit, learner, mode, plant, seed, n_train, n_test))
     for learner, mode in (("LM", "dynamic"), ("RLS", "static")):
         tasks.append(_unit_task("units", "CV-LNU", learner, mode, "impedance", 0, n_train, n_test))
+    # the research unit on the sinusoidal plants (4000 training samples): noise-free and
+    # with output noise, on the whole records and on 400-sample windows (multiple shooting)
+    research = product(
+        ("SIN-LNU(2,2)", "SIN-LNU(3,3)", "SIN-LNU(6,4)"),
+        ("pendulum", "p_pendulum"),
+        (0.0, 0.01, 0.05),
+        (None, 400),
+    )
+    n_research = (4000, 2000) if size == "full" else (600, 300)
+    for unit, plant, noise, horizon in research:
+        if size != "full" and (unit != "SIN-LNU(2,2)" or noise or horizon is None):
+            continue
+        task = _unit_task("units", unit, "LM", "dynamic", plant, 0, *n_research)
+        name = task.name + (f", output noise {noise:g}" if noise else "")
+        name += f", windows of {horizon}" if horizon else ""
+        tasks.append(
+            Task("units", name, task.function, {**task.kwargs, "noise": noise, "horizon": horizon})
+        )
     for seed in seeds:
         tasks.append(
             Task(

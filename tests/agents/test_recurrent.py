@@ -90,3 +90,39 @@ def test_static_jacobian_is_col_of_the_measured_regressors():
         unit.weights = w
         pred = unit.predict(u, y)[2:]
         np.testing.assert_allclose(pred, phi @ w[0], rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "order, ny, nu, n_out, n_in, sinusoids",
+    [(3, 2, 2, 1, 1, False), (2, 2, 1, 2, 2, False), (2, 2, 1, 1, 1, True)],
+)
+def test_batched_free_run_equals_one_run_per_recording(order, ny, nu, n_out, n_in, sinusoids):
+    from agents.basis import SinusoidalBasis
+    from agents.recurrent import free_run_batch
+
+    rng = np.random.default_rng(5)
+    lags = Lags(ny, nu, n_out, n_in)
+    basis = SinusoidalBasis(order, lags.n, [1, 2]) if sinusoids else PolynomialBasis(order, lags.n)
+    w = 0.05 * rng.normal(size=(n_out, basis.n_params))
+    w[:, 1 : 1 + n_out] += 0.5 * np.eye(n_out)
+    u = rng.uniform(-1, 1, (3, 40, n_in))
+    y0 = rng.uniform(-0.3, 0.3, (3, lags.max_lag, n_out))
+    batch = free_run_batch(basis, w, lags, u, y0, jacobian=True)
+    for i in range(3):
+        one = free_run(basis, w, lags, u[i], y0[i], jacobian=True)
+        np.testing.assert_allclose(batch.y[i], one.y, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(batch.jacobian[i], one.jacobian, rtol=1e-10, atol=1e-12)
+
+
+def test_multiple_shooting_fit_recovers_a_known_unit_and_checks_its_horizon():
+    from agents import CNU
+    from tests.agents.test_units import known_cnu_data, known_cnu_weights
+
+    u, y = known_cnu_data(np.random.default_rng(1))
+    unit = CNU(ny=2, nu=1)
+    unit.fit(u, y, mode="dynamic", horizon=50)
+    np.testing.assert_allclose(unit.weights[0], known_cnu_weights(unit), atol=1e-8)
+    with pytest.raises(ValueError, match="horizon applies to dynamic batch fits"):
+        unit.fit(u, y, horizon=50)
+    with pytest.raises(ValueError, match="horizon must be a positive integer"):
+        unit.fit(u, y, mode="dynamic", horizon=0)
