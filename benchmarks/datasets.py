@@ -138,12 +138,13 @@ TEST_NAMES = {
 }
 
 MODELS = {
-    # name: (order, ny, nu, mode)
-    "ARX (LNU, static)": (1, 4, 4, "static"),
-    "LNU dynamic": (1, 4, 4, "dynamic"),
-    "QNU static": (2, 3, 3, "static"),
-    "QNU dynamic": (2, 3, 3, "dynamic"),
-    "CNU static": (3, 3, 3, "static"),
+    # name: (order, ny, nu, mode, horizon of the multiple-shooting windows or None)
+    "ARX (LNU, static)": (1, 4, 4, "static", None),
+    "LNU dynamic": (1, 4, 4, "dynamic", None),
+    "QNU static": (2, 3, 3, "static", None),
+    "QNU dynamic": (2, 3, 3, "dynamic", None),
+    "CNU static": (3, 3, 3, "static", None),
+    "CNU(2,2) dynamic, windows of 200": (3, 2, 2, "dynamic", 200),
 }
 
 
@@ -152,12 +153,14 @@ def score_on(name: str, model: str, directory: str | None = None, max_train: int
     from agents import HONU, LevenbergMarquardt
 
     bench = load(name, directory)
-    order, ny, nu, mode = MODELS[model]
+    order, ny, nu, mode, horizon = MODELS[model]
     unit = HONU(order, ny, nu, normalize=True)
     train_u = [u[:max_train] for u, _ in bench.train]
     train_y = [y[:max_train] for _, y in bench.train]
     start = time.perf_counter()
-    unit.fit(train_u, train_y, mode=mode, learner=LevenbergMarquardt(max_epochs=20))
+    unit.fit(
+        train_u, train_y, mode=mode, horizon=horizon, learner=LevenbergMarquardt(max_epochs=30)
+    )
     seconds = time.perf_counter() - start
     scores = []
     for (u, y), label in zip(
