@@ -186,3 +186,49 @@ def read_episodes(directory: str | os.PathLike) -> list[Episode]:
     if not root.is_dir():
         raise FileNotFoundError(f"no episode directory at {str(root)!r}")
     return [read_episode(p) for p in sorted(root.glob("episode_*.npz"))]
+
+
+def export_minari(
+    episodes: str | os.PathLike | list[Episode],
+    dataset_id: str,
+    env: gym.Env | str | None = None,
+    description: str = "Episodes recorded by honu-gym's RolloutRecorder.",
+    algorithm_name: str = "unknown",
+):
+    """Write recorded episodes as a Minari dataset (the ``minari`` extra); return it.
+
+    ``dataset_id`` follows Minari's ``namespace/name-vN``; ``env`` (an id or env, by
+    default the episodes' env id) gives the dataset its spaces. The dataset is stored
+    under Minari's data path (``MINARI_DATASETS_PATH``).
+    """
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    eps = read_episodes(episodes) if not isinstance(episodes, list) else episodes
+    if not eps:
+        raise ValueError("no episodes to export")
+    if env is None:
+        if eps[0].env_id is None:
+            raise ValueError("the episodes carry no env id: pass env")
+        env = gym.make(eps[0].env_id, **eps[0].env_kwargs)
+    buffers = [
+        EpisodeBuffer(
+            id=i,
+            observations=e.observations,
+            actions=e.actions,
+            rewards=list(e.rewards),
+            terminations=list(e.terminated),
+            truncations=list(e.truncated),
+        )
+        for i, e in enumerate(eps)
+    ]
+    return minari.create_dataset_from_buffers(
+        dataset_id,
+        buffers,
+        env=env,
+        algorithm_name=algorithm_name,
+        description=description,
+        author="honu-gym",
+        author_email="honu-gym@localhost",
+        code_permalink="honu-gym",
+    )

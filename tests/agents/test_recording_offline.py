@@ -2,6 +2,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import gymnasium
 import numpy as np
@@ -156,3 +157,21 @@ def test_offline_errors_are_named(tmp_path):
         fit_episodes(LNU(1, 1), tmp_path, validation_fraction=1.0, progress=False)
     with pytest.raises(TypeError, match="learner must be an online learner or LevenbergMarquardt"):
         fit_episodes(LNU(1, 1), tmp_path, learner="fast", progress=False)
+
+
+def test_export_to_minari(tmp_path, monkeypatch):
+    minari = pytest.importorskip("minari")
+    pytest.importorskip("h5py")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    record_episodes(tmp_path / "eps", 3, steps=25)
+    from agents.recording import export_minari
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dataset = export_minari(tmp_path / "eps", "honu/second-order-random-v0")
+    assert dataset.total_episodes == 3 and dataset.total_steps == 75
+    loaded = minari.load_dataset("honu/second-order-random-v0")
+    first = next(loaded.iterate_episodes())
+    original = read_episodes(tmp_path / "eps")[0]
+    np.testing.assert_allclose(first.observations, original.observations)
+    np.testing.assert_allclose(first.actions, original.actions)
