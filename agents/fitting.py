@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from agents.batch import fit_batch
 from agents.online import OnlineLearner
 from agents.recurrent import fill_regressor, free_run, free_run_batch, sensitivity_step
 from agents.regressors import Lags
@@ -253,3 +254,72 @@ class NonlinearStaticProblem:
             a[block, block] = jo.conj().T @ jo
             b[block] = jo.conj().T @ e[:, o]
         return 0.5 * float(np.sum(np.abs(e) ** 2)), a, b
+
+
+def fit_dynamic(
+    basis, lags: Lags, weights: np.ndarray, trainable, recs: list, learners: list
+) -> FitResult:
+    """L-M on the free-run error from ``weights``; from an unstable start, on growing horizons.
+
+    ``trainable`` (bool, shape of weights, or None) restricts the fit to a sparse support.
+
+    When the starting weights already diverge in free run on the training data (or
+    their recurrent sensitivities overflow), the loss has no usable Jacobian. The fit
+    then runs on windows of ``H`` samples, each simulated from its own measured
+    initial values (multiple shooting), with H growing 4x per stage from 2 until a
+    stage's weights run stably on the whole records, which the last stage fits.
+    """
+    mask = None if trainable is None else trainable.ravel()
+    template = weights.copy()
+
+    def problem(records) -> DynamicProblem:
+        return DynamicProblem(basis, lags, records, mask=mask, template=template)
+
+    theta = weights.ravel().copy() if mask is None else weights.ravel()[mask]
+    full = problem(recs)
+    if np.isfinite(full.loss(theta)):
+        try:
+            return _expanded(fit_batch(full, theta, learners), full)
+        except FloatingPointError:  # sensitivities overflow: unstable, start on windows
+            pass
+    longest = max(u.shape[0] for u, _ in recs)
+    stages, horizon, result = [], 2, None
+    while horizon < longest:
+        windowed = problem(windows(recs, lags.max_lag, horizon))
+        if not np.isfinite(windowed.loss(theta)):
+            break  # even this horizon diverges from the current weights
+        try:
+            result = fit_batch(windowed, theta, learners)
+        except FloatingPointError:
+            break
+        theta = result.theta
+        stages.append(f"H={horizon}: " + ", ".join(result.learners))
+        if np.isfinite(full.loss(theta)):
+            break
+        horizon *= 4
+    finished = False
+    if np.isfinite(full.loss(theta)):
+        try:
+            result = fit_batch(full, theta, learners)
+            stages.append("full records: " + ", ".join(result.learners))
+            finished = True
+        except FloatingPointError:
+            pass
+    if not finished:
+        if result is None:
+            result = FitResult(theta=theta, loss=[np.inf], thetas=[theta.copy()])
+        result.status = "diverged"
+        result.message = (
+            f"the free run diverges on the whole records; fitted on windows up to "
+            f"H={horizon // 4 if stages else 0} samples"
+        )
+    result.learners = stages
+    return _expanded(result, full)
+
+
+def _expanded(result: FitResult, problem: DynamicProblem) -> FitResult:
+    """Map a masked fit's parameters back to full weights."""
+    result.theta = problem.expand(result.theta)
+    result.thetas = [problem.expand(t) for t in result.thetas]
+    result.mode = "dynamic"
+    return result

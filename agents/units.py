@@ -21,7 +21,7 @@ from agents.batch import (
     fit_batch,
 )
 from agents.features import n_features, term_names
-from agents.fitting import DynamicProblem, NonlinearStaticProblem, fit_online, windows
+from agents.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
 from agents.io import load_archive, save_archive
 from agents.online import ONLINE_LEARNERS, OnlineLearner
 from agents.recurrent import free_run
@@ -348,73 +348,9 @@ class HONU:
                     "ConjugateGradient and SequentialThreshold solve the static normal "
                     "equations; in dynamic mode use LevenbergMarquardt"
                 )
-            return self._fit_dynamic(recs, learners)
+            return fit_dynamic(self.basis, self.lags, self.weights, self.trainable, recs, learners)
         result = fit_batch(problem, self.weights.ravel().copy(), learners)
         result.mode = mode
-        return result
-
-    def _fit_dynamic(self, recs: list, learners: list) -> FitResult:
-        """L-M on the free-run error; from an unstable start, on growing horizons.
-
-        When the starting weights already diverge in free run on the training data (or
-        their recurrent sensitivities overflow), the loss has no usable Jacobian. The fit
-        then runs on windows of ``H`` samples, each simulated from its own measured
-        initial values (multiple shooting), with H growing 4x per stage from 2 until a
-        stage's weights run stably on the whole records, which the last stage fits.
-        """
-        mask = None if self.trainable is None else self.trainable.ravel()
-        template = self.weights.copy()
-
-        def problem(records) -> DynamicProblem:
-            return DynamicProblem(self.basis, self.lags, records, mask=mask, template=template)
-
-        theta = self.weights.ravel().copy() if mask is None else self.weights.ravel()[mask]
-        full = problem(recs)
-        if np.isfinite(full.loss(theta)):
-            try:
-                return self._expanded(fit_batch(full, theta, learners), full)
-            except FloatingPointError:  # sensitivities overflow: unstable, start on windows
-                pass
-        longest = max(u.shape[0] for u, _ in recs)
-        stages, horizon, result = [], 2, None
-        while horizon < longest:
-            windowed = problem(windows(recs, self.max_lag, horizon))
-            if not np.isfinite(windowed.loss(theta)):
-                break  # even this horizon diverges from the current weights
-            try:
-                result = fit_batch(windowed, theta, learners)
-            except FloatingPointError:
-                break
-            theta = result.theta
-            stages.append(f"H={horizon}: " + ", ".join(result.learners))
-            if np.isfinite(full.loss(theta)):
-                break
-            horizon *= 4
-        finished = False
-        if np.isfinite(full.loss(theta)):
-            try:
-                result = fit_batch(full, theta, learners)
-                stages.append("full records: " + ", ".join(result.learners))
-                finished = True
-            except FloatingPointError:
-                pass
-        if not finished:
-            if result is None:
-                result = FitResult(theta=theta, loss=[np.inf], thetas=[theta.copy()])
-            result.status = "diverged"
-            result.message = (
-                f"the free run diverges on the whole records; fitted on windows up to "
-                f"H={horizon // 4 if stages else 0} samples"
-            )
-        result.learners = stages
-        return self._expanded(result, full)
-
-    @staticmethod
-    def _expanded(result: FitResult, problem: DynamicProblem) -> FitResult:
-        """Map a masked fit's parameters back to full weights."""
-        result.theta = problem.expand(result.theta)
-        result.thetas = [problem.expand(t) for t in result.thetas]
-        result.mode = "dynamic"
         return result
 
     def _fit_online(self, recs, learner, mode, epochs, jacobian) -> FitResult:
