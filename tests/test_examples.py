@@ -1,0 +1,47 @@
+"""The examples run end to end (shortened where they take arguments)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def run(script, *args, cwd):
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / script), *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc.stdout
+
+
+def test_identify_plant(tmp_path):
+    out = run("identify_plant.py", cwd=tmp_path)
+    assert "y(k) = 1.3050 y(k-1) - 0.6049 y(k-2) + 0.1628 u1(k-1) + 0.1374 u1(k-2)" in out
+
+
+def test_sb3_identify(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    out = run("sb3_identify.py", "--steps", "400", "--algo", "PPO", "--out", "u.honu", cwd=tmp_path)
+    assert "saved the identified unit" in out and (tmp_path / "u.honu").is_file()
+
+
+def test_rl_on_model(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    out = run(
+        "rl_on_model.py",
+        "--real-steps",
+        "400",
+        "--agent-steps",
+        "300",
+        "--algo",
+        "PPO",
+        cwd=tmp_path,
+    )
+    assert '"on_model"' in out and '"on_plant"' in out
