@@ -240,9 +240,10 @@ class HONU:
         y : array (N,) or (N, n_outputs), or a list of them
             Measured outputs, aligned with u (``y[k+1]`` follows ``u[k]``).
         learner : optional
-            A batch learner (:class:`LevenbergMarquardt`, :class:`ConjugateGradient`), a
-            list of them run in order (L-M then CG, as the thesis), or an online learner
-            (:class:`GD`, :class:`NGD`, :class:`RLS`, :class:`Adam`). Default: L-M.
+            A batch learner (:class:`LevenbergMarquardt`, :class:`ConjugateGradient`,
+            :class:`SequentialThreshold` for a sparse static fit), a list of them run in
+            order (L-M then CG, as the thesis), or an online learner (:class:`GD`,
+            :class:`NGD`, :class:`RLS`, :class:`Adam`). Default: L-M.
         mode : {"static", "dynamic"}
             Static: minimize the one-step error (measured output lags). Dynamic:
             minimize the free-run error (the unit's own outputs fed back), by the
