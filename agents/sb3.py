@@ -24,7 +24,8 @@ class IdentifierCallback(BaseCallback):
 
     The step's true next observation is ``infos[i]["terminal_observation"]`` when the
     episode ended (SB3's vector env has already reset it). Logs ``identifier/nrmse`` and
-    ``identifier/abs_error`` (means over sub-environments, every step) to SB3's logger.
+    ``identifier/abs_error`` to SB3's logger: means over the sub-environments and over the
+    steps since the last dump (one value per rollout).
 
     Parameters
     ----------
@@ -85,6 +86,6 @@ class IdentifierCallback(BaseCallback):
         if errs:
             self.errors.append(float(np.mean(errs)))
             self.nrmse.append(float(np.mean(scores)))
-            self.logger.record("identifier/abs_error", self.errors[-1])
-            self.logger.record("identifier/nrmse", self.nrmse[-1])
+            self.logger.record_mean("identifier/abs_error", self.errors[-1])
+            self.logger.record_mean("identifier/nrmse", self.nrmse[-1])
         return True

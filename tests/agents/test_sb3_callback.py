@@ -8,18 +8,25 @@ from agents import CNU, NGD, RLS
 sb3 = pytest.importorskip("stable_baselines3")
 
 
-def test_callback_identifies_from_sb3_rollouts_and_logs():
+def test_callback_identifies_from_sb3_rollouts_and_logs(tmp_path):
+    import csv
+
+    from stable_baselines3.common.logger import configure
+
     from agents.sb3 import IdentifierCallback
 
     env = gymnasium.make("honu_gym/TorsionalPendulum-v0", normalize_actions=True)
     unit = CNU(ny=2, nu=2)
     callback = IdentifierCallback(unit, RLS(delta=1e-6))
     model = sb3.PPO("MlpPolicy", env, n_steps=256, batch_size=64, n_epochs=1, seed=0, verbose=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(total_timesteps=1024, callback=callback)
+    with open(tmp_path / "progress.csv") as f:
+        logged = [float(row["identifier/abs_error"]) for row in csv.DictReader(f)]
+    assert len(logged) >= 3 and logged[-1] < logged[0]  # the error SB3 logged falls
     errors = np.array(callback.errors)
     assert len(errors) > 900
     assert np.mean(errors[-200:]) < 0.2 * np.mean(errors[:100])
-    assert "identifier/nrmse" in model.logger.name_to_value or callback.nrmse
     assert unit.learner.n_updates > 900
 
 
