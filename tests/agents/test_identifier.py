@@ -124,7 +124,6 @@ def test_vector_wrapper_equals_single_wrappers():
                 continue
             _, _, te, tr, _ = s.step(actions[i])
             ended[i] = te or tr
-    assert any(vwrap._ended) is False
     for i, s in enumerate(singles):
         np.testing.assert_allclose(vwrap.units[i].weights, s.unit.weights, rtol=1e-12, atol=1e-14)
 

@@ -126,18 +126,18 @@ def test_offline_online_training_stops_early_and_keeps_the_best(tmp_path, capsys
     )
     scores = result.validation_nrmse
     assert scores[result.best_epoch] == min(scores)
-    assert result.stopped.startswith("no validation improvement") or result.stopped.startswith(
-        "reached"
-    )
+    epochs_run = len(scores) - 1
+    if result.stopped.startswith("no validation improvement"):
+        assert epochs_run == result.best_epoch + 3  # stopped `patience` epochs after the best
+    else:
+        assert result.stopped == "reached max_epochs=40" and epochs_run == 40
     assert "epoch 1: validation NRMSE" in capsys.readouterr().err
-    # the unit holds the best epoch's weights: its validation score is the best one
-    val = [
-        episode_signals(e)
-        for i, e in enumerate(read_episodes(tmp_path))
-        if i in result.validation_episodes
-    ]
-    sim = unit.simulate(*val[0])
-    assert np.all(np.isfinite(sim))
+    # the unit holds the best epoch's weights: their validation score is the best one
+    from agents.offline import _validation_nrmse
+
+    episodes = read_episodes(tmp_path)
+    val = [episode_signals(episodes[i]) for i in result.validation_episodes]
+    assert _validation_nrmse(unit, val) == pytest.approx(scores[result.best_epoch])
 
 
 def test_offline_dynamic_lm(tmp_path):
