@@ -174,6 +174,7 @@ def fit_online(
     if mode == "static":
         prepared = [lags.matrix(u, y) for u, y in recordings]
     errors: list[np.ndarray] = []
+    diverged: list[tuple[int, int]] = []
     for _ in range(epochs):
         errors = []
         if mode == "static":
@@ -184,14 +185,19 @@ def fit_online(
                     P, _ = learner.update(P, direct, e)  # noqa: N806
                     errors.append(e)
         else:
-            for u, y in recordings:
+            for i, (u, y) in enumerate(recordings):
                 yhat = np.array(y, dtype=np.result_type(P, y))
                 yhat[m:] = np.nan
                 x = np.empty(lags.n, dtype=yhat.dtype)
                 jac = np.zeros((len(y), n_out, n_out * n_p), dtype=yhat.dtype)
+                limit = 1e3 * (1.0 + float(np.max(np.abs(y))))
                 for k in range(m - 1, len(y) - 1):
                     fill_regressor(x, lags, yhat, u, k)
-                    yhat[k + 1], direct = basis.step(x, P)
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        yhat[k + 1], direct = basis.step(x, P)
+                    if not (np.abs(yhat[k + 1]) < limit).all():
+                        diverged.append((i, k + 1))  # the free run left the data's range
+                        break
                     e = y[k + 1] - yhat[k + 1]
                     if jacobian == "exact":
                         sensitivity_step(jac, k, direct, x, P, basis, lags)
@@ -209,6 +215,13 @@ def fit_online(
     result.n_refused = learner.n_refused - refused_before
     result.status = "completed"
     result.message = f"{epochs} online pass(es); {result.n_refused} update(s) refused"
+    if diverged:
+        rec, sample = diverged[-1]
+        result.status = "diverged"
+        result.message += (
+            f"; the free run diverged {len(diverged)} time(s), last in recording {rec} at "
+            f"sample {sample} (adaptation on it stopped there)"
+        )
     result.learners.append(f"{type(learner).__name__}({epochs} passes)")
     result.seconds = time.perf_counter() - start
     return result

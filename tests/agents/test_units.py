@@ -252,3 +252,12 @@ def test_online_learning_continues_with_the_same_learner(eq49_data):
     n_first = learner.n_updates
     unit.fit(u[700:], y[700:], learner=learner)
     assert learner.n_updates == n_first + (800 - 2)
+
+
+def test_online_dynamic_fit_reports_a_diverging_free_run(eq49_data):
+    u, y = eq49_data
+    unit = LNU(ny=2, nu=2, n_inputs=1, n_outputs=1)
+    unit.weights = [0.0, 2.5, 0.0, 0.0, 0.0]  # y(k+1) = 2.5 y(k): the free run explodes
+    with np.errstate(all="raise"):  # no overflow happens: divergence is caught first
+        result = unit.fit(u, 10 * y + 1.0, learner=GD(mu=1e-9), mode="dynamic")
+    assert result.status == "diverged" and "the free run diverged 1 time(s)" in result.message
