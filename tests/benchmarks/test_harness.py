@@ -80,8 +80,10 @@ def test_dask_backend_gives_the_same_records_as_local():
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
-        with distributed.Client(cluster) as client:
-            remote = run_tasks(tasks, backend="dask", scheduler=client, progress=False)
+        # the address, as `honu-bench --backend dask --scheduler ADDRESS` passes it
+        remote = run_tasks(
+            tasks, backend="dask", scheduler=cluster.scheduler_address, progress=False
+        )
     assert [r["name"] for r in remote] == [r["name"] for r in local]
     for a, b in zip(local, remote, strict=True):
         assert strip_timing(a["metrics"]) == strip_timing(b["metrics"])
