@@ -20,6 +20,11 @@ import numpy as np
 from agents.features import col, col_one, n_features, output_gradient
 
 
+def shared_direct(c: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+    """``dy_o/dP_o = c`` for every output row of P, as (n_out, p) without copying c."""
+    return c[None, :] if P.shape[0] == 1 else np.broadcast_to(c, P.shape)
+
+
 class PolynomialBasis:
     """``y = W col^r(x)`` (thesis eq 4), ``P = W`` (n_out, l), ``l = C(n + r - 1, r)``."""
 
@@ -36,7 +41,7 @@ class PolynomialBasis:
     def step(self, x: np.ndarray, P: np.ndarray):  # noqa: N803
         """Outputs ``W col(x)`` and their derivative ``col(x)`` for every output row."""
         c = col_one(x, self.order)
-        return P @ c, c[None, :] if P.shape[0] == 1 else np.broadcast_to(c, P.shape)
+        return P @ c, shared_direct(c, P)
 
     def input_gradient(self, x: np.ndarray, P: np.ndarray, entries: slice) -> np.ndarray:  # noqa: N803
         """``d(W col(x)) / dx[entries]``, shape (n_out, len(entries))."""

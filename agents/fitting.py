@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from agents.basis import shared_direct
 from agents.batch import fit_batch
 from agents.online import OnlineLearner
 from agents.recurrent import fill_regressor, free_run, free_run_batch, sensitivity_step
@@ -66,52 +67,46 @@ class DynamicProblem:
     def _w(self, theta: np.ndarray) -> np.ndarray:
         return self.expand(theta).reshape(self.n_out, -1)
 
-    def loss(self, theta: np.ndarray) -> float:
-        """Half the sum of squared free-run errors; ``inf`` if a run diverges."""
-        total = 0.0
-        m = self.lags.max_lag
+    def _runs(self, theta: np.ndarray, jacobian: bool):
+        """``[(y_sim, S, y), ...]`` per recording (one batch when batched); None on divergence."""
+        w = self._w(theta)
         if self.batched:
             run = free_run_batch(
-                self.basis, self._w(theta), self.lags, self._u, self._y, limit=self.limit
+                self.basis, w, self.lags, self._u, self._y, jacobian=jacobian, limit=self.limit
             )
             if run.diverged_at is not None:
-                return np.inf
-            return 0.5 * float(np.sum(np.abs(self._y[:, m:] - run.y[:, m:]) ** 2))
+                return None
+            jac = run.jacobian if jacobian else [None] * len(self._y)
+            return list(zip(run.y, jac, self._y, strict=True))
+        runs = []
         for u, y in self.recordings:
-            run = free_run(self.basis, self._w(theta), self.lags, u, y, limit=self.limit)
+            run = free_run(self.basis, w, self.lags, u, y, jacobian=jacobian, limit=self.limit)
             if run.diverged_at is not None:
-                return np.inf
-            total += 0.5 * float(np.sum(np.abs(y[m:] - run.y[m:]) ** 2))
-        return total
+                return None
+            runs.append((run.y, run.jacobian, y))
+        return runs
+
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared free-run errors; ``inf`` if a run diverges."""
+        runs = self._runs(theta, jacobian=False)
+        if runs is None:
+            return np.inf
+        m = self.lags.max_lag
+        return sum(0.5 * float(np.sum(np.abs(y[m:] - y_sim[m:]) ** 2)) for y_sim, _, y in runs)
 
     def normal_equations(self, theta: np.ndarray):
         """``(loss, J^H J, J^H e)`` with the recurrent Jacobian J."""
+        runs = self._runs(theta, jacobian=True)
+        if runs is None:
+            raise FloatingPointError("the free run diverges at the current weights")
         m = self.lags.max_lag
-        w = self._w(theta)
+        n_full = theta.size if self.mask is None else self.mask.size  # columns before masking
         a = np.zeros((theta.size, theta.size), dtype=theta.dtype)
         b = np.zeros(theta.size, dtype=theta.dtype)
         total = 0.0
-        if self.batched:
-            run = free_run_batch(
-                self.basis, w, self.lags, self._u, self._y, jacobian=True, limit=self.limit
-            )
-            runs = [(run.y[i], run.jacobian[i], self._y[i]) for i in range(self._y.shape[0])]
-            if run.diverged_at is not None:
-                raise FloatingPointError(
-                    f"the free run diverged at sample {run.diverged_at} at the current weights"
-                )
-        else:
-            runs = []
-            for u, y in self.recordings:
-                one = free_run(self.basis, w, self.lags, u, y, jacobian=True, limit=self.limit)
-                if one.diverged_at is not None:
-                    raise FloatingPointError(
-                        f"the free run diverged at sample {one.diverged_at} at the current weights"
-                    )
-                runs.append((one.y, one.jacobian, y))
         for y_sim, jacobian, y in runs:
             e = (y[m:] - y_sim[m:]).reshape(-1)
-            jac = jacobian[m:].reshape(-1, w.size)
+            jac = jacobian[m:].reshape(-1, n_full)
             if self.mask is not None:
                 jac = jac[:, self.mask]
             with np.errstate(over="ignore", invalid="ignore"):
@@ -173,6 +168,8 @@ def fit_online(
     m = lags.max_lag
     if mode == "static":
         prepared = [lags.matrix(u, y) for u, y in recordings]
+        if basis.linear:  # the features do not depend on P: compute them once, row-major
+            prepared = [(np.ascontiguousarray(basis.features(x)), t) for x, t in prepared]
     errors: list[np.ndarray] = []
     diverged: list[tuple[int, int]] = []
     for _ in range(epochs):
@@ -180,7 +177,10 @@ def fit_online(
         if mode == "static":
             for xs, targets in prepared:
                 for x, target in zip(xs, targets, strict=True):
-                    y_hat, direct = basis.step(x, P)
+                    if basis.linear:  # x holds the features: dy_o/dP_o = phi for every output
+                        y_hat, direct = P @ x, shared_direct(x, P)
+                    else:
+                        y_hat, direct = basis.step(x, P)
                     e = target - y_hat
                     P, _ = learner.update(P, direct, e)  # noqa: N806
                     errors.append(e)

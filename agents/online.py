@@ -27,11 +27,6 @@ def _check_rate(name: str, value: float, upper: float | None = None) -> float:
     return float(value)
 
 
-def _identity(a: np.ndarray) -> np.ndarray:
-    """``conj`` of a real array, without the copy ``np.conj`` makes."""
-    return a
-
-
 def _conj(a: np.ndarray) -> np.ndarray:
     """Complex conjugate; a real array is returned as it is (no copy)."""
     return np.conj(a) if np.iscomplexobj(a) else a
@@ -192,22 +187,22 @@ class RLS(OnlineLearner):
     def _increment(self, C, e):  # noqa: N803
         S, scale = self.state["R"], self.state["scale"]  # noqa: N806
         if np.iscomplexobj(S):
-            hemv, her, conj = scipy.linalg.blas.zhemv, scipy.linalg.blas.zher, np.conj
+            hemv, her = scipy.linalg.blas.zhemv, scipy.linalg.blas.zher
         else:
-            hemv, her, conj = scipy.linalg.blas.dsymv, scipy.linalg.blas.dsyr, _identity
+            hemv, her = scipy.linalg.blas.dsymv, scipy.linalg.blas.dsyr
         n_out = len(e)
         # S is C-ordered: S^T is the Fortran array BLAS works on, and the upper triangle of
         # S is the lower triangle of S^T. S^T = conj(S), so S c* = conj(S^T c).
         rc = np.empty_like(C, dtype=np.result_type(S, C))
         for o in range(n_out):
-            rc[o] = scale[o] * conj(hemv(1.0, S[o].T, C[o], lower=1))  # R c*
+            rc[o] = scale[o] * _conj(hemv(1.0, S[o].T, C[o], lower=1))  # R c*
         denom = self.lam + np.einsum("ij,ij->i", C, rc).real  # lam + c^T R c*
         dw = (rc / denom[:, None]) * e[:, None]  # dw = R_k c* e = R c* e / denom
 
         def commit() -> None:
             for o in range(n_out):
                 # R <- (R - (R c*)(R c*)^H / denom) / lam, as S -= ... / scale, scale /= lam
-                her(-1.0 / (denom[o] * scale[o]), conj(rc[o]), lower=1, a=S[o].T, overwrite_a=1)
+                her(-1.0 / (denom[o] * scale[o]), _conj(rc[o]), lower=1, a=S[o].T, overwrite_a=1)
             scale[:] /= self.lam
             for o in np.flatnonzero(scale > 1e100):  # fold the scale back before overflow
                 S[o] *= scale[o]

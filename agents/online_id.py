@@ -29,7 +29,7 @@ class _Stream:
         self.y_buf = np.zeros((max(ny, 1), n_out), dtype=dtype)
         self.u_buf = np.zeros((max(nu, 1), n_in), dtype=dtype)
         self.n_y = self.n_u = 0
-        self.pending: tuple | None = None  # (x, yhat, direct) between predict and observe
+        self.pending: tuple | None = None  # predict's results, kept until observe
 
 
 class _Score:
@@ -161,8 +161,9 @@ class OnlineIdentification:
         if lags.nu:
             x[lags.y_slice.stop :] = s.u_buf[: lags.nu].ravel()
         yhat, direct = unit.basis.step(x, unit.weights)
-        s.pending = (x, unit.weights, yhat, direct)
-        return self._outward(unit, yhat)
+        prediction = self._outward(unit, yhat)
+        s.pending = (x, unit.weights, yhat, direct, prediction)
+        return prediction
 
     @staticmethod
     def _outward(unit: HONU, z: np.ndarray) -> np.ndarray:
@@ -190,7 +191,7 @@ class OnlineIdentification:
             self._push_y(i, y)
             info.update(prediction=None, error=None, nrmse=None, n_updates=unit.learner.n_updates)
             return info
-        x, weights_then, yhat, direct = pending
+        x, weights_then, yhat, direct, prediction = pending
         z = np.asarray(y, dtype=unit.dtype)
         if unit.scaling is not None:
             z = (z - unit.scaling["y_mean"]) / unit.scaling["y_std"]
@@ -208,7 +209,6 @@ class OnlineIdentification:
                     info["novelty"] = detector.update(w_new - unit.weights)
                     info["novel"] = detector.is_novel
                 unit._weights = w_new
-        prediction = self._outward(unit, yhat)
         error = np.asarray(y) - prediction
         info.update(
             prediction=prediction,

@@ -73,12 +73,3 @@ def free_run_score(
     if np.any(bad):
         return FreeRunScore(nrmse=None, diverged_at=int(start + np.argmax(bad)))
     return FreeRunScore(nrmse=[float(v) for v in nrmse(y_sim, y, start)], diverged_at=None)
-
-
-def horizon_nrmse(predict_k: np.ndarray, y: np.ndarray, start: int) -> np.ndarray:
-    """NRMSE of a k-step-ahead prediction (``unit.predict(u, y, steps_ahead=H)``).
-
-    Every sample is predicted from measured data H steps earlier: the H-step sliding
-    window score, fair on chaotic plants where a full free run cannot stay in phase.
-    """
-    return nrmse(predict_k, y, start)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import gymnasium
@@ -10,14 +9,7 @@ import numpy as np
 
 import honu_gym
 from agents import CNU, NGD, RLS, HonuIdentifier, LearningEntropy, VectorHonuIdentifier
-
-
-def _time_steps(env, actions: np.ndarray) -> float:
-    env.reset(seed=0)
-    start = time.perf_counter()
-    for a in actions:
-        env.step(a)
-    return (time.perf_counter() - start) / len(actions)
+from benchmarks.plant_speed import seconds_per_step
 
 
 def wrapper_cost(n_steps: int = 3000, num_envs: int = 256, seed: int = 0) -> dict[str, Any]:
@@ -25,11 +17,12 @@ def wrapper_cost(n_steps: int = 3000, num_envs: int = 256, seed: int = 0) -> dic
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-2, 2, (n_steps, 1))
     make = lambda: gymnasium.make("honu_gym/TorsionalPendulum-v0", max_episode_steps=None)  # noqa: E731
-    bare = min(_time_steps(make(), actions) for _ in range(2))
+    bare = min(seconds_per_step(make(), actions) for _ in range(2))
     out: dict[str, Any] = {"bare_us": bare * 1e6}
     for name, learner in (("NGD", NGD), ("RLS", RLS)):
         wrapped = min(
-            _time_steps(HonuIdentifier(make(), CNU(6, 4), learner()), actions) for _ in range(2)
+            seconds_per_step(HonuIdentifier(make(), CNU(6, 4), learner()), actions)
+            for _ in range(2)
         )
         out[f"{name}_us"] = wrapped * 1e6
         out[f"{name}_ratio"] = wrapped / bare
@@ -40,7 +33,7 @@ def wrapper_cost(n_steps: int = 3000, num_envs: int = 256, seed: int = 0) -> dic
         vectorization_mode="vector_entry_point",
         max_episode_steps=None,
     )
-    out["vector_bare_us_per_env"] = _time_steps(vec, vec_actions) / num_envs * 1e6
+    out["vector_bare_us_per_env"] = seconds_per_step(vec, vec_actions) / num_envs * 1e6
     for shared in (True, False):
         vwrap = VectorHonuIdentifier(
             gymnasium.make_vec(
@@ -54,7 +47,7 @@ def wrapper_cost(n_steps: int = 3000, num_envs: int = 256, seed: int = 0) -> dic
             shared=shared,
         )
         key = "vector_shared_us_per_env" if shared else "vector_per_env_units_us_per_env"
-        out[key] = _time_steps(vwrap, vec_actions[:50]) / num_envs * 1e6
+        out[key] = seconds_per_step(vwrap, vec_actions[:50]) / num_envs * 1e6
     return out
 
 

@@ -14,15 +14,19 @@ import numpy as np
 import honu_gym  # noqa: F401 - registers the ids
 
 
+def seconds_per_step(env, actions) -> float:
+    """Reset ``env``, then time one ``env.step`` per action; return seconds per step."""
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    return (time.perf_counter() - start) / len(actions)
+
+
 def steps_per_second(env, n_steps: int, batch: int | None = None) -> float:
     """Time ``n_steps`` calls of ``env.step`` with a fixed action; return plant steps per second."""
-    env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    start = time.perf_counter()
-    for _ in range(n_steps):
-        env.step(action)
-    elapsed = time.perf_counter() - start
-    return n_steps * (batch or 1) / elapsed
+    return (batch or 1) / seconds_per_step(env, [action] * n_steps)
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:

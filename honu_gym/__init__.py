@@ -52,7 +52,9 @@ __version__ = "0.1.0"
 ENVIRONMENTS = {
     "TorsionalPendulum-v0": ("pendulum:TorsionalPendulumEnv", "torsional_pendulum_vector", 200),
     "PControlledPendulum-v0": (
-        "pendulum:PControlledPendulumEnv", "p_controlled_pendulum_vector", 200,
+        "pendulum:PControlledPendulumEnv",
+        "p_controlled_pendulum_vector",
+        200,
     ),
     "PlanarManipulator-v0": ("manipulator:PlanarManipulatorEnv", "planar_manipulator_vector", 500),
     "Impedance-v0": ("linear:ImpedanceEnv", "impedance_vector", 1800),

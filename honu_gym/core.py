@@ -8,6 +8,7 @@ vector of N plants equals N single environments seeded alike.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Callable
 
@@ -98,8 +99,6 @@ def params_with_overrides(cls: type, params: Any, overrides: dict[str, Any]) -> 
 
     Lets ``gymnasium.make(id, m=0.5)`` set one physical constant. Unknown names raise.
     """
-    import dataclasses
-
     base = cls() if params is None else params
     if not isinstance(base, cls):
         raise TypeError(f"params must be a {cls.__name__}, got {type(params).__name__}")

@@ -233,8 +233,14 @@ class PlanarManipulator(Plant):
         if self.drive == "joint1":
             u = np.concatenate([u, np.zeros_like(u)], axis=1)
         return integrate(
-            manipulator_dynamics, t, x, u, (self.params, self.payload), self.dt,
-            self.substeps, self.integrator,
+            manipulator_dynamics,
+            t,
+            x,
+            u,
+            (self.params, self.payload),
+            self.dt,
+            self.substeps,
+            self.integrator,
         )
 
     def output(self, x: np.ndarray) -> np.ndarray:

@@ -182,7 +182,13 @@ class PControlledPendulum(TorsionalPendulum):
     def transition(self, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Integrate the closed loop over one period with theta_d held."""
         return integrate(
-            p_controlled_dynamics, t, x, u, (self.params, self.kp), self.dt, self.substeps,
+            p_controlled_dynamics,
+            t,
+            x,
+            u,
+            (self.params, self.kp),
+            self.dt,
+            self.substeps,
             self.integrator,
         )
 

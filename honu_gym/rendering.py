@@ -13,9 +13,7 @@ def _pygame():
     try:
         import pygame
     except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ImportError(
-            "rendering needs pygame: pip install 'honu-gym[render]'"
-        ) from exc
+        raise ImportError("rendering needs pygame: pip install 'honu-gym[render]'") from exc
     return pygame
 
 

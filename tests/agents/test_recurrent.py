@@ -79,17 +79,24 @@ def test_divergence_is_reported_at_the_sample():
 
 
 def test_static_jacobian_is_col_of_the_measured_regressors():
+    from tests.agents.test_features import brute_force_col
+
     rng = np.random.default_rng(2)
     unit = HONU(order=3, ny=2, nu=2, n_inputs=1, n_outputs=1)
     u, y = rng.uniform(-1, 1, 50), rng.uniform(-1, 1, 50)
-    x, _ = unit.lags.matrix(u[:, None], y[:, None])
-    phi = unit.features(x)
+    # independent truth: the regressors written out by hand, their products by brute force
+    x = np.array([[1.0, y[k], y[k - 1], u[k], u[k - 1]] for k in range(1, 49)])
+    phi = brute_force_col(x, 3)
     w0 = rng.normal(size=unit.weights.shape)
     # the one-step prediction is linear in w: its derivative is phi whatever w is
     for w in (w0, 2 * w0 + 1):
         unit.weights = w
         pred = unit.predict(u, y)[2:]
         np.testing.assert_allclose(pred, phi @ w[0], rtol=1e-12)
+        bumped = w.copy()
+        bumped[0, 7] += 1e-3
+        unit.weights = bumped
+        np.testing.assert_allclose((unit.predict(u, y)[2:] - pred) / 1e-3, phi[:, 7], rtol=1e-8)
 
 
 @pytest.mark.parametrize(
