@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.features import col, col_one, n_features, output_gradient
+from agents.features import col, col_one, index_table, n_features, output_gradient
 
 
 def shared_direct(c: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
@@ -108,13 +108,17 @@ class ExponentialBasis(PolynomialBasis):
 
 
 class SinusoidalBasis(PolynomialBasis):
-    """A HONU over sines and cosines too: ``y = W col^r(z)``, linear in W.
+    """A HONU over sines and cosines too: ``y = W col^r(z) + V x_pass``, linear in [W, V].
 
-    ``z = [x, sin(a x_j), cos(a x_j)]`` for the chosen regressor entries j and
+    ``z = [A x, sin(a x_j), cos(a x_j)]`` for the chosen regressor entries j and
     frequencies a (thesis motivation: plants with sinusoidal nonlinearity), so
     ``col^r(z)`` holds the polynomial terms, the sinusoids and their products up to
-    order r. The input gradient follows the chain rule,
-    ``dy/dx_j = dy/dz_j + sum_a a (cos(a x_j) dy/dsin_ja - sin(a x_j) dy/dcos_ja)``.
+    order r. ``A`` is the identity by default; a unit for angle outputs passes the map
+    to output increments and inputs, and the latest outputs as ``x_pass`` (they then
+    enter linearly only, which keeps the map periodic in the angles). The input
+    gradient follows the chain rule,
+    ``dy/dx = (dy/dz_lin) A + sum_a a (cos(a x_j) dy/dsin_ja - sin(a x_j) dy/dcos_ja) e_j
+    + V e_pass``.
 
     Parameters
     ----------
@@ -126,48 +130,113 @@ class SinusoidalBasis(PolynomialBasis):
         Entries of x (>= 1) that get sinusoids.
     frequencies : sequence of float
         Frequencies a (rad per unit of the entry).
+    linear_map : array (n_lin, n), optional
+        ``A``; its first row must pick the constant (``A[0] = e_0``). Default: identity.
+    passthrough : sequence of int
+        Entries of x that enter linearly, outside ``col^r`` (default none).
+    degree_limits : sequence of (sequence of int, int)
+        ``(group, d)``: keep only the terms of ``col^r(z)`` of degree at most d in the
+        entries ``group`` of z (physical prior: a mechanism is linear in its torques, so
+        terms of higher degree in the inputs only extrapolate badly).
     """
 
-    def __init__(self, order: int, n: int, entries, frequencies=(1.0,)) -> None:
+    def __init__(
+        self,
+        order: int,
+        n: int,
+        entries,
+        frequencies=(1.0,),
+        linear_map=None,
+        passthrough=(),
+        degree_limits=(),
+    ) -> None:
         self.entries = np.asarray(entries, dtype=np.intp).reshape(-1)
         self.freqs = np.asarray(frequencies, dtype=float).reshape(-1)
-        if self.entries.size == 0 or self.entries.min() < 1 or self.entries.max() >= n:
-            raise ValueError(
-                f"entries must be regressor entries in 1..{n - 1}, got {list(self.entries)}"
-            )
+        self.passthrough = np.asarray(passthrough, dtype=np.intp).reshape(-1)
+        for name, idx in (("entries", self.entries), ("passthrough", self.passthrough)):
+            if idx.size and (idx.min() < 1 or idx.max() >= n):
+                raise ValueError(f"{name} must be regressor entries in 1..{n - 1}, got {list(idx)}")
+        if self.entries.size == 0:
+            raise ValueError("entries must name at least one regressor entry")
         if self.freqs.size == 0 or not np.all(np.isfinite(self.freqs)) or np.any(self.freqs == 0):
             raise ValueError(f"frequencies must be finite and non-zero, got {list(self.freqs)}")
+        self.linear_map = None
+        if linear_map is not None:
+            a = np.asarray(linear_map, dtype=float)
+            e0 = np.eye(1, n).ravel()
+            if a.ndim != 2 or a.shape[1] != n or not np.array_equal(a[0], e0):
+                raise ValueError(
+                    f"linear_map must be (n_lin, {n}) with the constant first (row e_0)"
+                )
+            self.linear_map = a
         self.n_x = n
+        self.n_lin = n if self.linear_map is None else self.linear_map.shape[0]
         n_sin = self.entries.size * self.freqs.size
-        super().__init__(order, n + 2 * n_sin)
+        super().__init__(order, self.n_lin + 2 * n_sin)
+        self.keep = None  # columns of col^r(z) kept under the degree limits
+        table = index_table(self.n, order)
+        keep = np.ones(table.shape[0], dtype=bool)
+        for group, limit in degree_limits:
+            keep &= np.isin(table, np.asarray(group, dtype=np.intp)).sum(axis=1) <= int(limit)
+        if not keep.all():
+            self.keep = np.flatnonzero(keep)
+            self.n_params = self.keep.size
+        self.n_poly = self.n_params
+        self.n_params = self.n_poly + self.passthrough.size
         # a x_j for every (frequency, entry) pair, frequency-major
         self._ent = np.tile(self.entries, self.freqs.size)
         self._freq = np.repeat(self.freqs, self.entries.size)
 
     def augment(self, x: np.ndarray) -> np.ndarray:
-        """``z = [x, sin(a x_j), cos(a x_j)]`` of regressors (N, n) or (n,)."""
+        """``z = [A x, sin(a x_j), cos(a x_j)]`` of regressors (N, n) or (n,)."""
         phase = x[..., self._ent] * self._freq
-        return np.concatenate([x, np.sin(phase), np.cos(phase)], axis=-1)
+        lin = x if self.linear_map is None else x @ self.linear_map.T
+        return np.concatenate([lin, np.sin(phase), np.cos(phase)], axis=-1)
 
     def features(self, x: np.ndarray) -> np.ndarray:
-        """``col^r(z(x))``, (N, l)."""
-        return col(self.augment(x), self.order)
+        """``[col^r(z(x)), x_pass]``, (N, p)."""
+        phi = col(self.augment(x), self.order)
+        if self.keep is not None:
+            phi = phi[..., self.keep]
+        if not self.passthrough.size:
+            return phi
+        return np.concatenate([phi, x[..., self.passthrough]], axis=-1)
 
     def step(self, x: np.ndarray, P: np.ndarray):  # noqa: N803
-        """Outputs ``W col(z)`` and their derivative ``col(z)``."""
-        return super().step(self.augment(x), P)
+        """Outputs ``P [col(z), x_pass]`` and their derivative ``[col(z), x_pass]``."""
+        c = col_one(self.augment(x), self.order)
+        if self.keep is not None:
+            c = c[self.keep]
+        if self.passthrough.size:
+            c = np.concatenate([c, x[self.passthrough]])
+        return P @ c, shared_direct(c, P)
+
+    def poly_weights(self, P: np.ndarray) -> np.ndarray:  # noqa: N803
+        """The weights of every term of ``col^r(z)``, zero where a degree limit drops one."""
+        if self.keep is None:
+            return P[:, : self.n_poly]
+        full = np.zeros((P.shape[0], n_features(self.n, self.order)), dtype=P.dtype)
+        full[:, self.keep] = P[:, : self.n_poly]
+        return full
+
+    def _chain(self, gz: np.ndarray, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+        """``dy/dx`` (..., n_out, n) from ``dy/dz`` (..., n_out, n_z) at regressors x (..., n)."""
+        lin = gz[..., : self.n_lin]
+        g = lin.copy() if self.linear_map is None else lin @ self.linear_map
+        k = self._ent.size
+        phase = x[..., None, self._ent] * self._freq
+        chain = gz[..., self.n_lin : self.n_lin + k] * (self._freq * np.cos(phase))
+        chain -= gz[..., self.n_lin + k :] * (self._freq * np.sin(phase))
+        for i, j in enumerate(self._ent):
+            g[..., j] += chain[..., i]
+        if self.passthrough.size:
+            g[..., self.passthrough] += P[:, self.n_poly :]
+        return g
 
     def input_gradient(self, x: np.ndarray, P: np.ndarray, entries: slice) -> np.ndarray:  # noqa: N803
-        """``dy/dx[entries]`` by the chain rule through the sinusoids."""
-        z = self.augment(x)
-        gz = output_gradient(z, P, self.order)  # (n_out, n_z)
-        g = gz[:, : self.n_x].copy()
-        k = self._ent.size
-        phase = x[self._ent] * self._freq
-        d_sin = gz[:, self.n_x : self.n_x + k] * (self._freq * np.cos(phase))
-        d_cos = gz[:, self.n_x + k :] * (-self._freq * np.sin(phase))
-        np.add.at(g, (slice(None), self._ent), d_sin + d_cos)
-        return g[:, entries]
+        """``dy/dx[entries]`` by the chain rule through ``A`` and the sinusoids."""
+        gz = output_gradient(self.augment(x), self.poly_weights(P), self.order)
+        return self._chain(gz, x, P)[:, entries]
 
     def outputs(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
         """Batched outputs (N, n_out)."""
@@ -202,14 +271,6 @@ def step_batch(basis: PolynomialBasis, x: np.ndarray, P: np.ndarray):  # noqa: N
 def input_gradient_batch(basis: PolynomialBasis, x: np.ndarray, P: np.ndarray, entries: slice):  # noqa: N803
     """``dy/dx[entries]`` for a batch of regressors (B, n): (B, n_out, len(entries))."""
     if isinstance(basis, SinusoidalBasis):
-        z = basis.augment(x)
-        gz = _input_gradient_batch(z, P, basis.order)
-        g = gz[:, :, : basis.n_x].copy()
-        k = basis._ent.size
-        phase = x[:, basis._ent] * basis._freq
-        chain = gz[:, :, basis.n_x : basis.n_x + k] * (basis._freq * np.cos(phase))[:, None, :]
-        chain -= gz[:, :, basis.n_x + k :] * (basis._freq * np.sin(phase))[:, None, :]
-        for i, j in enumerate(basis._ent):
-            g[:, :, j] += chain[:, :, i]
-        return g[:, :, entries]
+        gz = _input_gradient_batch(basis.augment(x), basis.poly_weights(P), basis.order)
+        return basis._chain(gz, x, P)[:, :, entries]
     return _input_gradient_batch(x, P, basis.order)[:, :, entries]

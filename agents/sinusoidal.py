@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+import numpy as np
+
 from agents.basis import PolynomialBasis, SinusoidalBasis
 from agents.units import HONU
 
@@ -27,6 +29,18 @@ class SinusoidalHONU(HONU):
         that get ``sin`` and ``cos``; default every output-lag entry.
     frequencies : sequence of float
         Frequencies a of ``sin(a x_j)``, ``cos(a x_j)`` (default 1: angles in radians).
+    angle_outputs : bool
+        The outputs are angles of a mechanism (a pendulum that may swing over the top,
+        robot joints): the unit is made periodic in them,
+        ``y(k+1) = V y(k) + W col^r([1, y(k-i) - y(k-i-1), u(k-j), sin, cos])``, so the
+        polynomial terms see only output increments and inputs, and an angle beyond the
+        training range (a full turn) is not an extrapolation. Default sinusoid entries:
+        the latest output of each channel.
+    input_degree, increment_degree : int, optional
+        With ``angle_outputs``: the highest degree of a term in the inputs, and in the
+        output increments (a mechanism's dynamics are linear in its torques and quadratic
+        in its velocities: 1 and 2 keep a unit from extrapolating wildly at larger
+        inputs). None: up to the order.
 
     Examples
     --------
@@ -45,17 +59,60 @@ class SinusoidalHONU(HONU):
         normalize: bool = False,
         sin_entries: Sequence[int] | None = None,
         frequencies: Sequence[float] = (1.0,),
+        angle_outputs: bool = False,
+        input_degree: int | None = None,
+        increment_degree: int | None = None,
     ) -> None:
         self.sin_entries = None if sin_entries is None else [int(j) for j in sin_entries]
         self.frequencies = [float(a) for a in frequencies]
+        self.angle_outputs = bool(angle_outputs)
+        self.input_degree, self.increment_degree = input_degree, increment_degree
+        if not self.angle_outputs and (input_degree, increment_degree) != (None, None):
+            raise ValueError("input_degree and increment_degree apply with angle_outputs=True")
+        for name in ("input_degree", "increment_degree"):
+            d = getattr(self, name)
+            if d is not None and (isinstance(d, bool) or not isinstance(d, int) or d < 0):
+                raise ValueError(f"{name} must be an integer >= 0 or None, got {d!r}")
+        if self.angle_outputs and ny < 1:
+            raise ValueError("angle_outputs needs at least one output lag (ny >= 1)")
         super().__init__(order, ny, nu, n_outputs, n_inputs, normalize)
 
     def _make_basis(self, n: int) -> PolynomialBasis:
         """The sinusoidal output map over the chosen entries."""
-        entries = self.sin_entries
-        if entries is None:  # every output-lag entry
-            entries = list(range(self._lags.y_slice.start, self._lags.y_slice.stop))
-        return SinusoidalBasis(self.order, n, entries, self.frequencies)
+        lags, entries = self._lags, self.sin_entries
+        if not self.angle_outputs:
+            if entries is None:  # every output-lag entry
+                entries = list(range(lags.y_slice.start, lags.y_slice.stop))
+            return SinusoidalBasis(self.order, n, entries, self.frequencies)
+        latest = list(range(1, 1 + lags.n_out))  # y_o(k) sits at 1 + o (lag-major)
+        n_inc = (lags.ny - 1) * lags.n_out  # z = [1, increments, inputs, sin, cos]
+        limits = []
+        if self.increment_degree is not None:
+            limits.append((range(1, 1 + n_inc), self.increment_degree))
+        if self.input_degree is not None:
+            limits.append((range(1 + n_inc, 1 + n_inc + lags.nu * lags.n_in), self.input_degree))
+        return SinusoidalBasis(
+            self.order,
+            n,
+            latest if entries is None else entries,
+            self.frequencies,
+            linear_map=self._increment_map(n),
+            passthrough=latest,
+            degree_limits=limits,
+        )
+
+    def _increment_map(self, n: int) -> np.ndarray:
+        """Rows picking ``1``, every output increment ``y_o(k-i) - y_o(k-i-1)``, the inputs."""
+        lags = self._lags
+        rows = [np.eye(1, n).ravel()]
+        for i in range(lags.ny - 1):
+            for o in range(lags.n_out):
+                row = np.zeros(n)
+                row[1 + i * lags.n_out + o] = 1.0
+                row[1 + (i + 1) * lags.n_out + o] = -1.0
+                rows.append(row)
+        rows += list(np.eye(n)[lags.y_slice.stop :])
+        return np.array(rows)
 
     def term_names(self) -> list[str]:
         """Products of regressors and ``sin(a*...)``, ``cos(a*...)`` names."""
@@ -66,10 +123,30 @@ class SinusoidalHONU(HONU):
         fmt = lambda a: "" if a == 1.0 else f"{a:g}*"  # noqa: E731
         sins = [f"sin({fmt(a)}{base[j]})" for a, j in zip(b._freq, b._ent, strict=True)]
         coss = [f"cos({fmt(a)}{base[j]})" for a, j in zip(b._freq, b._ent, strict=True)]
-        return term_names(self.order, base + sins + coss)
+        if b.linear_map is None:
+            return term_names(self.order, base + sins + coss)
+        lin = ["1"]
+        for row in b.linear_map[1:]:
+            (pos,) = np.nonzero(row == 1.0)
+            (neg,) = np.nonzero(row == -1.0)
+            lin.append(f"({base[pos[0]]}-{base[neg[0]]})" if neg.size else base[pos[0]])
+        names = term_names(self.order, lin + sins + coss)
+        if b.keep is not None:
+            names = [names[i] for i in b.keep]
+        return names + [base[j] for j in b.passthrough]
 
     def _meta(self) -> dict[str, Any]:
-        return {**super()._meta(), "sin_entries": self.sin_entries, "frequencies": self.frequencies}
+        return {
+            **super()._meta(),
+            "sin_entries": self.sin_entries,
+            "frequencies": self.frequencies,
+            "angle_outputs": self.angle_outputs,
+            "input_degree": self.input_degree,
+            "increment_degree": self.increment_degree,
+        }
 
     def _restore_settings(self, meta: dict[str, Any]) -> None:
         self.sin_entries, self.frequencies = meta["sin_entries"], meta["frequencies"]
+        self.angle_outputs = bool(meta.get("angle_outputs", False))
+        self.input_degree = meta.get("input_degree")
+        self.increment_degree = meta.get("increment_degree")
