@@ -36,11 +36,11 @@ class SinusoidalHONU(HONU):
         polynomial terms see only output increments and inputs, and an angle beyond the
         training range (a full turn) is not an extrapolation. Default sinusoid entries:
         the latest output of each channel.
-    input_degree, increment_degree : int, optional
-        With ``angle_outputs``: the highest degree of a term in the inputs, and in the
-        output increments (a mechanism's dynamics are linear in its torques and quadratic
-        in its velocities: 1 and 2 keep a unit from extrapolating wildly at larger
-        inputs). None: up to the order.
+    input_degree, increment_degree, sinusoid_degree : int, optional
+        With ``angle_outputs``: the highest degree of a term in the inputs, in the output
+        increments and in the sines and cosines (a pendulum's dynamics are linear in its
+        torque and in ``sin(theta)``: low degrees keep a unit from extrapolating wildly
+        at larger inputs and to angles it has not seen). None: up to the order.
 
     Examples
     --------
@@ -62,14 +62,19 @@ class SinusoidalHONU(HONU):
         angle_outputs: bool = False,
         input_degree: int | None = None,
         increment_degree: int | None = None,
+        sinusoid_degree: int | None = None,
     ) -> None:
         self.sin_entries = None if sin_entries is None else [int(j) for j in sin_entries]
         self.frequencies = [float(a) for a in frequencies]
         self.angle_outputs = bool(angle_outputs)
         self.input_degree, self.increment_degree = input_degree, increment_degree
-        if not self.angle_outputs and (input_degree, increment_degree) != (None, None):
-            raise ValueError("input_degree and increment_degree apply with angle_outputs=True")
-        for name in ("input_degree", "increment_degree"):
+        self.sinusoid_degree = sinusoid_degree
+        limits = (input_degree, increment_degree, sinusoid_degree)
+        if not self.angle_outputs and limits != (None, None, None):
+            raise ValueError(
+                "input_degree, increment_degree and sinusoid_degree apply with angle_outputs=True"
+            )
+        for name in ("input_degree", "increment_degree", "sinusoid_degree"):
             d = getattr(self, name)
             if d is not None and (isinstance(d, bool) or not isinstance(d, int) or d < 0):
                 raise ValueError(f"{name} must be an integer >= 0 or None, got {d!r}")
@@ -86,11 +91,14 @@ class SinusoidalHONU(HONU):
             return SinusoidalBasis(self.order, n, entries, self.frequencies)
         latest = list(range(1, 1 + lags.n_out))  # y_o(k) sits at 1 + o (lag-major)
         n_inc = (lags.ny - 1) * lags.n_out  # z = [1, increments, inputs, sin, cos]
-        limits = []
-        if self.increment_degree is not None:
-            limits.append((range(1, 1 + n_inc), self.increment_degree))
-        if self.input_degree is not None:
-            limits.append((range(1 + n_inc, 1 + n_inc + lags.nu * lags.n_in), self.input_degree))
+        n_lin = 1 + n_inc + lags.nu * lags.n_in
+        n_sin = len(latest if entries is None else entries) * len(self.frequencies)
+        groups = {
+            "increment_degree": range(1, 1 + n_inc),
+            "input_degree": range(1 + n_inc, n_lin),
+            "sinusoid_degree": range(n_lin, n_lin + 2 * n_sin),
+        }
+        limits = [(g, getattr(self, k)) for k, g in groups.items() if getattr(self, k) is not None]
         return SinusoidalBasis(
             self.order,
             n,
@@ -143,6 +151,7 @@ class SinusoidalHONU(HONU):
             "angle_outputs": self.angle_outputs,
             "input_degree": self.input_degree,
             "increment_degree": self.increment_degree,
+            "sinusoid_degree": self.sinusoid_degree,
         }
 
     def _restore_settings(self, meta: dict[str, Any]) -> None:
@@ -150,3 +159,4 @@ class SinusoidalHONU(HONU):
         self.angle_outputs = bool(meta.get("angle_outputs", False))
         self.input_degree = meta.get("input_degree")
         self.increment_degree = meta.get("increment_degree")
+        self.sinusoid_degree = meta.get("sinusoid_degree")

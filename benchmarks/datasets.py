@@ -138,23 +138,31 @@ TEST_NAMES = {
 }
 
 MODELS = {
-    # name: (order, ny, nu, mode, horizon of the multiple-shooting windows or None)
-    "ARX (LNU, static)": (1, 4, 4, "static", None),
-    "LNU dynamic": (1, 4, 4, "dynamic", None),
-    "QNU static": (2, 3, 3, "static", None),
-    "QNU dynamic": (2, 3, 3, "dynamic", None),
-    "CNU static": (3, 3, 3, "static", None),
-    "CNU(2,2) dynamic, windows of 200": (3, 2, 2, "dynamic", 200),
+    # name: (order, ny, nu, mode, horizon of the multiple-shooting windows or None,
+    #        increment form: SinusoidalHONU(angle_outputs=True) instead of a normalized HONU)
+    "ARX (LNU, static)": (1, 4, 4, "static", None, False),
+    "LNU dynamic": (1, 4, 4, "dynamic", None, False),
+    "QNU static": (2, 3, 3, "static", None, False),
+    "QNU dynamic": (2, 3, 3, "dynamic", None, False),
+    "CNU static": (3, 3, 3, "static", None, False),
+    "CNU(2,2) dynamic, windows of 200": (3, 2, 2, "dynamic", 200, False),
+    # y(k+1) = y(k) + W [1, y(k)-y(k-1), u(k), u(k-1), sin y(k), cos y(k)]: an integrating
+    # output (EMPS's position) is carried by the pass-through, not re-fitted from its level
+    "increment-form LNU(3,3) static": (1, 3, 3, "static", None, True),
+    "increment-form LNU(2,2) dynamic": (1, 2, 2, "dynamic", None, True),
 }
 
 
 def score_on(name: str, model: str, directory: str | None = None, max_train: int | None = None):
     """Fit ``model`` (a key of :data:`MODELS`) on benchmark ``name``; free-run test RMSE."""
-    from agents import HONU, LevenbergMarquardt
+    from agents import HONU, LevenbergMarquardt, SinusoidalHONU
 
     bench = load(name, directory)
-    order, ny, nu, mode, horizon = MODELS[model]
-    unit = HONU(order, ny, nu, normalize=True)
+    order, ny, nu, mode, horizon, increments = MODELS[model]
+    if increments:
+        unit = SinusoidalHONU(order, ny, nu, angle_outputs=True)
+    else:
+        unit = HONU(order, ny, nu, normalize=True)
     train_u = [u[:max_train] for u, _ in bench.train]
     train_y = [y[:max_train] for _, y in bench.train]
     start = time.perf_counter()

@@ -86,6 +86,11 @@ UNITS = {
     "SIN-LNU(2,2)": lambda ny, nu: SinusoidalHONU(1, 2, 2),
     "SIN-LNU(3,3)": lambda ny, nu: SinusoidalHONU(1, 3, 3),
     "SIN-LNU(6,4)": lambda ny, nu: SinusoidalHONU(1, 6, 4),
+    # periodic in the angles: increments, sin and cos of the latest output, inputs
+    "ANG-CNU(3,3)": lambda ny, nu: SinusoidalHONU(3, 3, 3, angle_outputs=True),
+    "ANG-CNU(3,3) torque-linear": lambda ny, nu: SinusoidalHONU(
+        3, 3, 3, angle_outputs=True, input_degree=1, increment_degree=2
+    ),
 }
 
 LEARNERS = {

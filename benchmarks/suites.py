@@ -94,8 +94,9 @@ def units(size: str = "full") -> list[Task]:
             tasks.append(_unit_task("units", unit, learner, mode, plant, seed, n_train, n_test))
     for learner, mode in (("LM", "dynamic"), ("RLS", "static")):
         tasks.append(_unit_task("units", "CV-LNU", learner, mode, "impedance", 0, n_train, n_test))
-    # the research unit on the sinusoidal plants (4000 training samples): noise-free and
-    # with output noise, on the whole records and on 400-sample windows (multiple shooting)
+    # the research units on the sinusoidal plants (4000 training samples): noise-free and
+    # with output noise, on the whole records and on 400-sample windows (multiple shooting);
+    # the angle units by static and dynamic L-M
     research = product(
         ("SIN-LNU(2,2)", "SIN-LNU(3,3)", "SIN-LNU(6,4)"),
         ("pendulum", "p_pendulum"),
@@ -103,10 +104,18 @@ def units(size: str = "full") -> list[Task]:
         (None, 400),
     )
     n_research = (4000, 2000) if size == "full" else (600, 300)
-    for unit, plant, noise, horizon in research:
+    angles = product(
+        ("ANG-CNU(3,3)", "ANG-CNU(3,3) torque-linear"),
+        ("pendulum", "p_pendulum", "manipulator"),
+        (0.0, 0.01, 0.05),
+        ("static", None),
+    )
+    for unit, plant, noise, horizon in [*research, *angles]:
         if size != "full" and (unit != "SIN-LNU(2,2)" or noise or horizon is None):
             continue
-        task = _unit_task("units", unit, "LM", "dynamic", plant, 0, *n_research)
+        mode = "static" if horizon == "static" else "dynamic"
+        horizon = None if horizon == "static" else horizon
+        task = _unit_task("units", unit, "LM", mode, plant, 0, *n_research)
         name = task.name + (f", output noise {noise:g}" if noise else "")
         name += f", windows of {horizon}" if horizon else ""
         tasks.append(

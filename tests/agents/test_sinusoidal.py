@@ -179,11 +179,11 @@ def test_angle_basis_gradients_match_finite_differences():
 def test_angle_outputs_recover_a_turning_plant_and_are_periodic_in_it():
     u, y = angle_plant()
     assert np.ptp(y) > 2 * np.pi  # the plant turns over
-    unit = SinusoidalHONU(2, 2, 1, angle_outputs=True, input_degree=1)
+    unit = SinusoidalHONU(2, 2, 1, angle_outputs=True, input_degree=1, sinusoid_degree=1)
     unit.fit(u, y)
     names = unit.term_names()
-    # sin^2 + cos^2 = 1 leaves the constant and the squares collinear; the rest is unique
-    assert "u1(k-1)^2" not in names and "(y(k-1)-y(k-2))^2" in names
+    assert "u1(k-1)^2" not in names and "sin(y(k-1))^2" not in names
+    assert "(y(k-1)-y(k-2))^2" in names and "u1(k-1)sin(y(k-1))" in names
     for term, value in ANGLE_TERMS.items():
         assert unit.weights[0, names.index(term)] == pytest.approx(value, abs=1e-7)
     np.testing.assert_allclose(unit.simulate(u, y), y, atol=1e-6)
@@ -201,7 +201,7 @@ def test_angle_outputs_round_trip_and_arguments(tmp_path):
     assert loaded.term_names() == unit.term_names()
     np.testing.assert_array_equal(loaded.simulate(u, y), unit.simulate(u, y))
     with pytest.raises(ValueError, match="apply with angle_outputs=True"):
-        SinusoidalHONU(2, 2, 2, input_degree=1)
+        SinusoidalHONU(2, 2, 2, sinusoid_degree=1)
     with pytest.raises(ValueError, match="input_degree must be an integer >= 0"):
         SinusoidalHONU(2, 2, 2, angle_outputs=True, input_degree=-1)
     with pytest.raises(ValueError, match="at least one output lag"):

@@ -49,3 +49,14 @@ def test_missing_directory_and_unknown_dataset_are_named(tmp_path):
         datasets.load("emps", tmp_path)
     with pytest.raises(ValueError, match="dataset must be one of"):
         datasets.load("mnist", tmp_path)
+
+
+@needs_data
+def test_the_increment_form_carries_the_emps_position_that_an_arx_loses():
+    # EMPS integrates force into position: an ARX re-fitting the level from its lags drifts
+    # in free run, the increment form passes the level through and fits the increments
+    arx = datasets.score_on("emps", "ARX (LNU, static)", str(DATA))["scores"][0]
+    inc = datasets.score_on("emps", "increment-form LNU(3,3) static", str(DATA))["scores"][0]
+    assert inc["r2"] > 0.98  # measured 0.9899 on the test record
+    assert arx["r2"] is None or arx["r2"] < inc["r2"]
+    assert inc["rmse"] < 0.01 and inc["unit"] == "m"
