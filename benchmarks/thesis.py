@@ -16,7 +16,19 @@ from typing import Any, Callable
 
 import numpy as np
 
-from agents import CNU, CVHONU, ECVHONU, HONU, LNU, NGD, RLS, Adam, ConjugateGradient, as_complex
+from agents import (
+    CNU,
+    CVHONU,
+    ECVHONU,
+    HONU,
+    LNU,
+    NGD,
+    RLS,
+    Adam,
+    ConjugateGradient,
+    SinusoidalHONU,
+    as_complex,
+)
 from agents import LevenbergMarquardt as LM
 from benchmarks.figures import draw, loss_panel, weights_panel, ylim_of
 from benchmarks.metrics import free_run_score, nrmse
@@ -122,9 +134,13 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
     static, dynamic = CNU(ny=6, nu=4), CNU(ny=6, nu=4)
     static.fit(u, y)
     dyn = dynamic.fit(u, y, mode="dynamic", learner=LM(max_epochs=20))
+    # beyond the thesis: a unit periodic in the angle, one least-squares solve
+    angle = SinusoidalHONU(3, 3, 3, angle_outputs=True)
+    angle.fit(u, y)
     if figures:
         with np.errstate(all="ignore"):
             sim = dynamic.simulate(u_test, y_test)
+        angle_sim = angle.simulate(u_test, y_test)
         draw(
             Path(figures) / "thesis_fig16-19_pendulum.png",
             "torsional pendulum, CNU",
@@ -141,6 +157,16 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
                     [(None, y_test, "plant"), (None, static.predict(u_test, y_test), "one-step")],
                     {},
                 ),
+                (
+                    "beyond the thesis: ANG-CNU(3,3) free run (over the top)",
+                    [(None, y_test, "plant"), (None, angle_sim, "free run")],
+                    {},
+                ),
+                (
+                    "ANG-CNU(3,3) free-run error (rad)",
+                    [(None, angle_sim - y_test, "free run - plant")],
+                    {},
+                ),
             ],
         )
     return {
@@ -148,6 +174,7 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
         "static_free_run": _free(static, u_test, y_test),
         "dynamic_free_run": _free(dynamic, u_test, y_test),
         "dynamic_seconds": dyn.seconds,
+        "angle_unit_free_run": _free(angle, u_test, y_test),
     }
 
 
