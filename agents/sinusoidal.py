@@ -104,23 +104,29 @@ class SinusoidalHONU(HONU):
             n,
             latest if entries is None else entries,
             self.frequencies,
-            linear_map=self._increment_map(n),
+            linear_map=self._increment_map(n)[0],
             passthrough=latest,
             degree_limits=limits,
         )
 
-    def _increment_map(self, n: int) -> np.ndarray:
-        """Rows picking ``1``, every output increment ``y_o(k-i) - y_o(k-i-1)``, the inputs."""
+    def _increment_map(self, n: int) -> tuple[np.ndarray, list[str]]:
+        """Rows picking ``1``, every output increment ``y_o(k-i) - y_o(k-i-1)``, the inputs.
+
+        Returns the map and the names of its rows.
+        """
         lags = self._lags
-        rows = [np.eye(1, n).ravel()]
+        base = lags.names()
+        rows, names = [np.eye(1, n).ravel()], ["1"]
         for i in range(lags.ny - 1):
             for o in range(lags.n_out):
+                now, before = 1 + i * lags.n_out + o, 1 + (i + 1) * lags.n_out + o
                 row = np.zeros(n)
-                row[1 + i * lags.n_out + o] = 1.0
-                row[1 + (i + 1) * lags.n_out + o] = -1.0
+                row[now], row[before] = 1.0, -1.0
                 rows.append(row)
+                names.append(f"({base[now]}-{base[before]})")
         rows += list(np.eye(n)[lags.y_slice.stop :])
-        return np.array(rows)
+        names += base[lags.y_slice.stop :]
+        return np.array(rows), names
 
     def term_names(self) -> list[str]:
         """Products of regressors and ``sin(a*...)``, ``cos(a*...)`` names."""
@@ -131,13 +137,7 @@ class SinusoidalHONU(HONU):
         fmt = lambda a: "" if a == 1.0 else f"{a:g}*"  # noqa: E731
         sins = [f"sin({fmt(a)}{base[j]})" for a, j in zip(b._freq, b._ent, strict=True)]
         coss = [f"cos({fmt(a)}{base[j]})" for a, j in zip(b._freq, b._ent, strict=True)]
-        if b.linear_map is None:
-            return term_names(self.order, base + sins + coss)
-        lin = ["1"]
-        for row in b.linear_map[1:]:
-            (pos,) = np.nonzero(row == 1.0)
-            (neg,) = np.nonzero(row == -1.0)
-            lin.append(f"({base[pos[0]]}-{base[neg[0]]})" if neg.size else base[pos[0]])
+        lin = self._increment_map(self.lags.n)[1] if self.angle_outputs else base
         names = term_names(self.order, lin + sins + coss)
         if b.keep is not None:
             names = [names[i] for i in b.keep]
