@@ -227,8 +227,7 @@ class SinusoidalBasis(PolynomialBasis):
         phase = x[..., None, self._ent] * self._freq
         chain = gz[..., self.n_lin : self.n_lin + k] * (self._freq * np.cos(phase))
         chain -= gz[..., self.n_lin + k :] * (self._freq * np.sin(phase))
-        for i, j in enumerate(self._ent):
-            g[..., j] += chain[..., i]
+        np.add.at(g, (..., self._ent), chain)  # an entry may carry several frequencies
         if self.passthrough.size:
             g[..., self.passthrough] += P[:, self.n_poly :]
         return g
@@ -237,10 +236,6 @@ class SinusoidalBasis(PolynomialBasis):
         """``dy/dx[entries]`` by the chain rule through ``A`` and the sinusoids."""
         gz = output_gradient(self.augment(x), self.poly_weights(P), self.order)
         return self._chain(gz, x, P)[:, entries]
-
-    def outputs(self, x: np.ndarray, P: np.ndarray, phi: np.ndarray | None = None):  # noqa: N803
-        """Batched outputs (N, n_out)."""
-        return (self.features(x) if phi is None else phi) @ P.T
 
 
 def _input_gradient_batch(z: np.ndarray, P: np.ndarray, order: int) -> np.ndarray:  # noqa: N803

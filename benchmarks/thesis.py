@@ -56,8 +56,9 @@ def settle_sample(errors: np.ndarray, threshold: float, window: int = 50) -> int
     return first_clean if first_clean < rms.size else None
 
 
-def _free(unit: HONU, u: np.ndarray, y: np.ndarray) -> dict[str, Any]:
-    score = free_run_score(unit.simulate(u, y), y, unit.max_lag)
+def _free(unit: HONU, u: np.ndarray, y: np.ndarray, sim: np.ndarray | None = None):
+    """Free-run score of ``unit`` on (u, y); ``sim`` passes its free run computed before."""
+    score = free_run_score(unit.simulate(u, y) if sim is None else sim, y, unit.max_lag)
     return {"free_run_nrmse": score.nrmse, "diverged_at": score.diverged_at}
 
 
@@ -137,10 +138,10 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
     # beyond the thesis: a unit periodic in the angle, one least-squares solve
     angle = SinusoidalHONU(3, 3, 3, angle_outputs=True)
     angle.fit(u, y)
+    angle_sim = angle.simulate(u_test, y_test)
     if figures:
         with np.errstate(all="ignore"):
             sim = dynamic.simulate(u_test, y_test)
-        angle_sim = angle.simulate(u_test, y_test)
         draw(
             Path(figures) / "thesis_fig16-19_pendulum.png",
             "torsional pendulum, CNU",
@@ -174,7 +175,7 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
         "static_free_run": _free(static, u_test, y_test),
         "dynamic_free_run": _free(dynamic, u_test, y_test),
         "dynamic_seconds": dyn.seconds,
-        "angle_unit_free_run": _free(angle, u_test, y_test),
+        "angle_unit_free_run": _free(angle, u_test, y_test, angle_sim),
     }
 
 
