@@ -23,6 +23,7 @@ from agents.batch import (  # noqa: E402
 from agents.complex_units import CVHONU, ECVHONU, as_complex  # noqa: E402
 from agents.features import col, n_features, term_names  # noqa: E402
 from agents.identifier import HonuIdentifier, VectorHonuIdentifier  # noqa: E402
+from agents.mechanism import MechanismHONU  # noqa: E402
 from agents.novelty import LearningEntropy  # noqa: E402
 from agents.online import GD, NGD, RLS, Adam, OnlineLearner  # noqa: E402
 from agents.results import FitResult  # noqa: E402
@@ -45,6 +46,7 @@ __all__ = [
     "QNU",
     "SequentialThreshold",
     "SinusoidalHONU",
+    "MechanismHONU",
     "RLS",
     "Adam",
     "ConjugateGradient",

@@ -1,0 +1,340 @@
+"""A HONU for torque-driven mechanisms: inverse dynamics linear in its weights.
+
+Rigid mechanisms (pendulums, serial manipulators) obey ``M(q) q'' + h(q, q') = B u``:
+the mass matrix depends on the joint angles through sines and cosines, the rest is
+gravity (trigonometric in q), Coriolis and friction (polynomial in q'), and the torques
+enter linearly. :class:`MechanismHONU` writes every entry as a HONU over those signals,
+
+- ``M_ij(q) = m_ij . col^rm([1, sin q, cos q])`` with ``M_ii``'s constant fixed at 1
+  (the scale of each joint's equation),
+- ``h_i(q, q') = g_i . col^rg([1, sin q, cos q]) + c_i . (col^rc([1, sin q, cos q])
+  (x) col^rv([1, q'])_{>0})``,
+- ``B``: a weight per joint and input,
+
+so the equation is linear in all weights and one least-squares solve fits them from
+velocities and accelerations estimated by central differences of the sampled angles
+(:func:`scipy.signal.savgol_filter`). Only samples whose stencil lies inside one held
+input are used: the acceleration jumps where a zero-order-hold input steps. The model
+is simulated in continuous time (RK4 with the input held, like the plants), solving
+``M a = B u - h`` for the accelerations.
+
+Because every term is periodic in the angles and the velocity and torque dependence is
+that of rigid-body dynamics, the unit does not extrapolate when a test swings farther,
+faster or harder than its training (the thesis's open problem, SPEC section 6).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from agents.features import col
+from agents.regressors import as_recordings, is_recording_list
+from agents.results import FitResult
+
+
+def _check_degree(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+class MechanismHONU:
+    """Inverse-dynamics unit ``M(q) q'' + h(q, q') = B u``, simulated in continuous time.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period of the recordings (s).
+    mass_degree : int
+        Degree r_m of the trigonometric HONU of each mass-matrix entry (1 covers a
+        planar serial arm: ``M11 = a + b cos q2``).
+    gravity_degree : int
+        Degree r_g of the velocity-free terms (2 covers ``sin(q1 + q2)``).
+    velocity_degree : int
+        Degree r_v in the velocities (2: Coriolis and centrifugal terms).
+    velocity_trig_degree : int
+        Degree r_c of the trigonometric factor of the velocity terms (1: ``sin q2 q1'^2``).
+    stencil : int
+        Odd number of samples of the central differences.
+    stencil_order : int, optional
+        Polynomial order of the Savitzky-Golay fit over the stencil; default
+        ``stencil - 1`` (the highest-order difference, for noise-free data).
+    substeps : int
+        RK4 steps per sample in simulation.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> dt, n = 0.05, 1500
+    >>> u = np.repeat(np.random.default_rng(0).uniform(-2, 2, n // 30 + 1), 30)[:n]
+    >>> def f(s, tau):  # a pendulum: 0.2 q'' + 0.5 q' + 2 sin q = tau
+    ...     return np.array([s[1], (tau - 2.0 * np.sin(s[0]) - 0.5 * s[1]) / 0.2])
+    >>> s, y, h = np.zeros(2), np.zeros(n), dt / 10
+    >>> for k in range(n - 1):  # RK4, the torque held over each sample
+    ...     for _ in range(10):
+    ...         k1 = f(s, u[k]); k2 = f(s + h / 2 * k1, u[k]); k3 = f(s + h / 2 * k2, u[k])
+    ...         s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + f(s + h * k3, u[k]))
+    ...     y[k + 1] = s[0]
+    >>> unit = MechanismHONU(dt, velocity_degree=1, velocity_trig_degree=0)
+    >>> _ = unit.fit(u, y)
+    >>> round(float(unit.gain[0, 0]), 4)  # B / M = 1 / 0.2
+    5.0
+    >>> float(np.max(np.abs(unit.simulate(u, y) - y))) < 1e-5
+    True
+    """
+
+    max_lag = 2  # two samples fix the initial angle and velocity
+
+    def __init__(
+        self,
+        dt: float,
+        mass_degree: int = 1,
+        gravity_degree: int = 2,
+        velocity_degree: int = 2,
+        velocity_trig_degree: int = 1,
+        stencil: int = 13,
+        stencil_order: int | None = None,
+        substeps: int = 4,
+    ) -> None:
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number, got {dt!r}")
+        self.dt = float(dt)
+        self.mass_degree = _check_degree("mass_degree", mass_degree, 0)
+        self.gravity_degree = _check_degree("gravity_degree", gravity_degree, 1)
+        self.velocity_degree = _check_degree("velocity_degree", velocity_degree, 1)
+        self.velocity_trig_degree = _check_degree("velocity_trig_degree", velocity_trig_degree, 0)
+        self.stencil = _check_degree("stencil", stencil, 3)
+        if self.stencil % 2 == 0:
+            raise ValueError(f"stencil must be odd, got {stencil}")
+        order = self.stencil - 1 if stencil_order is None else stencil_order
+        self.stencil_order = _check_degree("stencil_order", order, 2)
+        if self.stencil_order >= self.stencil:
+            raise ValueError(f"stencil_order must be below stencil ({self.stencil}), got {order}")
+        self.substeps = _check_degree("substeps", substeps, 1)
+        self.mass: np.ndarray | None = None  # (n, n, l_m): M_ij = mass[i, j] . trig
+        self.bias: np.ndarray | None = None  # (n, l_h): h_i = bias[i] . h-features
+        self.gain: np.ndarray | None = None  # (n, n_in): B
+        self.result: FitResult | None = None
+
+    # -- features ----------------------------------------------------------------------
+    @staticmethod
+    def _trig(q: np.ndarray, degree: int) -> np.ndarray:
+        """``col^r([1, sin q, cos q])`` of angles (B, n)."""
+        base = np.concatenate([np.ones(q.shape[:-1] + (1,)), np.sin(q), np.cos(q)], axis=-1)
+        return col(base, degree) if degree > 0 else base[..., :1]
+
+    def _h_features(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Gravity terms, then trigonometric times velocity monomials (no constant)."""
+        grav = self._trig(q, self.gravity_degree)
+        trig = self._trig(q, self.velocity_trig_degree)
+        vel = col(np.concatenate([np.ones(v.shape[:-1] + (1,)), v], axis=-1), self.velocity_degree)
+        prod = trig[..., :, None] * vel[..., None, 1:]
+        return np.concatenate([grav, prod.reshape(*prod.shape[:-2], -1)], axis=-1)
+
+    @property
+    def n_parameters(self) -> int:
+        """Fitted weights (the fixed constants of the diagonal excluded)."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet")
+        n = self.mass.shape[0]
+        return self.mass.size - n + self.bias.size + self.gain.size
+
+    # -- fitting -----------------------------------------------------------------------
+    def fit(self, u: Any, y: Any) -> FitResult:
+        """Fit every weight by one least-squares solve of the inverse dynamics.
+
+        Parameters
+        ----------
+        u : array (N,) or (N, n_inputs), or a list of them
+            Torques, held over each sample period (``y[k+1]`` follows ``u[k]``).
+        y : array (N,) or (N, n_joints), or a list of them
+            Joint angles (rad).
+
+        Returns
+        -------
+        FitResult
+            ``loss``: the mean squared equation error; ``message``: samples used.
+        """
+        start = time.perf_counter()
+        recs = as_recordings(u, y)
+        half = self.stencil // 2
+        rows_q, rows_v, rows_a, rows_u = [], [], [], []
+        for ui, yi in recs:
+            if yi.shape[0] < self.stencil:
+                raise ValueError(
+                    f"a recording needs at least {self.stencil} samples, got {yi.shape[0]}"
+                )
+            kw = dict(window_length=self.stencil, polyorder=self.stencil_order, axis=0)
+            v = savgol_filter(yi, deriv=1, delta=self.dt, **kw)
+            a = savgol_filter(yi, deriv=2, delta=self.dt, **kw)
+            # sample k is usable when u[k-half .. k+half-1] is one held value
+            steps = np.any(np.diff(ui, axis=0) != 0, axis=1).astype(int)
+            changes = np.concatenate([[0], np.cumsum(steps)])  # (N,) segment index
+            k = np.arange(half, yi.shape[0] - half)
+            held = changes[k - half] == changes[k + half - 1]
+            k = k[held]
+            rows_q.append(yi[k])
+            rows_v.append(v[k])
+            rows_a.append(a[k])
+            rows_u.append(ui[k])
+        q, v, a, uu = (np.vstack(r) for r in (rows_q, rows_v, rows_a, rows_u))
+        n, n_in = q.shape[1], uu.shape[1]
+        zero = np.zeros((1, n))
+        l_m = self._trig(zero, self.mass_degree).shape[1]
+        l_h = self._h_features(zero, zero).shape[1]
+        n_w = n * l_m - 1 + l_h + n_in
+        if q.shape[0] < 2 * n_w:
+            raise ValueError(
+                f"only {q.shape[0]} samples lie inside held inputs for {n_w} weights per "
+                "joint: record longer, or hold the inputs for more samples"
+            )
+        trig, hf = self._trig(q, self.mass_degree), self._h_features(q, v)
+        mass = np.zeros((n, n, l_m))
+        bias, gain = np.zeros((n, l_h)), np.zeros((n, n_in))
+        squared = []
+        for i in range(n):
+            blocks = [trig[:, 1:] * a[:, [j]] if j == i else trig * a[:, [j]] for j in range(n)]
+            design = np.hstack([*blocks, hf, -uu])
+            scale = np.sqrt(np.mean(design**2, axis=0))
+            scale[scale == 0] = 1.0  # a column that is zero on the data stays at weight 0
+            w = np.linalg.lstsq(design / scale, -a[:, i], rcond=None)[0] / scale
+            squared.append(np.mean((design @ w + a[:, i]) ** 2))
+            pos = 0
+            for j in range(n):
+                width = l_m - 1 if j == i else l_m
+                mass[i, j, l_m - width :] = w[pos : pos + width]
+                pos += width
+            mass[i, i, 0] = 1.0
+            bias[i], gain[i] = w[pos : pos + l_h], w[pos + l_h :]
+        self.mass, self.bias, self.gain = mass, bias, gain
+        used = q.shape[0]
+        total = sum(r[1].shape[0] for r in recs)
+        self.result = FitResult(
+            theta=np.concatenate([mass.ravel(), bias.ravel(), gain.ravel()]),
+            loss=[float(np.mean(squared))],
+            status="converged",
+            message=f"least squares on {used} of {total} samples (inputs held over the stencil)",
+            n_epochs=1,
+            seconds=time.perf_counter() - start,
+            learners=["least squares (inverse dynamics)"],
+        )
+        return self.result
+
+    # -- dynamics ----------------------------------------------------------------------
+    def accelerations(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``q'' = M(q)^-1 (B u - h(q, q'))`` for states (B, n) and inputs (B, n_in)."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        mass = np.einsum("ijt,bt->bij", self.mass, self._trig(q, self.mass_degree))
+        rhs = u @ self.gain.T - self._h_features(q, v) @ self.bias.T
+        return np.linalg.solve(mass, rhs[..., None])[..., 0]
+
+    def _advance(self, q, v, u):
+        """One sample period, RK4 with the input held (``substeps`` steps)."""
+        h = self.dt / self.substeps
+        for _ in range(self.substeps):
+            a1 = self.accelerations(q, v, u)
+            q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+            a2 = self.accelerations(q2, v2, u)
+            q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
+            a3 = self.accelerations(q3, v3, u)
+            q4, v4 = q + h * v3, v + h * a3
+            a4 = self.accelerations(q4, v4, u)
+            q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
+            v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        return q, v
+
+    def _initial_state(self, y0, y1, u0, iterations: int = 6):
+        """Velocities at the second sample: shoot from ``y0`` so the model reaches ``y1``.
+
+        Gauss-Newton on the initial velocity (finite-difference Jacobian, n x n per
+        trajectory), starting from the difference quotient; batched over trajectories.
+        """
+        v0 = (y1 - y0) / self.dt
+        n = y0.shape[1]
+        eps = 1e-6
+        for _ in range(iterations):
+            q1, _ = self._advance(y0, v0, u0)
+            r = q1 - y1
+            jac = np.empty((y0.shape[0], n, n))
+            for j in range(n):
+                dv = np.zeros(n)
+                dv[j] = eps
+                jac[:, :, j] = (self._advance(y0, v0 + dv, u0)[0] - q1) / eps
+            v0 = v0 - np.linalg.solve(jac, r[..., None])[..., 0]
+        return self._advance(y0, v0, u0)[1]
+
+    # -- prediction --------------------------------------------------------------------
+    def simulate(self, u: Any, y: Any) -> np.ndarray:
+        """Free run over ``u`` from the first two samples of ``y`` (NaN after a divergence).
+
+        Returns an array shaped like ``u``'s samples by ``y``'s channels (a list of them
+        for a list of recordings).
+        """
+        return self.predict(u, y, steps_ahead=None)
+
+    def predict(self, u: Any, y: Any, steps_ahead: int | None = 1) -> np.ndarray:
+        """Predict ``steps_ahead`` samples ahead (None: the free run), as :meth:`HONU.predict`.
+
+        ``out[t]`` is predicted from the outputs measured up to ``t - steps_ahead`` (two
+        samples fix the state) and the inputs up to ``t - 1``; before that the first
+        trajectory's shorter predictions fill in, and the first two samples are copied.
+        """
+        if steps_ahead is not None and (
+            isinstance(steps_ahead, bool)
+            or not isinstance(steps_ahead, (int, np.integer))
+            or steps_ahead < 1
+        ):
+            raise ValueError(f"steps_ahead must be a positive integer or None, got {steps_ahead!r}")
+        many = is_recording_list(u)
+        us = list(u) if many else [u]
+        ys = list(y) if many else [y]
+        outs = []
+        for ui, yi in zip(us, ys, strict=True):
+            ua = np.asarray(ui, dtype=float)
+            ua = ua[:, None] if ua.ndim == 1 else ua
+            ya = np.asarray(yi, dtype=float)
+            one_d = ya.ndim == 1
+            ya = ya[:, None] if one_d else ya
+            if ya.shape[0] < 2:
+                raise ValueError("the unit needs the first two measured samples of y")
+            out = self._run(ua, ya, steps_ahead)
+            outs.append(out[:, 0] if one_d else out)
+        return outs if many else outs[0]
+
+    def _run(self, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
+        n_samples = u.shape[0]
+        out = np.full((n_samples, y.shape[1]), np.nan)
+        out[:2] = y[:2]
+        if steps is None:  # the free run: one trajectory from the first two samples
+            origins = np.array([1])
+            steps = n_samples - 2
+        else:
+            origins = np.arange(1, n_samples - 1)
+        limit = 1e3 * (1.0 + float(np.max(np.abs(y[: max(2, min(len(y), n_samples))]))))
+        with np.errstate(all="ignore"):
+            try:
+                q = y[origins]
+                v = self._initial_state(y[origins - 1], q, u[origins - 1])
+            except np.linalg.LinAlgError:
+                return out
+            for s in range(1, steps + 1):
+                t = origins + s  # trajectories predict y[t] after s steps
+                try:
+                    q, v = self._advance(q, v, u[np.minimum(t - 1, n_samples - 1)])
+                except np.linalg.LinAlgError:  # a singular fitted mass matrix
+                    break
+                bad = ~(np.abs(q) < limit).all(axis=1)
+                q[bad], v[bad] = np.nan, np.nan
+                if origins[0] + s < n_samples and (s < steps or origins.size == 1):
+                    out[origins[0] + s] = q[0]  # start-up: the first trajectory
+                if s == steps:
+                    ok = t < n_samples
+                    out[t[ok]] = q[ok]
+                if origins.size == 1 and bad.all():
+                    break
+        return out
