@@ -9,9 +9,22 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import gymnasium
 import numpy as np
 
-from agents import CNU, CVHONU, ECVHONU, HONU, LNU, NGD, QNU, RLS, Adam, SinusoidalHONU, as_complex
+from agents import (
+    CNU,
+    CVHONU,
+    ECVHONU,
+    LNU,
+    NGD,
+    QNU,
+    RLS,
+    Adam,
+    MechanismHONU,
+    SinusoidalHONU,
+    as_complex,
+)
 from agents import LevenbergMarquardt as LM
 from benchmarks.metrics import free_run_score, nrmse
 from benchmarks.plants import record, steps
@@ -93,7 +106,12 @@ UNITS = {
     ),
 }
 
+# units built from the plant's sampling period: inverse dynamics of a torque-driven mechanism
+MECHANISMS = {"MECH": lambda dt: MechanismHONU(dt)}
+
 LEARNERS = {
+    # "LS": the closed-form fit of a unit that has one (the mechanism unit)
+    "LS": lambda: None,
     "LM": lambda: LM(max_epochs=30),
     "NGD": lambda: NGD(),
     "RLS": lambda: RLS(),
@@ -134,18 +152,28 @@ def score_unit(
     that many samples (multiple shooting). Returns one-step, free-run (or the divergence
     sample) and H-step NRMSE, fit seconds and microseconds per training sample.
     """
-    if unit not in UNITS:
-        raise ValueError(f"unit must be one of {sorted(UNITS)}, got {unit!r}")
+    if unit not in UNITS and unit not in MECHANISMS:
+        raise ValueError(f"unit must be one of {sorted(UNITS) + sorted(MECHANISMS)}, got {unit!r}")
     if learner not in LEARNERS:
         raise ValueError(f"learner must be one of {sorted(LEARNERS)}, got {learner!r}")
+    if (unit in MECHANISMS) != (learner == "LS"):
+        raise ValueError(f"learner 'LS' goes with the units {sorted(MECHANISMS)} and only them")
     spec = PLANTS[plant]
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
     if noise:
         rng = np.random.default_rng(seed + 7)
         y = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
-    model: HONU = UNITS[unit](spec["ny"], spec["nu"])
     start = time.perf_counter()
-    result = model.fit(u, y, learner=LEARNERS[learner](), mode=mode, horizon=horizon)
+    if unit in MECHANISMS:
+        env = gymnasium.make(spec["env"], **spec["kwargs"])
+        model: Any = MECHANISMS[unit](env.unwrapped.plant.dt)
+        env.close()
+        result = model.fit(u, y)
+        n_weights = model.n_parameters
+    else:
+        model = UNITS[unit](spec["ny"], spec["nu"])
+        result = model.fit(u, y, learner=LEARNERS[learner](), mode=mode, horizon=horizon)
+        n_weights = int(model.weights.size)
     fit_seconds = time.perf_counter() - start
     m = model.max_lag
     real = not spec.get("complex")
@@ -162,7 +190,7 @@ def score_unit(
         "fit_seconds": fit_seconds,
         "us_per_sample": fit_seconds / n_train * 1e6,
         "fit_status": result.status,
-        "n_weights": int(model.weights.size),
+        "n_weights": n_weights,
     }
     for h in horizons:
         with np.errstate(all="ignore"):

@@ -110,12 +110,19 @@ def units(size: str = "full") -> list[Task]:
         (0.0, 0.01, 0.05),
         ("static", None),
     )
-    for unit, plant, noise, horizon in [*research, *angles]:
+    # the mechanism unit (inverse dynamics, closed form) on the torque-driven plants, and
+    # on the P-controlled pendulum, whose input is not a torque (outside its structure)
+    mechanisms = product(
+        ("MECH",), ("pendulum", "p_pendulum", "manipulator"), (0.0, 0.01, 0.05), ("LS",)
+    )
+    for unit, plant, noise, horizon in [*research, *angles, *mechanisms]:
         if size != "full" and (unit != "SIN-LNU(2,2)" or noise or horizon is None):
-            continue
-        mode = "static" if horizon == "static" else "dynamic"
-        horizon = None if horizon == "static" else horizon
-        task = _unit_task("units", unit, "LM", mode, plant, 0, *n_research)
+            if not (unit == "MECH" and plant == "manipulator" and not noise):
+                continue
+        learner = "LS" if horizon == "LS" else "LM"
+        mode = "static" if horizon in ("static", "LS") else "dynamic"
+        horizon = None if horizon in ("static", "LS") else horizon
+        task = _unit_task("units", unit, learner, mode, plant, 0, *n_research)
         name = task.name + (f", output noise {noise:g}" if noise else "")
         name += f", windows of {horizon}" if horizon else ""
         tasks.append(

@@ -26,6 +26,7 @@ from agents import (
     RLS,
     Adam,
     ConjugateGradient,
+    MechanismHONU,
     SinusoidalHONU,
     as_complex,
 )
@@ -194,6 +195,10 @@ def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any
     static.fit(u, y, learner=learners)
     pred = static.predict(u_test, y_test)
     one_step = nrmse(pred, y_test, 3)
+    # beyond the thesis: the arm's inverse dynamics as HONUs, run free on the larger torques
+    mechanism = MechanismHONU(0.01)
+    mechanism.fit(u, y)
+    mech_sim = mechanism.simulate(u_test, y_test)
     if figures:
         draw(
             Path(figures) / "thesis_fig20-24_manipulator.png",
@@ -219,12 +224,31 @@ def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any
                     ],
                     {},
                 ),
+                (
+                    "beyond the thesis: mechanism HONU, free run on larger torques",
+                    [
+                        (None, y_test[:, 0], "q1"),
+                        (None, mech_sim[:, 0], "q1 free run"),
+                        (None, y_test[:, 1], "q2"),
+                        (None, mech_sim[:, 1], "q2 free run"),
+                    ],
+                    {},
+                ),
+                (
+                    "mechanism HONU free-run error (rad)",
+                    [
+                        (None, mech_sim[:, 0] - y_test[:, 0], "q1"),
+                        (None, mech_sim[:, 1] - y_test[:, 1], "q2"),
+                    ],
+                    {},
+                ),
             ],
         )
     return {
         "static_one_step_nrmse": [float(v) for v in one_step],
         "static_free_run": _free(static, u_test, y_test),
         "learners": static.result.learners,
+        "mechanism_free_run": _free(mechanism, u_test, y_test, mech_sim),
     }
 
 
