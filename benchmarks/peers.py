@@ -66,37 +66,43 @@ def pysindy_discrete(
     threshold: float = 1e-3,
     fourier: bool = True,
 ) -> dict[str, Any]:
-    """PySINDy discrete-time model, degree-2 polynomial (+ Fourier) library, STLSQ."""
+    """PySINDy discrete-time model, degree-2 polynomial (+ Fourier) library, STLSQ.
+
+    The state is the lag vector ``[y_k, ..., y_{k-ny+1}]`` of every output (lag-major);
+    the free run feeds back the predicted newest outputs.
+    """
     import pysindy as ps
 
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
     spec = PLANTS[plant]
-    if np.ndim(y) != 1:
-        raise ValueError("PySINDy is run on single-output plants here")
+    y2, yt2 = np.atleast_2d(y.T).T, np.atleast_2d(y_test.T).T
+    n_out = y2.shape[1]
     ny, nu = spec["ny"], spec["nu"]
     m = max(ny, nu)
-    lagged = np.column_stack([np.roll(y, j) for j in range(ny)])[m - 1 :]  # y_k .. y_{k-ny+1}
-    controls = np.column_stack([np.roll(u, j) for j in range(nu)])[m - 1 :]
+
+    def lag_matrix(a, lags):  # row k: a_k, a_{k-1}, ... (every channel), from k = m - 1
+        return np.column_stack([np.roll(a, j, axis=0) for j in range(lags)])[m - 1 :]
+
     library = ps.PolynomialLibrary(degree=2)
     if fourier:
         library = library + ps.FourierLibrary(n_frequencies=1)
     model = ps.DiscreteSINDy(feature_library=library, optimizer=ps.STLSQ(threshold=threshold))
     start = time.perf_counter()
-    model.fit(lagged, u=controls, t=1)
+    model.fit(lag_matrix(y2, ny), u=lag_matrix(u[:, None], nu), t=1)
     seconds = time.perf_counter() - start
-    # free run: the state is the lag vector; only its first entry is predicted
-    state = np.array([y_test[m - 1 - j] for j in range(ny)])
-    sim = list(y_test[:m])
+    state = np.concatenate([yt2[m - 1 - j] for j in range(ny)])
+    sim = list(yt2[:m])
     with np.errstate(all="ignore"):
         for k in range(m - 1, len(y_test) - 1):
             ctrl = np.array([u_test[k - j] for j in range(nu)])
-            nxt = model.predict(state[None], u=ctrl[None])[0]
-            state = np.r_[nxt[0], state[:-1]]
-            sim.append(nxt[0])
-            if not np.isfinite(nxt[0]) or abs(nxt[0]) > 1e6:
-                sim.extend([np.nan] * (len(y_test) - len(sim)))
+            nxt = model.predict(state[None], u=ctrl[None])[0][:n_out]
+            state = np.r_[nxt, state[:-n_out]]
+            sim.append(nxt)
+            if not np.all(np.isfinite(nxt)) or np.max(np.abs(nxt)) > 1e6:
+                sim.extend([np.full(n_out, np.nan)] * (len(y_test) - len(sim)))
                 break
-    return _scores(np.array(sim), y_test, m, seconds, n_train)
+    sim = np.array(sim)
+    return _scores(sim[:, 0] if np.ndim(y_test) == 1 else sim, y_test, m, seconds, n_train)
 
 
 def padasip_nlms(

@@ -193,6 +193,9 @@ def peers(size: str = "full") -> list[Task]:
         ("PySINDy poly-2 + Fourier", "benchmarks.peers:pysindy_discrete", {}),
         ("padasip NLMS on CNU features", "benchmarks.peers:padasip_nlms", {}),
     ]
+    pairs = list(product(runs, plants))
+    if size == "full":  # the one multi-output peer here, on the arm (joint 1 driven)
+        pairs.append((runs[2], "manipulator"))
     return [
         Task(
             "peers",
@@ -200,7 +203,7 @@ def peers(size: str = "full") -> list[Task]:
             func,
             {**kw, "plant": plant, "seed": 0, "n_train": n_train, "n_test": n_test},
         )
-        for (label, func, kw), plant in product(runs, plants)
+        for (label, func, kw), plant in pairs
     ]
 
 
