@@ -42,6 +42,94 @@ def _check_degree(name: str, value: Any, low: int) -> int:
     return int(value)
 
 
+def _held(u: np.ndarray, half: int) -> np.ndarray:
+    """Samples k (N,) whose inputs ``u[k-half .. k+half-1]`` are one held value."""
+    steps = np.any(np.diff(u, axis=0) != 0, axis=1).astype(int)
+    changes = np.concatenate([[0], np.cumsum(steps)])  # segment index of every sample
+    k = np.arange(u.shape[0])
+    ok = (k >= half) & (k < u.shape[0] - half)
+    lo, hi = np.clip(k - half, 0, None), np.clip(k + half - 1, 0, u.shape[0] - 1)
+    return ok & (changes[lo] == changes[hi])
+
+
+class _FreeRunProblem:
+    """Least squares on windowed free runs of a :class:`MechanismHONU` (for L-M).
+
+    The parameters are the unit's weights and every window's starting angle and velocity
+    (multiple shooting: a noisy measured start would otherwise bias the weights);
+    ``theta = [weights (p), starts (W, 2n)]``.
+    """
+
+    def __init__(self, unit, q0, v0, inputs, targets) -> None:
+        self.unit = unit
+        self.inputs, self.targets = inputs, targets  # (W, H, n_in), (W, H, n)
+        self.n_windows, self.n = q0.shape
+        self.starts0 = np.concatenate([q0, v0], axis=1).ravel()
+        self.n_residuals = targets.size
+        self.target_energy = 0.5 * float(np.sum(targets**2))
+        self.limit = 1e3 * (1.0 + float(np.max(np.abs(targets))))
+
+    def split(self, theta: np.ndarray):
+        """Weights (p,) and window starts (W, 2n) of a parameter vector."""
+        n_s = self.starts0.size
+        return theta[:-n_s], theta[-n_s:].reshape(self.n_windows, 2 * self.n)
+
+    def _runs(self, weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """Free runs (P, W, H, n) of the windows for weight vectors (P, p), starts (P, W, 2n)."""
+        n_sets, n_win = weights.shape[0], self.n_windows
+        unpacked = tuple(np.repeat(a, n_win, axis=0) for a in self.unit._unpack(weights))
+        q = starts[..., : self.n].reshape(-1, self.n)
+        v = starts[..., self.n :].reshape(-1, self.n)
+        out = np.empty((n_sets * n_win, *self.targets.shape[1:]))
+        with np.errstate(all="ignore"):
+            for s in range(self.targets.shape[1]):
+                u = np.tile(self.inputs[:, s], (n_sets, 1))
+                try:
+                    q, v = self.unit._advance(q, v, u, unpacked)
+                except np.linalg.LinAlgError:  # a singular mass matrix somewhere
+                    out[:] = np.nan
+                    break
+                q = np.where(np.abs(q) < self.limit, q, np.nan)
+                out[:, s] = q
+        return out.reshape(n_sets, n_win, *self.targets.shape[1:])
+
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared free-run errors; inf if a run diverges."""
+        weights, starts = self.split(theta)
+        e = self.targets - self._runs(weights[None], starts[None])[0]
+        return 0.5 * float(np.sum(e**2)) if np.all(np.isfinite(e)) else np.inf
+
+    def normal_equations(self, theta: np.ndarray):
+        """``(loss, J^T J, J^T e)``, J by forward differences simulated in one batch.
+
+        A start coordinate moves only its own window, so one perturbed run per
+        coordinate serves every window at once.
+        """
+        weights, starts = self.split(theta)
+        p, n_win, n_c = weights.size, self.n_windows, 2 * self.n
+        h_w = 1e-6 * np.maximum(1.0, np.abs(weights))
+        h_s = 1e-6 * np.maximum(1.0, np.abs(starts))  # (W, 2n)
+        w_sets = np.vstack([weights, weights + np.diag(h_w), np.tile(weights, (n_c, 1))])
+        s_sets = np.repeat(starts[None], 1 + p + n_c, axis=0)
+        for c in range(n_c):
+            s_sets[1 + p + c, :, c] += h_s[:, c]
+        runs = self._runs(w_sets, s_sets)  # (P, W, H, n)
+        e = (self.targets - runs[0]).ravel()
+        if not np.all(np.isfinite(e)):
+            raise FloatingPointError("the free run diverges at the current weights")
+        base = runs[0].reshape(1, -1)
+        jac_w = (runs[1 : 1 + p].reshape(p, -1) - base) / h_w[:, None]  # (p, n_res)
+        per_window = runs[0].reshape(n_win, -1).shape[1]
+        jac_s = np.zeros((n_win * n_c, n_win * per_window))
+        for c in range(n_c):
+            d = (runs[1 + p + c] - runs[0]).reshape(n_win, per_window) / h_s[:, [c]]
+            for w in range(n_win):
+                jac_s[w * n_c + c, w * per_window : (w + 1) * per_window] = d[w]
+        jac = np.vstack([jac_w, jac_s])
+        jac = np.where(np.isfinite(jac), jac, 0.0)  # a perturbation that diverges: no slope
+        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
+
+
 class MechanismHONU:
     """Inverse-dynamics unit ``M(q) q'' + h(q, q') = B u``, simulated in continuous time.
 
@@ -171,12 +259,7 @@ class MechanismHONU:
             kw = dict(window_length=self.stencil, polyorder=self.stencil_order, axis=0)
             v = savgol_filter(yi, deriv=1, delta=self.dt, **kw)
             a = savgol_filter(yi, deriv=2, delta=self.dt, **kw)
-            # sample k is usable when u[k-half .. k+half-1] is one held value
-            steps = np.any(np.diff(ui, axis=0) != 0, axis=1).astype(int)
-            changes = np.concatenate([[0], np.cumsum(steps)])  # (N,) segment index
-            k = np.arange(half, yi.shape[0] - half)
-            held = changes[k - half] == changes[k + half - 1]
-            k = k[held]
+            k = np.flatnonzero(_held(ui, half))
             rows_q.append(yi[k])
             rows_v.append(v[k])
             rows_a.append(a[k])
@@ -225,28 +308,129 @@ class MechanismHONU:
         return self.result
 
     # -- dynamics ----------------------------------------------------------------------
-    def accelerations(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``q'' = M(q)^-1 (B u - h(q, q'))`` for states (B, n) and inputs (B, n_in)."""
+    def accelerations(self, q: np.ndarray, v: np.ndarray, u: np.ndarray, weights=None):
+        """``q'' = M(q)^-1 (B u - h(q, q'))`` for states (B, n) and inputs (B, n_in).
+
+        ``weights``: ``(mass, bias, gain)`` to use instead of the unit's, optionally with
+        a leading axis of one weight set per state (the refinement's perturbations).
+        """
         if self.mass is None:
             raise RuntimeError("the unit is not fitted yet: call fit() first")
-        mass = np.einsum("ijt,bt->bij", self.mass, self._trig(q, self.mass_degree))
-        rhs = u @ self.gain.T - self._h_features(q, v) @ self.bias.T
-        return np.linalg.solve(mass, rhs[..., None])[..., 0]
+        mass, bias, gain = (self.mass, self.bias, self.gain) if weights is None else weights
+        m = np.einsum("...ijt,...t->...ij", mass, self._trig(q, self.mass_degree))
+        rhs = np.einsum("...ik,...k->...i", gain, u)
+        rhs = rhs - np.einsum("...il,...l->...i", bias, self._h_features(q, v))
+        return np.linalg.solve(m, rhs[..., None])[..., 0]
 
-    def _advance(self, q, v, u):
+    def _advance(self, q, v, u, weights=None):
         """One sample period, RK4 with the input held (``substeps`` steps)."""
         h = self.dt / self.substeps
         for _ in range(self.substeps):
-            a1 = self.accelerations(q, v, u)
+            a1 = self.accelerations(q, v, u, weights)
             q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = self.accelerations(q2, v2, u)
+            a2 = self.accelerations(q2, v2, u, weights)
             q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = self.accelerations(q3, v3, u)
+            a3 = self.accelerations(q3, v3, u, weights)
             q4, v4 = q + h * v3, v + h * a3
-            a4 = self.accelerations(q4, v4, u)
+            a4 = self.accelerations(q4, v4, u, weights)
             q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
             v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
         return q, v
+
+    # -- output-error refinement -------------------------------------------------------
+    def _free(self) -> np.ndarray:
+        """Which mass-matrix weights are fitted: all but each diagonal's constant."""
+        free = np.ones(self.mass.shape, dtype=bool)
+        free[np.arange(free.shape[0]), np.arange(free.shape[0]), 0] = False
+        return free
+
+    def _pack(self) -> np.ndarray:
+        return np.concatenate([self.mass[self._free()], self.bias.ravel(), self.gain.ravel()])
+
+    def _unpack(self, theta: np.ndarray):
+        """``(mass, bias, gain)`` of parameter vectors (P, n_theta), a leading axis P each."""
+        free = self._free()
+        n_m, n_b = int(free.sum()), self.bias.size
+        mass = np.broadcast_to(self.mass, (theta.shape[0], *self.mass.shape)).copy()
+        mass[:, free] = theta[:, :n_m]
+        bias = theta[:, n_m : n_m + n_b].reshape(-1, *self.bias.shape)
+        gain = theta[:, n_m + n_b :].reshape(-1, *self.gain.shape)
+        return mass, bias, gain
+
+    def refine(self, u: Any, y: Any, horizon: int = 200, learner: Any = None) -> FitResult:
+        """Refine the least-squares weights on the free-run (output) error.
+
+        The equation error of :meth:`fit` is biased when the angles are noisy (their
+        differences amplify the noise); the simulation error is not. The records are cut
+        into windows of ``horizon`` samples, each started inside a held input, and
+        simulated in one batch (multiple shooting). Each window's starting angle and
+        velocity are fitted too, from the smoothed values (the fit's Savitzky-Golay
+        stencil). :class:`LevenbergMarquardt` runs on the windows' errors with a
+        forward-difference Jacobian, every perturbed parameter set simulated in the same
+        batch.
+
+        Parameters
+        ----------
+        u, y : as :meth:`fit`
+        horizon : int
+            Samples per window.
+        learner : LevenbergMarquardt, optional
+            Default ``LevenbergMarquardt(max_epochs=20)``.
+
+        Returns
+        -------
+        FitResult
+        """
+        from agents.batch import LevenbergMarquardt, fit_batch
+
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        horizon = _check_degree("horizon", horizon, 1)
+        learner = LevenbergMarquardt(max_epochs=20) if learner is None else learner
+        if not isinstance(learner, LevenbergMarquardt):
+            raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
+        half = self.stencil // 2
+        starts_q, starts_v, inputs, targets = [], [], [], []
+        for ui, yi in as_recordings(u, y):
+            if yi.shape[0] < self.stencil:
+                continue  # too short to smooth a starting state
+            kw = dict(window_length=self.stencil, polyorder=self.stencil_order, axis=0)
+            q = savgol_filter(yi, **kw)
+            v = savgol_filter(yi, deriv=1, delta=self.dt, **kw)
+            held = _held(ui, half)
+            k = half
+            while k + horizon < yi.shape[0]:
+                if held[k]:
+                    starts_q.append(q[k])
+                    starts_v.append(v[k])
+                    inputs.append(ui[k : k + horizon])
+                    targets.append(yi[k + 1 : k + horizon + 1])
+                    k += horizon
+                else:
+                    k += 1
+        if not starts_q:
+            raise ValueError(
+                f"no window of {horizon} samples starts inside a held input: use a shorter horizon"
+            )
+        problem = _FreeRunProblem(
+            self, np.array(starts_q), np.array(starts_v), np.array(inputs), np.array(targets)
+        )
+        start = np.concatenate([self._pack(), problem.starts0])
+        try:
+            result = fit_batch(problem, start, [learner])
+        except FloatingPointError:  # the starting weights already diverge on a window
+            result = FitResult(theta=start, status="diverged", loss=[np.inf])
+            result.message = (
+                f"the free run of the current weights diverges on a window of {horizon} "
+                "samples: weights unchanged (try a shorter horizon first)"
+            )
+        result.theta = problem.split(result.theta)[0]  # the window starts are not kept
+        result.thetas = [problem.split(t)[0] for t in result.thetas]
+        self.mass, self.bias, self.gain = (a[0] for a in self._unpack(result.theta[None]))
+        result.mode = "dynamic"
+        result.learners = [f"L-M on the free-run error, windows of {horizon}"]
+        self.result = result
+        return result
 
     def _initial_state(self, y0, y1, u0, iterations: int = 6):
         """Velocities at the second sample: shoot from ``y0`` so the model reaches ``y1``.

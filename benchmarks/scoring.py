@@ -107,11 +107,21 @@ UNITS = {
 }
 
 # units built from the plant's sampling period: inverse dynamics of a torque-driven mechanism
-MECHANISMS = {"MECH": lambda dt: MechanismHONU(dt)}
+MECHANISMS = {
+    "MECH": lambda dt, **kw: MechanismHONU(dt, **kw),
+    # one joint of constant inertia: h = [1, sin, cos] and [q', q'^2] terms, 6 weights
+    "MECH minimal": lambda dt, **kw: MechanismHONU(
+        dt, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **kw
+    ),
+}
+# "LS+OE": least squares on smoothed differences, then the output-error refinement
+SMOOTHED = {"stencil": 21, "stencil_order": 6}
+REFINE_HORIZON = 1000
 
 LEARNERS = {
-    # "LS": the closed-form fit of a unit that has one (the mechanism unit)
+    # closed-form fits of the mechanism units: "LS" alone, or refined on the free run
     "LS": lambda: None,
+    "LS+OE": lambda: None,
     "LM": lambda: LM(max_epochs=30),
     "NGD": lambda: NGD(),
     "RLS": lambda: RLS(),
@@ -156,8 +166,10 @@ def score_unit(
         raise ValueError(f"unit must be one of {sorted(UNITS) + sorted(MECHANISMS)}, got {unit!r}")
     if learner not in LEARNERS:
         raise ValueError(f"learner must be one of {sorted(LEARNERS)}, got {learner!r}")
-    if (unit in MECHANISMS) != (learner == "LS"):
-        raise ValueError(f"learner 'LS' goes with the units {sorted(MECHANISMS)} and only them")
+    if (unit in MECHANISMS) != (learner in ("LS", "LS+OE")):
+        raise ValueError(
+            f"learners 'LS' and 'LS+OE' go with the units {sorted(MECHANISMS)} and only them"
+        )
     spec = PLANTS[plant]
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
     if noise:
@@ -166,9 +178,12 @@ def score_unit(
     start = time.perf_counter()
     if unit in MECHANISMS:
         env = gymnasium.make(spec["env"], **spec["kwargs"])
-        model: Any = MECHANISMS[unit](env.unwrapped.plant.dt)
+        refine = learner == "LS+OE"
+        model: Any = MECHANISMS[unit](env.unwrapped.plant.dt, **(SMOOTHED if refine else {}))
         env.close()
         result = model.fit(u, y)
+        if refine:
+            result = model.refine(u, y, horizon=REFINE_HORIZON)
         n_weights = model.n_parameters
     else:
         model = UNITS[unit](spec["ny"], spec["nu"])

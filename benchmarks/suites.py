@@ -112,16 +112,18 @@ def units(size: str = "full") -> list[Task]:
     )
     # the mechanism unit (inverse dynamics, closed form) on the torque-driven plants, and
     # on the P-controlled pendulum, whose input is not a torque (outside its structure)
-    mechanisms = product(
-        ("MECH",), ("pendulum", "p_pendulum", "manipulator"), (0.0, 0.01, 0.05), ("LS",)
-    )
+    mechanisms = [
+        *product(("MECH",), ("pendulum", "p_pendulum", "manipulator"), (0.0, 0.01, 0.05), ("LS",)),
+        *product(("MECH minimal",), ("pendulum",), (0.0, 0.01, 0.05), ("LS", "LS+OE")),
+        *product(("MECH",), ("manipulator",), (0.0, 0.01, 0.05), ("LS+OE",)),
+    ]
     for unit, plant, noise, horizon in [*research, *angles, *mechanisms]:
         if size != "full" and (unit != "SIN-LNU(2,2)" or noise or horizon is None):
             if not (unit == "MECH" and plant == "manipulator" and not noise):
                 continue
-        learner = "LS" if horizon == "LS" else "LM"
-        mode = "static" if horizon in ("static", "LS") else "dynamic"
-        horizon = None if horizon in ("static", "LS") else horizon
+        learner = horizon if horizon in ("LS", "LS+OE") else "LM"
+        mode = {"LS+OE": "dynamic", "LS": "static", "static": "static"}.get(horizon, "dynamic")
+        horizon = None if horizon in ("static", "LS", "LS+OE") else horizon
         task = _unit_task("units", unit, learner, mode, plant, 0, *n_research)
         name = task.name + (f", output noise {noise:g}" if noise else "")
         name += f", windows of {horizon}" if horizon else ""

@@ -99,3 +99,50 @@ def test_bad_arguments_and_short_records_are_refused():
         unit.fit(u, np.sin(np.arange(200) * 0.1))
     with pytest.raises(ValueError, match="steps_ahead must be a positive integer"):
         unit.predict(u, u, steps_ahead=0)
+
+
+@pytest.fixture(scope="module")
+def noisy_pendulum():
+    u = steps(np.random.default_rng(4), 3000, -2.0, 2.0, (20, 60))
+    y = record(u, "honu_gym/TorsionalPendulum-v0")[:, 0]
+    rng = np.random.default_rng(5)
+    return u, y, y + 0.05 * np.std(y) * rng.normal(size=y.shape)
+
+
+def test_refining_on_the_free_run_removes_the_noise_bias_of_the_differences(noisy_pendulum):
+    u, y, noisy = noisy_pendulum
+    # 0.2 theta'' + 0.6 theta' + 2.18 sin(theta) = u, divided by J: [1, sin, cos], [q', q'^2]
+    j = 4 / 3 / 3 * (2 / 3) ** 2
+    truth = {"gain": 1 / j, "sin": 9.81 / 3 * (2 / 3) / j, "friction": 0.6 / j}
+
+    def errors(unit):
+        got = {"gain": unit.gain[0, 0], "sin": unit.bias[0, 1], "friction": unit.bias[0, 3]}
+        return {k: abs(got[k] / truth[k] - 1) for k in truth}
+
+    unit = MechanismHONU(
+        0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, stencil=21, stencil_order=6
+    )
+    unit.fit(u, noisy)
+    before = errors(unit)
+    result = unit.refine(u, noisy, horizon=200)
+    after = errors(unit)
+    assert result.status == "converged" and result.loss[-1] < result.loss[0]
+    assert max(after.values()) < 0.01 < max(before.values())
+    # the free-run error on the training record falls to the noise, not below it
+    rms = np.sqrt(result.loss[-1])
+    assert 0.9 * 0.05 * np.std(y) < rms < 1.1 * 0.05 * np.std(y)
+
+
+def test_refine_keeps_weights_that_diverge_and_checks_its_arguments(noisy_pendulum):
+    u, y, _ = noisy_pendulum
+    unit = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        unit.refine(u, y)
+    unit.fit(u, y)
+    unit.bias[0, 3] = -50.0  # negative friction: the free run blows up
+    kept = unit.bias.copy()
+    result = unit.refine(u, y, horizon=500)
+    assert result.status == "diverged" and "weights unchanged" in result.message
+    np.testing.assert_array_equal(unit.bias, kept)
+    with pytest.raises(ValueError, match="no window of 5000 samples"):
+        unit.refine(u, y, horizon=5000)
