@@ -115,7 +115,6 @@ def units(size: str = "full") -> list[Task]:
     mechanisms = [
         *product(("MECH",), ("pendulum", "p_pendulum", "manipulator"), (0.0, 0.01, 0.05), ("LS",)),
         *product(("MECH minimal",), ("pendulum",), (0.0, 0.01, 0.05), ("LS", "LS+OE")),
-        *product(("MECH",), ("manipulator",), (0.0, 0.01, 0.05), ("LS+OE",)),
     ]
     for unit, plant, noise, horizon in [*research, *angles, *mechanisms]:
         if size != "full" and (unit != "SIN-LNU(2,2)" or noise or horizon is None):
