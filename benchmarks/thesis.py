@@ -140,6 +140,8 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
     angle = SinusoidalHONU(3, 3, 3, angle_outputs=True)
     angle.fit(u, y)
     angle_sim = angle.simulate(u_test, y_test)
+    mechanism = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    mechanism.fit(u, y)
     if figures:
         with np.errstate(all="ignore"):
             sim = dynamic.simulate(u_test, y_test)
@@ -177,6 +179,7 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
         "dynamic_free_run": _free(dynamic, u_test, y_test),
         "dynamic_seconds": dyn.seconds,
         "angle_unit_free_run": _free(angle, u_test, y_test, angle_sim),
+        "mechanism_free_run": _free(mechanism, u_test, y_test),
     }
 
 
