@@ -45,13 +45,15 @@ def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
-def _check_int(name: str, value: Any, low: int = 1) -> int:
+def check_int(name: str, value: Any, low: int = 1) -> int:
+    """``value`` as an int, or a ValueError naming ``name`` unless it is an integer >= low."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
         raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     return int(value)
 
 
-def _check_positive(name: str, value: Any) -> float:
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` unless finite and > 0."""
     if not (isinstance(value, (int, float, np.floating)) and np.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
     return float(value)
@@ -95,13 +97,13 @@ class LevenbergMarquardt:
         tol: float = 1e-10,
         ridge: float = 0.0,
     ) -> None:
-        self.max_epochs = _check_int("max_epochs", max_epochs)
-        self.mu = None if mu is None else _check_positive("mu", mu)
-        self.mu_grow = _check_positive("mu_grow", mu_grow)
-        self.mu_shrink = _check_positive("mu_shrink", mu_shrink)
+        self.max_epochs = check_int("max_epochs", max_epochs)
+        self.mu = None if mu is None else check_positive("mu", mu)
+        self.mu_grow = check_positive("mu_grow", mu_grow)
+        self.mu_shrink = check_positive("mu_shrink", mu_shrink)
         if self.mu_grow < 1 or self.mu_shrink >= 1:
             raise ValueError(f"need mu_grow >= 1 and mu_shrink < 1, got {mu_grow}, {mu_shrink}")
-        self.max_tries = _check_int("max_tries", max_tries)
+        self.max_tries = check_int("max_tries", max_tries)
         self.tol = float(tol)
         if not (isinstance(ridge, (int, float)) and np.isfinite(ridge) and ridge >= 0):
             raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
@@ -201,8 +203,8 @@ class ConjugateGradient:
     requires_linear = True
 
     def __init__(self, max_epochs: int = 100, tol: float = 1e-10) -> None:
-        self.max_epochs = _check_int("max_epochs", max_epochs)
-        self.tol = _check_positive("tol", tol)
+        self.max_epochs = check_int("max_epochs", max_epochs)
+        self.tol = check_positive("tol", tol)
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments."""
@@ -262,8 +264,8 @@ class SequentialThreshold:
     requires_linear = True
 
     def __init__(self, threshold: float = 1e-3, max_iter: int = 20) -> None:
-        self.threshold = _check_positive("threshold", threshold)
-        self.max_iter = _check_int("max_iter", max_iter)
+        self.threshold = check_positive("threshold", threshold)
+        self.max_iter = check_int("max_iter", max_iter)
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments."""

@@ -31,15 +31,10 @@ from typing import Any
 import numpy as np
 from scipy.signal import savgol_filter
 
+from agents.batch import check_int, check_positive
 from agents.features import col
 from agents.regressors import as_recordings, is_recording_list
 from agents.results import FitResult
-
-
-def _check_degree(name: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
 
 
 def _held(u: np.ndarray, half: int) -> np.ndarray:
@@ -188,25 +183,29 @@ class MechanismHONU:
         stencil_order: int | None = None,
         substeps: int = 4,
     ) -> None:
-        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive number, got {dt!r}")
-        self.dt = float(dt)
-        self.mass_degree = _check_degree("mass_degree", mass_degree, 0)
-        self.gravity_degree = _check_degree("gravity_degree", gravity_degree, 1)
-        self.velocity_degree = _check_degree("velocity_degree", velocity_degree, 1)
-        self.velocity_trig_degree = _check_degree("velocity_trig_degree", velocity_trig_degree, 0)
-        self.stencil = _check_degree("stencil", stencil, 3)
+        self.dt = check_positive("dt", dt)
+        self.mass_degree = check_int("mass_degree", mass_degree, 0)
+        self.gravity_degree = check_int("gravity_degree", gravity_degree, 1)
+        self.velocity_degree = check_int("velocity_degree", velocity_degree, 1)
+        self.velocity_trig_degree = check_int("velocity_trig_degree", velocity_trig_degree, 0)
+        self.stencil = check_int("stencil", stencil, 3)
         if self.stencil % 2 == 0:
             raise ValueError(f"stencil must be odd, got {stencil}")
         order = self.stencil - 1 if stencil_order is None else stencil_order
-        self.stencil_order = _check_degree("stencil_order", order, 2)
+        self.stencil_order = check_int("stencil_order", order, 2)
         if self.stencil_order >= self.stencil:
             raise ValueError(f"stencil_order must be below stencil ({self.stencil}), got {order}")
-        self.substeps = _check_degree("substeps", substeps, 1)
+        self.substeps = check_int("substeps", substeps, 1)
         self.mass: np.ndarray | None = None  # (n, n, l_m): M_ij = mass[i, j] . trig
         self.bias: np.ndarray | None = None  # (n, l_h): h_i = bias[i] . h-features
         self.gain: np.ndarray | None = None  # (n, n_in): B
         self.result: FitResult | None = None
+
+    def _stencil(self, y: np.ndarray, deriv: int) -> np.ndarray:
+        """The angles (deriv 0), velocities (1) or accelerations (2) by the stencil."""
+        return savgol_filter(
+            y, self.stencil, self.stencil_order, deriv=deriv, delta=self.dt, axis=0
+        )
 
     # -- features ----------------------------------------------------------------------
     @staticmethod
@@ -256,9 +255,7 @@ class MechanismHONU:
                 raise ValueError(
                     f"a recording needs at least {self.stencil} samples, got {yi.shape[0]}"
                 )
-            kw = dict(window_length=self.stencil, polyorder=self.stencil_order, axis=0)
-            v = savgol_filter(yi, deriv=1, delta=self.dt, **kw)
-            a = savgol_filter(yi, deriv=2, delta=self.dt, **kw)
+            v, a = self._stencil(yi, 1), self._stencil(yi, 2)
             k = np.flatnonzero(_held(ui, half))
             rows_q.append(yi[k])
             rows_v.append(v[k])
@@ -385,7 +382,7 @@ class MechanismHONU:
 
         if self.mass is None:
             raise RuntimeError("the unit is not fitted yet: call fit() first")
-        horizon = _check_degree("horizon", horizon, 1)
+        horizon = check_int("horizon", horizon, 1)
         learner = LevenbergMarquardt(max_epochs=20) if learner is None else learner
         if not isinstance(learner, LevenbergMarquardt):
             raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
@@ -394,9 +391,7 @@ class MechanismHONU:
         for ui, yi in as_recordings(u, y):
             if yi.shape[0] < self.stencil:
                 continue  # too short to smooth a starting state
-            kw = dict(window_length=self.stencil, polyorder=self.stencil_order, axis=0)
-            q = savgol_filter(yi, **kw)
-            v = savgol_filter(yi, deriv=1, delta=self.dt, **kw)
+            q, v = self._stencil(yi, 0), self._stencil(yi, 1)
             held = _held(ui, half)
             k = half
             while k + horizon < yi.shape[0]:
@@ -499,7 +494,7 @@ class MechanismHONU:
             steps = n_samples - 2
         else:
             origins = np.arange(1, n_samples - 1)
-        limit = 1e3 * (1.0 + float(np.max(np.abs(y[: max(2, min(len(y), n_samples))]))))
+        limit = 1e3 * (1.0 + float(np.max(np.abs(y[:n_samples]))))
         with np.errstate(all="ignore"):
             try:
                 q = y[origins]

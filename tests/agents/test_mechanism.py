@@ -83,7 +83,7 @@ def test_the_pendulum_over_the_top():
 
 def test_bad_arguments_and_short_records_are_refused():
     for kwargs, match in [
-        ({"dt": 0.0}, "dt must be a positive number"),
+        ({"dt": 0.0}, "dt must be a finite number > 0"),
         ({"dt": 0.1, "stencil": 8}, "stencil must be odd"),
         ({"dt": 0.1, "stencil": 7, "stencil_order": 7}, "stencil_order must be below"),
         ({"dt": 0.1, "mass_degree": -1}, "mass_degree must be an integer >= 0"),
