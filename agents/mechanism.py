@@ -33,6 +33,7 @@ from scipy.signal import savgol_filter
 
 from agents.batch import check_int, check_positive
 from agents.features import col
+from agents.io import load_archive, save_archive
 from agents.regressors import as_recordings, is_recording_list
 from agents.results import FitResult
 
@@ -206,6 +207,39 @@ class MechanismHONU:
         return savgol_filter(
             y, self.stencil, self.stencil_order, deriv=deriv, delta=self.dt, axis=0
         )
+
+    # -- persistence -------------------------------------------------------------------
+    _SETTINGS = (
+        "dt",
+        "mass_degree",
+        "gravity_degree",
+        "velocity_degree",
+        "velocity_trig_degree",
+        "stencil",
+        "stencil_order",
+        "substeps",
+    )
+
+    def save(self, path: Any):
+        """Save to one file (JSON settings and npz weights, no pickle); return its Path."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: nothing to save")
+        meta = {"class": type(self).__name__, **{k: getattr(self, k) for k in self._SETTINGS}}
+        arrays = {"mass": self.mass, "bias": self.bias, "gain": self.gain}
+        return save_archive(path, meta, arrays)
+
+    @classmethod
+    def load(cls, path: Any) -> MechanismHONU:
+        """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
+        meta, arrays = load_archive(path)
+        if meta.get("class") != cls.__name__:
+            raise ValueError(f"{str(path)!r} holds a {meta.get('class')!r}, not a {cls.__name__}")
+        try:
+            unit = cls(**{k: meta[k] for k in cls._SETTINGS})
+            unit.mass, unit.bias, unit.gain = arrays["mass"], arrays["bias"], arrays["gain"]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return unit
 
     # -- features ----------------------------------------------------------------------
     @staticmethod

@@ -146,3 +146,18 @@ def test_refine_keeps_weights_that_diverge_and_checks_its_arguments(noisy_pendul
     np.testing.assert_array_equal(unit.bias, kept)
     with pytest.raises(ValueError, match="no window of 5000 samples"):
         unit.refine(u, y, horizon=5000)
+
+
+def test_save_and_load_round_trip(arm, tmp_path):
+    unit, _, (u_test, y_test) = arm
+    path = unit.save(tmp_path / "arm.honu")
+    loaded = MechanismHONU.load(path)
+    assert loaded.stencil == unit.stencil and loaded.dt == unit.dt
+    np.testing.assert_array_equal(loaded.simulate(u_test, y_test), unit.simulate(u_test, y_test))
+    with pytest.raises(RuntimeError, match="nothing to save"):
+        MechanismHONU(0.01).save(tmp_path / "empty.honu")
+    from agents import LNU
+
+    other = LNU(2, 2, n_inputs=1, n_outputs=1).save(tmp_path / "lnu.honu")
+    with pytest.raises(ValueError, match="not a MechanismHONU"):
+        MechanismHONU.load(other)
