@@ -7,33 +7,32 @@ Knows nothing of ``honu_gym``: it works on any signals and any Gymnasium environ
 286
 
 Importing it registers ``agents/HonuModel-v0``: a Gymnasium environment stepping a saved
-unit in place of its plant (:class:`agents.model_env.ModelEnv`).
+unit in place of its plant (:class:`agents.online.model_env.ModelEnv`).
 """
 
-__version__ = "0.1.0"
+import gymnasium as _gymnasium
 
-import gymnasium as _gymnasium  # noqa: E402
-
-from agents.batch import (  # noqa: E402
+from agents.core.results import FitResult
+from agents.core.version import __version__ as __version__
+from agents.learners.batch import (
     ConjugateGradient,
     ForwardSelection,
     LevenbergMarquardt,
     SequentialThreshold,
     fit_batch,
 )
-from agents.complex_units import CVHONU, ECVHONU, as_complex  # noqa: E402
-from agents.features import col, n_features, term_names  # noqa: E402
-from agents.identifier import HonuIdentifier, VectorHonuIdentifier  # noqa: E402
-from agents.mechanism import MechanismHONU  # noqa: E402
-from agents.novelty import LearningEntropy  # noqa: E402
-from agents.online import GD, NGD, RLS, Adam, OnlineLearner  # noqa: E402
-from agents.results import FitResult  # noqa: E402
-from agents.sinusoidal import SinusoidalHONU  # noqa: E402
-from agents.tanks import TankCascadeHONU  # noqa: E402
-from agents.units import CNU, HONU, LNU, QNU  # noqa: E402
+from agents.learners.online import GD, NGD, RLS, Adam, OnlineLearner
+from agents.models.mechanism import MechanismHONU
+from agents.models.tanks import TankCascadeHONU
+from agents.online.identifier import HonuIdentifier, VectorHonuIdentifier
+from agents.online.novelty import LearningEntropy
+from agents.units.complex import CVHONU, ECVHONU, as_complex
+from agents.units.honu import CNU, HONU, LNU, QNU
+from agents.units.polynomial import col, n_features, term_names
+from agents.units.sinusoidal import SinusoidalHONU
 
 if "agents/HonuModel-v0" not in _gymnasium.registry:
-    _gymnasium.register(id="agents/HonuModel-v0", entry_point="agents.model_env:ModelEnv")
+    _gymnasium.register(id="agents/HonuModel-v0", entry_point="agents.online.model_env:ModelEnv")
 
 __all__ = [
     "CNU",

@@ -16,7 +16,7 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
-from agents.progress import Progress
+from agents.core.progress import Progress
 
 BACKENDS = ("serial", "joblib", "dask")
 

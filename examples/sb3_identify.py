@@ -14,7 +14,7 @@ from stable_baselines3 import PPO, SAC
 
 import honu_gym  # noqa: F401 - registers the plants
 from agents import CNU, NGD
-from agents.sb3 import IdentifierCallback
+from agents.online.sb3 import IdentifierCallback
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--steps", type=int, default=20000)

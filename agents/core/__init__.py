@@ -1,0 +1,1 @@
+"""The base layer every wing uses: the model protocol, the archive, results, checks."""

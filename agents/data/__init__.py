@@ -1,0 +1,1 @@
+"""Recorded data: rollout recording and offline training on episodes."""

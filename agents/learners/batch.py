@@ -1,0 +1,532 @@
+"""Batch learners: Levenberg-Marquardt and conjugate gradient (SPEC section 3).
+
+One front door, :func:`fit_batch`, validates the problem and runs the learners in order
+(the thesis runs L-M for some epochs, then CG); every learner returns the same
+:class:`agents.core.results.FitResult` (weights, loss and weights per epoch, status, message).
+
+A problem supplies, for flattened weights ``theta`` (P,):
+``loss(theta)`` (half the sum of squared errors, ``inf`` after a divergence) and
+``normal_equations(theta) -> (loss, A, b)`` with ``A = J^H J`` and ``b = J^H e``, J the
+Jacobian of the predictions and e the errors. :class:`StaticProblem` has a constant J
+(``col^r`` of the measured regressors), factored once, and solves the damped step itself
+(``damped_step``); the dynamic problem in :mod:`agents.units.fitting` recomputes J by the
+recurrent recursion each epoch.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Protocol
+
+import numpy as np
+import scipy.linalg
+
+from agents.core.results import FitResult
+
+
+class Problem(Protocol):
+    """What a batch learner needs of a least-squares problem."""
+
+    n_residuals: int
+    target_energy: float  # 1/2 sum |y|^2: a loss below 1e-24 of it is exact to rounding
+
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared errors at ``theta``."""
+
+    def normal_equations(self, theta: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """``(loss, J^H J, J^H e)`` at ``theta``."""
+
+
+class BatchedDifferences:
+    """Base of problems whose loss run also carries its forward-difference Jacobian.
+
+    A subclass defines ``_normal_equations_at(theta)``: ``(loss, J^H J, J^H e)``, or
+    ``(inf, None, None)`` when the run is not finite. A batched simulation costs per step,
+    not per parameter set, so :meth:`loss` computes the normal equations too and keeps
+    them: an accepted L-M trial needs no second run.
+    """
+
+    _last: tuple | None = None
+    diverged_message = "the free run is not finite at the current parameters"
+
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared errors; inf if the run is not finite."""
+        return self._evaluate(theta)[0]
+
+    def normal_equations(self, theta: np.ndarray):
+        """``(loss, J^H J, J^H e)``; FloatingPointError if the run is not finite."""
+        loss, a, b = self._evaluate(theta)
+        if a is None:
+            raise FloatingPointError(self.diverged_message)
+        return loss, a, b
+
+    def forget(self) -> None:
+        """Drop the kept evaluation (after a change the parameter vector does not show)."""
+        self._last = None
+
+    def _evaluate(self, theta: np.ndarray):
+        if self._last is not None and np.array_equal(self._last[0], theta):
+            return self._last[1]
+        out = self._normal_equations_at(theta)
+        self._last = (theta.copy(), out)
+        return out
+
+
+def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``a x = b`` for Hermitian positive (semi)definite ``a``: Cholesky, else lstsq."""
+    try:
+        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, check_finite=False), b)
+    except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+        return np.linalg.lstsq(a, b, rcond=None)[0]
+
+
+def check_int(name: str, value: Any, low: int = 1) -> int:
+    """``value`` as an int, or a ValueError naming ``name`` unless it is an integer >= low."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` unless finite and > 0."""
+    if not (isinstance(value, (int, float, np.floating)) and np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+class LevenbergMarquardt:
+    """Levenberg-Marquardt, thesis eq 52-54: ``dw = (J^H J + I / mu)^{-1} J^H e``.
+
+    mu grows by ``mu_grow`` after a step that lowers the loss (towards Gauss-Newton) and
+    shrinks by ``mu_shrink`` after one that does not (towards short gradient steps); a
+    step that raises the loss is never accepted. The damped system is solved by
+    Cholesky, never by inversion; for a unit linear in its weights (static mode) J is
+    constant, so ``J^H J`` is factored once (eigendecomposition) and every epoch costs
+    O(P^2).
+
+    Parameters
+    ----------
+    max_epochs : int
+        Accepted steps at most.
+    mu : float or None
+        Initial mu. None (default): ``1e3 / max(diag(J^H J))``, i.e. damping of 1e-3 of
+        the largest curvature (Marquardt's scale). One step with a large mu on a static
+        unit is the least-squares solution.
+    mu_grow, mu_shrink : float
+        Factors applied to mu after success and failure.
+    max_tries : int
+        Rejected trial steps per epoch before it stops (no step lowers the loss).
+    tol : float
+        Stop when an epoch lowers the loss by less than ``tol`` times the loss.
+    ridge : float
+        Tikhonov term ``ridge * ||theta||^2 / 2`` added to the loss (0: none).
+    """
+
+    def __init__(
+        self,
+        max_epochs: int = 100,
+        mu: float | None = None,
+        mu_grow: float = 10.0,
+        mu_shrink: float = 0.1,
+        max_tries: int = 12,
+        tol: float = 1e-10,
+        ridge: float = 0.0,
+    ) -> None:
+        self.max_epochs = check_int("max_epochs", max_epochs)
+        self.mu = None if mu is None else check_positive("mu", mu)
+        self.mu_grow = check_positive("mu_grow", mu_grow)
+        self.mu_shrink = check_positive("mu_shrink", mu_shrink)
+        if self.mu_grow < 1 or self.mu_shrink >= 1:
+            raise ValueError(f"need mu_grow >= 1 and mu_shrink < 1, got {mu_grow}, {mu_shrink}")
+        self.max_tries = check_int("max_tries", max_tries)
+        self.tol = float(tol)
+        if not (isinstance(ridge, (int, float)) and np.isfinite(ridge) and ridge >= 0):
+            raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
+        self.ridge = float(ridge)
+        self.last_mu: float | None = None
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments."""
+        keys = ("max_epochs", "mu", "mu_grow", "mu_shrink", "max_tries", "tol", "ridge")
+        return {k: getattr(self, k) for k in keys}
+
+    def _objective(self, problem: Problem, theta: np.ndarray):
+        """``(loss, A, b)`` of the objective, ridge included (None, None for a linear problem)."""
+        if hasattr(problem, "damped_step"):
+            return self._trial_loss(problem, theta), None, None
+        loss, a, b = problem.normal_equations(theta)
+        if self.ridge:
+            loss += 0.5 * self.ridge * float(np.sum(np.abs(theta) ** 2))
+            b = b - self.ridge * theta
+        return loss, a, b
+
+    def _trial_loss(self, problem: Problem, theta: np.ndarray) -> float:
+        if not np.all(np.isfinite(theta)):
+            return np.inf
+        return problem.loss(theta) + 0.5 * self.ridge * float(np.sum(np.abs(theta) ** 2))
+
+    def _step(self, problem: Problem, theta, a, b, nu: float) -> np.ndarray:
+        """Solve ``(A + (ridge + nu) I) dw = b`` (the problem's own solver if it has one)."""
+        if hasattr(problem, "damped_step"):
+            return problem.damped_step(theta, nu, self.ridge)
+        return _solve_spd(a + (self.ridge + nu) * np.eye(b.size), b)
+
+    def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
+        """Run epochs from ``theta``, appending to ``result``."""
+        loss, a, b = self._objective(problem, theta)
+        if self.mu is not None:
+            mu = self.mu
+        else:
+            curvature = (
+                problem.max_curvature()
+                if hasattr(problem, "max_curvature")
+                else float(np.max(np.abs(np.diag(a))))
+            )
+            mu = 1e3 / max(curvature, 1e-300)
+        epochs = 0
+        result.status = "max_epochs"
+        result.message = f"L-M: reached max_epochs={self.max_epochs}"
+        while epochs < self.max_epochs:
+            for _ in range(self.max_tries):
+                # dw = (J^H J + I / mu)^{-1} J^H e
+                trial = theta + self._step(problem, theta, a, b, 1.0 / mu)
+                new_loss = self._trial_loss(problem, trial)
+                if new_loss < loss:
+                    break
+                mu *= self.mu_shrink
+            else:
+                result.status = "converged"
+                result.message = f"L-M: no step lowers the loss after {self.max_tries} tries"
+                break
+            mu *= self.mu_grow
+            improvement = loss - new_loss
+            theta = trial
+            epochs += 1
+            result.thetas.append(theta.copy())
+            result.loss.append(2.0 * new_loss / problem.n_residuals)
+            if improvement <= self.tol * new_loss:
+                result.status = "converged"
+                result.message = f"L-M: relative improvement below tol={self.tol}"
+                break
+            if new_loss <= 1e-24 * getattr(problem, "target_energy", 0.0):
+                result.status = "converged"
+                result.message = "L-M: the fit is exact to rounding"
+                break
+            loss, a, b = self._objective(problem, theta)
+        result.theta = theta
+        result.n_epochs += epochs
+        result.learners.append(f"LevenbergMarquardt({epochs} epochs)")
+        self.last_mu = mu  # where the damping ended: a later run may continue from it
+
+
+class ConjugateGradient:
+    """Conjugate gradient on the normal equations ``A w = b`` (thesis eq 55-58).
+
+    ``A = colX^H colX``, ``b = colX^H y`` (SPEC erratum: eq 58 drops y). One epoch is
+    one CG iteration: ``alpha = r.r / p.Ap``, ``w += alpha p``, ``r -= alpha A p``,
+    ``beta = r'.r' / r.r``, ``p = r' + beta p``. Only for units linear in their weights
+    fitted on one-step errors (static mode).
+
+    Parameters
+    ----------
+    max_epochs : int
+        Iterations at most (exact arithmetic converges in P).
+    tol : float
+        Stop when ``||r|| <= tol ||b||``.
+    """
+
+    requires_linear = True
+
+    def __init__(self, max_epochs: int = 100, tol: float = 1e-10) -> None:
+        self.max_epochs = check_int("max_epochs", max_epochs)
+        self.tol = check_positive("tol", tol)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments."""
+        return {"max_epochs": self.max_epochs, "tol": self.tol}
+
+    def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
+        """Run CG iterations from ``theta``, appending to ``result``."""
+        if not getattr(problem, "linear", False):
+            raise ValueError(
+                "ConjugateGradient solves the normal equations of a unit linear in its "
+                "weights on one-step errors; use mode='static' or LevenbergMarquardt"
+            )
+        _, a, _ = problem.normal_equations(theta)
+        b = problem.rhs
+        r = b - a @ theta
+        p = r.copy()
+        rr = np.vdot(r, r).real
+        b_norm = np.sqrt(np.vdot(b, b).real)
+        epochs = 0
+        result.status, result.message = "max_epochs", f"CG: reached max_epochs={self.max_epochs}"
+        for _ in range(self.max_epochs):
+            if np.sqrt(rr) <= self.tol * b_norm:
+                result.status, result.message = "converged", f"CG: ||r|| <= {self.tol} ||b||"
+                break
+            ap = a @ p
+            alpha = rr / np.vdot(p, ap).real
+            theta = theta + alpha * p
+            r = r - alpha * ap
+            rr_new = np.vdot(r, r).real
+            p = r + (rr_new / rr) * p
+            rr = rr_new
+            epochs += 1
+            result.thetas.append(theta.copy())
+            result.loss.append(2.0 * problem.loss(theta) / problem.n_residuals)
+        result.theta = theta
+        result.n_epochs += epochs
+        result.learners.append(f"ConjugateGradient({epochs} epochs)")
+
+
+def _linear_data(problem: Problem, learner: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(Phi, Y)`` of a static problem linear in its weights, for the sparse learners."""
+    if not hasattr(problem, "phi") or not getattr(problem, "linear", False):
+        raise ValueError(
+            f"{type(learner).__name__} needs a unit linear in its weights, static mode"
+        )
+    return problem.phi, problem.targets
+
+
+class SequentialThreshold:
+    """Sequentially thresholded least squares (STLSQ, as SINDy's), for sparse units.
+
+    Solve least squares, drop every term whose contribution ``|w_j| rms(phi_j)`` is below
+    ``threshold * std(y)``, solve again on the terms kept, until the support stops
+    changing. Scale-free (contributions, not raw weights). Static units linear in their
+    weights only. The support is kept in ``result.support``; ``HONU.fit`` then trains only
+    those weights in a later dynamic fit (``unit.trainable``).
+
+    Parameters
+    ----------
+    threshold : float
+        Relative contribution below which a term is dropped.
+    max_iter : int
+        Solve-and-threshold rounds at most.
+    """
+
+    requires_linear = True
+
+    def __init__(self, threshold: float = 1e-3, max_iter: int = 20) -> None:
+        self.threshold = check_positive("threshold", threshold)
+        self.max_iter = check_int("max_iter", max_iter)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments."""
+        return {"threshold": self.threshold, "max_iter": self.max_iter}
+
+    def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
+        """Fit the sparse least-squares weights; appends one epoch per round."""
+        phi, targets = _linear_data(problem, self)
+        rms = np.sqrt(np.mean(np.abs(phi) ** 2, axis=0))
+        w = np.zeros((targets.shape[1], phi.shape[1]), dtype=np.result_type(phi, targets))
+        support = np.ones(w.shape, dtype=bool)
+        rounds = 0
+        while rounds < self.max_iter:
+            rounds += 1
+            for o in range(targets.shape[1]):
+                cols = np.flatnonzero(support[o])
+                w[o] = 0.0
+                if cols.size:
+                    w[o, cols] = np.linalg.lstsq(phi[:, cols], targets[:, o], rcond=None)[0]
+            scale = np.std(targets, axis=0)[:, None]
+            keep = np.abs(w) * rms[None, :] >= self.threshold * np.where(scale > 0, scale, 1.0)
+            keep &= support
+            result.thetas.append(w.ravel().copy())
+            result.loss.append(2.0 * problem.loss(w.ravel()) / problem.n_residuals)
+            if np.array_equal(keep, support):
+                break
+            support = keep
+        result.theta = w.ravel().copy()
+        result.support = support.ravel().copy()
+        result.n_epochs += rounds
+        result.status, result.message = "converged", f"STLSQ: {int(support.sum())} terms kept"
+        result.learners.append(f"SequentialThreshold({rounds} rounds)")
+
+
+class ForwardSelection:
+    """Forward selection of terms (orthogonal least squares, as FROLS), for sparse units.
+
+    Per output, start with no term; at each step add the term that lowers the residual
+    the most, measured on its part orthogonal to the terms already chosen (modified
+    Gram-Schmidt: ``gain_j = (p_j . r)^2 / (p_j . p_j)``), and stop at ``max_terms`` or
+    when the information criterion ``N ln(RSS / N) + c k`` stops falling (Schwarz's
+    BIC, ``c = ln N``: consistent, it finds a true sparse support as N grows; Akaike's
+    AIC, ``c = 2``: keeps more small terms). The chosen terms'
+    weights are then solved by least squares. Static units linear in their weights only;
+    the support is kept in ``result.support``, as :class:`SequentialThreshold` does.
+
+    Parameters
+    ----------
+    max_terms : int, optional
+        Terms per output at most (default: all).
+    criterion : {"bic", "aic", None}
+        Stop when a term no longer pays for itself by this criterion; None adds terms
+        until ``max_terms``.
+    """
+
+    requires_linear = True
+
+    def __init__(self, max_terms: int | None = None, criterion: str | None = "bic") -> None:
+        self.max_terms = None if max_terms is None else check_int("max_terms", max_terms)
+        if criterion not in ("bic", "aic", None):
+            raise ValueError(f"criterion must be 'bic', 'aic' or None, got {criterion!r}")
+        self.criterion = criterion
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The constructor arguments."""
+        return {"max_terms": self.max_terms, "criterion": self.criterion}
+
+    def _select(self, phi: np.ndarray, y: np.ndarray) -> list[int]:
+        """The chosen columns of ``phi`` for target ``y``, in the order chosen."""
+        n, n_terms = phi.shape
+        p = phi.astype(np.result_type(phi, y), copy=True)  # columns made orthogonal as we go
+        norms0 = np.sum(np.abs(p) ** 2, axis=0)
+        r = y.copy()
+        chosen: list[int] = []
+        limit = min(self.max_terms or n_terms, n_terms, n - 1)
+        penalty = np.log(n) if self.criterion == "bic" else 2.0
+        score = n * np.log(max(float(np.vdot(r, r).real), 1e-300) / n)
+        while len(chosen) < limit:
+            norms = np.sum(np.abs(p) ** 2, axis=0)
+            usable = norms > 1e-12 * np.maximum(norms0, 1e-300)  # not in the span already
+            usable[chosen] = False
+            if not usable.any():
+                break
+            gains = np.where(usable, np.abs(p.conj().T @ r) ** 2 / np.where(usable, norms, 1), -1)
+            j = int(np.argmax(gains))
+            q = p[:, j] / np.sqrt(norms[j])
+            new_r = r - q * np.vdot(q, r)
+            rss = float(np.vdot(new_r, new_r).real)
+            new_score = n * np.log(max(rss, 1e-300) / n) + penalty * (len(chosen) + 1)
+            if self.criterion is not None and new_score >= score:
+                break
+            chosen.append(j)
+            r, score = new_r, new_score
+            p -= np.outer(q, q.conj() @ p)  # the other columns, orthogonal to q
+        return chosen
+
+    def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
+        """Select terms and solve their weights; one epoch per output."""
+        phi, targets = _linear_data(problem, self)
+        w = np.zeros((targets.shape[1], phi.shape[1]), dtype=np.result_type(phi, targets))
+        support = np.zeros(w.shape, dtype=bool)
+        for o in range(targets.shape[1]):
+            cols = self._select(phi, targets[:, o])
+            if cols:
+                w[o, cols] = np.linalg.lstsq(phi[:, cols], targets[:, o], rcond=None)[0]
+            support[o, cols] = True
+            result.thetas.append(w.ravel().copy())
+            result.loss.append(2.0 * problem.loss(w.ravel()) / problem.n_residuals)
+        result.theta = w.ravel().copy()
+        result.support = support.ravel().copy()
+        result.n_epochs += targets.shape[1]
+        result.status = "converged"
+        result.message = f"forward selection: {int(support.sum())} of {support.size} terms"
+        result.learners.append(f"ForwardSelection({self.criterion or 'max_terms'})")
+
+
+BATCH_LEARNERS = {
+    cls.__name__: cls
+    for cls in (LevenbergMarquardt, ConjugateGradient, SequentialThreshold, ForwardSelection)
+}
+
+
+def fit_batch(problem: Problem, theta0: np.ndarray, learners: list) -> FitResult:
+    """Run batch ``learners`` in order from ``theta0`` on ``problem``.
+
+    Validates the start and the problem's shapes first; returns one :class:`FitResult`
+    whose history spans all learners.
+    """
+    theta0 = np.asarray(theta0)
+    if theta0.ndim != 1 or not np.all(np.isfinite(theta0)):
+        raise ValueError(f"theta0 must be a finite vector, got shape {theta0.shape}")
+    for learner in learners:
+        if not isinstance(learner, tuple(BATCH_LEARNERS.values())):
+            raise TypeError(
+                f"batch learners must be {', '.join(BATCH_LEARNERS)}, got {type(learner).__name__}"
+            )
+    start = time.perf_counter()
+    loss0 = problem.loss(theta0)
+    result = FitResult(theta=theta0.copy(), loss=[2.0 * loss0 / problem.n_residuals])
+    result.thetas.append(theta0.copy())
+    for learner in learners:
+        learner.run(problem, result.theta, result)
+    if not np.isfinite(result.loss[-1]):
+        result.status, result.message = "diverged", "the loss is not finite"
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+class StaticProblem:
+    """One-step (series-parallel) least squares of a unit linear in its weights.
+
+    ``yhat = Phi W^T`` with ``Phi = col^r(X)`` (M, l) and ``W`` (n_out, l). The Jacobian
+    is the constant block Phi (the same for every output), so it is factored once: a
+    Householder QR of ``[Phi | Y]`` gives ``R``, ``Q^H Y`` and the unreachable residual,
+    and an SVD of the small ``R = U S V^H`` finishes it. In the rotated weights
+    ``z = V^H w`` the loss is ``1/2 (||y_perp||^2 + ||beta - S z||^2)`` with
+    ``beta = U^H Q^H y``, and the damped L-M step is diagonal,
+    ``dz = S (beta - S z) / (S^2 + nu)``, so each epoch costs O(l^2 n_out). Working on
+    Phi rather than ``Phi^H Phi`` keeps the precision of ``lstsq`` (the Gram matrix squares
+    the condition number). Singular values below ``eps max(M, l) S_max`` count as zero,
+    as in ``numpy.linalg.lstsq``.
+    """
+
+    linear = True
+
+    def __init__(self, phi: np.ndarray, targets: np.ndarray) -> None:
+        self.phi = phi
+        self.targets = targets  # (M, n_out)
+        self.n_out, self.n_w = targets.shape[1], phi.shape[1]
+        self.n_residuals = targets.size
+        self.target_energy = 0.5 * float(np.sum(np.abs(targets) ** 2))
+        augmented = np.empty(
+            (phi.shape[0], self.n_w + self.n_out), dtype=np.result_type(phi, targets), order="F"
+        )
+        augmented[:, : self.n_w], augmented[:, self.n_w :] = phi, targets
+        (r_full,) = scipy.linalg.qr(augmented, mode="r", overwrite_a=True, check_finite=False)
+        r_full = np.triu(r_full[: self.n_w + self.n_out])
+        # scipy's LAPACK for both factorizations: one BLAS thread pool, no contention
+        u_r, sv, vh = scipy.linalg.svd(r_full[: self.n_w, : self.n_w], check_finite=False)
+        cutoff = np.finfo(float).eps * max(phi.shape) * (sv[0] if sv.size else 0.0)
+        self.sv = np.where(sv > cutoff, sv, 0.0)
+        self.v = vh.conj().T  # (l, l)
+        self.beta = u_r.conj().T @ r_full[: self.n_w, self.n_w :]  # U^H Q^H y, (l, n_out)
+        # ||y - Q Q^H y||^2: the triangle of R below the weights, no cancellation
+        self.loss_floor = 0.5 * float(np.sum(np.abs(r_full[self.n_w :, self.n_w :]) ** 2))
+        self._a: np.ndarray | None = None
+
+    @property
+    def rhs(self) -> np.ndarray:
+        """``b = colX^H y`` per output, flattened like ``theta = W.ravel()`` (for CG)."""
+        return (self.phi.conj().T @ self.targets).T.ravel()
+
+    def max_curvature(self) -> float:
+        """Largest eigenvalue of ``J^H J``: ``S_max^2``."""
+        return float(self.sv[0] ** 2) if self.sv.size else 1.0
+
+    def _rotated(self, theta: np.ndarray) -> np.ndarray:
+        """``z = V^H w`` per output, shape (l, n_out)."""
+        return self.v.conj().T @ theta.reshape(self.n_out, self.n_w).T
+
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared one-step errors."""
+        resid = self.beta - self.sv[:, None] * self._rotated(theta)
+        return self.loss_floor + 0.5 * float(np.sum(np.abs(resid) ** 2))
+
+    def damped_step(self, theta: np.ndarray, nu: float, ridge: float = 0.0) -> np.ndarray:
+        """``(J^H J + (ridge + nu) I)^{-1} (J^H e - ridge theta)`` in O(l^2)."""
+        z = self._rotated(theta)
+        s = self.sv[:, None]
+        dz = (s * (self.beta - s * z) - ridge * z) / (s**2 + ridge + nu)
+        return (self.v @ dz).T.ravel()
+
+    def normal_equations(self, theta: np.ndarray):
+        """``(loss, Phi^H Phi (block), Phi^H e)``; the Gram matrix is built on first use."""
+        if self._a is None:
+            gram = self.phi.conj().T @ self.phi
+            self._a = np.kron(np.eye(self.n_out), gram) if self.n_out > 1 else gram
+        e = self.targets - self.phi @ theta.reshape(self.n_out, self.n_w).T
+        b = (self.phi.conj().T @ e).T.ravel()
+        return self.loss(theta), self._a, b

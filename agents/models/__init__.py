@@ -1,0 +1,1 @@
+"""What is identified, structured by physics: mechanisms and tank cascades."""

@@ -1,0 +1,567 @@
+"""A HONU for torque-driven mechanisms: inverse dynamics linear in its weights.
+
+Rigid mechanisms (pendulums, serial manipulators) obey ``M(q) q'' + h(q, q') = B u``:
+the mass matrix depends on the joint angles through sines and cosines, the rest is
+gravity (trigonometric in q), Coriolis and friction (polynomial in q'), and the torques
+enter linearly. :class:`MechanismHONU` writes every entry as a HONU over those signals,
+
+- ``M_ij(q) = m_ij . col^rm([1, sin q, cos q])`` with ``M_ii``'s constant fixed at 1
+  (the scale of each joint's equation),
+- ``h_i(q, q') = g_i . col^rg([1, sin q, cos q]) + c_i . (col^rc([1, sin q, cos q])
+  (x) col^rv([1, q'])_{>0})``,
+- ``B``: a weight per joint and input,
+
+so the equation is linear in all weights and one least-squares solve fits them from
+velocities and accelerations estimated by central differences of the sampled angles
+(:func:`scipy.signal.savgol_filter`). Only samples whose stencil lies inside one held
+input are used: the acceleration jumps where a zero-order-hold input steps. The model
+is simulated in continuous time (RK4 with the input held, like the plants), solving
+``M a = B u - h`` for the accelerations.
+
+Because every term is periodic in the angles and the velocity and torque dependence is
+that of rigid-body dynamics, the unit does not extrapolate when a test swings farther,
+faster or harder than its training (the thesis's open problem, SPEC section 6).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from agents.core.archive import load_archive, save_archive
+from agents.core.results import FitResult
+from agents.learners.batch import BatchedDifferences, check_int, check_positive
+from agents.units.polynomial import col
+from agents.units.regressors import as_recordings, is_recording_list
+
+
+def _held(u: np.ndarray, half: int) -> np.ndarray:
+    """Samples k (N,) whose inputs ``u[k-half .. k+half-1]`` are one held value."""
+    steps = np.any(np.diff(u, axis=0) != 0, axis=1).astype(int)
+    changes = np.concatenate([[0], np.cumsum(steps)])  # segment index of every sample
+    k = np.arange(u.shape[0])
+    ok = (k >= half) & (k < u.shape[0] - half)
+    lo, hi = np.clip(k - half, 0, None), np.clip(k + half - 1, 0, u.shape[0] - 1)
+    return ok & (changes[lo] == changes[hi])
+
+
+class _FreeRunProblem(BatchedDifferences):
+    """Least squares on windowed free runs of a :class:`MechanismHONU` (for L-M).
+
+    The parameters are the unit's weights and every window's starting angle and velocity
+    (multiple shooting: a noisy measured start would otherwise bias the weights);
+    ``theta = [weights (p), starts (W, 2n)]``.
+    """
+
+    diverged_message = "the free run diverges at the current weights"
+
+    def __init__(self, unit, q0, v0, inputs, targets) -> None:
+        self.unit = unit
+        self.inputs, self.targets = inputs, targets  # (W, H, n_in), (W, H, n)
+        self.n_windows, self.n = q0.shape
+        self.starts0 = np.concatenate([q0, v0], axis=1).ravel()
+        self.n_residuals = targets.size
+        self.target_energy = 0.5 * float(np.sum(targets**2))
+        self.limit = 1e3 * (1.0 + float(np.max(np.abs(targets))))
+
+    def split(self, theta: np.ndarray):
+        """Weights (p,) and window starts (W, 2n) of a parameter vector."""
+        n_s = self.starts0.size
+        return theta[:-n_s], theta[-n_s:].reshape(self.n_windows, 2 * self.n)
+
+    def _runs(self, weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """Free runs (P, W, H, n) of the windows for weight vectors (P, p), starts (P, W, 2n)."""
+        n_sets, n_win = weights.shape[0], self.n_windows
+        unpacked = tuple(np.repeat(a, n_win, axis=0) for a in self.unit._unpack(weights))
+        q = starts[..., : self.n].reshape(-1, self.n)
+        v = starts[..., self.n :].reshape(-1, self.n)
+        out = np.empty((n_sets * n_win, *self.targets.shape[1:]))
+        inputs = np.tile(self.inputs, (n_sets, 1, 1))  # (P * W, H, n_in), set-major like q
+        with np.errstate(all="ignore"):
+            for s in range(self.targets.shape[1]):
+                u = inputs[:, s]
+                try:
+                    q, v = self.unit._advance(q, v, u, unpacked)
+                except np.linalg.LinAlgError:  # a singular mass matrix somewhere
+                    out[:] = np.nan
+                    break
+                q = np.where(np.abs(q) < self.limit, q, np.nan)
+                out[:, s] = q
+        return out.reshape(n_sets, n_win, *self.targets.shape[1:])
+
+    def _normal_equations_at(self, theta: np.ndarray):
+        """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch.
+
+        A start coordinate moves only its own window, so one perturbed run per
+        coordinate serves every window at once.
+        """
+        weights, starts = self.split(theta)
+        p, n_win, n_c = weights.size, self.n_windows, 2 * self.n
+        h_w = 1e-6 * np.maximum(1.0, np.abs(weights))
+        h_s = 1e-6 * np.maximum(1.0, np.abs(starts))  # (W, 2n)
+        w_sets = np.vstack([weights, weights + np.diag(h_w), np.tile(weights, (n_c, 1))])
+        s_sets = np.repeat(starts[None], 1 + p + n_c, axis=0)
+        for c in range(n_c):
+            s_sets[1 + p + c, :, c] += h_s[:, c]
+        runs = self._runs(w_sets, s_sets)  # (P, W, H, n)
+        e = (self.targets - runs[0]).ravel()
+        if not np.all(np.isfinite(e)):
+            return np.inf, None, None
+        base = runs[0].reshape(1, -1)
+        jac_w = (runs[1 : 1 + p].reshape(p, -1) - base) / h_w[:, None]  # (p, n_res)
+        per_window = runs[0].reshape(n_win, -1).shape[1]
+        jac_s = np.zeros((n_win * n_c, n_win * per_window))
+        for c in range(n_c):
+            d = (runs[1 + p + c] - runs[0]).reshape(n_win, per_window) / h_s[:, [c]]
+            for w in range(n_win):
+                jac_s[w * n_c + c, w * per_window : (w + 1) * per_window] = d[w]
+        jac = np.vstack([jac_w, jac_s])
+        jac = np.where(np.isfinite(jac), jac, 0.0)  # a perturbation that diverges: no slope
+        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
+
+
+class MechanismHONU:
+    """Inverse-dynamics unit ``M(q) q'' + h(q, q') = B u``, simulated in continuous time.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period of the recordings (s).
+    mass_degree : int
+        Degree r_m of the trigonometric HONU of each mass-matrix entry (1 covers a
+        planar serial arm: ``M11 = a + b cos q2``).
+    gravity_degree : int
+        Degree r_g of the velocity-free terms (2 covers ``sin(q1 + q2)``).
+    velocity_degree : int
+        Degree r_v in the velocities (2: Coriolis and centrifugal terms).
+    velocity_trig_degree : int
+        Degree r_c of the trigonometric factor of the velocity terms (1: ``sin q2 q1'^2``).
+    stencil : int
+        Odd number of samples of the central differences.
+    stencil_order : int, optional
+        Polynomial order of the Savitzky-Golay fit over the stencil; default
+        ``stencil - 1`` (the highest-order difference, for noise-free data).
+    substeps : int
+        RK4 steps per sample in simulation.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> dt, n = 0.05, 1500
+    >>> u = np.repeat(np.random.default_rng(0).uniform(-2, 2, n // 30 + 1), 30)[:n]
+    >>> def f(s, tau):  # a pendulum: 0.2 q'' + 0.5 q' + 2 sin q = tau
+    ...     return np.array([s[1], (tau - 2.0 * np.sin(s[0]) - 0.5 * s[1]) / 0.2])
+    >>> s, y, h = np.zeros(2), np.zeros(n), dt / 10
+    >>> for k in range(n - 1):  # RK4, the torque held over each sample
+    ...     for _ in range(10):
+    ...         k1 = f(s, u[k]); k2 = f(s + h / 2 * k1, u[k]); k3 = f(s + h / 2 * k2, u[k])
+    ...         s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + f(s + h * k3, u[k]))
+    ...     y[k + 1] = s[0]
+    >>> unit = MechanismHONU(dt, velocity_degree=1, velocity_trig_degree=0)
+    >>> _ = unit.fit(u, y)
+    >>> round(float(unit.gain[0, 0]), 4)  # B / M = 1 / 0.2
+    5.0
+    >>> float(np.max(np.abs(unit.simulate(u, y) - y))) < 1e-5
+    True
+    """
+
+    max_lag = 2  # two samples fix the initial angle and velocity
+
+    def __init__(
+        self,
+        dt: float,
+        mass_degree: int = 1,
+        gravity_degree: int = 2,
+        velocity_degree: int = 2,
+        velocity_trig_degree: int = 1,
+        stencil: int = 13,
+        stencil_order: int | None = None,
+        substeps: int = 4,
+    ) -> None:
+        self.dt = check_positive("dt", dt)
+        self.mass_degree = check_int("mass_degree", mass_degree, 0)
+        self.gravity_degree = check_int("gravity_degree", gravity_degree, 1)
+        self.velocity_degree = check_int("velocity_degree", velocity_degree, 1)
+        self.velocity_trig_degree = check_int("velocity_trig_degree", velocity_trig_degree, 0)
+        self.stencil = check_int("stencil", stencil, 3)
+        if self.stencil % 2 == 0:
+            raise ValueError(f"stencil must be odd, got {stencil}")
+        order = self.stencil - 1 if stencil_order is None else stencil_order
+        self.stencil_order = check_int("stencil_order", order, 2)
+        if self.stencil_order >= self.stencil:
+            raise ValueError(f"stencil_order must be below stencil ({self.stencil}), got {order}")
+        self.substeps = check_int("substeps", substeps, 1)
+        self.mass: np.ndarray | None = None  # (n, n, l_m): M_ij = mass[i, j] . trig
+        self.bias: np.ndarray | None = None  # (n, l_h): h_i = bias[i] . h-features
+        self.gain: np.ndarray | None = None  # (n, n_in): B
+        self.result: FitResult | None = None
+
+    def _stencil(self, y: np.ndarray, deriv: int) -> np.ndarray:
+        """The angles (deriv 0), velocities (1) or accelerations (2) by the stencil."""
+        return savgol_filter(
+            y, self.stencil, self.stencil_order, deriv=deriv, delta=self.dt, axis=0
+        )
+
+    # -- persistence -------------------------------------------------------------------
+    _SETTINGS = (
+        "dt",
+        "mass_degree",
+        "gravity_degree",
+        "velocity_degree",
+        "velocity_trig_degree",
+        "stencil",
+        "stencil_order",
+        "substeps",
+    )
+
+    def save(self, path: Any):
+        """Save to one file (JSON settings and npz weights, no pickle); return its Path."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: nothing to save")
+        meta = {"class": type(self).__name__, **{k: getattr(self, k) for k in self._SETTINGS}}
+        arrays = {"mass": self.mass, "bias": self.bias, "gain": self.gain}
+        return save_archive(path, meta, arrays)
+
+    @classmethod
+    def load(cls, path: Any) -> MechanismHONU:
+        """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
+        meta, arrays = load_archive(path, of_class=cls.__name__)
+        try:
+            unit = cls(**{k: meta[k] for k in cls._SETTINGS})
+            unit.mass, unit.bias, unit.gain = arrays["mass"], arrays["bias"], arrays["gain"]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return unit
+
+    # -- features ----------------------------------------------------------------------
+    @staticmethod
+    def _angles(q: np.ndarray) -> np.ndarray:
+        """``[1, sin q, cos q]`` of angles (B, n): the input of every trigonometric HONU."""
+        return np.concatenate([np.ones(q.shape[:-1] + (1,)), np.sin(q), np.cos(q)], axis=-1)
+
+    @staticmethod
+    def _col(base: np.ndarray, degree: int) -> np.ndarray:
+        """``col^r`` of ``base = [1, ...]``; degree 0: the constant alone.
+
+        ``col^1(x) = x`` is returned as it is: no call and no copy on the hot path.
+        """
+        if degree > 1:
+            return col(base, degree)
+        return base if degree == 1 else base[..., :1]
+
+    def _h_features(self, base: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Gravity terms, then trigonometric times velocity monomials (no constant)."""
+        grav = self._col(base, self.gravity_degree)
+        trig = self._col(base, self.velocity_trig_degree)
+        vel = self._col(
+            np.concatenate([np.ones(v.shape[:-1] + (1,)), v], axis=-1), self.velocity_degree
+        )
+        prod = trig[..., :, None] * vel[..., None, 1:]
+        return np.concatenate([grav, prod.reshape(*prod.shape[:-2], -1)], axis=-1)
+
+    @property
+    def n_parameters(self) -> int:
+        """Fitted weights (the fixed constants of the diagonal excluded)."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet")
+        n = self.mass.shape[0]
+        return self.mass.size - n + self.bias.size + self.gain.size
+
+    # -- fitting -----------------------------------------------------------------------
+    def fit(self, u: Any, y: Any) -> FitResult:
+        """Fit every weight by one least-squares solve of the inverse dynamics.
+
+        Parameters
+        ----------
+        u : array (N,) or (N, n_inputs), or a list of them
+            Torques, held over each sample period (``y[k+1]`` follows ``u[k]``).
+        y : array (N,) or (N, n_joints), or a list of them
+            Joint angles (rad).
+
+        Returns
+        -------
+        FitResult
+            ``loss``: the mean squared equation error; ``message``: samples used.
+        """
+        start = time.perf_counter()
+        recs = as_recordings(u, y)
+        half = self.stencil // 2
+        rows_q, rows_v, rows_a, rows_u = [], [], [], []
+        for ui, yi in recs:
+            if yi.shape[0] < self.stencil:
+                raise ValueError(
+                    f"a recording needs at least {self.stencil} samples, got {yi.shape[0]}"
+                )
+            v, a = self._stencil(yi, 1), self._stencil(yi, 2)
+            k = np.flatnonzero(_held(ui, half))
+            rows_q.append(yi[k])
+            rows_v.append(v[k])
+            rows_a.append(a[k])
+            rows_u.append(ui[k])
+        q, v, a, uu = (np.vstack(r) for r in (rows_q, rows_v, rows_a, rows_u))
+        n, n_in = q.shape[1], uu.shape[1]
+        zero = np.zeros((1, n))
+        l_m = self._col(self._angles(zero), self.mass_degree).shape[1]
+        l_h = self._h_features(self._angles(zero), zero).shape[1]
+        n_w = n * l_m - 1 + l_h + n_in
+        if q.shape[0] < 2 * n_w:
+            raise ValueError(
+                f"only {q.shape[0]} samples lie inside held inputs for {n_w} weights per "
+                "joint: record longer, or hold the inputs for more samples"
+            )
+        base = self._angles(q)
+        trig, hf = self._col(base, self.mass_degree), self._h_features(base, v)
+        mass = np.zeros((n, n, l_m))
+        bias, gain = np.zeros((n, l_h)), np.zeros((n, n_in))
+        squared = []
+        for i in range(n):
+            blocks = [trig[:, 1:] * a[:, [j]] if j == i else trig * a[:, [j]] for j in range(n)]
+            design = np.hstack([*blocks, hf, -uu])
+            scale = np.sqrt(np.mean(design**2, axis=0))
+            scale[scale == 0] = 1.0  # a column that is zero on the data stays at weight 0
+            w = np.linalg.lstsq(design / scale, -a[:, i], rcond=None)[0] / scale
+            squared.append(np.mean((design @ w + a[:, i]) ** 2))
+            pos = 0
+            for j in range(n):
+                width = l_m - 1 if j == i else l_m
+                mass[i, j, l_m - width :] = w[pos : pos + width]
+                pos += width
+            mass[i, i, 0] = 1.0
+            bias[i], gain[i] = w[pos : pos + l_h], w[pos + l_h :]
+        self.mass, self.bias, self.gain = mass, bias, gain
+        used = q.shape[0]
+        total = sum(r[1].shape[0] for r in recs)
+        self.result = FitResult(
+            theta=np.concatenate([mass.ravel(), bias.ravel(), gain.ravel()]),
+            loss=[float(np.mean(squared))],
+            status="converged",
+            message=f"least squares on {used} of {total} samples (inputs held over the stencil)",
+            n_epochs=1,
+            seconds=time.perf_counter() - start,
+            learners=["least squares (inverse dynamics)"],
+        )
+        return self.result
+
+    # -- dynamics ----------------------------------------------------------------------
+    def accelerations(self, q: np.ndarray, v: np.ndarray, u: np.ndarray, weights=None):
+        """``q'' = M(q)^-1 (B u - h(q, q'))`` for states (B, n) and inputs (B, n_in).
+
+        ``weights``: ``(mass, bias, gain)`` to use instead of the unit's, optionally with
+        a leading axis of one weight set per state (the refinement's perturbations).
+        """
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        mass, bias, gain = (self.mass, self.bias, self.gain) if weights is None else weights
+        base = self._angles(q)  # sin and cos once: M and both parts of h reuse them
+        if self.mass_degree == 0:  # a constant mass matrix: no trigonometric factor
+            m = mass[..., 0]
+        else:
+            m = np.einsum("...ijt,...t->...ij", mass, self._col(base, self.mass_degree))
+        rhs = np.einsum("...ik,...k->...i", gain, u)
+        rhs = rhs - np.einsum("...il,...l->...i", bias, self._h_features(base, v))
+        if q.shape[-1] == 1:  # one joint: a division, not a batched LAPACK call
+            return rhs / m[..., 0]
+        return np.linalg.solve(m, rhs[..., None])[..., 0]
+
+    def _advance(self, q, v, u, weights=None):
+        """One sample period, RK4 with the input held (``substeps`` steps)."""
+        h = self.dt / self.substeps
+        for _ in range(self.substeps):
+            a1 = self.accelerations(q, v, u, weights)
+            q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+            a2 = self.accelerations(q2, v2, u, weights)
+            q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
+            a3 = self.accelerations(q3, v3, u, weights)
+            q4, v4 = q + h * v3, v + h * a3
+            a4 = self.accelerations(q4, v4, u, weights)
+            q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
+            v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        return q, v
+
+    # -- output-error refinement -------------------------------------------------------
+    def _free(self) -> np.ndarray:
+        """Which mass-matrix weights are fitted: all but each diagonal's constant."""
+        free = np.ones(self.mass.shape, dtype=bool)
+        free[np.arange(free.shape[0]), np.arange(free.shape[0]), 0] = False
+        return free
+
+    def _pack(self) -> np.ndarray:
+        return np.concatenate([self.mass[self._free()], self.bias.ravel(), self.gain.ravel()])
+
+    def _unpack(self, theta: np.ndarray):
+        """``(mass, bias, gain)`` of parameter vectors (P, n_theta), a leading axis P each."""
+        free = self._free()
+        n_m, n_b = int(free.sum()), self.bias.size
+        mass = np.broadcast_to(self.mass, (theta.shape[0], *self.mass.shape)).copy()
+        mass[:, free] = theta[:, :n_m]
+        bias = theta[:, n_m : n_m + n_b].reshape(-1, *self.bias.shape)
+        gain = theta[:, n_m + n_b :].reshape(-1, *self.gain.shape)
+        return mass, bias, gain
+
+    def refine(self, u: Any, y: Any, horizon: int = 200, learner: Any = None) -> FitResult:
+        """Refine the least-squares weights on the free-run (output) error.
+
+        The equation error of :meth:`fit` is biased when the angles are noisy (their
+        differences amplify the noise); the simulation error is not. The records are cut
+        into windows of ``horizon`` samples, each started inside a held input, and
+        simulated in one batch (multiple shooting). Each window's starting angle and
+        velocity are fitted too, from the smoothed values (the fit's Savitzky-Golay
+        stencil). :class:`LevenbergMarquardt` runs on the windows' errors with a
+        forward-difference Jacobian, every perturbed parameter set simulated in the same
+        batch.
+
+        Parameters
+        ----------
+        u, y : as :meth:`fit`
+        horizon : int
+            Samples per window.
+        learner : LevenbergMarquardt, optional
+            Default ``LevenbergMarquardt(max_epochs=20, tol=1e-6)``: it stops once an
+            epoch gains less than 1e-6 of the loss (at the noise floor, on noisy data).
+
+        Returns
+        -------
+        FitResult
+        """
+        from agents.learners.batch import LevenbergMarquardt, fit_batch
+
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        horizon = check_int("horizon", horizon, 1)
+        learner = LevenbergMarquardt(max_epochs=20, tol=1e-6) if learner is None else learner
+        if not isinstance(learner, LevenbergMarquardt):
+            raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
+        half = self.stencil // 2
+        starts_q, starts_v, inputs, targets = [], [], [], []
+        for ui, yi in as_recordings(u, y):
+            if yi.shape[0] < self.stencil:
+                continue  # too short to smooth a starting state
+            q, v = self._stencil(yi, 0), self._stencil(yi, 1)
+            held = _held(ui, half)
+            k = half
+            while k + horizon < yi.shape[0]:
+                if held[k]:
+                    starts_q.append(q[k])
+                    starts_v.append(v[k])
+                    inputs.append(ui[k : k + horizon])
+                    targets.append(yi[k + 1 : k + horizon + 1])
+                    k += horizon
+                else:
+                    k += 1
+        if not starts_q:
+            raise ValueError(
+                f"no window of {horizon} samples starts inside a held input: use a shorter horizon"
+            )
+        problem = _FreeRunProblem(
+            self, np.array(starts_q), np.array(starts_v), np.array(inputs), np.array(targets)
+        )
+        start = np.concatenate([self._pack(), problem.starts0])
+        try:
+            result = fit_batch(problem, start, [learner])
+        except FloatingPointError:  # the starting weights already diverge on a window
+            result = FitResult(theta=start, status="diverged", loss=[np.inf])
+            result.message = (
+                f"the free run of the current weights diverges on a window of {horizon} "
+                "samples: weights unchanged (try a shorter horizon first)"
+            )
+        result.theta = problem.split(result.theta)[0]  # the window starts are not kept
+        result.thetas = [problem.split(t)[0] for t in result.thetas]
+        self.mass, self.bias, self.gain = (a[0] for a in self._unpack(result.theta[None]))
+        result.mode = "dynamic"
+        result.learners = [f"L-M on the free-run error, windows of {horizon}"]
+        self.result = result
+        return result
+
+    def _initial_state(self, y0, y1, u0, iterations: int = 6):
+        """Velocities at the second sample: shoot from ``y0`` so the model reaches ``y1``.
+
+        Gauss-Newton on the initial velocity (finite-difference Jacobian, n x n per
+        trajectory), starting from the difference quotient; batched over trajectories.
+        """
+        v0 = (y1 - y0) / self.dt
+        n = y0.shape[1]
+        eps = 1e-6
+        for _ in range(iterations):
+            q1, _ = self._advance(y0, v0, u0)
+            r = q1 - y1
+            jac = np.empty((y0.shape[0], n, n))
+            for j in range(n):
+                dv = np.zeros(n)
+                dv[j] = eps
+                jac[:, :, j] = (self._advance(y0, v0 + dv, u0)[0] - q1) / eps
+            v0 = v0 - np.linalg.solve(jac, r[..., None])[..., 0]
+        return self._advance(y0, v0, u0)[1]
+
+    # -- prediction --------------------------------------------------------------------
+    def simulate(self, u: Any, y: Any) -> np.ndarray:
+        """Free run over ``u`` from the first two samples of ``y`` (NaN after a divergence).
+
+        Returns an array shaped like ``u``'s samples by ``y``'s channels (a list of them
+        for a list of recordings).
+        """
+        return self.predict(u, y, steps_ahead=None)
+
+    def predict(self, u: Any, y: Any, steps_ahead: int | None = 1) -> np.ndarray:
+        """Predict ``steps_ahead`` samples ahead (None: the free run), as :meth:`HONU.predict`.
+
+        ``out[t]`` is predicted from the outputs measured up to ``t - steps_ahead`` (two
+        samples fix the state) and the inputs up to ``t - 1``; before that the first
+        trajectory's shorter predictions fill in, and the first two samples are copied.
+        """
+        if steps_ahead is not None and (
+            isinstance(steps_ahead, bool)
+            or not isinstance(steps_ahead, (int, np.integer))
+            or steps_ahead < 1
+        ):
+            raise ValueError(f"steps_ahead must be a positive integer or None, got {steps_ahead!r}")
+        many = is_recording_list(u)
+        us = list(u) if many else [u]
+        ys = list(y) if many else [y]
+        outs = []
+        for ui, yi in zip(us, ys, strict=True):
+            ua = np.asarray(ui, dtype=float)
+            ua = ua[:, None] if ua.ndim == 1 else ua
+            ya = np.asarray(yi, dtype=float)
+            one_d = ya.ndim == 1
+            ya = ya[:, None] if one_d else ya
+            if ya.shape[0] < 2:
+                raise ValueError("the unit needs the first two measured samples of y")
+            out = self._run(ua, ya, steps_ahead)
+            outs.append(out[:, 0] if one_d else out)
+        return outs if many else outs[0]
+
+    def _run(self, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
+        n_samples = u.shape[0]
+        out = np.full((n_samples, y.shape[1]), np.nan)
+        out[:2] = y[:2]
+        if steps is None:  # the free run: one trajectory from the first two samples
+            origins = np.array([1])
+            steps = n_samples - 2
+        else:
+            origins = np.arange(1, n_samples - 1)
+        limit = 1e3 * (1.0 + float(np.max(np.abs(y[:n_samples]))))
+        with np.errstate(all="ignore"):
+            try:
+                q = y[origins]
+                v = self._initial_state(y[origins - 1], q, u[origins - 1])
+            except np.linalg.LinAlgError:
+                return out
+            for s in range(1, steps + 1):
+                t = origins + s  # trajectories predict y[t] after s steps
+                try:
+                    q, v = self._advance(q, v, u[np.minimum(t - 1, n_samples - 1)])
+                except np.linalg.LinAlgError:  # a singular fitted mass matrix
+                    break
+                bad = ~(np.abs(q) < limit).all(axis=1)
+                q[bad], v[bad] = np.nan, np.nan
+                if origins[0] + s < n_samples and (s < steps or origins.size == 1):
+                    out[origins[0] + s] = q[0]  # start-up: the first trajectory
+                if s == steps:
+                    ok = t < n_samples
+                    out[t[ok]] = q[ok]
+                if origins.size == 1 and bad.all():
+                    break
+        return out

@@ -1,0 +1,511 @@
+"""A HONU for cascades of draining tanks with overflow: hidden levels, output-error fit.
+
+Levels ``x_1 .. x_n``; the inputs feed tank 1 and each tank drains into the next
+(Torricelli: the outflow grows with the square root of the level). Every rate is a HONU
+over the signals its tank sees,
+
+- ``dx_1/dt = w_1 . col^r([1, u, sqrt x_1, x_1])``,
+- ``dx_i/dt = w_i . col^r([1, sqrt x_(i-1), sqrt x_i, x_i])``,
+
+so ``r = 1`` is Torricelli's law (a tank's inflow is the orifice flow of the one above)
+with constant and linear corrections. A tank at its ``capacity`` keeps its level: what
+would lift it higher overflows, a fraction ``s_i`` of it spilling into the next tank
+(the last tank's overflow is lost, and its sensor saturates there). Only ``y = x_n`` is
+measured. The hidden levels' scale is free (every monomial of ``sqrt x`` and ``x``
+rescales into its weight), so the hidden tanks' capacity is fixed at the measured one's:
+they are modelled as identical tanks.
+
+The hidden levels make one-step regression impossible, so :meth:`TankCascadeHONU.fit`
+minimizes the free-run (output) error: :class:`agents.learners.batch.LevenbergMarquardt` over the
+weights, the spill fractions and each recording's initial levels, the Jacobian by
+forward differences with every perturbed parameter set simulated in one batch. The
+overflow makes the loss rugged, so the fit starts from several physically consistent
+guesses (the hidden levels at fractions of the capacity, a steady state matching the
+mean input and output) and keeps the best; from each it first fits Torricelli's law
+alone (the corrections at zero), then every weight. Motivated by the Cascaded Tanks benchmark
+(Schoukens, Mattsson, Wigren, Noel 2016).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from agents.core.archive import load_archive, save_archive
+from agents.core.progress import Progress
+from agents.core.results import FitResult
+from agents.learners.batch import (
+    BatchedDifferences,
+    LevenbergMarquardt,
+    check_int,
+    check_positive,
+    fit_batch,
+)
+from agents.units.polynomial import col, n_features, term_names
+from agents.units.regressors import as_2d, as_recordings, is_recording_list
+
+
+class _OutputErrorProblem(BatchedDifferences):
+    """Half the squared free-run error of a :class:`TankCascadeHONU` (for L-M).
+
+    ``theta = [weights, spill, initial levels (R, n)]``, R recordings; levels are read
+    clipped into ``[0, capacity]``. The learner sees only the parameters marked free
+    (the others stay at the values given to :meth:`begin`), divided by ``scale``: every
+    Jacobian column starts at unit norm, so L-M's damping ``I / mu`` treats levels
+    (order 1) and rate weights (order 0.01) alike. The loss run carries the Jacobian
+    (:class:`agents.learners.batch.BatchedDifferences`).
+    """
+
+    def __init__(self, unit: TankCascadeHONU, recordings) -> None:
+        self.unit = unit
+        self.inputs = [u for u, _ in recordings]
+        self.targets = [y[:, 0] for _, y in recordings]
+        self.n_residuals = sum(t.size for t in self.targets)
+        self.target_energy = 0.5 * float(sum(np.sum(t**2) for t in self.targets))
+        self.base = self.free = None
+        self.scale = 1.0
+
+    def begin(self, theta: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """Fit ``theta[free]`` from ``theta``; the learner's (scaled) start."""
+        self.base, self.free, self.scale = theta.copy(), free, 1.0
+        self.forget()  # the same vector means other parameters now
+        _, a, _ = self.normal_equations(theta[free])
+        norms = np.sqrt(np.diag(a))
+        self.scale = 1.0 / np.where(norms > 0, norms, 1.0)
+        self.forget()
+        return theta[free] / self.scale
+
+    def full(self, z: np.ndarray) -> np.ndarray:
+        """The whole parameter vector(s) of the learner's vector(s) ``z``."""
+        theta = np.repeat(self.base[None], np.atleast_2d(z).shape[0], axis=0)
+        theta[:, self.free] = np.atleast_2d(z) * self.scale
+        return theta if np.ndim(z) == 2 else theta[0]
+
+    def split(self, theta: np.ndarray):
+        """Weights and spill ``(P, n_w + n - 1)`` and initial levels ``(P, R, n)``."""
+        n_init = len(self.targets) * self.unit.n_tanks
+        return theta[..., :-n_init], theta[..., -n_init:].reshape(
+            *theta.shape[:-1], len(self.targets), self.unit.n_tanks
+        )
+
+    def _errors(self, z: np.ndarray) -> np.ndarray:
+        """Free-run errors (P, n_residuals) of the learner's vectors (P, n_free)."""
+        params, levels = self.split(self.full(z))
+        errors = [
+            t - self.unit._run(u, levels[:, r], params)
+            for r, (u, t) in enumerate(zip(self.inputs, self.targets, strict=True))
+        ]
+        return np.concatenate(errors, axis=1)
+
+    def _normal_equations_at(self, theta: np.ndarray):
+        """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch."""
+        step = 1e-6 * np.maximum(1.0, np.abs(theta * self.scale)) / self.scale  # in theta: 1e-6
+        errors = self._errors(np.vstack([theta, theta + np.diag(step)]))
+        e = errors[0]
+        if not np.all(np.isfinite(e)):
+            return np.inf, None, None
+        jac = (e - errors[1:]) / step[:, None]  # d(prediction)/d(theta), (n_theta, n_res)
+        jac = np.where(np.isfinite(jac), jac, 0.0)
+        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
+
+
+class TankCascadeHONU:
+    """Cascade of ``n_tanks`` draining tanks with overflow, each rate a HONU of order r.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period (s); the input is held over each sample.
+    n_tanks : int
+        Tanks in the cascade (>= 1); the last one's level is the measured output.
+    order : int
+        Order r of every rate's HONU (1: Torricelli's law with linear corrections).
+    capacity : float, optional
+        Level at which the tanks overflow (and the output sensor saturates), in output
+        units. None: no overflow.
+    substeps : int
+        RK4 steps per sample.
+    n_init : int
+        Leading measured samples :meth:`simulate` may use to fix the initial levels.
+    starts : sequence of float
+        Fractions of the capacity (of the largest output without one) at which the
+        hidden levels start in the fit's guesses; one L-M run per fraction.
+    max_epochs : int
+        L-M epochs per start.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = np.repeat(np.random.default_rng(0).uniform(0.5, 2.5, 20), 15)
+    >>> truth = TankCascadeHONU(dt=2.0, n_tanks=2, capacity=8.0)
+    >>> truth.set_weights([[0.0, 0.06, -0.05, 0.0], [0.0, 0.05, -0.04, 0.0]], [0.5])
+    >>> y = truth.simulate(u, levels=[3.0, 2.0])
+    >>> unit = TankCascadeHONU(dt=2.0, n_tanks=2, capacity=8.0, starts=(0.4,))
+    >>> result = unit.fit(u, y)
+    >>> bool(np.sqrt(np.mean((unit.simulate(u, y) - y) ** 2)) < 1e-3)
+    True
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        n_tanks: int = 2,
+        order: int = 1,
+        capacity: float | None = None,
+        substeps: int = 4,
+        n_init: int = 5,
+        starts: tuple[float, ...] = (0.4, 0.55, 0.7, 0.85, 1.0),
+        max_epochs: int = 40,
+    ) -> None:
+        self.dt = check_positive("dt", dt)
+        self.n_tanks = check_int("n_tanks", n_tanks, 1)
+        self.order = check_int("order", order, 1)
+        self.capacity = None if capacity is None else check_positive("capacity", capacity)
+        self.substeps = check_int("substeps", substeps, 1)
+        self.n_init = check_int("n_init", n_init, 1)
+        self.starts = tuple(check_positive("starts", float(f)) for f in starts)
+        if not self.starts:
+            raise ValueError("starts must hold at least one fraction")
+        self.max_epochs = check_int("max_epochs", max_epochs, 1)
+        self.n_inputs: int | None = None
+        self.weights: np.ndarray | None = None  # (n_w,): the tanks' HONUs, tank by tank
+        self.spill: np.ndarray | None = None  # (n_tanks - 1,)
+        self.typical_levels: np.ndarray | None = None  # mean fitted levels: simulate's start
+        self.result: FitResult | None = None
+
+    # -- structure ---------------------------------------------------------------------
+    def _sizes(self, n_inputs: int) -> list[int]:
+        """Weights of each tank's HONU."""
+        lengths = [3 + n_inputs] + [4] * (self.n_tanks - 1)
+        return [n_features(n, self.order) for n in lengths]
+
+    @property
+    def n_inputs(self) -> int | None:
+        """Input channels (set by :meth:`fit`, :meth:`set_weights` or :meth:`load`)."""
+        return self._n_inputs
+
+    @n_inputs.setter
+    def n_inputs(self, value: int | None) -> None:
+        self._n_inputs = value
+        # where each tank's weights start in a parameter row, and where the spill starts
+        self._bounds = (
+            None if value is None else [int(b) for b in np.cumsum([0, *self._sizes(value)])]
+        )
+
+    def regressor_names(self, tank: int) -> list[str]:
+        """Names of the entries of tank ``tank``'s (0-based) HONU input."""
+        if tank == 0:
+            inputs = ["u"] if self.n_inputs == 1 else [f"u{j + 1}" for j in range(self.n_inputs)]
+            return ["1", *inputs, "sqrt(x1)", "x1"]
+        return ["1", f"sqrt(x{tank})", f"sqrt(x{tank + 1})", f"x{tank + 1}"]
+
+    def equation(self, precision: int = 4) -> str:
+        """The fitted rates, one line per tank."""
+        if self.weights is None:
+            raise RuntimeError("the unit is not fitted yet")
+        bounds, lines = self._bounds, []
+        for i in range(self.n_tanks):
+            names = term_names(self.order, self.regressor_names(i))
+            w = self.weights[bounds[i] : bounds[i + 1]]
+            terms = " ".join(f"{c:+.{precision}g}*{n}" for c, n in zip(w, names, strict=True))
+            if i > 0:
+                terms += f", plus {self.spill[i - 1]:.{precision}g} of tank {i}'s overflow"
+            lines.append(f"dx{i + 1}/dt = {terms}")
+        return "\n".join(lines)
+
+    def set_weights(self, weights: Any, spill: Any = ()) -> None:
+        """Set the rates' weights (one sequence per tank) and the spill fractions."""
+        sizes = [len(np.ravel(w)) for w in weights]
+        if len(sizes) != self.n_tanks:
+            raise ValueError(f"need weights for {self.n_tanks} tanks, got {len(sizes)}")
+        n_inputs = next((m for m in range(1, 20) if self._sizes(m) == sizes), None)
+        if n_inputs is None:
+            raise ValueError(f"weight counts {sizes} fit no input count at order {self.order}")
+        spill = np.asarray(spill, dtype=float).ravel()
+        if spill.size != self.n_tanks - 1:
+            raise ValueError(f"need {self.n_tanks - 1} spill fractions, got {spill.size}")
+        self.n_inputs = n_inputs
+        self.weights = np.concatenate([np.ravel(w) for w in weights]).astype(float)
+        self.spill = spill
+        if self.typical_levels is None:
+            self.typical_levels = np.full(self.n_tanks, 0.5 * (self.capacity or 1.0))
+
+    @property
+    def n_parameters(self) -> int:
+        """Fitted weights and spill fractions (initial levels excluded)."""
+        if self.weights is None:
+            raise RuntimeError("the unit is not fitted yet")
+        return self.weights.size + self.spill.size
+
+    # -- dynamics ----------------------------------------------------------------------
+    def rates(self, x: np.ndarray, u: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """``dx/dt`` (B, n) below capacity, levels (B, n), inputs (B, m), a parameter row each.
+
+        ``params`` (B, n_w + n - 1): weights then spill fractions (used by the overflow,
+        :meth:`_advance`).
+        """
+        bounds = self._bounds
+        root = np.sqrt(np.maximum(x, 0.0))
+        out = np.empty_like(x)
+        for i in range(self.n_tanks):
+            w = params[:, bounds[i] : bounds[i + 1]]
+            if i == 0:
+                signals = [*u.T, root[:, 0], x[:, 0]]
+            else:
+                signals = [root[:, i - 1], root[:, i], x[:, i]]
+            if self.order == 1:  # the hot path of the fit: a weighted sum, no col^r array
+                rate = w[:, 0].copy()
+                for j, signal in enumerate(signals, start=1):
+                    rate += w[:, j] * signal
+            else:
+                z = np.column_stack([np.ones(x.shape[0]), *signals])
+                rate = np.einsum("bl,bl->b", col(z, self.order), w)
+            out[:, i] = rate
+        return out
+
+    def _advance(self, x: np.ndarray, u: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """One sample period: RK4 with the input held, then each substep's overflow.
+
+        What a substep lifts a level above the capacity overflows: tank i keeps the
+        capacity and a fraction ``s_i`` of the excess goes into tank i + 1 (tank by tank,
+        so a spill may overflow the next one too). Removing the excess after the step,
+        rather than switching the rate at the brim, keeps the run continuous in the
+        parameters (a kink, not a jump, where a tank starts to overflow), which the
+        finite-difference Jacobian of the fit needs.
+        """
+        h = self.dt / self.substeps
+        spill = params[:, self._bounds[-1] :]
+        for _ in range(self.substeps):
+            k1 = self.rates(x, u, params)
+            k2 = self.rates(x + 0.5 * h * k1, u, params)
+            k3 = self.rates(x + 0.5 * h * k2, u, params)
+            k4 = self.rates(x + h * k3, u, params)
+            x = np.maximum(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), 0.0)
+            if self.capacity is not None:
+                for i in range(self.n_tanks):
+                    excess = np.maximum(x[:, i] - self.capacity, 0.0)
+                    x[:, i] -= excess
+                    if i < self.n_tanks - 1:
+                        x[:, i + 1] += spill[:, i] * excess
+        return x
+
+    def _run(self, u: np.ndarray, levels: np.ndarray, params: np.ndarray, full=False):
+        """Outputs (P, N) from initial levels (P, n) for parameter rows (P, ...)."""
+        top = np.inf if self.capacity is None else self.capacity
+        x = np.clip(levels, 0.0, top)
+        out = np.empty((x.shape[0], u.shape[0]))
+        states = np.empty((x.shape[0], u.shape[0], self.n_tanks)) if full else None
+        limit = 1e6 * (1.0 + (self.capacity or 1.0))
+        with np.errstate(all="ignore"):
+            for k in range(u.shape[0]):
+                out[:, k] = x[:, -1]
+                if full:
+                    states[:, k] = x
+                x = self._advance(x, np.broadcast_to(u[k], (x.shape[0], u.shape[1])), params)
+                x = np.where(np.abs(x) < limit, x, np.nan)
+        return (out, states) if full else out
+
+    # -- fitting -----------------------------------------------------------------------
+    def _guess(self, recordings, fraction: float) -> np.ndarray:
+        """A start: weights, spill and levels of a steady state at the mean input/output.
+
+        The time constant comes from a first-order ARX fit of the output; each tank gets
+        its share, and Torricelli's law linearized at the level L gives the outflow
+        coefficient ``k = 2 sqrt(L) / tau``.
+        """
+        u = np.vstack([r[0] for r in recordings])
+        y = np.concatenate([r[1][:, 0] for r in recordings])
+        regress = np.column_stack([y[:-1], np.ones(y.size - 1), *u[:-1].T])
+        a = float(np.linalg.lstsq(regress, y[1:], rcond=None)[0][0])
+        tau = -self.dt / np.log(np.clip(a, 0.05, 0.999)) / self.n_tanks
+        top = self.capacity if self.capacity is not None else float(np.max(y))
+        level_out = max(float(np.mean(y)), 1e-6)
+        levels = [fraction * top] * (self.n_tanks - 1) + [level_out]
+        flow = 2.0 * levels[0] / tau  # Q through every tank at the steady state
+        u_mean = np.mean(u, axis=0)
+        gains = flow / (u.shape[1] * np.where(np.abs(u_mean) > 1e-12, u_mean, 1.0))
+        bounds = self._bounds
+        lin = [np.zeros(b - a) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        lin[0][1 : 1 + u.shape[1]] = gains
+        lin[0][1 + u.shape[1]] = -flow / np.sqrt(levels[0])
+        for i in range(1, self.n_tanks):
+            lin[i][1] = flow / np.sqrt(levels[i - 1])
+            lin[i][2] = -flow / np.sqrt(levels[i])
+        starts = [[*levels[:-1], y_r[0, 0]] for _, y_r in recordings]
+        return np.concatenate([*lin, np.full(self.n_tanks - 1, 0.5), np.ravel(starts)])
+
+    def _torricelli(self, n_theta: int) -> np.ndarray:
+        """Which parameters the physics stage fits (constants, linear terms stay 0).
+
+        Those are the input and square-root weights, the spill fractions and the initial
+        levels.
+        """
+        mask = np.ones(n_theta, dtype=bool)
+        mask[: self._bounds[-1]] = False
+        m = self.n_inputs
+        mask[self._bounds[0] + 1 : self._bounds[0] + 2 + m] = True  # u, sqrt x_1
+        for i in range(1, self.n_tanks):
+            mask[self._bounds[i] + 1 : self._bounds[i] + 3] = True  # sqrt x_(i-1), sqrt x_i
+        return mask
+
+    def _fit_from(self, problem: _OutputErrorProblem, theta: np.ndarray) -> FitResult:
+        """L-M from ``theta``: Torricelli's law first, then every weight."""
+        stages = [self._torricelli(theta.size), np.ones(theta.size, dtype=bool)]
+        history = None
+        for free in stages:
+            result = fit_batch(
+                problem, problem.begin(theta, free), [LevenbergMarquardt(self.max_epochs)]
+            )
+            theta = problem.full(result.theta)
+            result.thetas = [problem.full(t) for t in result.thetas]
+            if history is not None:
+                result.loss = history.loss + result.loss[1:]
+                result.thetas = history.thetas + result.thetas[1:]
+                result.n_epochs += history.n_epochs
+            history = result
+        history.theta = theta
+        return history
+
+    def fit(self, u: Any, y: Any, progress: bool = False) -> FitResult:
+        """Fit on the free-run error from every start; keep the lowest training loss.
+
+        Parameters
+        ----------
+        u : array (N,) or (N, m), or a list of them
+            Inputs (e.g. pump voltages), held over each sample.
+        y : array (N,), or a list of them
+            The last tank's level (``y[k]`` is the level when ``u[k]`` is applied).
+        progress : bool
+            Draw a progress bar over the starts on stderr.
+
+        Returns
+        -------
+        FitResult
+            The best start's history; ``message`` lists every start's final RMSE.
+        """
+        recs = as_recordings(u, y)
+        if recs[0][1].shape[1] != 1:
+            raise ValueError(f"y must be one level (one channel), got {recs[0][1].shape[1]}")
+        self.n_inputs = recs[0][0].shape[1]
+        n_w = self._bounds[-1]
+        if sum(r[1].shape[0] for r in recs) < 2 * (n_w + self.n_tanks):
+            raise ValueError(f"too few samples for {n_w + self.n_tanks} parameters")
+        problem = _OutputErrorProblem(self, recs)
+        begin, best, finals = time.perf_counter(), None, []
+        bar = Progress(len(self.starts), enabled=progress)
+        for fraction in self.starts:
+            try:
+                result = self._fit_from(problem, self._guess(recs, fraction))
+            except FloatingPointError:
+                finals.append(f"{fraction:g}: diverged")
+                bar.step(f"start {fraction:g}: diverged")
+                continue
+            rmse = float(np.sqrt(result.loss[-1]))
+            finals.append(f"{fraction:g}: {rmse:.4g}")
+            bar.step(f"start {fraction:g}: RMSE {rmse:.4g}")
+            if best is None or result.loss[-1] < best.loss[-1]:
+                best = result
+        if best is None:
+            raise FloatingPointError(
+                "the free run is not finite from any start: check the data's units and dt"
+            )
+        params, levels = problem.split(best.theta)
+        self.weights, self.spill = params[:n_w].copy(), params[n_w:].copy()
+        states = [
+            self._run(ui, lv[None], params[None], full=True)[1][0]
+            for (ui, _), lv in zip(recs, levels, strict=True)
+        ]
+        self.typical_levels = np.mean(np.vstack(states), axis=0)
+        best.theta = params.copy()
+        best.mode = "dynamic"
+        best.seconds = time.perf_counter() - begin
+        best.message = f"{best.message}; final training RMSE per start {', '.join(finals)}"
+        best.learners = [f"L-M on the free-run error, best of {len(self.starts)} starts"]
+        self.result = best
+        return best
+
+    # -- prediction --------------------------------------------------------------------
+    def _params(self) -> np.ndarray:
+        if self.weights is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() or set_weights()")
+        return np.concatenate([self.weights, self.spill])[None]
+
+    def initial_levels(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Levels (n,) that best reproduce the measured ``y[:n_init]`` under ``u``.
+
+        Bounded least squares from the fit's mean levels with the last one at ``y[0]``;
+        with one sample the hidden levels stay at the mean.
+        """
+        from scipy.optimize import least_squares
+
+        head = y[: min(self.n_init, y.shape[0])]
+        start = self.typical_levels.copy()
+        start[-1] = head[0]
+        if head.shape[0] < 2:
+            return start
+        top = np.inf if self.capacity is None else self.capacity
+        start = np.clip(start, 0.0, top)
+        params = self._params()
+
+        def residual(levels):
+            return self._run(u[: head.shape[0]], levels[None], params)[0] - head
+
+        fit = least_squares(residual, start, bounds=(0.0, top))
+        return fit.x
+
+    def simulate(self, u: Any, y: Any = None, levels: Any = None) -> np.ndarray:
+        """Free run of the measured level over ``u`` (NaN after a divergence).
+
+        The initial levels come from ``levels`` if given, else from the first ``n_init``
+        samples of ``y`` (:meth:`initial_levels`). A list of recordings gives a list.
+        """
+        params = self._params()
+        many = is_recording_list(u)
+        us = list(u) if many else [u]
+        ys = list(y) if many and y is not None else [y] * len(us)
+        outs = []
+        for ui, yi in zip(us, ys, strict=True):
+            ua = as_2d("u", ui, float)
+            if ua.shape[1] != self.n_inputs:
+                raise ValueError(f"u has {ua.shape[1]} channels, the unit {self.n_inputs}")
+            if levels is not None:
+                start = np.asarray(levels, dtype=float).ravel()
+                if start.size != self.n_tanks:
+                    raise ValueError(f"levels must hold {self.n_tanks} values, got {start.size}")
+            elif yi is None:
+                raise ValueError("give the measured y (its first samples) or the levels")
+            else:
+                start = self.initial_levels(ua, as_2d("y", yi, float)[:, 0])
+            outs.append(self._run(ua, start[None], params)[0])
+        return outs if many else outs[0]
+
+    # -- persistence -------------------------------------------------------------------
+    _SETTINGS = ("dt", "n_tanks", "order", "capacity", "substeps", "n_init", "max_epochs")
+
+    def save(self, path: Any):
+        """Save to one file (JSON settings and npz weights, no pickle); return its Path."""
+        if self.weights is None:
+            raise RuntimeError("the unit is not fitted yet: nothing to save")
+        meta = {
+            "class": type(self).__name__,
+            "starts": list(self.starts),
+            "n_inputs": self.n_inputs,
+            **{k: getattr(self, k) for k in self._SETTINGS},
+        }
+        arrays = {"weights": self.weights, "spill": self.spill, "levels": self.typical_levels}
+        return save_archive(path, meta, arrays)
+
+    @classmethod
+    def load(cls, path: Any) -> TankCascadeHONU:
+        """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
+        meta, arrays = load_archive(path, of_class=cls.__name__)
+        try:
+            unit = cls(**{k: meta[k] for k in cls._SETTINGS}, starts=tuple(meta["starts"]))
+            unit.n_inputs = int(meta["n_inputs"])
+            unit.weights, unit.spill = arrays["weights"], arrays["spill"]
+            unit.typical_levels = arrays["levels"]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return unit

@@ -1,0 +1,245 @@
+"""Identify any Gymnasium environment online: a wrapper that adapts a unit on every step.
+
+On each ``step(a_k)``: the regressor ``x_k`` is built from the history, the unit predicts
+``y_{k+1}`` *before* the inner ``step`` is called, then the observed ``y_{k+1}`` scores the
+prediction and adapts the unit. ``info["identifier"]`` reports it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agents.learners.online import OnlineLearner
+from agents.online.engine import OnlineIdentification
+from agents.online.novelty import LearningEntropy
+from agents.units.honu import HONU
+
+
+def _indices(name: str, value: Sequence[int] | None, size: int, default_all: bool) -> np.ndarray:
+    if value is None:
+        return np.arange(size) if default_all else np.arange(0)
+    idx = np.asarray(value, dtype=int).reshape(-1)
+    if idx.size and (idx.min() < 0 or idx.max() >= size):
+        raise ValueError(f"{name} must index entries 0..{size - 1}, got {list(idx)}")
+    return idx
+
+
+def _check_box(name: str, space: gym.Space) -> None:
+    if not isinstance(space, spaces.Box):
+        raise TypeError(f"HonuIdentifier requires a Box {name} space, got {type(space).__name__}")
+
+
+class _Channels:
+    """Which observation entries are outputs and which action/observation entries inputs."""
+
+    def __init__(self, obs_space, act_space, outputs, inputs, obs_inputs) -> None:
+        _check_box("observation", obs_space)
+        _check_box("action", act_space)
+        n_obs, n_act = obs_space.shape[-1], act_space.shape[-1]
+        self.outputs = _indices("outputs", outputs, n_obs, True)
+        self.inputs = _indices("inputs", inputs, n_act, True)
+        self.obs_inputs = _indices("obs_inputs", obs_inputs, n_obs, False)
+        if self.outputs.size == 0 or self.inputs.size + self.obs_inputs.size == 0:
+            raise ValueError("the identifier needs at least one output and one input entry")
+
+    def u(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The unit's input: chosen action entries, then chosen observation entries."""
+        return np.concatenate(
+            [
+                np.asarray(action, float).reshape(-1)[self.inputs],
+                np.asarray(obs, float).reshape(-1)[self.obs_inputs],
+            ]
+        )
+
+    def y(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs).reshape(-1)[self.outputs]
+
+
+def _prepare(unit: HONU, channels: _Channels) -> None:
+    n_in = channels.inputs.size + channels.obs_inputs.size
+    unit._check_channels(n_in, channels.outputs.size)
+
+
+class HonuIdentifier(gym.Wrapper):
+    """Adapt a HONU on every step of any environment with Box spaces.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        Box observation and action spaces.
+    unit : HONU
+        Any unit type; its channel counts are set from the chosen entries.
+    learner : OnlineLearner
+        GD, NGD, RLS or Adam.
+    outputs : sequence of int, optional
+        Observation entries the unit predicts (default: all).
+    inputs : sequence of int, optional
+        Action entries that are the unit's inputs (default: all).
+    obs_inputs : sequence of int, optional
+        Observation entries also fed as inputs (exogenous signals, eq 66).
+    mode : {"static", "dynamic"}
+        Regressors of measured (one-step) or the unit's own (free-run) outputs.
+    learning : bool
+        Adapt (True) or only predict (False, evaluation); settable later.
+    novelty : LearningEntropy, optional
+        A learning-entropy detector; its score is in ``info["identifier"]["novelty"]``.
+
+    Notes
+    -----
+    ``info["identifier"]`` holds ``prediction`` (made before the step), ``error``,
+    ``nrmse`` (exponentially weighted over about 1000 steps), ``n_updates``, ``refused``
+    and ``diverged`` flags, ``novelty`` and ``novel``, and ``ready`` (False during the
+    first samples of an episode, before the lags are filled). Episode boundaries reset
+    the history, never the weights.
+
+    Examples
+    --------
+    >>> import gymnasium, honu_gym
+    >>> from agents import CNU, NGD, HonuIdentifier
+    >>> plant = gymnasium.make("honu_gym/TorsionalPendulum-v0")
+    >>> env = HonuIdentifier(plant, CNU(ny=2, nu=2), NGD())
+    >>> obs, info = env.reset(seed=0)
+    >>> for _ in range(3):
+    ...     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> info["identifier"]["ready"], info["identifier"]["n_updates"]
+    (True, 2)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        unit: HONU,
+        learner: OnlineLearner,
+        outputs: Sequence[int] | None = None,
+        inputs: Sequence[int] | None = None,
+        obs_inputs: Sequence[int] | None = None,
+        mode: str = "static",
+        learning: bool = True,
+        novelty: LearningEntropy | None = None,
+    ) -> None:
+        super().__init__(env)
+        self.channels = _Channels(
+            env.observation_space, env.action_space, outputs, inputs, obs_inputs
+        )
+        _prepare(unit, self.channels)
+        self.engine = OnlineIdentification(unit, learner, 1, True, mode, novelty)
+        self.learning = learning
+        self._obs: np.ndarray | None = None
+
+    @property
+    def unit(self) -> HONU:
+        """The adapting unit."""
+        return self.engine.units[0]
+
+    @property
+    def learning(self) -> bool:
+        """Whether steps adapt the unit."""
+        return self.engine.learning
+
+    @learning.setter
+    def learning(self, value: bool) -> None:
+        self.engine.learning = bool(value)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset the environment and the history (not the weights)."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.engine.reset_stream(0, self.channels.y(obs))
+        self._obs = obs
+        return obs, info
+
+    def step(self, action: Any):
+        """Predict ``y_{k+1}``, step the environment, then adapt on the observed ``y_{k+1}``."""
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        self.engine.predict(0, self.channels.u(action, self._obs))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        info["identifier"] = self.engine.observe(0, self.channels.y(obs))
+        self._obs = obs
+        return obs, reward, terminated, truncated, info
+
+
+class VectorHonuIdentifier(gym.vector.VectorWrapper):
+    """:class:`HonuIdentifier` for a vector environment (``gymnasium.make_vec``).
+
+    ``shared=True`` adapts one unit on every sub-environment's steps; ``shared=False``
+    gives each its own copy (``units[i]``), identical to a single identifier on it. The
+    step after a sub-environment ended is its autoreset step (``NEXT_STEP``): it restarts
+    that history instead of adapting. ``info["identifier"]`` holds one entry per
+    sub-environment in lists.
+    """
+
+    def __init__(
+        self,
+        env: gym.vector.VectorEnv,
+        unit: HONU,
+        learner: OnlineLearner,
+        outputs: Sequence[int] | None = None,
+        inputs: Sequence[int] | None = None,
+        obs_inputs: Sequence[int] | None = None,
+        mode: str = "static",
+        shared: bool = True,
+        learning: bool = True,
+        novelty: LearningEntropy | None = None,
+    ) -> None:
+        super().__init__(env)
+        mode_meta = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+        if mode_meta != gym.vector.AutoresetMode.NEXT_STEP:
+            raise ValueError(f"VectorHonuIdentifier supports NEXT_STEP autoreset, got {mode_meta}")
+        self.channels = _Channels(
+            env.single_observation_space, env.single_action_space, outputs, inputs, obs_inputs
+        )
+        _prepare(unit, self.channels)
+        self.engine = OnlineIdentification(unit, learner, env.num_envs, shared, mode, novelty)
+        self.engine.learning = learning
+        self._obs: np.ndarray | None = None
+        self._ended = np.zeros(env.num_envs, dtype=bool)
+
+    @property
+    def units(self) -> list[HONU]:
+        """The unit of each sub-environment (the same object when shared)."""
+        return [self.engine.unit_of(i) for i in range(self.num_envs)]
+
+    def reset(self, *, seed=None, options=None):
+        """Reset every sub-environment and its history."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        for i in range(self.num_envs):
+            self.engine.reset_stream(i, self.channels.y(obs[i]))
+        self._obs, self._ended[:] = obs, False
+        return obs, info
+
+    def step(self, actions):
+        """Predict, step all, adapt each sub-environment (restart those autoresetting)."""
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        for i in range(self.num_envs):
+            if not self._ended[i]:
+                self.engine.predict(i, self.channels.u(actions[i], self._obs[i]))
+        obs, rewards, terminated, truncated, infos = self.env.step(actions)
+        records = []
+        for i in range(self.num_envs):
+            if self._ended[i]:  # this step was the sub-environment's reset
+                self.engine.reset_stream(i, self.channels.y(obs[i]))
+                records.append(
+                    {
+                        "ready": False,
+                        "prediction": None,
+                        "error": None,
+                        "nrmse": None,
+                        "refused": False,
+                        "novelty": 0.0,
+                        "novel": False,
+                        "n_updates": self.engine.unit_of(i).learner.n_updates,
+                    }
+                )
+            else:
+                records.append(self.engine.observe(i, self.channels.y(obs[i])))
+        self._ended = np.logical_or(terminated, truncated)
+        self._obs = obs
+        infos = dict(infos)
+        infos["identifier"] = records
+        return obs, rewards, terminated, truncated, infos

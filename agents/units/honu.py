@@ -1,0 +1,555 @@
+"""Higher-order neural units (HONU) of any order, static and dynamic (SPEC section 1).
+
+``y_{k+1} = W col^r(x_k)``, ``x_k = [1, y_k, ..., y_{k-ny+1}, u_k, ..., u_{k-nu+1}]``:
+one weight row per output over a shared regressor (MIMO as one unit per output in one
+object; each output sees every output's lags). A *static* unit (series-parallel, NARX)
+is fed measured outputs; a *dynamic* one (parallel, NOE) its own.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from agents.core.archive import load_archive, save_archive
+from agents.core.results import FitResult
+from agents.core.version import __version__
+from agents.learners.batch import (
+    BATCH_LEARNERS,
+    LevenbergMarquardt,
+    StaticProblem,
+    fit_batch,
+)
+from agents.learners.online import ONLINE_LEARNERS, OnlineLearner
+from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
+from agents.units.output_maps import PolynomialBasis
+from agents.units.polynomial import n_features, term_names
+from agents.units.recurrent import free_run
+from agents.units.regressors import Lags, as_2d, as_recordings, is_recording_list
+
+MODES = ("static", "dynamic")
+
+
+class HONU:
+    """A higher-order neural unit of order r.
+
+    Parameters
+    ----------
+    order : int
+        r >= 1 (1 LNU, 2 QNU, 3 CNU, ...).
+    ny, nu : int
+        Output and input lags.
+    n_outputs, n_inputs : int, optional
+        Channel counts; None takes them from the first data given to :meth:`fit`.
+    normalize : bool
+        Fit on standardized signals ``(s - mean) / std`` (statistics of the training
+        data, saved with the unit); predictions are returned in physical units. Raw
+        magnitudes make learning rates hard to set.
+
+    Attributes
+    ----------
+    weights : ndarray, shape (n_outputs, l)
+        ``l = C(n + r - 1, r)``, ``n = 1 + ny n_outputs + nu n_inputs``.
+    result : FitResult or None
+        The last fit's result.
+    learner : OnlineLearner or None
+        The last online learner, whose state is saved with the unit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from agents import LNU
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.uniform(-1, 1, 300)
+    >>> y = np.zeros(300)
+    >>> for k in range(1, 299):
+    ...     y[k + 1] = 1.305 * y[k] - 0.6049 * y[k - 1] + 0.1628 * u[k] + 0.1374 * u[k - 1]
+    >>> unit = LNU(ny=2, nu=2)
+    >>> result = unit.fit(u, y)
+    >>> print(unit.equation(precision=4))
+    y(k) = 1.3050 y(k-1) - 0.6049 y(k-2) + 0.1628 u1(k-1) + 0.1374 u1(k-2)
+    """
+
+    dtype: ClassVar[type] = np.float64
+
+    def __init__(
+        self,
+        order: int,
+        ny: int,
+        nu: int,
+        n_outputs: int | None = None,
+        n_inputs: int | None = None,
+        normalize: bool = False,
+    ) -> None:
+        n_features(1, order)  # validates order
+        Lags(ny, nu, n_outputs or 1, n_inputs or 1)  # validates the lags
+        self.order = int(order)
+        self.ny, self.nu = int(ny), int(nu)
+        self.normalize = bool(normalize)
+        self._lags: Lags | None = None
+        self.basis: PolynomialBasis | None = None
+        self._weights: np.ndarray | None = None
+        self.scaling: dict[str, np.ndarray] | None = None
+        self.result: FitResult | None = None
+        self.learner: OnlineLearner | None = None
+        # dynamic L-M fits only these weights when set (a sparse structure), (n_out, l) bool
+        self.trainable: np.ndarray | None = None
+        if n_outputs is not None or n_inputs is not None:
+            self._configure(n_inputs or 1, n_outputs or 1)
+
+    # -- structure ---------------------------------------------------------------------
+    def _configure(self, n_in: int, n_out: int) -> None:
+        self._lags = Lags(self.ny, self.nu, n_out, n_in)
+        self.basis = self._make_basis(self._lags.n)
+        self._weights = np.zeros((n_out, self.basis.n_params), dtype=self.dtype)
+
+    def _make_basis(self, n: int) -> PolynomialBasis:
+        """The output map: ``W col^r(x)`` for a HONU."""
+        return PolynomialBasis(self.order, n)
+
+    @property
+    def lags(self) -> Lags:
+        """The regressor layout (raises before the channel counts are known)."""
+        if self._lags is None:
+            raise RuntimeError("the unit has no channel counts yet: fit it or pass n_inputs")
+        return self._lags
+
+    @property
+    def max_lag(self) -> int:
+        """Initial samples a prediction needs: ``max(ny, nu, 1)``."""
+        return max(self.ny, self.nu, 1)
+
+    @property
+    def n_weights(self) -> int:
+        """Weights per output, ``l``."""
+        return self.weights.shape[1]
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Weights (n_outputs, l), in the internal (normalized if enabled) coordinates."""
+        if self._weights is None:
+            raise RuntimeError("the unit has no weights yet: fit it or pass n_inputs")
+        return self._weights
+
+    @weights.setter
+    def weights(self, value: Any) -> None:
+        arr = np.asarray(value, dtype=self.dtype)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.shape != self.weights.shape or not np.all(np.isfinite(arr)):
+            raise ValueError(
+                f"weights must be finite with shape {self.weights.shape}, got {arr.shape}"
+            )
+        self._weights = arr.copy()
+
+    def term_names(self) -> list[str]:
+        """Names of the ``l`` terms, SysIdentPy style (``y(k-1)u1(k-1)``)."""
+        return term_names(self.order, self.lags.names())
+
+    def equation(self, precision: int = 6, threshold: float = 0.0) -> str:
+        """The fitted unit as an equation, one line per output.
+
+        Terms with ``|w| <= threshold`` or below the printed precision are left out.
+        """
+        names = self.term_names()
+        outs = ["y"] if self.lags.n_out == 1 else [f"y{o + 1}" for o in range(self.lags.n_out)]
+        lines = []
+        for name, row in zip(outs, self.weights, strict=True):
+            parts = []
+            for w, term in zip(row, names, strict=True):
+                if abs(w) <= threshold or abs(w) < 0.5 * 10.0**-precision:
+                    continue
+                mag = f"{abs(w):.{precision}f}" if np.isrealobj(row) else f"({w:.{precision}f})"
+                sign = "-" if np.isrealobj(row) and w < 0 else "+"
+                text = mag if term == "1" else f"{mag} {term}"
+                parts.append((sign, text))
+            if not parts:
+                lines.append(f"{name}(k) = 0")
+                continue
+            first_sign, first = parts[0]
+            body = ("-" if first_sign == "-" else "") + first
+            body += "".join(f" {s} {t}" for s, t in parts[1:])
+            lines.append(f"{name}(k) = {body}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        shape = ""
+        if self._lags is not None:
+            shape = f", n_inputs={self._lags.n_in}, n_outputs={self._lags.n_out}"
+        return f"{type(self).__name__}(order={self.order}, ny={self.ny}, nu={self.nu}{shape})"
+
+    # -- signals -----------------------------------------------------------------------
+    def _check_channels(self, n_in: int, n_out: int) -> None:
+        """Take the channel counts from the first data; afterwards insist on them."""
+        if self._lags is None:
+            self._configure(n_in, n_out)
+        elif (n_in, n_out) != (self._lags.n_in, self._lags.n_out):
+            raise ValueError(
+                f"the unit has {self._lags.n_in} input(s) and {self._lags.n_out} output(s); "
+                f"the data has {n_in} and {n_out}"
+            )
+
+    def _recordings(self, u: Any, y: Any) -> tuple[list, bool]:
+        """Validated recordings, and whether y was given 1-D (outputs are shaped alike)."""
+        recs = as_recordings(u, y, dtype=self.dtype)
+        self._check_channels(recs[0][0].shape[1], recs[0][1].shape[1])
+        first_y = y[0] if is_recording_list(u) else y
+        return recs, np.ndim(first_y) == 1
+
+    def _fit_scaling(self, recs: list) -> None:
+        u_all = np.vstack([u for u, _ in recs])
+        y_all = np.vstack([y for _, y in recs])
+
+        def stats(a: np.ndarray):
+            std = np.std(a, axis=0)
+            return np.mean(a, axis=0), np.where(std > 0, std, 1.0)
+
+        (u_mean, u_std), (y_mean, y_std) = stats(u_all), stats(y_all)
+        self.scaling = {"u_mean": u_mean, "u_std": u_std, "y_mean": y_mean, "y_std": y_std}
+
+    def _inward(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.scaling is None:
+            return u, y
+        s = self.scaling
+        return (u - s["u_mean"]) / s["u_std"], (y - s["y_mean"]) / s["y_std"]
+
+    def _outward(self, y: np.ndarray) -> np.ndarray:
+        if self.scaling is None:
+            return y
+        return y * self.scaling["y_std"] + self.scaling["y_mean"]
+
+    # -- fitting -----------------------------------------------------------------------
+    def fit(
+        self,
+        u: Any,
+        y: Any,
+        learner: Any = None,
+        mode: str = "static",
+        epochs: int = 1,
+        jacobian: str = "exact",
+        init: str = "auto",
+        horizon: int | None = None,
+    ) -> FitResult:
+        """Fit the weights on one recording or a list of recordings.
+
+        Parameters
+        ----------
+        u : array (N,) or (N, n_inputs), or a list of them
+            Inputs.
+        y : array (N,) or (N, n_outputs), or a list of them
+            Measured outputs, aligned with u (``y[k+1]`` follows ``u[k]``).
+        learner : optional
+            A batch learner (:class:`LevenbergMarquardt`, :class:`ConjugateGradient`,
+            :class:`SequentialThreshold` or :class:`ForwardSelection` for a sparse static
+            fit), a list of them run in order (L-M then CG, as the thesis), or an online
+            learner (:class:`GD`, :class:`NGD`, :class:`RLS`, :class:`Adam`). Default: L-M.
+        mode : {"static", "dynamic"}
+            Static: minimize the one-step error (measured output lags). Dynamic:
+            minimize the free-run error (the unit's own outputs fed back), by the
+            exact recurrent Jacobian (batch) or real-time recurrent learning (online).
+        epochs : int
+            Online passes through the data (batch learners have ``max_epochs``).
+        jacobian : {"exact", "static"}
+            Online dynamic mode only: the recurrent sensitivity or the thesis's
+            ``col^r(xhat_k)``.
+        horizon : int, optional
+            Dynamic batch fits only: minimize the free-run error over windows of
+            ``horizon`` samples, each started from its measured values (multiple
+            shooting), run as one batch (much faster than one long free run, and robust
+            to slowly drifting models); None: the whole records.
+        init : {"auto", "static", "current"}
+            Starting weights. ``"auto"``: a dynamic batch fit starts from the static
+            least-squares solution (an ECV-HONU: every batch fit from scratch starts from
+            its polynomial part's), everything else from the current weights.
+
+        Returns
+        -------
+        FitResult
+        """
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if init not in ("auto", "static", "current"):
+            raise ValueError(f"init must be 'auto', 'static' or 'current', got {init!r}")
+        if isinstance(epochs, bool) or not isinstance(epochs, (int, np.integer)) or epochs < 1:
+            raise ValueError(f"epochs must be a positive integer, got {epochs!r}")
+        learners = self._learners(learner)
+        recs, _ = self._recordings(u, y)
+        for i, (ui, _) in enumerate(recs):
+            if ui.shape[0] <= self.max_lag:
+                raise ValueError(
+                    f"recording {i} has {ui.shape[0]} samples; the unit needs more than "
+                    f"{self.max_lag}"
+                )
+        if self.normalize and self.scaling is None:
+            self._fit_scaling(recs)
+        recs = [self._inward(ui, yi) for ui, yi in recs]
+        online = isinstance(learners, OnlineLearner)
+        if horizon is not None:
+            if mode != "dynamic" or online:
+                raise ValueError("horizon applies to dynamic batch fits (mode='dynamic', L-M)")
+            if (
+                isinstance(horizon, bool)
+                or not isinstance(horizon, (int, np.integer))
+                or horizon < 1
+            ):
+                raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        if init == "static" or (init == "auto" and self._starts_from_static(mode, online)):
+            self._weights = self._static_least_squares(recs)
+        if online:
+            result = self._fit_online(recs, learners, mode, epochs, jacobian)
+        else:
+            if horizon is not None:
+                recs = windows(recs, self.max_lag, int(horizon))
+            result = self._fit_batch(recs, learners, mode)
+        self._weights = result.theta.reshape(self.weights.shape).astype(self.dtype)
+        if result.support is not None:
+            self.trainable = result.support.reshape(self.weights.shape)
+        self.result = result
+        return result
+
+    def _learners(self, learner: Any):
+        if learner is None:
+            return [LevenbergMarquardt()]
+        if isinstance(learner, OnlineLearner):
+            return learner
+        seq = list(learner) if isinstance(learner, (list, tuple)) else [learner]
+        allowed = tuple(BATCH_LEARNERS.values())
+        for item in seq:
+            if not isinstance(item, allowed):
+                raise TypeError(
+                    "learner must be an online learner (GD, NGD, RLS, Adam), a batch learner "
+                    f"({', '.join(BATCH_LEARNERS)}) or a list of batch learners, "
+                    f"got {type(item).__name__}"
+                )
+        return seq
+
+    def _starts_from_static(self, mode: str, online: bool) -> bool:
+        """Whether ``init="auto"`` starts from the static solution: dynamic batch fits."""
+        return mode == "dynamic" and not online
+
+    def _static_problem(self, recs: list):
+        x, targets = self.lags.stacked(recs)
+        if self.basis.linear:
+            return StaticProblem(self.features(x), targets)
+        return NonlinearStaticProblem(self.basis, x, targets)
+
+    def _static_least_squares(self, recs: list) -> np.ndarray:
+        start = np.zeros(self.weights.size, self.dtype)
+        result = fit_batch(self._static_problem(recs), start, [LevenbergMarquardt()])
+        return result.theta.reshape(self.weights.shape)
+
+    def _fit_batch(self, recs: list, learners: list, mode: str) -> FitResult:
+        if mode == "static":
+            problem = self._static_problem(recs)
+        else:
+            if any(getattr(item, "requires_linear", False) for item in learners):
+                linear_only = [
+                    n for n, c in BATCH_LEARNERS.items() if getattr(c, "requires_linear", False)
+                ]
+                raise ValueError(
+                    f"{', '.join(linear_only[:-1])} and {linear_only[-1]} solve the static "
+                    "normal equations; in dynamic mode use LevenbergMarquardt"
+                )
+            return fit_dynamic(self.basis, self.lags, self.weights, self.trainable, recs, learners)
+        result = fit_batch(problem, self.weights.ravel().copy(), learners)
+        result.mode = mode
+        return result
+
+    def _fit_online(self, recs, learner, mode, epochs, jacobian) -> FitResult:
+        if learner.shape != self.weights.shape:
+            learner.reset(self.weights.shape, self.dtype)
+        self.learner = learner
+        return fit_online(
+            self.weights.copy(), self.basis, self.lags, recs, learner, mode, epochs, jacobian
+        )
+
+    # -- prediction --------------------------------------------------------------------
+    def features(self, x: np.ndarray) -> np.ndarray:
+        """``col^r`` of regressors ``x`` (N, n): the unit's basis (the static Jacobian)."""
+        return self.basis.features(np.asarray(x, dtype=self.dtype))
+
+    def predict(self, u: Any, y: Any, steps_ahead: int = 1) -> np.ndarray:
+        """Predict ``steps_ahead`` samples ahead from measured outputs.
+
+        ``out[t]`` is the prediction of ``y[t]`` from the outputs measured up to
+        ``t - steps_ahead`` and the inputs up to ``t - 1``; the first ``max_lag`` samples
+        are copied from ``y``, and up to ``max_lag + steps_ahead - 1`` the predictions run
+        from the first window (fewer steps). ``steps_ahead=1`` is the one-step (static)
+        prediction; a large ``steps_ahead`` tends to :meth:`simulate`.
+
+        Returns an array shaped like ``y`` (a list of arrays for a list of recordings).
+        """
+        if isinstance(steps_ahead, bool) or not isinstance(steps_ahead, (int, np.integer)):
+            raise ValueError(f"steps_ahead must be a positive integer, got {steps_ahead!r}")
+        if steps_ahead < 1:
+            raise ValueError(f"steps_ahead must be a positive integer, got {steps_ahead!r}")
+        recs, one_d = self._recordings(u, y)
+        outs = []
+        for ui, yi in recs:
+            zu, zy = self._inward(ui, yi)
+            out = self._outward(self._k_step(zu, zy, int(steps_ahead)))
+            outs.append(out[:, 0] if one_d else out)
+        return outs if is_recording_list(u) else outs[0]
+
+    def _k_step(self, u: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
+        lags, m, n_samples = self.lags, self.max_lag, y.shape[0]
+        out = y.astype(np.result_type(y, self.weights))
+        if n_samples <= m:
+            return out
+        # every origin k0 = m-1 .. N-2 starts a trajectory from measured lags; all advance
+        # together, step s using the regressor at time k0 + s to predict y[k0 + s + 1]
+        origins = np.arange(m - 1, n_samples - 1)
+        hist = np.stack([y[origins - j] for j in range(lags.ny)], axis=1) if lags.ny else None
+        x = np.empty((origins.size, lags.n), dtype=out.dtype)
+        x[:, 0] = 1.0
+        pos_u = lags.y_slice.stop
+        for s in range(steps):
+            t = np.minimum(origins + s, n_samples - 1)  # late trajectories are discarded
+            if lags.ny:
+                x[:, lags.y_slice] = hist.reshape(origins.size, -1)
+            for j in range(lags.nu):
+                x[:, pos_u + j * lags.n_in : pos_u + (j + 1) * lags.n_in] = u[t - j]
+            pred = self.basis.outputs(x, self.weights)
+            if s < steps - 1 and m + s < n_samples:
+                out[m + s] = pred[0]  # start-up: the first trajectory, s + 1 steps
+            if lags.ny:
+                hist = np.concatenate([pred[:, None, :], hist[:, :-1]], axis=1)
+        targets = origins + steps
+        keep = targets < n_samples
+        out[targets[keep]] = pred[keep]
+        return out
+
+    def simulate(self, u: Any, y_init: Any) -> np.ndarray:
+        """Free run: feed the unit's own outputs back from ``max_lag`` initial values.
+
+        Parameters
+        ----------
+        u : array (N,) or (N, n_inputs)
+            Inputs over the whole horizon.
+        y_init : array (>= max_lag,) or (>= max_lag, n_outputs)
+            Measured initial outputs; the first ``max_lag`` are used (a full measured
+            record may be passed).
+
+        Returns
+        -------
+        ndarray, shaped (N,) or (N, n_outputs) like ``y_init``; the first ``max_lag``
+        rows copy ``y_init``. After a divergence (non-finite output) the rest is NaN.
+        """
+        u2, y02 = as_2d("u", u, self.dtype), as_2d("y_init", y_init, self.dtype)
+        self._check_channels(u2.shape[1], y02.shape[1])
+        if y02.shape[0] < self.max_lag:
+            raise ValueError(
+                f"y_init must hold at least max_lag={self.max_lag} samples, got {y02.shape[0]}"
+            )
+        zu, zy = self._inward(u2, y02[: self.max_lag])
+        out = self._outward(free_run(self.basis, self.weights, self.lags, zu, zy).y)
+        return out[:, 0] if np.ndim(y_init) == 1 else out
+
+    # -- persistence -------------------------------------------------------------------
+    def _restore_settings(self, meta: dict[str, Any]) -> None:
+        """Set a subclass's own constructor settings from saved metadata (none here)."""
+
+    def _meta(self) -> dict[str, Any]:
+        meta: dict[str, Any] = {
+            "class": type(self).__name__,
+            "package_version": __version__,
+            "order": self.order,
+            "ny": self.ny,
+            "nu": self.nu,
+            "n_inputs": self.lags.n_in,
+            "n_outputs": self.lags.n_out,
+            "normalize": self.normalize,
+        }
+        if self.learner is not None:
+            meta["learner"] = {
+                "class": type(self.learner).__name__,
+                "hyperparameters": self.learner.hyperparameters(),
+                "n_updates": self.learner.n_updates,
+                "n_refused": self.learner.n_refused,
+            }
+        return meta
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        arrays = {"weights": self.weights}
+        if self.scaling is not None:
+            arrays.update({f"scaling_{k}": v for k, v in self.scaling.items()})
+        if self.learner is not None:
+            arrays.update({f"learner_{k}": v for k, v in self.learner.state.items()})
+        return arrays
+
+    def save(self, path: Any):
+        """Save to one file (JSON metadata and npz arrays, no pickle); return its Path."""
+        return save_archive(path, self._meta(), self._arrays())
+
+    @classmethod
+    def load(cls, path: Any) -> HONU:
+        """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
+        meta, arrays = load_archive(path)
+        known = {c.__name__: c for c in _unit_classes()}
+        name = meta.get("class")
+        if name not in known:
+            raise ValueError(f"{str(path)!r} holds a {name!r}, not a unit of {sorted(known)}")
+        unit_cls = known[name]
+        if not issubclass(unit_cls, cls):
+            raise ValueError(f"{str(path)!r} holds a {name}, not a {cls.__name__}")
+        try:
+            unit = unit_cls._from_meta(meta)
+            unit.weights = arrays["weights"]
+            if any(k.startswith("scaling_") for k in arrays):
+                unit.scaling = {k[8:]: arrays[k] for k in arrays if k.startswith("scaling_")}
+            if "learner" in meta:
+                spec = meta["learner"]
+                learner = ONLINE_LEARNERS[spec["class"]](**spec["hyperparameters"])
+                learner.state = {k[8:]: arrays[k] for k in arrays if k.startswith("learner_")}
+                learner.n_updates, learner.n_refused = spec["n_updates"], spec["n_refused"]
+                learner.shape = unit.weights.shape
+                unit.learner = learner
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return unit
+
+    @classmethod
+    def _from_meta(cls, meta: dict[str, Any]) -> HONU:
+        unit = cls.__new__(cls)
+        unit._restore_settings(meta)
+        HONU.__init__(
+            unit,
+            order=meta["order"],
+            ny=meta["ny"],
+            nu=meta["nu"],
+            n_outputs=meta["n_outputs"],
+            n_inputs=meta["n_inputs"],
+            normalize=meta["normalize"],
+        )
+        return unit
+
+
+class LNU(HONU):
+    """Linear neural unit: a :class:`HONU` of order 1 (arguments as HONU, no ``order``)."""
+
+    def __init__(self, ny: int, nu: int, n_outputs=None, n_inputs=None, normalize=False):
+        super().__init__(1, ny, nu, n_outputs, n_inputs, normalize)
+
+
+class QNU(HONU):
+    """Quadratic neural unit: a :class:`HONU` of order 2."""
+
+    def __init__(self, ny: int, nu: int, n_outputs=None, n_inputs=None, normalize=False):
+        super().__init__(2, ny, nu, n_outputs, n_inputs, normalize)
+
+
+class CNU(HONU):
+    """Cubic neural unit: a :class:`HONU` of order 3."""
+
+    def __init__(self, ny: int, nu: int, n_outputs=None, n_inputs=None, normalize=False):
+        super().__init__(3, ny, nu, n_outputs, n_inputs, normalize)
+
+
+def _unit_classes() -> list[type]:
+    out, stack = [], [HONU]
+    while stack:
+        c = stack.pop()
+        out.append(c)
+        stack.extend(c.__subclasses__())
+    return out

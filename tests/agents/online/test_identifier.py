@@ -1,0 +1,190 @@
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import honu_gym
+from agents import CNU, LNU, NGD, RLS, HonuIdentifier, LearningEntropy, VectorHonuIdentifier
+from agents.units.polynomial import col_one
+
+
+class WhiteNoiseEnv(gymnasium.Env):
+    """The next observation is fresh noise: nothing before the step can predict it."""
+
+    observation_space = spaces.Box(-10, 10, (1,), np.float64)
+    action_space = spaces.Box(-1, 1, (1,), np.float64)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.np_random.normal(size=1), {}
+
+    def step(self, action):
+        return self.np_random.normal(size=1), 0.0, False, False, {}
+
+
+def test_prediction_is_made_before_the_step_it_predicts():
+    unit = LNU(ny=1, nu=1, n_inputs=1, n_outputs=1)
+    unit.weights = [0.1, 0.5, 0.2]
+    env = HonuIdentifier(WhiteNoiseEnv(), unit, NGD(), learning=False)
+    obs, _ = env.reset(seed=0)
+    errors = []
+    for k in range(200):
+        a = np.array([np.sin(k)])
+        expected = unit.weights[0] @ col_one(np.array([1.0, obs[0], a[0]]), 1)
+        obs, _, _, _, info = env.step(a)
+        rec = info["identifier"]
+        assert rec["prediction"][0] == pytest.approx(expected)
+        errors.append(rec["error"][0])
+        np.testing.assert_allclose(rec["error"], obs - rec["prediction"])
+    # an honest predictor cannot see the noise: its error has the noise's spread
+    assert np.std(errors) > 0.8
+
+
+def test_wrapper_identifies_the_torsional_pendulum_online():
+    plant = gymnasium.make("honu_gym/TorsionalPendulum-v0", max_episode_steps=500)
+    env = HonuIdentifier(plant, CNU(ny=2, nu=1), RLS(lam=1.0, delta=1e-6))
+    u = honu_gym.random_steps(np.random.default_rng(0), 3 * 500, -1.5, 1.5, 20, 60)
+    errors, naive = [], []
+    for episode in range(3):  # three episodes: the history restarts, the weights carry on
+        obs, _ = env.reset(seed=episode)
+        for k in range(500):
+            previous = obs[0]
+            obs, _, _, truncated, info = env.step([u[episode * 500 + k]])
+            if info["identifier"]["ready"]:
+                errors.append(abs(info["identifier"]["error"][0]))
+                naive.append(abs(obs[0] - previous))  # "no change" predictor
+    assert truncated and info["identifier"]["n_updates"] == 3 * 499
+    # by the third episode the unit predicts 20x better than "no change"
+    assert np.mean(errors[-499:]) < 0.05 * np.mean(naive[-499:])
+
+
+def test_wrapper_on_gymnasium_pendulum_v1():
+    env = HonuIdentifier(gymnasium.make("Pendulum-v1"), CNU(ny=1, nu=1), NGD(), outputs=[2])
+    env.reset(seed=1)
+    for _ in range(50):
+        _, _, _, _, info = env.step(env.action_space.sample())
+    rec = info["identifier"]
+    assert rec["ready"] and np.isfinite(rec["nrmse"]) and rec["prediction"].shape == (1,)
+    assert env.unit.lags.n_in == 1 and env.unit.lags.n_out == 1
+
+
+def test_obs_inputs_are_exogenous_inputs():
+    plant = gymnasium.make("honu_gym/PlanarManipulator-v0", drive="joint1")
+    env = HonuIdentifier(plant, LNU(ny=2, nu=1), NGD(), outputs=[1], obs_inputs=[0])
+    env.reset(seed=0)
+    env.step([1.0])
+    assert env.unit.lags.n_in == 2 and env.unit.lags.n_out == 1
+
+
+def test_frozen_learning_leaves_weights_bit_identical():
+    env = HonuIdentifier(gymnasium.make("honu_gym/TorsionalPendulum-v0"), CNU(ny=2, nu=2), NGD())
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(env.action_space.sample())
+    env.learning = False
+    before = env.unit.weights.copy()
+    n_before = env.unit.learner.n_updates
+    for _ in range(50):
+        _, _, _, _, info = env.step(env.action_space.sample())
+    np.testing.assert_array_equal(env.unit.weights, before)
+    assert (
+        info["identifier"]["n_updates"] == n_before and info["identifier"]["prediction"] is not None
+    )
+
+
+def test_vector_wrapper_equals_single_wrappers():
+    n, steps = 3, 230  # past the 200-step limit: autoreset is exercised
+    vec = gymnasium.make_vec(
+        "honu_gym/TorsionalPendulum-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        initial_spread=0.2,
+    )
+    vwrap = VectorHonuIdentifier(vec, CNU(ny=2, nu=2), NGD(), shared=False)
+    singles = [
+        HonuIdentifier(
+            gymnasium.make("honu_gym/TorsionalPendulum-v0", initial_spread=0.2),
+            CNU(ny=2, nu=2),
+            NGD(),
+        )
+        for _ in range(n)
+    ]
+    vwrap.reset(seed=5)
+    for i, s in enumerate(singles):
+        s.reset(seed=5 + i)
+    rng = np.random.default_rng(0)
+    ended = [False] * n
+    for _ in range(steps):
+        actions = rng.uniform(-3, 3, (n, 1))
+        vwrap.step(actions)
+        for i, s in enumerate(singles):
+            if ended[i]:  # the vector spends this step on its autoreset
+                s.reset()
+                ended[i] = False
+                continue
+            _, _, te, tr, _ = s.step(actions[i])
+            ended[i] = te or tr
+    for i, s in enumerate(singles):
+        np.testing.assert_allclose(vwrap.units[i].weights, s.unit.weights, rtol=1e-12, atol=1e-14)
+
+
+def test_shared_vector_unit_learns_from_every_sub_env():
+    vec = gymnasium.make_vec(
+        "honu_gym/SecondOrder-v0", num_envs=4, vectorization_mode="vector_entry_point"
+    )
+    wrap = VectorHonuIdentifier(vec, LNU(ny=2, nu=2), RLS(delta=1e-8))
+    wrap.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        wrap.step(rng.uniform(-1, 1, (4, 1)))
+    assert wrap.units[0] is wrap.units[3]
+    np.testing.assert_allclose(
+        wrap.units[0].weights[0], [0, 1.305, -0.6049, 0.1628, 0.1374], atol=1e-6
+    )
+
+
+def test_spaces_are_checked():
+    with pytest.raises(TypeError, match="requires a Box action space, got Discrete"):
+        HonuIdentifier(gymnasium.make("CartPole-v1"), LNU(ny=1, nu=1), NGD())
+    with pytest.raises(ValueError, match="outputs must index entries 0..0"):
+        HonuIdentifier(
+            gymnasium.make("honu_gym/TorsionalPendulum-v0"), LNU(1, 1), NGD(), outputs=[3]
+        )
+    with pytest.raises(TypeError, match="learner must be an online learner"):
+        HonuIdentifier(gymnasium.make("honu_gym/TorsionalPendulum-v0"), LNU(1, 1), "NGD")
+    with pytest.raises(ValueError, match="a normalize=True unit needs its scaling"):
+        HonuIdentifier(
+            gymnasium.make("honu_gym/TorsionalPendulum-v0"), LNU(1, 1, normalize=True), NGD()
+        )
+
+
+def test_learning_entropy_flags_a_change_of_the_plant():
+    rng = np.random.default_rng(2)
+    n, change = 6000, 3000
+    u = rng.uniform(-1, 1, n)
+    y = np.zeros(n)
+    for k in range(n - 1):
+        a = 0.8 if k < change else 0.5  # the plant changes at `change`
+        y[k + 1] = a * y[k] + 0.3 * u[k] + 0.001 * rng.normal()
+    unit = LNU(ny=1, nu=1, n_inputs=1, n_outputs=1)
+    detector = LearningEntropy(window=200, threshold=0.3)
+    learner = NGD(mu=0.3)
+    learner.reset(unit.weights.shape)
+    w = unit.weights
+    scores = []
+    for k in range(n - 1):
+        c = col_one(np.array([1.0, y[k], u[k]]), 1)[None]
+        w_new, _ = learner.update(w, c, np.array([y[k + 1] - w[0] @ c[0]]))
+        scores.append(detector.update(w_new - w))
+        w = w_new
+    scores = np.array(scores)
+    alarms_before = np.flatnonzero(scores[1000:change] > 0.3)
+    alarms_after = np.flatnonzero(scores[change : change + 50] > 0.3)
+    assert alarms_before.size <= 5 and alarms_after.size > 0 and alarms_after[0] < 20
+
+
+def test_learning_entropy_arguments():
+    with pytest.raises(ValueError, match="window must be an integer >= 2"):
+        LearningEntropy(window=1)
+    with pytest.raises(ValueError, match="threshold must be in"):
+        LearningEntropy(threshold=1.5)
