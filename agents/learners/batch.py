@@ -21,6 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 import scipy.linalg
 
+from agents.core.checks import check_int, check_positive
 from agents.core.results import FitResult
 
 
@@ -78,20 +79,6 @@ def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, check_finite=False), b)
     except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
         return np.linalg.lstsq(a, b, rcond=None)[0]
-
-
-def check_int(name: str, value: Any, low: int = 1) -> int:
-    """``value`` as an int, or a ValueError naming ``name`` unless it is an integer >= low."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
-
-
-def check_positive(name: str, value: Any) -> float:
-    """``value`` as a float, or a ValueError naming ``name`` unless finite and > 0."""
-    if not (isinstance(value, (int, float, np.floating)) and np.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 class LevenbergMarquardt:

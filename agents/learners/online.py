@@ -18,13 +18,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg.blas
 
-
-def _check_rate(name: str, value: float, upper: float | None = None) -> float:
-    ok = isinstance(value, (int, float, np.floating)) and np.isfinite(value) and value > 0
-    if not ok or (upper is not None and value > upper):
-        bound = f"in (0, {upper}]" if upper is not None else "> 0"
-        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-    return float(value)
+from agents.core.checks import check_positive
 
 
 def _conj(a: np.ndarray) -> np.ndarray:
@@ -50,7 +44,7 @@ class OnlineLearner:
     """
 
     def __init__(self, explode: float = 10.0) -> None:
-        self.explode = _check_rate("explode", explode)
+        self.explode = check_positive("explode", explode)
         self.state: dict[str, np.ndarray] = {}
         self.shape: tuple[int, int] | None = None  # the weights' shape since reset
         self.err_scale = 0.0  # running mean of |e|, the guard's absolute floor
@@ -115,7 +109,7 @@ class GD(OnlineLearner):
 
     def __init__(self, mu: float = 0.01, explode: float = 10.0) -> None:
         super().__init__(explode)
-        self.mu = _check_rate("mu", mu)
+        self.mu = check_positive("mu", mu)
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments, for saving."""
@@ -165,8 +159,8 @@ class RLS(OnlineLearner):
 
     def __init__(self, lam: float = 1.0, delta: float = 1e-3, explode: float = 10.0) -> None:
         super().__init__(explode)
-        self.lam = _check_rate("lam", lam, upper=1.0)
-        self.delta = _check_rate("delta", delta)
+        self.lam = check_positive("lam", lam, upper=1.0)
+        self.delta = check_positive("delta", delta)
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments, for saving."""
@@ -227,12 +221,12 @@ class Adam(OnlineLearner):
         explode: float = 10.0,
     ) -> None:
         super().__init__(explode)
-        self.alpha = _check_rate("alpha", alpha)
+        self.alpha = check_positive("alpha", alpha)
         for name, value in (("beta1", beta1), ("beta2", beta2)):
             if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
                 raise ValueError(f"{name} must be in [0, 1), got {value!r}")
         self.beta1, self.beta2 = float(beta1), float(beta2)
-        self.eps = _check_rate("eps", eps)
+        self.eps = check_positive("eps", eps)
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments, for saving."""

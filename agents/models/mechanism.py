@@ -32,8 +32,9 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from agents.core.archive import load_archive, save_archive
+from agents.core.checks import check_int, check_positive
 from agents.core.results import FitResult
-from agents.learners.batch import BatchedDifferences, check_int, check_positive
+from agents.learners.batch import BatchedDifferences
 from agents.units.polynomial import col
 from agents.units.regressors import as_recordings, is_recording_list
 

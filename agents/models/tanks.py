@@ -34,13 +34,12 @@ from typing import Any
 import numpy as np
 
 from agents.core.archive import load_archive, save_archive
+from agents.core.checks import check_int, check_positive
 from agents.core.progress import Progress
 from agents.core.results import FitResult
 from agents.learners.batch import (
     BatchedDifferences,
     LevenbergMarquardt,
-    check_int,
-    check_positive,
     fit_batch,
 )
 from agents.units.polynomial import col, n_features, term_names

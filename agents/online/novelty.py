@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents.core.checks import check_int
+
 
 class LearningEntropy:
     """Online learning-entropy detector.
@@ -38,8 +40,7 @@ class LearningEntropy:
         threshold: float = 0.1,
         warmup: int | None = None,
     ) -> None:
-        if isinstance(window, bool) or not isinstance(window, int) or window < 2:
-            raise ValueError(f"window must be an integer >= 2, got {window!r}")
+        check_int("window", window, 2)
         if not alphas or any(not (a > 0) for a in alphas):
             raise ValueError(f"alphas must be positive numbers, got {alphas!r}")
         if not (0 <= threshold < 1):

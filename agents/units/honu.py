@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from agents.core.archive import load_archive, save_archive
+from agents.core.checks import check_count
 from agents.core.results import FitResult
 from agents.core.version import __version__
 from agents.learners.batch import (
@@ -271,8 +272,7 @@ class HONU:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if init not in ("auto", "static", "current"):
             raise ValueError(f"init must be 'auto', 'static' or 'current', got {init!r}")
-        if isinstance(epochs, bool) or not isinstance(epochs, (int, np.integer)) or epochs < 1:
-            raise ValueError(f"epochs must be a positive integer, got {epochs!r}")
+        check_count("epochs", epochs)
         learners = self._learners(learner)
         recs, _ = self._recordings(u, y)
         for i, (ui, _) in enumerate(recs):
@@ -288,12 +288,7 @@ class HONU:
         if horizon is not None:
             if mode != "dynamic" or online:
                 raise ValueError("horizon applies to dynamic batch fits (mode='dynamic', L-M)")
-            if (
-                isinstance(horizon, bool)
-                or not isinstance(horizon, (int, np.integer))
-                or horizon < 1
-            ):
-                raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+            check_count("horizon", horizon)
         if init == "static" or (init == "auto" and self._starts_from_static(mode, online)):
             self._weights = self._static_least_squares(recs)
         if online:
@@ -380,10 +375,7 @@ class HONU:
 
         Returns an array shaped like ``y`` (a list of arrays for a list of recordings).
         """
-        if isinstance(steps_ahead, bool) or not isinstance(steps_ahead, (int, np.integer)):
-            raise ValueError(f"steps_ahead must be a positive integer, got {steps_ahead!r}")
-        if steps_ahead < 1:
-            raise ValueError(f"steps_ahead must be a positive integer, got {steps_ahead!r}")
+        check_count("steps_ahead", steps_ahead)
         recs, one_d = self._recordings(u, y)
         outs = []
         for ui, yi in recs:
@@ -400,16 +392,11 @@ class HONU:
         # every origin k0 = m-1 .. N-2 starts a trajectory from measured lags; all advance
         # together, step s using the regressor at time k0 + s to predict y[k0 + s + 1]
         origins = np.arange(m - 1, n_samples - 1)
-        hist = np.stack([y[origins - j] for j in range(lags.ny)], axis=1) if lags.ny else None
+        hist = y[origins[:, None] - np.arange(lags.ny)]  # (origins, ny, n_out), newest first
         x = np.empty((origins.size, lags.n), dtype=out.dtype)
-        x[:, 0] = 1.0
-        pos_u = lags.y_slice.stop
         for s in range(steps):
             t = np.minimum(origins + s, n_samples - 1)  # late trajectories are discarded
-            if lags.ny:
-                x[:, lags.y_slice] = hist.reshape(origins.size, -1)
-            for j in range(lags.nu):
-                x[:, pos_u + j * lags.n_in : pos_u + (j + 1) * lags.n_in] = u[t - j]
+            lags.fill(x, hist, u[t[:, None] - np.arange(lags.nu)])
             pred = self.basis.outputs(x, self.weights)
             if s < steps - 1 and m + s < n_samples:
                 out[m + s] = pred[0]  # start-up: the first trajectory, s + 1 steps
@@ -445,6 +432,102 @@ class HONU:
         zu, zy = self._inward(u2, y02[: self.max_lag])
         out = self._outward(free_run(self.basis, self.weights, self.lags, zu, zy).y)
         return out[:, 0] if np.ndim(y_init) == 1 else out
+
+    # -- the step API (agents.core.protocol) --------------------------------------------
+    @property
+    def n_parameters(self) -> int:
+        """Every weight of every output, ``n_outputs * l``."""
+        return int(self.weights.size)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The weights ``W`` (n_outputs, l) for online learners (the protocol's name)."""
+        return self.weights
+
+    @parameters.setter
+    def parameters(self, value: np.ndarray) -> None:
+        # the per-step path of the online engine: the array is taken, not copied
+        arr = np.asarray(value, dtype=self.dtype)
+        if arr.shape != self.weights.shape or not np.isfinite(arr.sum()):
+            raise ValueError(
+                f"parameters must be finite with shape {self.weights.shape}, got {arr.shape}"
+            )
+        self._weights = arr
+
+    def start(self, y_head: Any, u_head: Any = None) -> _StepState:
+        """A free-run state from a head: ``y_head`` (h, n_out), ``u_head`` (h - 1, n_in).
+
+        ``u_head`` None: the head was at rest (zero input). A head shorter than
+        :attr:`max_lag` gives a state whose :meth:`step` returns None until
+        :meth:`observe` has filled the history.
+        """
+        y2 = as_2d("y_head", y_head, self.dtype)
+        n_in = self.lags.n_in
+        u2 = (
+            np.zeros((y2.shape[0] - 1, n_in))
+            if u_head is None
+            else as_2d("u_head", u_head, self.dtype)
+        )
+        if u2.shape[0] < y2.shape[0] - 1 or u2.shape[1] != n_in or y2.shape[1] != self.lags.n_out:
+            raise ValueError(
+                f"a head of {y2.shape[0]} outputs ({self.lags.n_out} channels) needs "
+                f"{y2.shape[0] - 1} inputs of {n_in} channels, got u_head {u2.shape}"
+            )
+        state = _StepState(self.lags, self.dtype)
+        for k in range(y2.shape[0]):
+            if k:
+                state.push_u(self._scale_u(u2[k - 1]))
+            self.observe(state, y2[k])
+        return state
+
+    def _scale_u(self, u: np.ndarray) -> np.ndarray:
+        s = self.scaling
+        return u if s is None else (u - s["u_mean"]) / s["u_std"]
+
+    def _scale_y(self, y: np.ndarray) -> np.ndarray:
+        s = self.scaling
+        return y if s is None else (y - s["y_mean"]) / s["y_std"]
+
+    def step(self, state: _StepState, u: Any) -> np.ndarray | None:
+        """Predict ``y_{k+1}`` under ``u_k`` (physical units); the prediction enters the history.
+
+        None while the history is shorter than the lags (the state is then only fed).
+        """
+        lags = self.lags
+        state.push_u(self._scale_u(np.asarray(u, dtype=self.dtype).reshape(lags.n_in)))
+        if state.n_y < lags.ny or state.n_u < lags.nu:
+            state.pending = None
+            return None
+        x = lags.fill(np.empty(lags.n, dtype=self.dtype), state.y_buf, state.u_buf)
+        weights = self.weights
+        yhat, direct = self.basis.step(x, weights)
+        state.pending = (x, weights, yhat, direct)
+        state.push_y(yhat)
+        state.provisional = True
+        return self._outward(yhat)
+
+    def observe(self, state: _StepState, y: Any) -> None:
+        """The measured ``y`` replaces the last prediction in the history (or extends it)."""
+        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self.lags.n_out))
+        if state.provisional:
+            state.y_buf[0] = z
+            state.provisional = False
+        else:
+            state.push_y(z)
+
+    def adaptation(self, state: _StepState, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(C, e)`` of the last step: ``C = dy/dW`` (``col^r(x_k)``) and ``e = y - W C``.
+
+        The error is that of the current weights (a shared unit may have adapted on another
+        stream since the prediction), in the internal (normalized) coordinates.
+        """
+        if state.pending is None:
+            return None
+        x, weights_then, yhat, direct = state.pending
+        if self._weights is not weights_then:
+            yhat, direct = self.basis.step(x, self._weights)
+        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self.lags.n_out))
+        return direct, z - yhat
 
     # -- persistence -------------------------------------------------------------------
     def _restore_settings(self, meta: dict[str, Any]) -> None:
@@ -523,6 +606,29 @@ class HONU:
             normalize=meta["normalize"],
         )
         return unit
+
+
+class _StepState:
+    """History of one free run, newest first: ``y_buf[0] = y_k``, ``u_buf[0] = u_k``."""
+
+    __slots__ = ("y_buf", "u_buf", "n_y", "n_u", "pending", "provisional")
+
+    def __init__(self, lags: Lags, dtype: type) -> None:
+        self.y_buf = np.zeros((max(lags.ny, 1), lags.n_out), dtype=dtype)
+        self.u_buf = np.zeros((max(lags.nu, 1), lags.n_in), dtype=dtype)
+        self.n_y = self.n_u = 0
+        self.pending: tuple | None = None  # the last step's regressor, weights, output, dy/dW
+        self.provisional = False  # whether y_buf[0] is a prediction awaiting its measurement
+
+    def push_y(self, y: np.ndarray) -> None:
+        self.y_buf[1:] = self.y_buf[:-1]
+        self.y_buf[0] = y
+        self.n_y += 1
+
+    def push_u(self, u: np.ndarray) -> None:
+        self.u_buf[1:] = self.u_buf[:-1]
+        self.u_buf[0] = u
+        self.n_u += 1
 
 
 class LNU(HONU):

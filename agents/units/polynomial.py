@@ -14,6 +14,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from agents.core.checks import check_int, is_int
+
 
 def n_features(n: int, order: int) -> int:
     """Length of ``col^r(x)`` for ``len(x) = n``: ``C(n + r - 1, r)`` (eq 8).
@@ -28,9 +30,8 @@ def n_features(n: int, order: int) -> int:
 
 
 def _check_sizes(n: int, order: int) -> None:
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
-        raise ValueError(f"order must be an integer >= 1, got {order!r}")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+    check_int("order", order, 1)
+    if not is_int(n) or n < 1:
         raise ValueError(f"n (the length of x, constant included) must be >= 1, got {n!r}")
 
 

@@ -96,13 +96,8 @@ def free_run(
 
 def fill_regressor(x: np.ndarray, lags: Lags, y: np.ndarray, u: np.ndarray, k: int) -> None:
     """Write ``x_k = [1, y_k, ..., y_{k-ny+1}, u_k, ..., u_{k-nu+1}]`` into ``x`` in place."""
-    x[0] = 1.0
-    ys = lags.y_slice
-    # lag-major: the rows y_k, y_{k-1}, ... are y[k-ny+1 : k+1] reversed, flattened
-    if lags.ny:
-        x[ys] = y[k - lags.ny + 1 : k + 1][::-1].ravel()
-    if lags.nu:
-        x[ys.stop :] = u[k - lags.nu + 1 : k + 1][::-1].ravel()
+    # newest first: the rows y_k, y_{k-1}, ... are y[k-ny+1 : k+1] reversed
+    lags.fill(x, y[k - lags.ny + 1 : k + 1][::-1], u[k - lags.nu + 1 : k + 1][::-1])
 
 
 def sensitivity_step(
@@ -157,15 +152,12 @@ def free_run_batch(
     y[:, :m] = y_init[:, :m]
     jac = np.zeros((n_b, n_samples, n_out, n_out * n_p), dtype=dtype) if jacobian else None
     x = np.empty((n_b, lags.n), dtype=dtype)
-    x[:, 0] = 1.0
     ys, n_y = lags.y_slice, lags.ny * n_out
     diverged = None
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(m - 1, n_samples - 1):
-            if lags.ny:  # lag-major, newest first, as fill_regressor
-                x[:, ys] = y[:, k - lags.ny + 1 : k + 1][:, ::-1].reshape(n_b, n_y)
-            if lags.nu:
-                x[:, ys.stop :] = u[:, k - lags.nu + 1 : k + 1][:, ::-1].reshape(n_b, -1)
+            y_recent = y[:, k - lags.ny + 1 : k + 1][:, ::-1]
+            lags.fill(x, y_recent, u[:, k - lags.nu + 1 : k + 1][:, ::-1])
             y_next, phi = step_batch(basis, x, P)
             if not (np.abs(y_next) < limit).all():
                 diverged = k + 1

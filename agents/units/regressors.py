@@ -12,6 +12,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from agents.core.checks import check_int
+
 
 def is_recording_list(u: Any) -> bool:
     """Whether ``u`` is a list of recordings (a list of arrays) rather than one signal."""
@@ -68,13 +70,9 @@ class Lags:
 
     def __post_init__(self) -> None:
         for name in ("ny", "nu"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+            check_int(name, getattr(self, name), 0)
         for name in ("n_out", "n_in"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+            check_int(name, getattr(self, name), 1)
         if self.ny + self.nu == 0:
             raise ValueError("ny + nu must be >= 1: the unit needs at least one regressor")
         # fixed slices, read in every step of a free run
@@ -104,6 +102,21 @@ class Lags:
         out += [f"{name}(k-{j + 1})" for j in range(self.nu) for name in us]
         return out
 
+    def fill(self, x: np.ndarray, y_recent: np.ndarray, u_recent: np.ndarray) -> np.ndarray:
+        """Write ``x_k = [1, y_k, .., y_{k-ny+1}, u_k, .., u_{k-nu+1}]`` into ``x``: one builder.
+
+        ``y_recent`` (..., >= ny, n_out) and ``u_recent`` (..., >= nu, n_in) hold the newest
+        sample first; ``x`` (..., n) may carry leading batch axes. Lag-major, as
+        :meth:`names`. Returns ``x``.
+        """
+        lead = x.shape[:-1]
+        x[..., 0] = 1.0
+        if self.ny:
+            x[..., self._y_slice] = y_recent[..., : self.ny, :].reshape(*lead, -1)
+        if self.nu:
+            x[..., self._y_slice.stop :] = u_recent[..., : self.nu, :].reshape(*lead, -1)
+        return x
+
     def matrix(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Regressors of one recording and their targets.
 
@@ -122,17 +135,11 @@ class Lags:
         m, n_rows = self.max_lag, y.shape[0] - self.max_lag
         if n_rows < 1:
             raise ValueError(f"a recording needs more than {m} samples, got {y.shape[0]}")
-        dtype = np.result_type(u, y)
-        x = np.empty((n_rows, self.n), dtype=dtype)
-        x[:, 0] = 1.0
-        pos = 1
-        for j in range(self.ny):
-            x[:, pos : pos + self.n_out] = y[m - 1 - j : m - 1 - j + n_rows]
-            pos += self.n_out
-        for j in range(self.nu):
-            x[:, pos : pos + self.n_in] = u[m - 1 - j : m - 1 - j + n_rows]
-            pos += self.n_in
-        return x, y[m:]
+        k = np.arange(m - 1, m - 1 + n_rows)
+        y_recent = y[k[:, None] - np.arange(self.ny)] if self.ny else None
+        u_recent = u[k[:, None] - np.arange(self.nu)] if self.nu else None
+        x = np.empty((n_rows, self.n), dtype=np.result_type(u, y))
+        return self.fill(x, y_recent, u_recent), y[m:]
 
     def stacked(self, recordings: Sequence[tuple[np.ndarray, np.ndarray]]):
         """:meth:`matrix` of every recording, stacked (no row spans two recordings)."""

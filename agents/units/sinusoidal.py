@@ -12,6 +12,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from agents.core.checks import check_int
 from agents.units.honu import HONU
 from agents.units.output_maps import PolynomialBasis, SinusoidalBasis
 
@@ -76,8 +77,8 @@ class SinusoidalHONU(HONU):
             )
         for name in ("input_degree", "increment_degree", "sinusoid_degree"):
             d = getattr(self, name)
-            if d is not None and (isinstance(d, bool) or not isinstance(d, int) or d < 0):
-                raise ValueError(f"{name} must be an integer >= 0 or None, got {d!r}")
+            if d is not None:
+                check_int(name, d, 0)
         if self.angle_outputs and ny < 1:
             raise ValueError("angle_outputs needs at least one output lag (ny >= 1)")
         super().__init__(order, ny, nu, n_outputs, n_inputs, normalize)

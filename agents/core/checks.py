@@ -1,0 +1,36 @@
+"""Argument checks shared by every wing: one message per kind of bad value."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def is_int(value: Any) -> bool:
+    """Whether ``value`` is an integer (numpy's too), not a bool."""
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer))
+
+
+def check_int(name: str, value: Any, low: int = 1) -> int:
+    """``value`` as an int, or a ValueError naming ``name`` unless it is an integer >= low."""
+    if not is_int(value) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def check_count(name: str, value: Any) -> int:
+    """``value`` as an int, or a ValueError unless it is a positive integer (a count)."""
+    if not is_int(value) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def check_positive(name: str, value: Any, upper: float | None = None) -> float:
+    """``value`` as a float, or a ValueError unless finite, > 0 (and <= ``upper``)."""
+    ok = isinstance(value, (int, float, np.floating)) and not isinstance(value, bool)
+    ok = ok and bool(np.isfinite(value)) and value > 0
+    if not ok or (upper is not None and value > upper):
+        bound = f"in (0, {upper}]" if upper is not None else "> 0"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+    return float(value)

@@ -1,0 +1,107 @@
+"""The one protocol every identification model speaks, and what the online engine needs.
+
+Every model (:class:`agents.HONU` and its kin, :class:`agents.MechanismHONU`,
+:class:`agents.TankCascadeHONU`) implements :class:`Model`; the identifier wrappers, the
+model environment, the offline trainer and the harness are written against it only.
+
+Signals follow one alignment: ``u[k]`` is applied while ``y[k]`` is measured and leads to
+``y[k+1]``. A *head* is the first samples of a record: ``y_head`` (h, n_out) and the
+inputs applied during it, ``u_head`` (h - 1, n_in) (the input that leads out of the
+head is the first one given to :meth:`Model.step`).
+
+The stateful free run, for the wrappers and the model environment::
+
+    state = model.start(y_head, u_head)   # the model's (hidden) state from a head
+    y_next = model.step(state, u_k)       # predict y[k+1]; the state advances on it
+    model.observe(state, y_measured)      # optional: the measurement replaces it
+
+``step`` alone is the free run (equal to :meth:`Model.simulate`); ``step`` then
+``observe`` is the one-step-ahead predictor. ``step`` returns None while the state has
+too short a history (a head shorter than the model needs): the engine then calls
+``observe`` with each measurement until it is ready.
+
+A model linear in its parameters (:class:`LinearInParameters`) also gives the regressor
+row of its last step, ``adaptation(state, y) -> (C, e)``: ``C`` (n_out, p) is
+``d(model equation)_o / d(parameters)_o`` and ``e`` (n_out,) the error of that equation
+for the measured ``y``, so that an online learner's ``update(parameters, C, e)`` adapts it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from agents.core.results import FitResult
+
+
+@runtime_checkable
+class Model(Protocol):
+    """An identification model: fit, predict, simulate, step, count, print, save.
+
+    Attributes
+    ----------
+    max_lag : int
+        The head length :meth:`simulate` and :meth:`start` need at least.
+    n_parameters : int
+        The fitted parameters (initial states excluded).
+    """
+
+    max_lag: int
+
+    @property
+    def n_parameters(self) -> int:
+        """The fitted parameters."""
+        ...
+
+    def fit(self, u: Any, y: Any, learner: Any = None, **options: Any) -> FitResult:
+        """Fit on one record or a list of records; return (never patch) the result."""
+        ...
+
+    def predict(self, u: Any, y: Any, steps_ahead: int = 1) -> Any:
+        """``out[t]``: ``y[t]`` predicted from outputs up to ``t - steps_ahead``."""
+        ...
+
+    def simulate(self, u: Any, y_head: Any) -> Any:
+        """The free run over ``u`` from the head of ``y`` (a whole record may be given)."""
+        ...
+
+    def start(self, y_head: Any, u_head: Any = None) -> Any:
+        """A step state from a head (``u_head`` None: the head was at rest, zero input)."""
+        ...
+
+    def step(self, state: Any, u: Any) -> np.ndarray | None:
+        """Predict the next output under input ``u``; the state advances on it."""
+        ...
+
+    def observe(self, state: Any, y: Any) -> None:
+        """The measured output replaces the state's newest one (or fills its history)."""
+        ...
+
+    def equation(self) -> str:
+        """The fitted model as readable equations."""
+        ...
+
+    def save(self, path: Any) -> Any:
+        """Write the model to one archive file (no pickle); return its path."""
+        ...
+
+
+@runtime_checkable
+class LinearInParameters(Model, Protocol):
+    """A model whose equation is linear in its parameters: online learners adapt it.
+
+    ``parameters`` (n_out, p) is read and set as a whole (the setter takes the array, it
+    does not copy it).
+    """
+
+    parameters: np.ndarray
+
+    def adaptation(self, state: Any, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(C, e)`` of the last step for measured ``y``, or None (no equation yet)."""
+        ...
+
+
+def is_linear(model: Any) -> bool:
+    """Whether online learners can adapt ``model`` (it has the regressor row)."""
+    return callable(getattr(model, "adaptation", None)) and hasattr(model, "parameters")
