@@ -28,14 +28,13 @@ for the measured ``y``, so that an online learner's ``update(parameters, C, e)``
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol
 
 import numpy as np
 
 from agents.core.results import FitResult
 
 
-@runtime_checkable
 class Model(Protocol):
     """An identification model: fit, predict, simulate, step, count, print, save.
 
@@ -52,6 +51,14 @@ class Model(Protocol):
     @property
     def n_parameters(self) -> int:
         """The fitted parameters."""
+        ...
+
+    def prepare_stream(self, n_inputs: int, n_outputs: int) -> None:
+        """Get ready to step on a stream of these channel counts, or say why it cannot.
+
+        A HONU takes the counts if it has none; every model checks them against its own
+        and that it can step (fitted, scaled).
+        """
         ...
 
     def fit(self, u: Any, y: Any, learner: Any = None, **options: Any) -> FitResult:
@@ -87,7 +94,6 @@ class Model(Protocol):
         ...
 
 
-@runtime_checkable
 class LinearInParameters(Model, Protocol):
     """A model whose equation is linear in its parameters: online learners adapt it.
 
@@ -102,6 +108,41 @@ class LinearInParameters(Model, Protocol):
         ...
 
 
+MEMBERS = (
+    "max_lag",
+    "n_parameters",
+    "prepare_stream",
+    "fit",
+    "predict",
+    "simulate",
+    "start",
+    "step",
+    "observe",
+    "equation",
+    "save",
+    "load",
+)
+
+
+def missing_members(model: Any) -> list[str]:
+    """The protocol's members that ``model``'s class lacks.
+
+    Looked up on the class, so that no property of an unfitted model is evaluated.
+    """
+    return [name for name in MEMBERS if not hasattr(type(model), name)]
+
+
+def check_model(model: Any, who: str) -> None:
+    """A TypeError naming what is missing unless ``model`` speaks :class:`Model`."""
+    absent = missing_members(model)
+    if absent:
+        raise TypeError(
+            f"{who} takes a model of the protocol (agents.core.protocol.Model); "
+            f"{type(model).__name__} lacks {', '.join(absent)}"
+        )
+
+
 def is_linear(model: Any) -> bool:
     """Whether online learners can adapt ``model`` (it has the regressor row)."""
-    return callable(getattr(model, "adaptation", None)) and hasattr(model, "parameters")
+    cls = type(model)
+    return callable(getattr(cls, "adaptation", None)) and hasattr(cls, "parameters")

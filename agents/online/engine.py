@@ -1,11 +1,12 @@
 """Online identification of a stream of measurements: the engine behind the wrappers.
 
 For each stream (an environment, or one sub-environment of a vector) it keeps the
-history of outputs and inputs; :meth:`OnlineIdentification.predict` forms ``x_k`` from it
-and predicts ``y_{k+1}`` *before* the plant answers, :meth:`OnlineIdentification.observe`
-takes the answer, scores the prediction and adapts the unit. Used by
-:class:`agents.online.identifier.HonuIdentifier`, its vector form and the Stable-Baselines3
-callback, so all three identify alike.
+model's step state (:mod:`agents.core.protocol`); :meth:`OnlineIdentification.predict`
+asks the model for ``y_{k+1}`` *before* the plant answers, :meth:`OnlineIdentification.observe`
+takes the answer, scores the prediction and, for a model linear in its parameters,
+adapts it with the online learner. Used by :class:`agents.online.identifier.HonuIdentifier`,
+its vector form and the Stable-Baselines3 callback, so all three identify alike. It calls
+the model's public step API only: any model that speaks the protocol works.
 """
 
 from __future__ import annotations
@@ -15,21 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from agents.core.protocol import Model, check_model, is_linear
 from agents.learners.online import OnlineLearner
 from agents.online.novelty import LearningEntropy
-from agents.units.honu import HONU
 
 MODES = ("static", "dynamic")
-
-
-class _Stream:
-    """History of one stream: newest first, ``y_buf[0] = y_k``, ``u_buf[0] = u_k``."""
-
-    def __init__(self, ny: int, nu: int, n_out: int, n_in: int, dtype) -> None:
-        self.y_buf = np.zeros((max(ny, 1), n_out), dtype=dtype)
-        self.u_buf = np.zeros((max(nu, 1), n_in), dtype=dtype)
-        self.n_y = self.n_u = 0
-        self.pending: tuple | None = None  # predict's results, kept until observe
 
 
 class _Score:
@@ -62,114 +53,92 @@ class OnlineIdentification:
 
     Parameters
     ----------
-    unit : HONU
-        The unit (any type), with its channel counts set. Its weights adapt in place.
-    learner : OnlineLearner
-        The online learner; its state is created for the unit if it has none.
+    model : Model
+        Any model of the protocol, with its channel counts set. Its parameters adapt in
+        place.
+    learner : OnlineLearner or None
+        The online learner (its state is created for the model if it has none); needs a
+        model linear in its parameters. None: predict and score only.
     n_streams : int
         Independent streams (sub-environments).
     shared : bool
-        One unit and learner for all streams (default), or a copy per stream.
+        One model and learner for all streams (default), or a copy per stream.
     mode : {"static", "dynamic"}
-        Static: the regressor holds measured outputs (one-step prediction). Dynamic: the
-        unit's own predictions after the first ``ny`` measured outputs of an episode.
+        Static: every measured output enters the model's state (one-step prediction).
+        Dynamic: the model runs free on its own predictions after the first samples of an
+        episode.
     novelty : LearningEntropy or None
-        A learning-entropy detector fed with every accepted weight increment.
+        A learning-entropy detector fed with every accepted parameter increment.
     """
 
     def __init__(
         self,
-        unit: HONU,
-        learner: OnlineLearner,
+        model: Model,
+        learner: OnlineLearner | None,
         n_streams: int = 1,
         shared: bool = True,
         mode: str = "static",
         novelty: LearningEntropy | None = None,
     ) -> None:
-        if not isinstance(unit, HONU):
-            raise TypeError(f"unit must be a HONU (or subclass), got {type(unit).__name__}")
-        if not isinstance(learner, OnlineLearner):
+        check_model(model, "the online engine")
+        if learner is not None and not isinstance(learner, OnlineLearner):
             name = type(learner).__name__
-            raise TypeError(f"learner must be an online learner (GD, NGD, RLS, Adam), got {name}")
+            raise TypeError(
+                f"learner must be an online learner (GD, NGD, RLS, Adam) or None, got {name}"
+            )
+        if learner is not None and not is_linear(model):
+            raise TypeError(
+                f"{type(model).__name__} is not linear in its parameters: online learners "
+                "cannot adapt it (pass learner=None to predict and score only)"
+            )
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if unit.normalize and unit.scaling is None:
-            raise ValueError("a normalize=True unit needs its scaling: fit it offline first")
         self.mode = mode
-        lags = unit.lags
-        if learner.shape != unit.weights.shape:
-            learner.reset(unit.weights.shape, unit.dtype)
-        unit.learner = learner
+        if learner is not None:
+            shape = model.parameters.shape
+            if learner.shape != shape:
+                learner.reset(shape, model.parameters.dtype)
+            model.learner = learner  # a HONU saves its learner's state with it
         copies = 1 if shared else n_streams
-        self.units = [unit] + [copy.deepcopy(unit) for _ in range(copies - 1)]
-        for u in self.units[1:]:
-            u.learner = copy.deepcopy(learner)
+        self.units = [model] + [copy.deepcopy(model) for _ in range(copies - 1)]
+        self.learners = [learner] + [copy.deepcopy(learner) for _ in range(copies - 1)]
+        for m, lrn in zip(self.units[1:], self.learners[1:], strict=True):
+            m.learner = lrn
         self.detectors = [
             None if novelty is None else (novelty if k == 0 else copy.deepcopy(novelty))
             for k in range(copies)
         ]
         self.scores = [_Score() for _ in range(copies)]
         self.shared = shared
-        self.streams = [
-            _Stream(lags.ny, lags.nu, lags.n_out, lags.n_in, unit.dtype) for _ in range(n_streams)
-        ]
+        self.states: list[Any] = [None] * n_streams
+        self.pending: list[np.ndarray | None] = [None] * n_streams
         self.learning = True
 
     def _owner(self, i: int) -> int:
         return 0 if self.shared else i
 
-    def unit_of(self, i: int) -> HONU:
-        """The unit that identifies stream ``i``."""
+    def unit_of(self, i: int) -> Model:
+        """The model that identifies stream ``i``."""
         return self.units[self._owner(i)]
 
-    def reset_stream(self, i: int, y0: np.ndarray) -> None:
-        """Start an episode on stream ``i`` from output ``y0``: history cleared, weights kept."""
-        s = self.streams[i]
-        s.n_y = s.n_u = 0
-        s.pending = None
-        self._push_y(i, y0)
+    def n_updates(self, i: int) -> int:
+        """Accepted updates of stream ``i``'s learner (0 without one)."""
+        learner = self.learners[self._owner(i)]
+        return 0 if learner is None else learner.n_updates
 
-    def _push_y(self, i: int, y: np.ndarray) -> None:
-        s, unit = self.streams[i], self.unit_of(i)
-        z = np.asarray(y, dtype=unit.dtype)
-        if unit.scaling is not None:
-            z = (z - unit.scaling["y_mean"]) / unit.scaling["y_std"]
-        s.y_buf[1:] = s.y_buf[:-1]
-        s.y_buf[0] = z
-        s.n_y += 1
+    def reset_stream(self, i: int, y0: np.ndarray) -> None:
+        """Start an episode on stream ``i`` from output ``y0``: state restarted, weights kept."""
+        self.states[i] = self.unit_of(i).start(np.asarray(y0)[None])
+        self.pending[i] = None
 
     def predict(self, i: int, u: np.ndarray) -> np.ndarray | None:
         """Take the input ``u_k`` of stream ``i``; return the prediction of ``y_{k+1}``.
 
-        None until the episode has ``ny`` outputs and ``nu`` inputs of history.
+        None until the episode has enough history for the model.
         """
-        s, unit = self.streams[i], self.unit_of(i)
-        lags = unit.lags
-        z = np.asarray(u, dtype=unit.dtype).reshape(lags.n_in)
-        if unit.scaling is not None:
-            z = (z - unit.scaling["u_mean"]) / unit.scaling["u_std"]
-        s.u_buf[1:] = s.u_buf[:-1]
-        s.u_buf[0] = z
-        s.n_u += 1
-        if s.n_y < lags.ny or s.n_u < lags.nu:
-            s.pending = None
-            return None
-        x = np.empty(lags.n, dtype=unit.dtype)
-        x[0] = 1.0
-        if lags.ny:
-            x[lags.y_slice] = s.y_buf[: lags.ny].ravel()
-        if lags.nu:
-            x[lags.y_slice.stop :] = s.u_buf[: lags.nu].ravel()
-        yhat, direct = unit.basis.step(x, unit.weights)
-        prediction = self._outward(unit, yhat)
-        s.pending = (x, unit.weights, yhat, direct, prediction)
+        prediction = self.unit_of(i).step(self.states[i], u)
+        self.pending[i] = prediction
         return prediction
-
-    @staticmethod
-    def _outward(unit: HONU, z: np.ndarray) -> np.ndarray:
-        if unit.scaling is None:
-            return z.copy()
-        return z * unit.scaling["y_std"] + unit.scaling["y_mean"]
 
     def observe(self, i: int, y: np.ndarray) -> dict[str, Any]:
         """Take the measured ``y_{k+1}`` of stream ``i``: score and (if learning) adapt.
@@ -177,46 +146,40 @@ class OnlineIdentification:
         Returns the identifier's info: prediction, error, running NRMSE, update count,
         whether this update was refused, the novelty score.
         """
-        s, k = self.streams[i], self._owner(i)
-        unit = self.units[k]
-        pending = s.pending
-        s.pending = None
+        k = self._owner(i)
+        model, learner, state = self.units[k], self.learners[k], self.states[i]
+        prediction = self.pending[i]
+        self.pending[i] = None
         info: dict[str, Any] = {
-            "ready": pending is not None,
+            "ready": prediction is not None,
             "refused": False,
             "novelty": 0.0,
             "novel": False,
         }
-        if pending is None:
-            self._push_y(i, y)
-            info.update(prediction=None, error=None, nrmse=None, n_updates=unit.learner.n_updates)
+        if prediction is None:
+            model.observe(state, y)  # the history fills with measurements
+            info.update(prediction=None, error=None, nrmse=None, n_updates=self.n_updates(i))
             return info
-        x, weights_then, yhat, direct, prediction = pending
-        z = np.asarray(y, dtype=unit.dtype)
-        if unit.scaling is not None:
-            z = (z - unit.scaling["y_mean"]) / unit.scaling["y_std"]
-        if self.learning:
-            # a shared unit may have adapted on another stream since this prediction: the
-            # update uses the error of the current weights (the report keeps the honest one)
-            y_now, direct = (
-                (yhat, direct) if unit.weights is weights_then else unit.basis.step(x, unit.weights)
-            )
-            w_new, accepted = unit.learner.update(unit.weights, direct, z - y_now)
-            info["refused"] = not accepted
-            if accepted:
-                detector = self.detectors[k]
-                if detector is not None:
-                    info["novelty"] = detector.update(w_new - unit.weights)
-                    info["novel"] = detector.is_novel
-                unit._weights = w_new
+        if self.learning and learner is not None:
+            row = model.adaptation(state, y)
+            if row is not None:
+                weights = model.parameters
+                w_new, accepted = learner.update(weights, *row)
+                info["refused"] = not accepted
+                if accepted:
+                    detector = self.detectors[k]
+                    if detector is not None:
+                        info["novelty"] = detector.update(w_new - weights)
+                        info["novel"] = detector.is_novel
+                    model.parameters = w_new
         error = np.asarray(y) - prediction
         info.update(
             prediction=prediction,
             error=error,
             nrmse=self.scores[k].add(error, y),
-            n_updates=unit.learner.n_updates,
+            n_updates=self.n_updates(i),
         )
         info["diverged"] = info["refused"] or not bool(np.all(np.isfinite(prediction)))
-        # static: the measured output enters the history; dynamic: the unit's own
-        self._push_y(i, y if self.mode == "static" or s.n_y < unit.lags.ny else prediction)
+        if self.mode == "static":  # dynamic: the model's own prediction stays in its state
+            model.observe(state, y)
         return info

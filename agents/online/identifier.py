@@ -13,10 +13,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agents.core.protocol import Model, check_model
 from agents.learners.online import OnlineLearner
 from agents.online.engine import OnlineIdentification
 from agents.online.novelty import LearningEntropy
-from agents.units.honu import HONU
 
 
 def _indices(name: str, value: Sequence[int] | None, size: int, default_all: bool) -> np.ndarray:
@@ -59,22 +59,26 @@ class _Channels:
         return np.asarray(obs).reshape(-1)[self.outputs]
 
 
-def _prepare(unit: HONU, channels: _Channels) -> None:
-    n_in = channels.inputs.size + channels.obs_inputs.size
-    unit._check_channels(n_in, channels.outputs.size)
+def prepare(model: Model, channels: _Channels) -> None:
+    """Give the model the channel counts of the chosen entries (a fitted model checks them)."""
+    check_model(model, "the identifier")
+    model.prepare_stream(channels.inputs.size + channels.obs_inputs.size, channels.outputs.size)
 
 
 class HonuIdentifier(gym.Wrapper):
-    """Adapt a HONU on every step of any environment with Box spaces.
+    """Adapt a model on every step of any environment with Box spaces.
 
     Parameters
     ----------
     env : gymnasium.Env
         Box observation and action spaces.
-    unit : HONU
-        Any unit type; its channel counts are set from the chosen entries.
-    learner : OnlineLearner
-        GD, NGD, RLS or Adam.
+    unit : Model
+        Any model of the protocol (:mod:`agents.core.protocol`): a HONU of any kind, a
+        :class:`agents.MechanismHONU`, a :class:`agents.TankCascadeHONU`; its channel
+        counts are set (or checked) from the chosen entries.
+    learner : OnlineLearner or None
+        GD, NGD, RLS or Adam, for a model linear in its parameters; None: the model only
+        predicts and is scored (a fixed model, or one not linear in its parameters).
     outputs : sequence of int, optional
         Observation entries the unit predicts (default: all).
     inputs : sequence of int, optional
@@ -112,8 +116,8 @@ class HonuIdentifier(gym.Wrapper):
     def __init__(
         self,
         env: gym.Env,
-        unit: HONU,
-        learner: OnlineLearner,
+        unit: Model,
+        learner: OnlineLearner | None,
         outputs: Sequence[int] | None = None,
         inputs: Sequence[int] | None = None,
         obs_inputs: Sequence[int] | None = None,
@@ -125,13 +129,13 @@ class HonuIdentifier(gym.Wrapper):
         self.channels = _Channels(
             env.observation_space, env.action_space, outputs, inputs, obs_inputs
         )
-        _prepare(unit, self.channels)
+        prepare(unit, self.channels)
         self.engine = OnlineIdentification(unit, learner, 1, True, mode, novelty)
         self.learning = learning
         self._obs: np.ndarray | None = None
 
     @property
-    def unit(self) -> HONU:
+    def unit(self) -> Model:
         """The adapting unit."""
         return self.engine.units[0]
 
@@ -176,8 +180,8 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
     def __init__(
         self,
         env: gym.vector.VectorEnv,
-        unit: HONU,
-        learner: OnlineLearner,
+        unit: Model,
+        learner: OnlineLearner | None,
         outputs: Sequence[int] | None = None,
         inputs: Sequence[int] | None = None,
         obs_inputs: Sequence[int] | None = None,
@@ -193,14 +197,14 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
         self.channels = _Channels(
             env.single_observation_space, env.single_action_space, outputs, inputs, obs_inputs
         )
-        _prepare(unit, self.channels)
+        prepare(unit, self.channels)
         self.engine = OnlineIdentification(unit, learner, env.num_envs, shared, mode, novelty)
         self.engine.learning = learning
         self._obs: np.ndarray | None = None
         self._ended = np.zeros(env.num_envs, dtype=bool)
 
     @property
-    def units(self) -> list[HONU]:
+    def units(self) -> list[Model]:
         """The unit of each sub-environment (the same object when shared)."""
         return [self.engine.unit_of(i) for i in range(self.num_envs)]
 
@@ -233,7 +237,7 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
                         "refused": False,
                         "novelty": 0.0,
                         "novel": False,
-                        "n_updates": self.engine.unit_of(i).learner.n_updates,
+                        "n_updates": self.engine.n_updates(i),
                     }
                 )
             else:

@@ -12,11 +12,11 @@ from typing import Sequence
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.core.protocol import Model
 from agents.learners.online import OnlineLearner
 from agents.online.engine import OnlineIdentification
-from agents.online.identifier import _Channels, _prepare
+from agents.online.identifier import _Channels, prepare
 from agents.online.novelty import LearningEntropy
-from agents.units.honu import HONU
 
 
 class IdentifierCallback(BaseCallback):
@@ -40,8 +40,8 @@ class IdentifierCallback(BaseCallback):
 
     def __init__(
         self,
-        unit: HONU,
-        learner: OnlineLearner,
+        unit: Model,
+        learner: OnlineLearner | None,
         outputs: Sequence[int] | None = None,
         inputs: Sequence[int] | None = None,
         obs_inputs: Sequence[int] | None = None,
@@ -62,7 +62,7 @@ class IdentifierCallback(BaseCallback):
         self.channels = _Channels(
             env.observation_space, env.action_space, outputs, inputs, obs_inputs
         )
-        _prepare(unit, self.channels)
+        prepare(unit, self.channels)
         self.engine = OnlineIdentification(unit, learner, env.num_envs, True, mode, novelty)
         last = self.model._last_obs
         for i in range(env.num_envs):

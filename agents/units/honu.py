@@ -181,6 +181,12 @@ class HONU:
         return f"{type(self).__name__}(order={self.order}, ny={self.ny}, nu={self.nu}{shape})"
 
     # -- signals -----------------------------------------------------------------------
+    def prepare_stream(self, n_inputs: int, n_outputs: int) -> None:
+        """Take a stream's channel counts (a unit that has them insists on them)."""
+        if self.normalize and self.scaling is None:
+            raise ValueError("a normalize=True unit needs its scaling: fit it offline first")
+        self._check_channels(n_inputs, n_outputs)
+
     def _check_channels(self, n_in: int, n_out: int) -> None:
         """Take the channel counts from the first data; afterwards insist on them."""
         if self._lags is None:
@@ -461,6 +467,8 @@ class HONU:
         :attr:`max_lag` gives a state whose :meth:`step` returns None until
         :meth:`observe` has filled the history.
         """
+        if self.normalize and self.scaling is None:
+            raise ValueError("a normalize=True unit needs its scaling: fit it offline first")
         y2 = as_2d("y_head", y_head, self.dtype)
         n_in = self.lags.n_in
         u2 = (
