@@ -53,7 +53,7 @@ class Model(Protocol):
         """The fitted parameters."""
         ...
 
-    def prepare_stream(self, n_inputs: int, n_outputs: int) -> None:
+    def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
         """Get ready to step on a stream of these channel counts, or say why it cannot.
 
         A HONU takes the counts if it has none; every model checks them against its own
@@ -139,6 +139,15 @@ def check_model(model: Any, who: str) -> None:
         raise TypeError(
             f"{who} takes a model of the protocol (agents.core.protocol.Model); "
             f"{type(model).__name__} lacks {', '.join(absent)}"
+        )
+
+
+def check_channels(n_in: int, n_out: int, n_inputs: int, n_outputs: int, source: str) -> None:
+    """A ValueError unless a model of ``n_in`` inputs and ``n_out`` outputs fits ``source``."""
+    if (n_in, n_out) != (n_inputs, n_outputs):
+        raise ValueError(
+            f"the unit predicts {n_out} output(s) from {n_in} input(s); {source} has "
+            f"{n_outputs} output and {n_inputs} input entries"
         )
 
 

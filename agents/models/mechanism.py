@@ -26,17 +26,19 @@ faster or harder than its training (the thesis's open problem, SPEC section 6).
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs, savgol_filter
 
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_int, check_positive
+from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import BatchedDifferences
-from agents.units.polynomial import col
-from agents.units.regressors import as_recordings, is_recording_list
+from agents.units.polynomial import col, term_names
+from agents.units.regressors import as_2d, as_recordings, is_recording_list
 
 
 def _held(u: np.ndarray, half: int) -> np.ndarray:
@@ -47,6 +49,17 @@ def _held(u: np.ndarray, half: int) -> np.ndarray:
     ok = (k >= half) & (k < u.shape[0] - half)
     lo, hi = np.clip(k - half, 0, None), np.clip(k + half - 1, 0, u.shape[0] - 1)
     return ok & (changes[lo] == changes[hi])
+
+
+class _MechanismState:
+    """One free run's state: angles and velocity (1, n), and the measured history."""
+
+    def __init__(self, y0: np.ndarray, stencil: int) -> None:
+        self.q, self.v, self.q_prev = y0, None, None
+        self.u_last: np.ndarray | None = None
+        self.provisional = False  # whether q is a prediction awaiting its measurement
+        self.y_hist: deque = deque([y0[0]], maxlen=stencil)  # measured angles, newest last
+        self.u_hist: deque = deque(maxlen=stencil)  # the torques applied, newest last
 
 
 class _FreeRunProblem(BatchedDifferences):
@@ -199,6 +212,8 @@ class MechanismHONU:
         self.bias: np.ndarray | None = None  # (n, l_h): h_i = bias[i] . h-features
         self.gain: np.ndarray | None = None  # (n, n_in): B
         self.result: FitResult | None = None
+        self.learner: Any = None  # the online learner adapting it (not saved)
+        self._coeffs: np.ndarray | None = None
 
     def _stencil(self, y: np.ndarray, deriv: int) -> np.ndarray:
         """The angles (deriv 0), velocities (1) or accelerations (2) by the stencil."""
@@ -263,6 +278,42 @@ class MechanismHONU:
         prod = trig[..., :, None] * vel[..., None, 1:]
         return np.concatenate([grav, prod.reshape(*prod.shape[:-2], -1)], axis=-1)
 
+    def _names(self, n: int) -> tuple[list[str], list[str]]:
+        """Names of a mass entry's terms and of h's terms."""
+        base = ["1", *[f"sin(q{j + 1})" for j in range(n)], *[f"cos(q{j + 1})" for j in range(n)]]
+        vel = ["1", *[f"q{j + 1}'" for j in range(n)]]
+
+        def names(b: list[str], degree: int) -> list[str]:
+            return ["1"] if degree == 0 else term_names(degree, b)
+
+        trig = names(base, self.velocity_trig_degree)
+        prods = [
+            v if t == "1" else f"{t}{v}" for t in trig for v in names(vel, self.velocity_degree)[1:]
+        ]
+        return names(base, self.mass_degree), names(base, self.gravity_degree) + prods
+
+    def equation(self, precision: int = 4) -> str:
+        """The fitted inverse dynamics, one line per joint: ``sum_j M_ij q_j'' + h_i = B_i u``."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet")
+        n = self.mass.shape[0]
+        mass_names, h_names = self._names(n)
+
+        def poly(w: np.ndarray, names: list[str]) -> str:
+            terms = [
+                f"{c:+.{precision}g}" + ("" if t == "1" else f" {t}")
+                for c, t in zip(w, names, strict=True)
+                if abs(c) >= 0.5 * 10.0**-precision
+            ]
+            return " ".join(terms) or "0"
+
+        lines = []
+        for i in range(n):
+            acc = " + ".join(f"({poly(self.mass[i, j], mass_names)}) q{j + 1}''" for j in range(n))
+            gain = " + ".join(f"{g:.{precision}g} u{k + 1}" for k, g in enumerate(self.gain[i]))
+            lines.append(f"{acc} + ({poly(self.bias[i], h_names)}) = {gain}")
+        return "\n".join(lines)
+
     @property
     def n_parameters(self) -> int:
         """Fitted weights (the fixed constants of the diagonal excluded)."""
@@ -272,8 +323,16 @@ class MechanismHONU:
         return self.mass.size - n + self.bias.size + self.gain.size
 
     # -- fitting -----------------------------------------------------------------------
-    def fit(self, u: Any, y: Any) -> FitResult:
-        """Fit every weight by one least-squares solve of the inverse dynamics.
+    def fit(
+        self,
+        u: Any,
+        y: Any,
+        learner: Any = None,
+        mode: str = "static",
+        init: str = "auto",
+        horizon: int = 200,
+    ) -> FitResult:
+        """Fit the weights: the inverse dynamics by least squares, then optionally the free run.
 
         Parameters
         ----------
@@ -281,12 +340,64 @@ class MechanismHONU:
             Torques, held over each sample period (``y[k+1]`` follows ``u[k]``).
         y : array (N,) or (N, n_joints), or a list of them
             Joint angles (rad).
+        learner : LevenbergMarquardt, optional
+            ``mode="dynamic"`` only: the learner of :meth:`refine`.
+        mode : {"static", "dynamic"}
+            Static: one least-squares solve of the equation error (the inverse dynamics
+            on central differences). Dynamic: that, then :meth:`refine` on the free-run
+            error of windows of ``horizon`` samples.
+        init : {"auto", "current"}
+            Dynamic: ``"current"`` refines the current weights (no least-squares start).
+        horizon : int
+            Dynamic: samples per window of :meth:`refine`.
 
         Returns
         -------
         FitResult
-            ``loss``: the mean squared equation error; ``message``: samples used.
+            Static: ``loss`` the mean squared equation error, ``message`` the samples used.
         """
+        if mode not in ("static", "dynamic"):
+            raise ValueError(f"mode must be 'static' or 'dynamic', got {mode!r}")
+        if init not in ("auto", "current"):
+            raise ValueError(f"init must be 'auto' or 'current', got {init!r}")
+        if mode == "static" and learner is not None:
+            raise ValueError(
+                "the static fit is one least-squares solve: a learner applies to "
+                "mode='dynamic' (the output-error refinement)"
+            )
+        start = time.perf_counter()
+        if mode == "static" or init == "auto" or self.mass is None:
+            result = self._least_squares(u, y)
+        if mode == "dynamic":
+            result = self.refine(u, y, horizon=horizon, learner=learner)
+        result.seconds = time.perf_counter() - start
+        return result
+
+    def _sizes(self, n: int, n_in: int) -> tuple[int, int, int]:
+        """Lengths of a mass entry's and of h's features, and the weights per joint."""
+        zero = np.zeros((1, n))
+        l_m = self._col(self._angles(zero), self.mass_degree).shape[1]
+        l_h = self._h_features(self._angles(zero), zero).shape[1]
+        return l_m, l_h, n * l_m - 1 + l_h + n_in
+
+    def design(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Regressor rows of the inverse dynamics, (B, n, p): joint i's row at each sample.
+
+        ``row_i . w_i = -q''_i`` is joint i's equation ``sum_j M_ij q''_j + h_i - B_i u = 0``
+        with ``M_ii``'s constant (fixed at 1) moved to the right: the rows hold
+        ``col(trig) q''_j`` (``M_ii``'s constant left out), h's features and ``-u``.
+        """
+        n = q.shape[1]
+        base = self._angles(q)
+        trig, hf = self._col(base, self.mass_degree), self._h_features(base, v)
+        rows = []
+        for i in range(n):
+            blocks = [trig[:, 1:] * a[:, [j]] if j == i else trig * a[:, [j]] for j in range(n)]
+            rows.append(np.hstack([*blocks, hf, -u]))
+        return np.stack(rows, axis=1)
+
+    def _least_squares(self, u: Any, y: Any) -> FitResult:
+        """One least-squares solve per joint of ``design . w = -q''`` (see :meth:`fit`)."""
         start = time.perf_counter()
         recs = as_recordings(u, y)
         half = self.stencil // 2
@@ -304,39 +415,27 @@ class MechanismHONU:
             rows_u.append(ui[k])
         q, v, a, uu = (np.vstack(r) for r in (rows_q, rows_v, rows_a, rows_u))
         n, n_in = q.shape[1], uu.shape[1]
-        zero = np.zeros((1, n))
-        l_m = self._col(self._angles(zero), self.mass_degree).shape[1]
-        l_h = self._h_features(self._angles(zero), zero).shape[1]
-        n_w = n * l_m - 1 + l_h + n_in
+        l_m, l_h, n_w = self._sizes(n, n_in)
         if q.shape[0] < 2 * n_w:
             raise ValueError(
                 f"only {q.shape[0]} samples lie inside held inputs for {n_w} weights per "
                 "joint: record longer, or hold the inputs for more samples"
             )
-        base = self._angles(q)
-        trig, hf = self._col(base, self.mass_degree), self._h_features(base, v)
-        mass = np.zeros((n, n, l_m))
-        bias, gain = np.zeros((n, l_h)), np.zeros((n, n_in))
-        squared = []
+        design = self.design(q, v, a, uu)
+        weights, squared = np.zeros((n, n_w)), []
         for i in range(n):
-            blocks = [trig[:, 1:] * a[:, [j]] if j == i else trig * a[:, [j]] for j in range(n)]
-            design = np.hstack([*blocks, hf, -uu])
-            scale = np.sqrt(np.mean(design**2, axis=0))
+            scale = np.sqrt(np.mean(design[:, i] ** 2, axis=0))
             scale[scale == 0] = 1.0  # a column that is zero on the data stays at weight 0
-            w = np.linalg.lstsq(design / scale, -a[:, i], rcond=None)[0] / scale
-            squared.append(np.mean((design @ w + a[:, i]) ** 2))
-            pos = 0
-            for j in range(n):
-                width = l_m - 1 if j == i else l_m
-                mass[i, j, l_m - width :] = w[pos : pos + width]
-                pos += width
-            mass[i, i, 0] = 1.0
-            bias[i], gain[i] = w[pos : pos + l_h], w[pos + l_h :]
-        self.mass, self.bias, self.gain = mass, bias, gain
+            w = np.linalg.lstsq(design[:, i] / scale, -a[:, i], rcond=None)[0] / scale
+            squared.append(np.mean((design[:, i] @ w + a[:, i]) ** 2))
+            weights[i] = w
+        self.mass = np.zeros((n, n, l_m))
+        self.bias, self.gain = np.zeros((n, l_h)), np.zeros((n, n_in))
+        self.parameters = weights
         used = q.shape[0]
         total = sum(r[1].shape[0] for r in recs)
         self.result = FitResult(
-            theta=np.concatenate([mass.ravel(), bias.ravel(), gain.ravel()]),
+            theta=weights.ravel(),
             loss=[float(np.mean(squared))],
             status="converged",
             message=f"least squares on {used} of {total} samples (inputs held over the stencil)",
@@ -345,6 +444,39 @@ class MechanismHONU:
             learners=["least squares (inverse dynamics)"],
         )
         return self.result
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The weights as joint rows (n, p), in the order of :meth:`design`'s rows."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        n = self.mass.shape[0]
+        rows = []
+        for i in range(n):
+            blocks = [self.mass[i, j, 1:] if j == i else self.mass[i, j] for j in range(n)]
+            rows.append(np.concatenate([*blocks, self.bias[i], self.gain[i]]))
+        return np.array(rows)
+
+    @parameters.setter
+    def parameters(self, value: np.ndarray) -> None:
+        w = np.asarray(value, dtype=float)
+        n, l_m = self.mass.shape[0], self.mass.shape[2]
+        n_w = n * l_m - 1 + self.bias.shape[1] + self.gain.shape[1]
+        if w.shape != (n, n_w) or not np.isfinite(w.sum()):
+            raise ValueError(f"parameters must be finite with shape {(n, n_w)}, got {w.shape}")
+        mass = np.zeros_like(self.mass)
+        for i in range(n):
+            pos = 0
+            for j in range(n):
+                width = l_m - 1 if j == i else l_m
+                mass[i, j, l_m - width :] = w[i, pos : pos + width]
+                pos += width
+            mass[i, i, 0] = 1.0
+            self.bias[i], self.gain[i] = (
+                w[i, pos : pos + self.bias.shape[1]],
+                w[i, -self.gain.shape[1] :],
+            )
+        self.mass = mass
 
     # -- dynamics ----------------------------------------------------------------------
     def accelerations(self, q: np.ndarray, v: np.ndarray, u: np.ndarray, weights=None):
@@ -476,13 +608,14 @@ class MechanismHONU:
         self.result = result
         return result
 
-    def _initial_state(self, y0, y1, u0, iterations: int = 6):
+    def _initial_state(self, y0, y1, u0, iterations: int = 6, v_start=None):
         """Velocities at the second sample: shoot from ``y0`` so the model reaches ``y1``.
 
         Gauss-Newton on the initial velocity (finite-difference Jacobian, n x n per
-        trajectory), starting from the difference quotient; batched over trajectories.
+        trajectory), starting from the difference quotient (or ``v_start``); batched over
+        trajectories.
         """
-        v0 = (y1 - y0) / self.dt
+        v0 = (y1 - y0) / self.dt if v_start is None else v_start
         n = y0.shape[1]
         eps = 1e-6
         for _ in range(iterations):
@@ -495,6 +628,107 @@ class MechanismHONU:
                 jac[:, :, j] = (self._advance(y0, v0 + dv, u0)[0] - q1) / eps
             v0 = v0 - np.linalg.solve(jac, r[..., None])[..., 0]
         return self._advance(y0, v0, u0)[1]
+
+    # -- the step API (agents.core.protocol) --------------------------------------------
+    def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
+        """Check that the unit is fitted for a stream of these channel counts."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        check_channels(self.gain.shape[1], self.mass.shape[0], n_inputs, n_outputs, source)
+
+    def start(self, y_head: Any, u_head: Any = None) -> _MechanismState:
+        """A state from measured angles ``y_head`` (h, n) and torques ``u_head`` (h - 1, m).
+
+        Two samples fix the angle and velocity (shooting, as :meth:`simulate`); a head of
+        one gives a state whose :meth:`step` returns None until :meth:`observe` adds one.
+        ``u_head`` None: zero torque.
+        """
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        y2 = as_2d("y_head", y_head, float)
+        n_in = self.gain.shape[1]
+        u2 = np.zeros((y2.shape[0] - 1, n_in)) if u_head is None else as_2d("u_head", u_head, float)
+        if u2.shape[0] < y2.shape[0] - 1 or u2.shape[1] != n_in:
+            raise ValueError(
+                f"a head of {y2.shape[0]} samples needs {y2.shape[0] - 1} torques of {n_in} "
+                f"channels, got u_head {u2.shape}"
+            )
+        state = _MechanismState(y2[:1], self.stencil)
+        for k in range(1, y2.shape[0]):
+            state.u_last = u2[k - 1 : k]
+            state.u_hist.append(u2[k - 1])
+            self.observe(state, y2[k])
+        return state
+
+    def step(self, state: _MechanismState, u: Any) -> np.ndarray | None:
+        """Advance angle and (hidden) velocity one sample under torque ``u`` (held)."""
+        ua = np.asarray(u, dtype=float).reshape(1, -1)
+        state.u_last = ua
+        state.u_hist.append(ua[0])
+        if state.v is None:
+            state.provisional = False
+            return None
+        state.q_prev = state.q
+        with np.errstate(all="ignore"):
+            state.q, state.v = self._advance(state.q, state.v, ua)
+        state.provisional = True
+        return state.q[0].copy()
+
+    def observe(self, state: _MechanismState, y: Any) -> None:
+        """The measured angles replace the prediction; the velocity is shot anew to reach them.
+
+        Shooting from the previous angles under the held torque (three Gauss-Newton
+        steps from the predicted velocity, or from the difference quotient).
+        """
+        y2 = np.asarray(y, dtype=float).reshape(1, -1)
+        previous = state.q_prev if state.provisional else state.q
+        v_start = state.v if state.provisional else None
+        with np.errstate(all="ignore"):
+            try:
+                iterations = 3 if v_start is not None else 6
+                state.v = self._initial_state(
+                    previous, y2, state.u_last, iterations=iterations, v_start=v_start
+                )
+            except np.linalg.LinAlgError:
+                state.v = np.full_like(y2, np.nan)
+        state.q = y2
+        state.provisional = False
+        state.y_hist.append(y2[0])
+
+    def adaptation(self, state: _MechanismState, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(C, e)`` of the inverse dynamics at the stencil's centre, for online learners.
+
+        The last ``stencil`` measured angles (``y`` the newest) give the centre sample's
+        velocity and acceleration by the fit's Savitzky-Golay stencil, so the row lags the
+        plant by ``stencil // 2`` samples. ``C`` is :meth:`design`'s row of each joint and
+        ``e = -q''_i - C_i . w_i`` its equation error. None until the stencil is full or
+        when the torque changed inside it (the acceleration jumps there).
+        """
+        window = [*list(state.y_hist)[1 - self.stencil :], np.asarray(y, float).reshape(-1)]
+        inputs = list(state.u_hist)[1 - self.stencil :]
+        if len(window) < self.stencil or len(inputs) < self.stencil - 1:
+            return None
+        if any(np.any(u_k != inputs[0]) for u_k in inputs[1:]):
+            return None
+        win = np.array(window)  # (stencil, n)
+        coeffs = self._centre_coefficients()
+        q, v, a = win[self.stencil // 2][None], (coeffs[0] @ win)[None], (coeffs[1] @ win)[None]
+        rows = self.design(q, v, a, inputs[0][None])[0]  # (n, p)
+        e = -a[0] - np.einsum("ip,ip->i", rows, self.parameters)
+        return rows, e
+
+    def _centre_coefficients(self) -> np.ndarray:
+        """Savitzky-Golay weights (2, stencil) of the centre's velocity and acceleration."""
+        if self._coeffs is None:
+            self._coeffs = np.array(
+                [
+                    savgol_coeffs(
+                        self.stencil, self.stencil_order, deriv=d, delta=self.dt, use="dot"
+                    )
+                    for d in (1, 2)
+                ]
+            )
+        return self._coeffs
 
     # -- prediction --------------------------------------------------------------------
     def simulate(self, u: Any, y: Any) -> np.ndarray:

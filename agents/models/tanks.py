@@ -34,8 +34,10 @@ from typing import Any
 import numpy as np
 
 from agents.core.archive import load_archive, save_archive
-from agents.core.checks import check_int, check_positive
+from agents.core.checks import check_count, check_int, check_positive
+from agents.core.integrators import rk4_step
 from agents.core.progress import Progress
+from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import (
     BatchedDifferences,
@@ -173,6 +175,7 @@ class TankCascadeHONU:
         self.spill: np.ndarray | None = None  # (n_tanks - 1,)
         self.typical_levels: np.ndarray | None = None  # mean fitted levels: simulate's start
         self.result: FitResult | None = None
+        self.learner: Any = None  # no online learner adapts it: not linear in its weights
 
     # -- structure ---------------------------------------------------------------------
     def _sizes(self, n_inputs: int) -> list[int]:
@@ -277,11 +280,7 @@ class TankCascadeHONU:
         h = self.dt / self.substeps
         spill = params[:, self._bounds[-1] :]
         for _ in range(self.substeps):
-            k1 = self.rates(x, u, params)
-            k2 = self.rates(x + 0.5 * h * k1, u, params)
-            k3 = self.rates(x + 0.5 * h * k2, u, params)
-            k4 = self.rates(x + h * k3, u, params)
-            x = np.maximum(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), 0.0)
+            x = np.maximum(rk4_step(lambda s: self.rates(s, u, params), x, h), 0.0)
             if self.capacity is not None:
                 for i in range(self.n_tanks):
                     excess = np.maximum(x[:, i] - self.capacity, 0.0)
@@ -354,9 +353,7 @@ class TankCascadeHONU:
         stages = [self._torricelli(theta.size), np.ones(theta.size, dtype=bool)]
         history = None
         for free in stages:
-            result = fit_batch(
-                problem, problem.begin(theta, free), [LevenbergMarquardt(self.max_epochs)]
-            )
+            result = fit_batch(problem, problem.begin(theta, free), [self._stage_learner()])
             theta = problem.full(result.theta)
             result.thetas = [problem.full(t) for t in result.thetas]
             if history is not None:
@@ -367,7 +364,15 @@ class TankCascadeHONU:
         history.theta = theta
         return history
 
-    def fit(self, u: Any, y: Any, progress: bool = False) -> FitResult:
+    def fit(
+        self,
+        u: Any,
+        y: Any,
+        learner: Any = None,
+        mode: str = "dynamic",
+        init: str = "auto",
+        progress: bool = False,
+    ) -> FitResult:
         """Fit on the free-run error from every start; keep the lowest training loss.
 
         Parameters
@@ -376,6 +381,13 @@ class TankCascadeHONU:
             Inputs (e.g. pump voltages), held over each sample.
         y : array (N,), or a list of them
             The last tank's level (``y[k]`` is the level when ``u[k]`` is applied).
+        learner : LevenbergMarquardt, optional
+            The learner of every stage (default ``LevenbergMarquardt(max_epochs)``).
+        mode : {"dynamic"}
+            The levels are hidden: only the free-run (output) error can be fitted.
+        init : {"auto", "current"}
+            ``"auto"``: every start of ``starts``; ``"current"``: one run of every weight
+            from the current ones, the initial levels from each record's head.
         progress : bool
             Draw a progress bar over the starts on stderr.
 
@@ -384,6 +396,18 @@ class TankCascadeHONU:
         FitResult
             The best start's history; ``message`` lists every start's final RMSE.
         """
+        if mode != "dynamic":
+            raise ValueError(
+                f"the tank levels are hidden: only mode='dynamic' (the free-run error) can be "
+                f"fitted, got mode={mode!r}"
+            )
+        if init not in ("auto", "current"):
+            raise ValueError(f"init must be 'auto' or 'current', got {init!r}")
+        if learner is not None and not isinstance(learner, LevenbergMarquardt):
+            raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
+        if init == "current" and self.weights is not None:
+            return self._refit(as_recordings(u, y), learner)
+        self._learner = learner
         recs = as_recordings(u, y)
         if recs[0][1].shape[1] != 1:
             raise ValueError(f"y must be one level (one channel), got {recs[0][1].shape[1]}")
@@ -424,6 +448,115 @@ class TankCascadeHONU:
         best.learners = [f"L-M on the free-run error, best of {len(self.starts)} starts"]
         self.result = best
         return best
+
+    def _stage_learner(self) -> LevenbergMarquardt:
+        """A fresh copy of the learner of one stage."""
+        template = getattr(self, "_learner", None)
+        if template is None:
+            return LevenbergMarquardt(self.max_epochs)
+        return LevenbergMarquardt(**template.hyperparameters())
+
+    def _refit(self, recs: list, learner: Any) -> FitResult:
+        """Every weight from the current ones, initial levels from each record's head."""
+        begin = time.perf_counter()
+        self._learner = learner
+        problem = _OutputErrorProblem(self, recs)
+        levels = [self.initial_levels(ui, yi[:, 0]) for ui, yi in recs]
+        theta = np.concatenate([self._params()[0], np.ravel(levels)])
+        result = fit_batch(
+            problem, problem.begin(theta, np.ones(theta.size, dtype=bool)), [self._stage_learner()]
+        )
+        n_w = self._bounds[-1]
+        params, _ = problem.split(problem.full(result.theta))
+        self.weights, self.spill = params[:n_w].copy(), params[n_w:].copy()
+        result.theta = params.copy()
+        result.thetas = [problem.split(problem.full(t))[0] for t in result.thetas]
+        result.mode = "dynamic"
+        result.seconds = time.perf_counter() - begin
+        result.learners = ["L-M on the free-run error, from the current weights"]
+        self.result = result
+        return result
+
+    # -- the step API (agents.core.protocol) --------------------------------------------
+    max_lag = 1  # one measured level starts a run (the hidden ones at their mean)
+
+    def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
+        """Check that the unit is fitted for a stream of these channel counts."""
+        self._params()
+        check_channels(self.n_inputs, 1, n_inputs, n_outputs, source)
+
+    def start(self, y_head: Any, u_head: Any = None) -> dict[str, np.ndarray]:
+        """Levels at the head's last sample, fitted to the whole head (:meth:`initial_levels`).
+
+        ``y_head`` (h,) or (h, 1) measured levels, ``u_head`` (h - 1, m) the inputs
+        during the head (None: zero).
+        """
+        params = self._params()
+        y1 = as_2d("y_head", y_head, float)[:, 0]
+        h = y1.shape[0]
+        u2 = np.zeros((h - 1, self.n_inputs)) if u_head is None else as_2d("u_head", u_head, float)
+        if u2.shape[0] < h - 1 or u2.shape[1] != self.n_inputs:
+            raise ValueError(
+                f"a head of {h} samples needs {h - 1} inputs of {self.n_inputs} channels, "
+                f"got u_head {u2.shape}"
+            )
+        u_pad = np.vstack([u2[: h - 1], np.zeros((1, self.n_inputs))])
+        start = self.initial_levels(u_pad, y1)
+        levels = self._run(u_pad, start[None], params, full=True)[1][:, -1]
+        return {"levels": levels}
+
+    def step(self, state: dict[str, np.ndarray], u: Any) -> np.ndarray:
+        """Advance the levels one sample under ``u`` (held); return the measured level."""
+        ua = np.asarray(u, dtype=float).reshape(1, self.n_inputs)
+        with np.errstate(all="ignore"):
+            x = self._advance(state["levels"], ua, self._params())
+        state["levels"] = np.where(np.abs(x) < 1e6 * (1.0 + (self.capacity or 1.0)), x, np.nan)
+        return state["levels"][0, -1:].copy()
+
+    def observe(self, state: dict[str, np.ndarray], y: Any) -> None:
+        """The measured level replaces the last tank's; the hidden levels stay the model's."""
+        top = np.inf if self.capacity is None else self.capacity
+        state["levels"][0, -1] = np.clip(float(np.ravel(y)[0]), 0.0, top)
+
+    def predict(self, u: Any, y: Any, steps_ahead: int = 1) -> np.ndarray:
+        """``out[t]``: the level predicted from the levels measured up to ``t - steps_ahead``.
+
+        The hidden levels come from the model run from the head's levels
+        (:meth:`initial_levels`) with every measured level put in (:meth:`observe`); from
+        each origin the model then runs ``steps_ahead`` samples. The first sample is
+        copied, and the first trajectory's shorter runs fill in.
+        """
+        check_count("steps_ahead", steps_ahead)
+        many = is_recording_list(u)
+        us = list(u) if many else [u]
+        ys = list(y) if many else [y]
+        params, outs = self._params(), []
+        for ui, yi in zip(us, ys, strict=True):
+            ua, ya = as_2d("u", ui, float), as_2d("y", yi, float)
+            # the hidden levels at t = 0 from the head, as simulate starts
+            state = {"levels": self.initial_levels(ua, ya[:, 0])[None]}
+            filtered = [state["levels"][0].copy()]
+            for k in range(ua.shape[0] - 1):
+                self.step(state, ua[k])
+                self.observe(state, ya[k + 1])
+                filtered.append(state["levels"][0].copy())
+            x = np.array(filtered)  # levels after each measurement, (N, n)
+            n_samples = ua.shape[0]
+            out = np.full(n_samples, np.nan)
+            out[0] = ya[0, 0]
+            origins = np.arange(n_samples - 1)
+            batch = np.broadcast_to(params, (origins.size, params.shape[1]))
+            with np.errstate(all="ignore"):
+                for s in range(steps_ahead):
+                    t = np.minimum(origins + s, n_samples - 1)
+                    x = self._advance(x[: origins.size], ua[t], batch)
+                    if s < steps_ahead - 1 and s + 1 < n_samples:
+                        out[s + 1] = x[0, -1]  # start-up: the first trajectory
+            targets = origins + steps_ahead
+            keep = targets < n_samples
+            out[targets[keep]] = x[keep, -1]
+            outs.append(out if np.ndim(yi) == 1 else out[:, None])
+        return outs if many else outs[0]
 
     # -- prediction --------------------------------------------------------------------
     def _params(self) -> np.ndarray:

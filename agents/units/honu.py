@@ -14,6 +14,7 @@ import numpy as np
 
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_count
+from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.core.version import __version__
 from agents.learners.batch import (
@@ -181,11 +182,13 @@ class HONU:
         return f"{type(self).__name__}(order={self.order}, ny={self.ny}, nu={self.nu}{shape})"
 
     # -- signals -----------------------------------------------------------------------
-    def prepare_stream(self, n_inputs: int, n_outputs: int) -> None:
+    def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
         """Take a stream's channel counts (a unit that has them insists on them)."""
         if self.normalize and self.scaling is None:
             raise ValueError("a normalize=True unit needs its scaling: fit it offline first")
-        self._check_channels(n_inputs, n_outputs)
+        if self._lags is None:
+            self._configure(n_inputs, n_outputs)
+        check_channels(self._lags.n_in, self._lags.n_out, n_inputs, n_outputs, source)
 
     def _check_channels(self, n_in: int, n_out: int) -> None:
         """Take the channel counts from the first data; afterwards insist on them."""
@@ -577,7 +580,7 @@ class HONU:
     def load(cls, path: Any) -> HONU:
         """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
         meta, arrays = load_archive(path)
-        known = {c.__name__: c for c in _unit_classes()}
+        known = {c.__name__: c for c in unit_classes()}
         name = meta.get("class")
         if name not in known:
             raise ValueError(f"{str(path)!r} holds a {name!r}, not a unit of {sorted(known)}")
@@ -660,7 +663,8 @@ class CNU(HONU):
         super().__init__(3, ny, nu, n_outputs, n_inputs, normalize)
 
 
-def _unit_classes() -> list[type]:
+def unit_classes() -> list[type]:
+    """HONU and every subclass of it (the classes a unit file may name)."""
     out, stack = [], [HONU]
     while stack:
         c = stack.pop()
