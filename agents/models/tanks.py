@@ -478,20 +478,25 @@ class TankCascadeHONU:
         return result
 
     # -- the step API (agents.core.protocol) --------------------------------------------
-    max_lag = 1  # one measured level starts a run (the hidden ones at their mean)
+    @property
+    def max_lag(self) -> int:
+        """Head samples that fix the hidden levels: ``n_init``."""
+        return self.n_init
 
     def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
         """Check that the unit is fitted for a stream of these channel counts."""
         self._params()
         check_channels(self.n_inputs, 1, n_inputs, n_outputs, source)
 
-    def start(self, y_head: Any, u_head: Any = None) -> dict[str, np.ndarray]:
-        """Levels at the head's last sample, fitted to the whole head (:meth:`initial_levels`).
+    def start(self, y_head: Any, u_head: Any = None) -> dict[str, Any]:
+        """A state from measured levels ``y_head`` (h,) and inputs ``u_head`` (h - 1, m).
 
-        ``y_head`` (h,) or (h, 1) measured levels, ``u_head`` (h - 1, m) the inputs
-        during the head (None: zero).
+        The levels at the head's last sample come from the whole head
+        (:meth:`initial_levels`, bounded least squares). A head shorter than ``n_init``
+        gives a state whose :meth:`step` returns None until :meth:`observe` has
+        completed it. ``u_head`` None: zero input.
         """
-        params = self._params()
+        self._params()
         y1 = as_2d("y_head", y_head, float)[:, 0]
         h = y1.shape[0]
         u2 = np.zeros((h - 1, self.n_inputs)) if u_head is None else as_2d("u_head", u_head, float)
@@ -500,31 +505,46 @@ class TankCascadeHONU:
                 f"a head of {h} samples needs {h - 1} inputs of {self.n_inputs} channels, "
                 f"got u_head {u2.shape}"
             )
-        u_pad = np.vstack([u2[: h - 1], np.zeros((1, self.n_inputs))])
-        start = self.initial_levels(u_pad, y1)
-        levels = self._run(u_pad, start[None], params, full=True)[1][:, -1]
-        return {"levels": levels}
+        state: dict[str, Any] = {"levels": None, "y": list(y1), "u": list(u2[: h - 1])}
+        self._complete(state)
+        return state
 
-    def step(self, state: dict[str, np.ndarray], u: Any) -> np.ndarray:
+    def _complete(self, state: dict[str, Any]) -> None:
+        """Fit the levels once the head holds ``n_init`` samples."""
+        if state["levels"] is not None or len(state["y"]) < self.n_init:
+            return
+        y1, u_pad = np.array(state["y"]), np.vstack([*state["u"], np.zeros(self.n_inputs)])
+        start = self.initial_levels(u_pad, y1)
+        state["levels"] = self._run(u_pad, start[None], self._params(), full=True)[1][:, -1]
+
+    def step(self, state: dict[str, Any], u: Any) -> np.ndarray | None:
         """Advance the levels one sample under ``u`` (held); return the measured level."""
         ua = np.asarray(u, dtype=float).reshape(1, self.n_inputs)
+        if state["levels"] is None:
+            state["u"].append(ua[0])
+            return None
         with np.errstate(all="ignore"):
             x = self._advance(state["levels"], ua, self._params())
         state["levels"] = np.where(np.abs(x) < 1e6 * (1.0 + (self.capacity or 1.0)), x, np.nan)
         return state["levels"][0, -1:].copy()
 
-    def observe(self, state: dict[str, np.ndarray], y: Any) -> None:
+    def observe(self, state: dict[str, Any], y: Any) -> None:
         """The measured level replaces the last tank's; the hidden levels stay the model's."""
+        level = float(np.ravel(y)[0])
+        if state["levels"] is None:
+            state["y"].append(level)
+            self._complete(state)
+            return
         top = np.inf if self.capacity is None else self.capacity
-        state["levels"][0, -1] = np.clip(float(np.ravel(y)[0]), 0.0, top)
+        state["levels"][0, -1] = np.clip(level, 0.0, top)
 
     def predict(self, u: Any, y: Any, steps_ahead: int = 1) -> np.ndarray:
         """``out[t]``: the level predicted from the levels measured up to ``t - steps_ahead``.
 
-        The hidden levels come from the model run from the head's levels
-        (:meth:`initial_levels`) with every measured level put in (:meth:`observe`); from
-        each origin the model then runs ``steps_ahead`` samples. The first sample is
-        copied, and the first trajectory's shorter runs fill in.
+        The hidden levels come from the first ``n_init`` samples (:meth:`start`), then from
+        the model run with every measured level put in (:meth:`observe`); from each origin
+        the model then runs ``steps_ahead`` samples. The head is copied, and the first
+        trajectory's shorter runs fill in.
         """
         check_count("steps_ahead", steps_ahead)
         many = is_recording_list(u)
@@ -533,25 +553,25 @@ class TankCascadeHONU:
         params, outs = self._params(), []
         for ui, yi in zip(us, ys, strict=True):
             ua, ya = as_2d("u", ui, float), as_2d("y", yi, float)
-            # the hidden levels at t = 0 from the head, as simulate starts
-            state = {"levels": self.initial_levels(ua, ya[:, 0])[None]}
+            n_samples, m = ua.shape[0], min(self.n_init, ua.shape[0])
+            # the levels from the head, then every measured level put in (the observer)
+            state = self.start(ya[:m], ua[: m - 1])
             filtered = [state["levels"][0].copy()]
-            for k in range(ua.shape[0] - 1):
+            for k in range(m - 1, n_samples - 1):
                 self.step(state, ua[k])
                 self.observe(state, ya[k + 1])
                 filtered.append(state["levels"][0].copy())
-            x = np.array(filtered)  # levels after each measurement, (N, n)
-            n_samples = ua.shape[0]
+            x = np.array(filtered)  # levels after each measurement from m - 1 on
             out = np.full(n_samples, np.nan)
-            out[0] = ya[0, 0]
-            origins = np.arange(n_samples - 1)
+            out[:m] = ya[:m, 0]
+            origins = np.arange(m - 1, n_samples - 1)
             batch = np.broadcast_to(params, (origins.size, params.shape[1]))
             with np.errstate(all="ignore"):
                 for s in range(steps_ahead):
                     t = np.minimum(origins + s, n_samples - 1)
                     x = self._advance(x[: origins.size], ua[t], batch)
-                    if s < steps_ahead - 1 and s + 1 < n_samples:
-                        out[s + 1] = x[0, -1]  # start-up: the first trajectory
+                    if s < steps_ahead - 1 and m + s < n_samples:
+                        out[m + s] = x[0, -1]  # start-up: the first trajectory
             targets = origins + steps_ahead
             keep = targets < n_samples
             out[targets[keep]] = x[keep, -1]
