@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -9,10 +10,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from agents.core.progress import Progress
+from agents.core.protocol import Model, check_model
 from agents.data.recording import Episode, read_episodes
 from agents.learners.batch import LevenbergMarquardt
 from agents.learners.online import OnlineLearner
-from agents.units.honu import HONU
 
 
 @dataclass
@@ -62,7 +63,7 @@ def episode_signals(
     return u, y
 
 
-def _validation_nrmse(unit: HONU, signals: list) -> float:
+def _validation_nrmse(unit: Model, signals: list) -> float:
     scores = []
     for u, y in signals:
         with np.errstate(all="ignore"):
@@ -78,39 +79,44 @@ def _validation_nrmse(unit: HONU, signals: list) -> float:
 
 
 def fit_episodes(
-    unit: HONU,
+    unit: Model,
     episodes: str | os.PathLike | list[Episode],
     outputs: Sequence[int] | None = None,
     inputs: Sequence[int] | None = None,
     obs_inputs: Sequence[int] | None = None,
     learner: Any = None,
-    mode: str = "static",
+    mode: str | None = None,
     validation_fraction: float = 0.2,
     max_epochs: int = 50,
     patience: int = 5,
     seed: int = 0,
     progress: bool = True,
 ) -> OfflineResult:
-    """Fit ``unit`` on recorded episodes; keep the weights best on held-out episodes.
+    """Fit any model on recorded episodes; keep the parameters best on held-out episodes.
 
     Episodes are split into training and validation sets (by episode, seeded). Each epoch
-    is one online pass (for an online learner) or one L-M epoch (damping carried over);
-    after each, the mean free-run NRMSE on the validation episodes is measured, and
-    training stops after ``patience`` epochs without improvement. The unit ends with the
-    best weights.
+    is one ``unit.fit`` of the training episodes: one online pass (an online learner) or
+    one L-M epoch with the damping carried over, from the current parameters after the
+    first (``init="current"``; the first starts as the model's own fit does). After each,
+    the mean free-run NRMSE on the validation episodes is measured, and training stops
+    after ``patience`` epochs without improvement. The unit ends with the best epoch's
+    state (restored from a copy, so any model of the protocol works).
 
     Parameters
     ----------
-    unit : HONU
+    unit : Model
+        Any model of :mod:`agents.core.protocol`.
     episodes : directory or list of Episode
     outputs, inputs, obs_inputs : sequences of int, optional
         As :func:`episode_signals`.
     learner : OnlineLearner, LevenbergMarquardt or None
         None: Levenberg-Marquardt.
-    mode : {"static", "dynamic"}
+    mode : {"static", "dynamic"} or None
+        Passed to ``unit.fit``; None: the model's default.
     validation_fraction : float
         Share of the episodes held out (at least one when there are two or more).
     """
+    check_model(unit, "fit_episodes")
     eps = read_episodes(episodes) if not isinstance(episodes, list) else episodes
     if not eps:
         raise ValueError("no episodes to train on")
@@ -123,39 +129,34 @@ def fit_episodes(
     train = [signals[i] for i in train_idx]
     val = [signals[i] for i in val_idx] or train
     us, ys = [s[0] for s in train], [s[1] for s in train]
-    unit._check_channels(us[0].shape[1], ys[0].shape[1])
-    if unit.normalize and unit.scaling is None:
-        unit._fit_scaling([(u, y) for u, y in zip(us, ys, strict=True)])
     batch = learner is None or isinstance(learner, LevenbergMarquardt)
     if not batch and not isinstance(learner, OnlineLearner):
         raise TypeError(
             f"learner must be an online learner or LevenbergMarquardt, got {type(learner).__name__}"
         )
     lm = learner if isinstance(learner, LevenbergMarquardt) else LevenbergMarquardt()
+    modes = {} if mode is None else {"mode": mode}
     result = OfflineResult(best_epoch=0, train_episodes=train_idx, validation_episodes=val_idx)
-    best = _validation_nrmse(unit, val) if np.any(unit.weights) else np.inf
+    fitted = unit.result is not None
+    best = _validation_nrmse(unit, val) if fitted else np.inf
     result.validation_nrmse.append(best)
-    best_weights = unit.weights.copy()
+    best_copy = copy.deepcopy(unit) if fitted else None
     mu, since_best = lm.mu, 0
     bar = Progress(max_epochs, progress)
     for epoch in range(1, max_epochs + 1):
+        init = "current" if fitted or epoch > 1 else "auto"
         if batch:
             step = LevenbergMarquardt(max_epochs=1, mu=mu, ridge=lm.ridge)
-            fit = unit.fit(
-                us,
-                ys,
-                learner=step,
-                mode=mode,
-                init="static" if epoch == 1 and not np.any(unit.weights) else "current",
-            )
-            mu = step.last_mu
+            fit = unit.fit(us, ys, learner=step, init=init, **modes)
+            mu = step.last_mu if step.last_mu is not None else mu
         else:
-            fit = unit.fit(us, ys, learner=learner, mode=mode)
+            fit = unit.fit(us, ys, learner=learner, init=init, **modes)
         score = _validation_nrmse(unit, val)
         result.validation_nrmse.append(score)
         bar.step(f"epoch {epoch}: validation NRMSE {score:.3g}")
         if score < best:
-            best, best_weights, result.best_epoch, since_best = score, unit.weights.copy(), epoch, 0
+            best, result.best_epoch, since_best = score, epoch, 0
+            best_copy = copy.deepcopy(unit)
         else:
             since_best += 1
         if since_best >= patience:
@@ -168,5 +169,13 @@ def fit_episodes(
         result.stopped = f"reached max_epochs={max_epochs}"
     if bar.enabled and bar.done < bar.total:
         bar.stream.write("\n")
-    unit.weights = best_weights
+    if best_copy is not None:
+        _restore(unit, best_copy)
     return result
+
+
+def _restore(unit: Model, best: Model) -> None:
+    """Give ``unit`` the fitted state of ``best`` (a copy of it), keeping its learner object."""
+    keep = {k: unit.__dict__[k] for k in ("learner",) if k in unit.__dict__}
+    unit.__dict__.update(best.__dict__)
+    unit.__dict__.update(keep)

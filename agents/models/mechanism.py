@@ -36,7 +36,7 @@ from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_int, check_positive
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
-from agents.learners.batch import BatchedDifferences
+from agents.learners.batch import BatchedDifferences, LevenbergMarquardt, fit_batch
 from agents.units.polynomial import col, term_names
 from agents.units.regressors import as_2d, as_recordings, is_recording_list
 
@@ -341,7 +341,9 @@ class MechanismHONU:
         y : array (N,) or (N, n_joints), or a list of them
             Joint angles (rad).
         learner : LevenbergMarquardt, optional
-            ``mode="dynamic"`` only: the learner of :meth:`refine`.
+            The learner of :meth:`refine` (dynamic); the static fit is closed form and
+            needs none (one given, as by :func:`agents.data.offline.fit_episodes`, is
+            not used).
         mode : {"static", "dynamic"}
             Static: one least-squares solve of the equation error (the inverse dynamics
             on central differences). Dynamic: that, then :meth:`refine` on the free-run
@@ -360,11 +362,8 @@ class MechanismHONU:
             raise ValueError(f"mode must be 'static' or 'dynamic', got {mode!r}")
         if init not in ("auto", "current"):
             raise ValueError(f"init must be 'auto' or 'current', got {init!r}")
-        if mode == "static" and learner is not None:
-            raise ValueError(
-                "the static fit is one least-squares solve: a learner applies to "
-                "mode='dynamic' (the output-error refinement)"
-            )
+        if learner is not None and not isinstance(learner, LevenbergMarquardt):
+            raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
         start = time.perf_counter()
         if mode == "static" or init == "auto" or self.mass is None:
             result = self._least_squares(u, y)
@@ -559,8 +558,6 @@ class MechanismHONU:
         -------
         FitResult
         """
-        from agents.learners.batch import LevenbergMarquardt, fit_batch
-
         if self.mass is None:
             raise RuntimeError("the unit is not fitted yet: call fit() first")
         horizon = check_int("horizon", horizon, 1)

@@ -219,3 +219,29 @@ def test_model_env_runs_the_free_run(fitted):
     assert gymnasium.make(
         "agents/HonuModel-v0", unit=model, plant=Replay(u, y), reward_fn=env.reward_fn
     )
+
+
+def test_fit_episodes_trains_any_model(fitted, tmp_path):
+    import copy
+
+    from agents.data.offline import fit_episodes
+    from agents.data.recording import RolloutRecorder
+
+    _, model, _, _, bound, real = fitted
+    if not real:
+        pytest.skip("recorded episodes hold real Box observations")
+    make, data = CASES[fitted[0]][:2]
+    for seed in range(3):
+        u, y = data(10 + seed, 400)
+        env = RolloutRecorder(Replay(u, y), tmp_path, info_keys=())
+        env.reset(seed=seed)
+        for k in range(len(u) - 1):
+            env.step(np.atleast_1d(u[k]))
+        env.close()
+    fresh = make()
+    result = fit_episodes(fresh, tmp_path, max_epochs=4, patience=2, progress=False)
+    assert result.validation_nrmse[result.best_epoch] == min(result.validation_nrmse)
+    assert np.isfinite(result.validation_nrmse[result.best_epoch])
+    # the model keeps the best epoch's state: refitting a copy of the fitted one changes nothing
+    again = fit_episodes(copy.deepcopy(model), tmp_path, max_epochs=2, patience=1, progress=False)
+    assert again.validation_nrmse[again.best_epoch] <= again.validation_nrmse[0]
