@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from agents import HONU, LevenbergMarquardt, SinusoidalHONU, TankCascadeHONU
 from benchmarks.figures import draw, ylim_of
 
 DATASETS = ("emps", "cascaded_tanks", "silverbox", "coupled_drives")
@@ -144,27 +145,49 @@ TEST_NAMES = {
     "coupled_drives": ["DATAUNIF u11", "DATAUNIF u12"],
 }
 
-MODELS = {
-    # name: (order, ny, nu, mode, horizon of the multiple-shooting windows or None,
-    #        increment form: SinusoidalHONU(angle_outputs=True) instead of a normalized HONU)
-    "ARX (LNU, static)": (1, 4, 4, "static", None, False),
-    "LNU dynamic": (1, 4, 4, "dynamic", None, False),
-    "QNU static": (2, 3, 3, "static", None, False),
-    "QNU dynamic": (2, 3, 3, "dynamic", None, False),
-    "CNU static": (3, 3, 3, "static", None, False),
-    "CNU(2,2) dynamic, windows of 200": (3, 2, 2, "dynamic", 200, False),
+
+def _honu(order: int, ny: int, nu: int, increments: bool = False):
+    """A HONU factory: a normalized HONU, or the increment form (angle outputs)."""
+    if increments:
+        return lambda bench: SinusoidalHONU(order, ny, nu, angle_outputs=True)
+    return lambda bench: HONU(order, ny, nu, normalize=True)
+
+
+def _lm(mode: str, horizon: int | None = None):
+    """Fit options: L-M (30 epochs) in ``mode``, on windows of ``horizon`` or whole records."""
+    windows = {} if horizon is None else {"horizon": horizon}
+    return lambda: {"mode": mode, "learner": LevenbergMarquardt(max_epochs=30), **windows}
+
+
+def _tanks(bench: Benchmark, **options: Any) -> TankCascadeHONU:
+    """Two draining tanks with overflow at the benchmark's saturation level."""
+    if bench.capacity is None:
+        raise ValueError(
+            f"the tank model needs a benchmark whose output saturates; {bench.name} does not"
+        )
+    return TankCascadeHONU(bench.ts, capacity=bench.capacity, n_tanks=2, order=1, **options)
+
+
+# name: (the model from the benchmark, the fit's options); every model speaks the protocol
+MODELS: dict[str, tuple[Any, Any]] = {
+    "ARX (LNU, static)": (_honu(1, 4, 4), _lm("static")),
+    "LNU dynamic": (_honu(1, 4, 4), _lm("dynamic")),
+    "QNU static": (_honu(2, 3, 3), _lm("static")),
+    "QNU dynamic": (_honu(2, 3, 3), _lm("dynamic")),
+    "CNU static": (_honu(3, 3, 3), _lm("static")),
+    "CNU(2,2) dynamic, windows of 200": (_honu(3, 2, 2), _lm("dynamic", 200)),
     # y(k+1) = y(k) + W [1, y(k)-y(k-1), u(k), u(k-1), sin y(k), cos y(k)]: an integrating
     # output (EMPS's position) is carried by the pass-through, not re-fitted from its level
-    "increment-form LNU(3,3) static": (1, 3, 3, "static", None, True),
-    "increment-form LNU(2,2) dynamic": (1, 2, 2, "dynamic", None, True),
+    "increment-form LNU(3,3) static": (_honu(1, 3, 3, increments=True), _lm("static")),
+    "increment-form LNU(2,2) dynamic": (_honu(1, 2, 2, increments=True), _lm("dynamic")),
 }
-
 
 # grey-box units for benchmarks whose output saturates (``Benchmark.capacity``): a cascade
 # of draining tanks with overflow, every rate an LNU over [1, inflow, sqrt(level), level]
-TANK_MODELS = {
-    "tank-cascade LNU (2 tanks, overflow)": {"n_tanks": 2, "order": 1},
+TANK_MODELS: dict[str, tuple[Any, Any]] = {
+    "tank-cascade LNU (2 tanks, overflow)": (_tanks, dict),
 }
+
 
 # peers on the same splits (the ``peers`` extra): SysIdentPy FROLS, polynomial NARX
 PEER_MODELS = {
@@ -188,32 +211,18 @@ def score_on(
     ``figures``: a directory for a PNG of every test's measured output, free run and
     error.
     """
-    from agents import HONU, LevenbergMarquardt, SinusoidalHONU, TankCascadeHONU
-
     bench = load(name, directory)
     train_u = [u[:max_train] for u, _ in bench.train]
     train_y = [y[:max_train] for _, y in bench.train]
     start = time.perf_counter()
-    if model in TANK_MODELS:
-        if bench.capacity is None:
-            raise ValueError(f"{model!r} needs a benchmark whose output saturates; {name} does not")
-        extra = {} if starts is None else {"starts": tuple(starts)}
-        unit = TankCascadeHONU(bench.ts, capacity=bench.capacity, **TANK_MODELS[model], **extra)
-        unit.fit(train_u, train_y)
-        simulate = unit.simulate
-    elif model in PEER_MODELS:
+    if model in PEER_MODELS:
         from benchmarks.peers import frols_on_records
 
         simulate = frols_on_records(train_u, train_y, **PEER_MODELS[model])
     else:
-        order, ny, nu, mode, horizon, increments = MODELS[model]
-        if increments:
-            unit = SinusoidalHONU(order, ny, nu, angle_outputs=True)
-        else:
-            unit = HONU(order, ny, nu, normalize=True)
-        unit.fit(
-            train_u, train_y, mode=mode, horizon=horizon, learner=LevenbergMarquardt(max_epochs=30)
-        )
+        make, options = {**MODELS, **TANK_MODELS}[model]
+        unit = make(bench) if starts is None else make(bench, starts=tuple(starts))
+        unit.fit(train_u, train_y, **options())
         simulate = unit.simulate
     seconds = time.perf_counter() - start
     scores, panels = [], []

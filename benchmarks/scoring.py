@@ -7,7 +7,8 @@ test's, so the test probes larger inputs), every signal seeded.
 from __future__ import annotations
 
 import time
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import gymnasium
 import numpy as np
@@ -90,51 +91,83 @@ PLANTS: dict[str, dict[str, Any]] = {
     ),
 }
 
-UNITS = {
-    "LNU": lambda ny, nu: LNU(ny, nu, normalize=True),
-    "QNU": lambda ny, nu: QNU(ny, nu, normalize=True),
-    "CNU": lambda ny, nu: CNU(ny, nu, normalize=True),
-    "CV-LNU": lambda ny, nu: CVHONU(1, ny, nu, normalize=True),
-    "ECV-LNU": lambda ny, nu: ECVHONU(1, ny, nu, normalize=True),
+
+@dataclass(frozen=True)
+class Plant:
+    """What a unit factory may read of the plant: lags and the sampling period."""
+
+    ny: int
+    nu: int
+    dt: float
+
+
+# every factory builds a model of the protocol from the plant (and a recipe's options)
+UNITS: dict[str, Callable[..., Any]] = {
+    "LNU": lambda p: LNU(p.ny, p.nu, normalize=True),
+    "QNU": lambda p: QNU(p.ny, p.nu, normalize=True),
+    "CNU": lambda p: CNU(p.ny, p.nu, normalize=True),
+    "CV-LNU": lambda p: CVHONU(1, p.ny, p.nu, normalize=True),
+    "ECV-LNU": lambda p: ECVHONU(1, p.ny, p.nu, normalize=True),
     # sinusoids of the raw output lags (angles in radians): no normalization
-    "SIN-LNU": lambda ny, nu: SinusoidalHONU(1, ny, nu),
-    "SIN-LNU(2,2)": lambda ny, nu: SinusoidalHONU(1, 2, 2),
-    "SIN-LNU(3,3)": lambda ny, nu: SinusoidalHONU(1, 3, 3),
-    "SIN-LNU(6,4)": lambda ny, nu: SinusoidalHONU(1, 6, 4),
+    "SIN-LNU": lambda p: SinusoidalHONU(1, p.ny, p.nu),
+    "SIN-LNU(2,2)": lambda p: SinusoidalHONU(1, 2, 2),
+    "SIN-LNU(3,3)": lambda p: SinusoidalHONU(1, 3, 3),
+    "SIN-LNU(6,4)": lambda p: SinusoidalHONU(1, 6, 4),
     # periodic in the angles: increments, sin and cos of the latest output, inputs
-    "ANG-CNU(3,3)": lambda ny, nu: SinusoidalHONU(3, 3, 3, angle_outputs=True),
-    "ANG-CNU(3,3) torque-linear": lambda ny, nu: SinusoidalHONU(
+    "ANG-CNU(3,3)": lambda p: SinusoidalHONU(3, 3, 3, angle_outputs=True),
+    "ANG-CNU(3,3) torque-linear": lambda p: SinusoidalHONU(
         3, 3, 3, angle_outputs=True, input_degree=1, increment_degree=2
+    ),
+    # inverse dynamics of a torque-driven mechanism, from the plant's sampling period
+    "MECH": lambda p, **kw: MechanismHONU(p.dt, **kw),
+    # one joint of constant inertia: h = [1, sin, cos] and [q', q'^2] terms, 6 weights
+    "MECH minimal": lambda p, **kw: MechanismHONU(
+        p.dt, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **kw
     ),
 }
 
-# units built from the plant's sampling period: inverse dynamics of a torque-driven mechanism
-MECHANISMS = {
-    "MECH": lambda dt, **kw: MechanismHONU(dt, **kw),
-    # one joint of constant inertia: h = [1, sin, cos] and [q', q'^2] terms, 6 weights
-    "MECH minimal": lambda dt, **kw: MechanismHONU(
-        dt, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **kw
-    ),
-}
-# "LS+OE": least squares on smoothed differences, then the output-error refinement;
-# "LS+OE, 1 RK4 step": the same with one RK4 step per sample instead of the plants' four
-# (4x fewer steps to simulate; the integration error stays below the noise-free goal)
+
+@dataclass(frozen=True)
+class Recipe:
+    """How a learner name fits: the learner, the model options and fit options it needs."""
+
+    learner: Callable[[], Any] = lambda: None
+    model_options: dict[str, Any] = field(default_factory=dict)
+    fit_options: dict[str, Any] = field(default_factory=dict)
+
+
+# "LS+OE": least squares on smoothed differences, then the output-error refinement (the
+# mechanism's dynamic fit); "LS+OE, 1 RK4 step": the same with one RK4 step per sample
+# instead of the plants' four (4x fewer steps; the integration error stays below the goal)
 SMOOTHED = {"stencil": 21, "stencil_order": 6}
 REFINE_HORIZON = 1000
 REFINED = {"LS+OE": SMOOTHED, "LS+OE, 1 RK4 step": {**SMOOTHED, "substeps": 1}}
 CLOSED_FORM = ("LS", *REFINED)  # the mechanism units' learners
 
-LEARNERS = {
-    # closed-form fits of the mechanism units: "LS" alone, or refined on the free run
-    **{name: lambda: None for name in CLOSED_FORM},
-    "LM": lambda: LM(max_epochs=30),
+LEARNERS: dict[str, Recipe] = {
+    # the mechanism units' closed form ("LS"), alone or refined on the free run
+    "LS": Recipe(),
+    **{
+        name: Recipe(model_options=options, fit_options={"horizon": REFINE_HORIZON})
+        for name, options in REFINED.items()
+    },
+    "LM": Recipe(lambda: LM(max_epochs=30)),
     # sparse static fits: thresholded least squares, forward selection by BIC
-    "STLSQ": lambda: SequentialThreshold(threshold=1e-3),
-    "FS": lambda: ForwardSelection(),
-    "NGD": lambda: NGD(),
-    "RLS": lambda: RLS(),
-    "Adam": lambda: Adam(),
+    "STLSQ": Recipe(lambda: SequentialThreshold(threshold=1e-3)),
+    "FS": Recipe(lambda: ForwardSelection()),
+    "NGD": Recipe(lambda: NGD()),
+    "RLS": Recipe(lambda: RLS()),
+    "Adam": Recipe(lambda: Adam()),
 }
+
+
+def plant_dt(plant: str) -> float:
+    """The sampling period of ``plant`` (s)."""
+    spec = PLANTS[plant]
+    env = gymnasium.make(spec["env"], **spec["kwargs"])
+    dt = float(env.unwrapped.plant.dt)
+    env.close()
+    return dt
 
 
 def plant_data(plant: str, seed: int, n_train: int, n_test: int):
@@ -170,33 +203,23 @@ def score_unit(
     that many samples (multiple shooting). Returns one-step, free-run (or the divergence
     sample) and H-step NRMSE, fit seconds and microseconds per training sample.
     """
-    if unit not in UNITS and unit not in MECHANISMS:
-        raise ValueError(f"unit must be one of {sorted(UNITS) + sorted(MECHANISMS)}, got {unit!r}")
+    if unit not in UNITS:
+        raise ValueError(f"unit must be one of {sorted(UNITS)}, got {unit!r}")
     if learner not in LEARNERS:
         raise ValueError(f"learner must be one of {sorted(LEARNERS)}, got {learner!r}")
-    if (unit in MECHANISMS) != (learner in CLOSED_FORM):
-        raise ValueError(
-            f"learners {list(CLOSED_FORM)} go with the units {sorted(MECHANISMS)} and only them"
-        )
-    spec = PLANTS[plant]
+    spec, recipe = PLANTS[plant], LEARNERS[learner]
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
     if noise:
         rng = np.random.default_rng(seed + 7)
         y = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
+    try:
+        model = UNITS[unit](Plant(spec["ny"], spec["nu"], plant_dt(plant)), **recipe.model_options)
+    except TypeError as exc:
+        raise ValueError(f"the learner {learner!r} does not go with the unit {unit!r}") from exc
+    options = {**recipe.fit_options, **({} if horizon is None else {"horizon": horizon})}
     start = time.perf_counter()
-    if unit in MECHANISMS:
-        env = gymnasium.make(spec["env"], **spec["kwargs"])
-        refine = learner in REFINED
-        model: Any = MECHANISMS[unit](env.unwrapped.plant.dt, **REFINED.get(learner, {}))
-        env.close()
-        result = model.fit(u, y)
-        if refine:
-            result = model.refine(u, y, horizon=REFINE_HORIZON)
-        n_weights = model.n_parameters
-    else:
-        model = UNITS[unit](spec["ny"], spec["nu"])
-        result = model.fit(u, y, learner=LEARNERS[learner](), mode=mode, horizon=horizon)
-        n_weights = int(model.weights.size)
+    result = model.fit(u, y, learner=recipe.learner(), mode=mode, **options)
+    n_weights = model.n_parameters
     fit_seconds = time.perf_counter() - start
     m = model.max_lag
     real = not spec.get("complex")
