@@ -8,7 +8,15 @@ import gymnasium
 import numpy as np
 
 import honu_gym
-from agents import CNU, NGD, RLS, HonuIdentifier, LearningEntropy, VectorHonuIdentifier
+from agents import (
+    CNU,
+    NGD,
+    RLS,
+    HonuIdentifier,
+    LearningEntropy,
+    MechanismHONU,
+    VectorHonuIdentifier,
+)
 from benchmarks.plant_speed import seconds_per_step
 
 
@@ -59,25 +67,34 @@ def payload_novelty(
     window: int = 1000,
     threshold: float = 0.5,
     alphas: tuple[float, ...] = (5.0, 10.0, 20.0, 40.0),
+    model: str = "CNU",
 ) -> dict[str, Any]:
     """Learning entropy on the manipulator's tool switch (payload 0 -> ``mass_after`` kg).
 
-    A CNU (ny = 2 lags of both joints, nu = 2 of tau1), first fitted by L-M on another
-    record of the unloaded arm, adapts online with NGD (mu = 0.1) while joint 1 is driven
-    by random steps; its weight updates feed a LearningEntropy detector. Reports the
-    first alarm after the switch (delay) and the alarm rate before it, counted once the
-    detector has its full window.
+    The model, first fitted on another record of the unloaded arm, adapts online while
+    joint 1 is driven by random steps; its parameter updates feed a LearningEntropy
+    detector. ``model="CNU"``: a CNU (ny = 2 lags of both joints, nu = 2 of tau1), L-M,
+    then NGD (mu = 0.1). ``model="MECH"``: the mechanism unit (inverse dynamics), least
+    squares, then RLS (lam = 0.999) on the inverse-dynamics rows of the delayed
+    Savitzky-Golay derivatives (inside held torques). Reports the first alarm after the
+    switch (delay) and the alarm rate before it, counted once the detector has its full
+    window.
     """
     from benchmarks.plants import record
 
     env_id = "honu_gym/PlanarManipulator-v0"
-    unit = CNU(ny=2, nu=2)
     u_pre = honu_gym.random_steps(np.random.default_rng(seed + 100), 3000, -3.0, 3.0, 20, 60)
-    unit.fit(u_pre, record(env_id, u_pre, drive="joint1"))
     payload = honu_gym.PayloadSchedule(mass=0.0, mass_after=mass_after, switch_time=switch_time)
     plant = gymnasium.make(env_id, drive="joint1", payload=payload, max_episode_steps=None)
+    if model == "CNU":
+        unit, learner = CNU(ny=2, nu=2), NGD(mu=0.1)
+    elif model == "MECH":
+        unit, learner = MechanismHONU(plant.unwrapped.plant.dt), RLS(lam=0.999)
+    else:
+        raise ValueError(f"model must be 'CNU' or 'MECH', got {model!r}")
+    unit.fit(u_pre, record(env_id, u_pre, drive="joint1"))
     detector = LearningEntropy(window=window, threshold=threshold, alphas=alphas)
-    env = HonuIdentifier(plant, unit, NGD(mu=0.1), novelty=detector)
+    env = HonuIdentifier(plant, unit, learner, novelty=detector)
     u = honu_gym.random_steps(np.random.default_rng(seed), n_steps, -3.0, 3.0, 20, 60)
     env.reset(seed=seed)
     times, alarms, scores = [], [], []
@@ -102,4 +119,6 @@ def payload_novelty(
         "peak_novelty_before": float(np.max(scores[armed & (times < switch_time)])),
         "peak_novelty_after": float(np.max(scores[times >= switch_time])),
         "detector": {"window": window, "threshold": threshold, "alphas": list(alphas)},
+        "model": model,
+        "n_updates": int(info["identifier"]["n_updates"]),
     }
