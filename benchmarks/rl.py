@@ -17,7 +17,7 @@ import gymnasium
 import numpy as np
 
 import honu_gym
-from agents import SinusoidalHONU
+from agents import MechanismHONU, SinusoidalHONU
 
 PLANT = "honu_gym/TorsionalPendulum-v0"
 PLANT_KWARGS = {"observe": "state", "normalize_actions": True}
@@ -39,15 +39,37 @@ def evaluate(policy, n_episodes: int = 5, seed: int = 100) -> float:
     return float(np.mean(returns))
 
 
-def identify(real_steps: int, seed: int) -> tuple[SinusoidalHONU, float]:
-    """Fit a sinusoidal state model from ``real_steps`` random-step transitions."""
+# the models the suite can learn, each with the random-step holds of its excitation (samples)
+MODELS = {
+    # the pendulum's inverse dynamics, its state observed: J q'' + fd q' + m g l sin q = B a
+    "MECH": (
+        lambda dt: MechanismHONU(
+            dt,
+            mass_degree=0,
+            gravity_degree=1,
+            velocity_trig_degree=0,
+            stencil=7,
+            outputs="state",
+        ),
+        (10, 30),
+    ),
+    # a sinusoidal state model x(k+1) = W col^2([1, x(k), a(k), sin theta(k), cos theta(k)])
+    "SIN-QNU": (lambda dt: SinusoidalHONU(order=2, ny=1, nu=1, sin_entries=[1]), (1, 10)),
+}
+
+
+def identify(real_steps: int, seed: int, model: str = "MECH") -> tuple[Any, float]:
+    """Fit a state model of the pendulum from ``real_steps`` random-step transitions."""
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {sorted(MODELS)}, got {model!r}")
+    make, hold = MODELS[model]
     env = gymnasium.make(PLANT, max_episode_steps=None, initial_spread=np.pi, **PLANT_KWARGS)
-    a = honu_gym.random_steps(np.random.default_rng(seed), real_steps, -1.0, 1.0, 1, 10)
+    a = honu_gym.random_steps(np.random.default_rng(seed), real_steps, -1.0, 1.0, *hold)
     obs, _ = env.reset(seed=seed)
     xs = [obs]
     for k in range(real_steps - 1):
         xs.append(env.step(a[k : k + 1])[0])
-    unit = SinusoidalHONU(order=2, ny=1, nu=1, sin_entries=[1])
+    unit = make(env.unwrapped.plant.dt)
     start = time.perf_counter()
     unit.fit(a[:, None], np.array(xs))
     return unit, time.perf_counter() - start
@@ -59,12 +81,20 @@ def model_vs_plant(
     checkpoints: int = 5,
     seed: int = 0,
     algo: str = "SAC",
+    model: str = "MECH",
 ) -> dict[str, Any]:
-    """Real-plant return of an agent trained on the model vs one trained on the plant."""
-    import stable_baselines3 as sb3
+    """Real-plant return of an agent trained on the model vs one trained on the plant.
 
+    ``model``: a key of :data:`MODELS` (default the mechanism unit, its state observed).
+    """
+    import stable_baselines3 as sb3
+    import torch
+
+    # a small MLP trains faster on one thread (measured: SAC 47 steps/s on one, 30-52 on
+    # two shared cores), and runs on both cores then do not fight over them
+    torch.set_num_threads(1)
     agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
-    unit, fit_seconds = identify(real_steps, seed)
+    unit, fit_seconds = identify(real_steps, seed, model)
     with tempfile.TemporaryDirectory() as tmp:
         path = unit.save(Path(tmp) / "pendulum.honu")
         model_env = gymnasium.make(
@@ -85,6 +115,8 @@ def model_vs_plant(
     plant_train_seconds = time.perf_counter() - start
     return {
         "algo": algo,
+        "model": model,
+        "seed": seed,
         "on_model": {
             "real_steps": real_steps,
             "return": model_return,

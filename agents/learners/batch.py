@@ -152,11 +152,11 @@ class LevenbergMarquardt:
             return np.inf
         return problem.loss(theta) + 0.5 * self.ridge * float(np.sum(np.abs(theta) ** 2))
 
-    def _step(self, problem: Problem, theta, a, b, nu: float) -> np.ndarray:
-        """Solve ``(A + (ridge + nu) I) dw = b`` (the problem's own solver if it has one)."""
+    def _step(self, problem: Problem, theta, a, b, damping: float) -> np.ndarray:
+        """Solve ``(A + (ridge + damping) I) dw = b`` (the problem's own solver if it has one)."""
         if hasattr(problem, "damped_step"):
-            return problem.damped_step(theta, nu, self.ridge)
-        return _solve_spd(a + (self.ridge + nu) * np.eye(b.size), b)
+            return problem.damped_step(theta, damping, self.ridge)
+        return _solve_spd(a + (self.ridge + damping) * np.eye(b.size), b)
 
     def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
         """Run epochs from ``theta``, appending to ``result``."""
@@ -454,7 +454,7 @@ class StaticProblem:
     and an SVD of the small ``R = U S V^H`` finishes it. In the rotated weights
     ``z = V^H w`` the loss is ``1/2 (||y_perp||^2 + ||beta - S z||^2)`` with
     ``beta = U^H Q^H y``, and the damped L-M step is diagonal,
-    ``dz = S (beta - S z) / (S^2 + nu)``, so each epoch costs O(l^2 n_out). Working on
+    ``dz = S (beta - S z) / (S^2 + damping)``, so each epoch costs O(l^2 n_out). Working on
     Phi rather than ``Phi^H Phi`` keeps the precision of ``lstsq`` (the Gram matrix squares
     the condition number). Singular values below ``eps max(M, l) S_max`` count as zero,
     as in ``numpy.linalg.lstsq``.
@@ -502,11 +502,11 @@ class StaticProblem:
         resid = self.beta - self.sv[:, None] * self._rotated(theta)
         return self.loss_floor + 0.5 * float(np.sum(np.abs(resid) ** 2))
 
-    def damped_step(self, theta: np.ndarray, nu: float, ridge: float = 0.0) -> np.ndarray:
-        """``(J^H J + (ridge + nu) I)^{-1} (J^H e - ridge theta)`` in O(l^2)."""
+    def damped_step(self, theta: np.ndarray, damping: float, ridge: float = 0.0) -> np.ndarray:
+        """``(J^H J + (ridge + damping) I)^{-1} (J^H e - ridge theta)`` in O(l^2)."""
         z = self._rotated(theta)
         s = self.sv[:, None]
-        dz = (s * (self.beta - s * z) - ridge * z) / (s**2 + ridge + nu)
+        dz = (s * (self.beta - s * z) - ridge * z) / (s**2 + ridge + damping)
         return (self.v @ dz).T.ravel()
 
     def normal_equations(self, theta: np.ndarray):

@@ -146,7 +146,8 @@ class RLS(OnlineLearner):
     Implementation: ``R = scale * S``. The rank-one update runs in BLAS (``syr``/``her``)
     on the upper triangle of S only, so R is symmetric by construction, and the division
     by lam only changes the scalar ``scale`` (a full pass over R would cost more than the
-    update). ``state`` holds ``S`` (its upper triangle is meaningful) and ``scale``; read
+    update). ``state`` holds ``S`` as ``unscaled_covariance`` (its upper triangle is meaningful) and
+    ``scale``; read
     R with :meth:`covariance`. One R per output.
 
     Parameters
@@ -170,16 +171,16 @@ class RLS(OnlineLearner):
         n_out, n_w = shape
         s = np.zeros((n_out, n_w, n_w), dtype=dtype)
         s[:, np.arange(n_w), np.arange(n_w)] = 1.0
-        return {"R": s, "scale": np.full(n_out, 1.0 / self.delta)}
+        return {"unscaled_covariance": s, "scale": np.full(n_out, 1.0 / self.delta)}
 
     def covariance(self) -> np.ndarray:
         """The full Hermitian ``R`` of every output, shape (n_out, l, l)."""
-        upper = np.triu(self.state["R"])
+        upper = np.triu(self.state["unscaled_covariance"])
         full = upper + np.conj(np.swapaxes(np.triu(upper, 1), 1, 2))
         return full * self.state["scale"][:, None, None]
 
     def _increment(self, C, e):  # noqa: N803
-        S, scale = self.state["R"], self.state["scale"]  # noqa: N806
+        S, scale = self.state["unscaled_covariance"], self.state["scale"]  # noqa: N806
         if np.iscomplexobj(S):
             hemv, her = scipy.linalg.blas.zhemv, scipy.linalg.blas.zher
         else:

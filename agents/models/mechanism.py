@@ -160,6 +160,11 @@ class MechanismHONU:
         ``stencil - 1`` (the highest-order difference, for noise-free data).
     substeps : int
         RK4 steps per sample in simulation.
+    outputs : {"angles", "state"}
+        What the data and every prediction hold: the joint angles ``q`` (n columns), or
+        the state ``[q, q']`` (2n columns: a plant whose velocities are measured, such as
+        an environment with ``observe="state"``). The fit uses the angles alone; with
+        the state measured, a free run starts from the measured velocity.
 
     Examples
     --------
@@ -194,7 +199,11 @@ class MechanismHONU:
         stencil: int = 13,
         stencil_order: int | None = None,
         substeps: int = 4,
+        outputs: str = "angles",
     ) -> None:
+        if outputs not in ("angles", "state"):
+            raise ValueError(f"outputs must be 'angles' or 'state', got {outputs!r}")
+        self.outputs = outputs
         self.dt = check_positive("dt", dt)
         self.mass_degree = check_int("mass_degree", mass_degree, 0)
         self.gravity_degree = check_int("gravity_degree", gravity_degree, 1)
@@ -231,6 +240,7 @@ class MechanismHONU:
         "stencil",
         "stencil_order",
         "substeps",
+        "outputs",
     )
 
     def save(self, path: Any):
@@ -246,11 +256,19 @@ class MechanismHONU:
         """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
         meta, arrays = load_archive(path, of_class=cls.__name__)
         try:
-            unit = cls(**{k: meta[k] for k in cls._SETTINGS})
+            unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
             unit.mass, unit.bias, unit.gain = arrays["mass"], arrays["bias"], arrays["gain"]
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
         return unit
+
+    def _q(self, y: np.ndarray) -> np.ndarray:
+        """The angles of output samples (..., n or 2n)."""
+        return y[..., : y.shape[-1] // 2] if self.outputs == "state" else y
+
+    def _recordings(self, u: Any, y: Any) -> list:
+        """Validated recordings with the angles as outputs."""
+        return [(ui, self._q(yi)) for ui, yi in as_recordings(u, y)]
 
     # -- features ----------------------------------------------------------------------
     @staticmethod
@@ -398,7 +416,7 @@ class MechanismHONU:
     def _least_squares(self, u: Any, y: Any) -> FitResult:
         """One least-squares solve per joint of ``design . w = -q''`` (see :meth:`fit`)."""
         start = time.perf_counter()
-        recs = as_recordings(u, y)
+        recs = self._recordings(u, y)
         half = self.stencil // 2
         rows_q, rows_v, rows_a, rows_u = [], [], [], []
         for ui, yi in recs:
@@ -566,7 +584,7 @@ class MechanismHONU:
             raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
         half = self.stencil // 2
         starts_q, starts_v, inputs, targets = [], [], [], []
-        for ui, yi in as_recordings(u, y):
+        for ui, yi in self._recordings(u, y):
             if yi.shape[0] < self.stencil:
                 continue  # too short to smooth a starting state
             q, v = self._stencil(yi, 0), self._stencil(yi, 1)
@@ -631,7 +649,8 @@ class MechanismHONU:
         """Check that the unit is fitted for a stream of these channel counts."""
         if self.mass is None:
             raise RuntimeError("the unit is not fitted yet: call fit() first")
-        check_channels(self.gain.shape[1], self.mass.shape[0], n_inputs, n_outputs, source)
+        n_out = self.mass.shape[0] * (2 if self.outputs == "state" else 1)
+        check_channels(self.gain.shape[1], n_out, n_inputs, n_outputs, source)
 
     def start(self, y_head: Any, u_head: Any = None) -> _MechanismState:
         """A state from measured angles ``y_head`` (h, n) and torques ``u_head`` (h - 1, m).
@@ -650,7 +669,9 @@ class MechanismHONU:
                 f"a head of {y2.shape[0]} samples needs {y2.shape[0] - 1} torques of {n_in} "
                 f"channels, got u_head {u2.shape}"
             )
-        state = _MechanismState(y2[:1], self.stencil)
+        state = _MechanismState(self._q(y2[:1]), self.stencil)
+        if self.outputs == "state":
+            state.v = y2[:1, state.q.shape[1] :]
         for k in range(1, y2.shape[0]):
             state.u_last = u2[k - 1 : k]
             state.u_hist.append(u2[k - 1])
@@ -669,6 +690,8 @@ class MechanismHONU:
         with np.errstate(all="ignore"):
             state.q, state.v = self._advance(state.q, state.v, ua)
         state.provisional = True
+        if self.outputs == "state":
+            return np.concatenate([state.q[0], state.v[0]])
         return state.q[0].copy()
 
     def observe(self, state: _MechanismState, y: Any) -> None:
@@ -678,6 +701,11 @@ class MechanismHONU:
         steps from the predicted velocity, or from the difference quotient).
         """
         y2 = np.asarray(y, dtype=float).reshape(1, -1)
+        if self.outputs == "state":  # angles and velocities measured: nothing to shoot
+            state.q, state.v = self._q(y2), y2[:, y2.shape[1] // 2 :]
+            state.provisional = False
+            state.y_hist.append(state.q[0])
+            return
         previous = state.q_prev if state.provisional else state.q
         v_start = state.v if state.provisional else None
         with np.errstate(all="ignore"):
@@ -701,7 +729,7 @@ class MechanismHONU:
         ``e = -q''_i - C_i . w_i`` its equation error. None until the stencil is full or
         when the torque changed inside it (the acceleration jumps there).
         """
-        window = [*list(state.y_hist)[1 - self.stencil :], np.asarray(y, float).reshape(-1)]
+        window = [*list(state.y_hist)[1 - self.stencil :], self._q(np.asarray(y, float).ravel())]
         inputs = list(state.u_hist)[1 - self.stencil :]
         if len(window) < self.stencil or len(inputs) < self.stencil - 1:
             return None
@@ -766,7 +794,7 @@ class MechanismHONU:
         return outs if many else outs[0]
 
     def _run(self, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
-        n_samples = u.shape[0]
+        n_samples, state = u.shape[0], self.outputs == "state"
         out = np.full((n_samples, y.shape[1]), np.nan)
         out[:2] = y[:2]
         if steps is None:  # the free run: one trajectory from the first two samples
@@ -777,8 +805,11 @@ class MechanismHONU:
         limit = 1e3 * (1.0 + float(np.max(np.abs(y[:n_samples]))))
         with np.errstate(all="ignore"):
             try:
-                q = y[origins]
-                v = self._initial_state(y[origins - 1], q, u[origins - 1])
+                q = self._q(y[origins])
+                if state:  # the velocity is measured
+                    v = y[origins, q.shape[1] :]
+                else:
+                    v = self._initial_state(y[origins - 1], q, u[origins - 1])
             except np.linalg.LinAlgError:
                 return out
             for s in range(1, steps + 1):
@@ -789,11 +820,12 @@ class MechanismHONU:
                     break
                 bad = ~(np.abs(q) < limit).all(axis=1)
                 q[bad], v[bad] = np.nan, np.nan
+                pred = np.concatenate([q, v], axis=1) if state else q
                 if origins[0] + s < n_samples and (s < steps or origins.size == 1):
-                    out[origins[0] + s] = q[0]  # start-up: the first trajectory
+                    out[origins[0] + s] = pred[0]  # start-up: the first trajectory
                 if s == steps:
                     ok = t < n_samples
-                    out[t[ok]] = q[ok]
+                    out[t[ok]] = pred[ok]
                 if origins.size == 1 and bad.all():
                     break
         return out

@@ -93,10 +93,10 @@ def test_divergence_guard_refuses_and_keeps_weights_and_state():
     assert not ok and w_new is w and adam_like.n_refused == 1
     rls = RLS()
     rls.reset((1, 2))
-    before = rls.state["R"].copy()
+    before = rls.state["unscaled_covariance"].copy()
     w_new, ok = rls.update(w, np.array([[np.inf, 1.0]]), np.array([1.0]))
     assert not ok
-    np.testing.assert_array_equal(rls.state["R"], before)
+    np.testing.assert_array_equal(rls.state["unscaled_covariance"], before)
 
 
 @pytest.mark.parametrize("learner", [GD(), NGD(), RLS(lam=0.99), Adam()])

@@ -162,7 +162,9 @@ def test_complex_units_round_trip(tmp_path, cls):
     loaded = HONU.load(unit.save(tmp_path / "unit.honu"))
     assert type(loaded) is cls and loaded.weights.dtype == np.complex128
     np.testing.assert_array_equal(loaded.weights, unit.weights)
-    np.testing.assert_array_equal(loaded.learner.state["R"], unit.learner.state["R"])
+    np.testing.assert_array_equal(
+        loaded.learner.state["unscaled_covariance"], unit.learner.state["unscaled_covariance"]
+    )
     np.testing.assert_array_equal(loaded.simulate(u, y), unit.simulate(u, y))
 
 
