@@ -155,13 +155,13 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
-    for r in records:
-        if r["suite"] == "rl" and r["status"] == "ok":
-            from benchmarks.rl import figure
+    rl_runs = [r["metrics"] for r in records if r["suite"] == "rl" and r["status"] == "ok"]
+    if rl_runs:
+        from benchmarks.rl import figure
 
-            made = figure(r["metrics"], out / "rl_return_vs_real_steps.png")
-            if made:
-                paths.append(made)
+        made = figure(rl_runs, out / "rl_return_vs_real_steps.png")
+        if made:
+            paths.append(made)
     scored = [r for r in records if r["status"] == "ok" and "free_run_nrmse" in r["metrics"]]
     if scored:
         fig, ax = plt.subplots(figsize=(7, max(3, 0.25 * len(scored))))

@@ -139,8 +139,13 @@ class _RandomPolicy:
         return self.rng.uniform(-1, 1, 1), None
 
 
-def figure(metrics: dict[str, Any], path: Path) -> Path | None:
-    """Return against real steps: the plant-trained curve and the model-trained point."""
+def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path | None:
+    """Return on the real plant against real steps used, for one run or one per seed.
+
+    Each seed's plant-trained agent is a curve (its return after each chunk of real
+    steps), its model-trained agent a star at the real steps the model was identified
+    from; the random policy's return is the floor.
+    """
     try:
         import matplotlib
 
@@ -148,26 +153,41 @@ def figure(metrics: dict[str, Any], path: Path) -> Path | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    curve = metrics["on_plant"]["curve"]
-    ax.plot(
-        [c["real_steps"] for c in curve],
-        [c["return"] for c in curve],
-        "o-",
-        label="trained on plant",
+    runs = [metrics] if isinstance(metrics, dict) else list(metrics)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, run in enumerate(runs):
+        color, seed = f"C{i}", run.get("seed", i)
+        curve = run["on_plant"]["curve"]
+        ax.plot(
+            [c["real_steps"] for c in curve],
+            [c["return"] for c in curve],
+            "o-",
+            color=color,
+            label=f"trained on the plant (seed {seed})",
+        )
+        model = run["on_model"]
+        ax.plot(
+            [model["real_steps"]],
+            [model["return"]],
+            "*",
+            color=color,
+            ms=16,
+            mec="k",
+            label=f"trained on the {run.get('model', 'HONU')} model, "
+            f"{model['agent_steps']} model steps (seed {seed})",
+        )
+    ax.axhline(
+        float(np.mean([r["random_policy_return"] for r in runs])),
+        color="grey",
+        ls=":",
+        label="random policy",
     )
-    ax.plot(
-        [metrics["on_model"]["real_steps"]],
-        [metrics["on_model"]["return"]],
-        "r*",
-        ms=12,
-        label="trained on the HONU model",
-    )
-    ax.axhline(metrics["random_policy_return"], color="grey", ls=":", label="random policy")
     ax.set_xlabel("real plant steps used")
-    ax.set_ylabel("return on the real plant")
-    ax.legend(fontsize=7)
+    ax.set_ylabel("mean return on the real plant (5 episodes)")
+    ax.set_title(f"{runs[0]['algo']} on the torsional pendulum: model-trained vs plant-trained")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

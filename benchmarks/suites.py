@@ -144,14 +144,17 @@ def units(size: str = "full") -> list[Task]:
             task = _unit_task("units", unit, learner, "static", plant, 0, *n_research)
             name = task.name + (f", output noise {noise:g}" if noise else "")
             tasks.append(Task("units", name, task.function, {**task.kwargs, "noise": noise}))
-    for seed in seeds:
+    for seed, model in product(seeds, ("CNU", "MECH")):
+        if size != "full" and model == "MECH":
+            continue  # its one-step observer reshoots the velocity: 15-25 ms a step here
         tasks.append(
             Task(
                 "units",
-                f"learning entropy on the payload switch (seed {seed})",
+                f"learning entropy on the payload switch, {model} (seed {seed})",
                 "benchmarks.online:payload_novelty",
                 {
                     "seed": seed,
+                    "model": model,
                     "n_steps": 4000 if size == "full" else 1500,
                     "switch_time": 20.0 if size == "full" else 12.0,
                     "window": 1000 if size == "full" else 300,
@@ -235,13 +238,15 @@ def rl(size: str = "full") -> list[Task]:
     kwargs = {"real_steps": 2000, "agent_steps": 15000, "checkpoints": 5}
     if size != "full":
         kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
+    seeds = (0, 1, 2) if size == "full" else (0,)
     return [
         Task(
             "rl",
-            "agent on the HONU model vs on the plant",
+            f"agent on the mechanism model vs on the plant (seed {seed})",
             "benchmarks.rl:model_vs_plant",
-            {**kwargs, "seed": 0},
+            {**kwargs, "seed": seed},
         )
+        for seed in seeds
     ]
 
 

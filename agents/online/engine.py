@@ -136,7 +136,7 @@ class OnlineIdentification:
 
         None until the episode has enough history for the model.
         """
-        prediction = self.unit_of(i).step(self.states[i], u)
+        prediction = self.units[0 if self.shared else i].step(self.states[i], u)
         self.pending[i] = prediction
         return prediction
 
@@ -146,7 +146,7 @@ class OnlineIdentification:
         Returns the identifier's info: prediction, error, running NRMSE, update count,
         whether this update was refused, the novelty score.
         """
-        k = self._owner(i)
+        k = 0 if self.shared else i
         model, learner, state = self.units[k], self.learners[k], self.states[i]
         prediction = self.pending[i]
         self.pending[i] = None
@@ -177,7 +177,7 @@ class OnlineIdentification:
             prediction=prediction,
             error=error,
             nrmse=self.scores[k].add(error, y),
-            n_updates=self.n_updates(i),
+            n_updates=0 if learner is None else learner.n_updates,
         )
         info["diverged"] = info["refused"] or not bool(np.all(np.isfinite(prediction)))
         if self.mode == "static":  # dynamic: the model's own prediction stays in its state

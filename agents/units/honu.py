@@ -451,13 +451,15 @@ class HONU:
     @property
     def parameters(self) -> np.ndarray:
         """The weights ``W`` (n_outputs, l) for online learners (the protocol's name)."""
-        return self.weights
+        if self._weights is None:
+            return self.weights  # raises, saying why
+        return self._weights
 
     @parameters.setter
     def parameters(self, value: np.ndarray) -> None:
         # the per-step path of the online engine: the array is taken, not copied
         arr = np.asarray(value, dtype=self.dtype)
-        if arr.shape != self.weights.shape or not np.isfinite(arr.sum()):
+        if self._weights is None or arr.shape != self._weights.shape or not np.isfinite(arr.sum()):
             raise ValueError(
                 f"parameters must be finite with shape {self.weights.shape}, got {arr.shape}"
             )
@@ -504,22 +506,23 @@ class HONU:
 
         None while the history is shorter than the lags (the state is then only fed).
         """
-        lags = self.lags
-        state.push_u(self._scale_u(np.asarray(u, dtype=self.dtype).reshape(lags.n_in)))
+        lags, scaling = self._lags, self.scaling  # the per-step path: no property calls
+        z = np.asarray(u, dtype=self.dtype).reshape(lags.n_in)
+        state.push_u(z if scaling is None else (z - scaling["u_mean"]) / scaling["u_std"])
         if state.n_y < lags.ny or state.n_u < lags.nu:
             state.pending = None
             return None
         x = lags.fill(np.empty(lags.n, dtype=self.dtype), state.y_buf, state.u_buf)
-        weights = self.weights
+        weights = self._weights
         yhat, direct = self.basis.step(x, weights)
         state.pending = (x, weights, yhat, direct)
         state.push_y(yhat)
         state.provisional = True
-        return self._outward(yhat)
+        return yhat.copy() if scaling is None else yhat * scaling["y_std"] + scaling["y_mean"]
 
     def observe(self, state: _StepState, y: Any) -> None:
         """The measured ``y`` replaces the last prediction in the history (or extends it)."""
-        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self.lags.n_out))
+        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self._lags.n_out))
         if state.provisional:
             state.y_buf[0] = z
             state.provisional = False
@@ -537,7 +540,7 @@ class HONU:
         x, weights_then, yhat, direct = state.pending
         if self._weights is not weights_then:
             yhat, direct = self.basis.step(x, self._weights)
-        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self.lags.n_out))
+        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self._lags.n_out))
         return direct, z - yhat
 
     # -- persistence -------------------------------------------------------------------

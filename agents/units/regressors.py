@@ -77,6 +77,7 @@ class Lags:
             raise ValueError("ny + nu must be >= 1: the unit needs at least one regressor")
         # fixed slices, read in every step of a free run
         object.__setattr__(self, "_y_slice", slice(1, 1 + self.ny * self.n_out))
+        object.__setattr__(self, "_n", 1 + self.ny * self.n_out + self.nu * self.n_in)
 
     @property
     def max_lag(self) -> int:
@@ -86,7 +87,7 @@ class Lags:
     @property
     def n(self) -> int:
         """Length of x, the constant included."""
-        return 1 + self.ny * self.n_out + self.nu * self.n_in
+        return self._n
 
     @property
     def y_slice(self) -> slice:
