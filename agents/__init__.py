@@ -1,6 +1,12 @@
-"""agents: HONU identification units and their online and batch learners.
+"""agents: identification models (HONU and its kin, mechanisms, tanks) and their learners.
 
 Knows nothing of ``honu_gym``: it works on any signals and any Gymnasium environment.
+Every model speaks one protocol (:class:`agents.Model`, :mod:`agents.core.protocol`), so
+the wrappers, the model environment and the trainers take any of them. The wings:
+``core`` (protocol, archive, results, checks), ``learners`` (online and batch),
+``units`` (HONU and its kin), ``models`` (mechanism, tanks), ``data`` (recording,
+offline training, loading any saved model), ``online`` (engine, wrappers, novelty, SB3
+callback, model environment); each uses only the ones before it.
 
 >>> from agents import CNU, NGD
 >>> CNU(ny=6, nu=4, n_inputs=1, n_outputs=1).n_weights  # C(11 + 3 - 1, 3)
@@ -12,8 +18,10 @@ unit in place of its plant (:class:`agents.online.model_env.ModelEnv`).
 
 import gymnasium as _gymnasium
 
+from agents.core.protocol import LinearInParameters, Model
 from agents.core.results import FitResult
 from agents.core.version import __version__ as __version__
+from agents.data.saved import load_model
 from agents.learners.batch import (
     ConjugateGradient,
     ForwardSelection,
@@ -42,6 +50,9 @@ __all__ = [
     "HONU",
     "HonuIdentifier",
     "LearningEntropy",
+    "LinearInParameters",
+    "Model",
+    "load_model",
     "LNU",
     "NGD",
     "QNU",
