@@ -26,115 +26,21 @@ faster or harder than its training (the thesis's open problem, SPEC section 6).
 from __future__ import annotations
 
 import time
-from collections import deque
 from typing import Any
 
 import numpy as np
-from scipy.signal import savgol_coeffs, savgol_filter
+from scipy.signal import savgol_filter
 
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_int, check_positive
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
-from agents.learners.batch import BatchedDifferences, LevenbergMarquardt, fit_batch
+from agents.learners.batch import LevenbergMarquardt
+from agents.models import mechanism_stream as stream
+from agents.models.mechanism_stream import MechanismState
+from agents.models.mechanism_windows import held_inputs, refine_on_windows
 from agents.units.polynomial import col, term_names
-from agents.units.regressors import as_2d, as_recordings, is_recording_list
-
-
-def _held(u: np.ndarray, half: int) -> np.ndarray:
-    """Samples k (N,) whose inputs ``u[k-half .. k+half-1]`` are one held value."""
-    steps = np.any(np.diff(u, axis=0) != 0, axis=1).astype(int)
-    changes = np.concatenate([[0], np.cumsum(steps)])  # segment index of every sample
-    k = np.arange(u.shape[0])
-    ok = (k >= half) & (k < u.shape[0] - half)
-    lo, hi = np.clip(k - half, 0, None), np.clip(k + half - 1, 0, u.shape[0] - 1)
-    return ok & (changes[lo] == changes[hi])
-
-
-class _MechanismState:
-    """One free run's state: angles and velocity (1, n), and the measured history."""
-
-    def __init__(self, y0: np.ndarray, stencil: int) -> None:
-        self.q, self.v, self.q_prev = y0, None, None
-        self.u_last: np.ndarray | None = None
-        self.provisional = False  # whether q is a prediction awaiting its measurement
-        self.y_hist: deque = deque([y0[0]], maxlen=stencil)  # measured angles, newest last
-        self.u_hist: deque = deque(maxlen=stencil)  # the torques applied, newest last
-
-
-class _FreeRunProblem(BatchedDifferences):
-    """Least squares on windowed free runs of a :class:`MechanismHONU` (for L-M).
-
-    The parameters are the unit's weights and every window's starting angle and velocity
-    (multiple shooting: a noisy measured start would otherwise bias the weights);
-    ``theta = [weights (p), starts (W, 2n)]``.
-    """
-
-    diverged_message = "the free run diverges at the current weights"
-
-    def __init__(self, unit, q0, v0, inputs, targets) -> None:
-        self.unit = unit
-        self.inputs, self.targets = inputs, targets  # (W, H, n_in), (W, H, n)
-        self.n_windows, self.n = q0.shape
-        self.starts0 = np.concatenate([q0, v0], axis=1).ravel()
-        self.n_residuals = targets.size
-        self.target_energy = 0.5 * float(np.sum(targets**2))
-        self.limit = 1e3 * (1.0 + float(np.max(np.abs(targets))))
-
-    def split(self, theta: np.ndarray):
-        """Weights (p,) and window starts (W, 2n) of a parameter vector."""
-        n_s = self.starts0.size
-        return theta[:-n_s], theta[-n_s:].reshape(self.n_windows, 2 * self.n)
-
-    def _runs(self, weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
-        """Free runs (P, W, H, n) of the windows for weight vectors (P, p), starts (P, W, 2n)."""
-        n_sets, n_win = weights.shape[0], self.n_windows
-        unpacked = tuple(np.repeat(a, n_win, axis=0) for a in self.unit._unpack(weights))
-        q = starts[..., : self.n].reshape(-1, self.n)
-        v = starts[..., self.n :].reshape(-1, self.n)
-        out = np.empty((n_sets * n_win, *self.targets.shape[1:]))
-        inputs = np.tile(self.inputs, (n_sets, 1, 1))  # (P * W, H, n_in), set-major like q
-        with np.errstate(all="ignore"):
-            for s in range(self.targets.shape[1]):
-                u = inputs[:, s]
-                try:
-                    q, v = self.unit._advance(q, v, u, unpacked)
-                except np.linalg.LinAlgError:  # a singular mass matrix somewhere
-                    out[:] = np.nan
-                    break
-                q = np.where(np.abs(q) < self.limit, q, np.nan)
-                out[:, s] = q
-        return out.reshape(n_sets, n_win, *self.targets.shape[1:])
-
-    def _normal_equations_at(self, theta: np.ndarray):
-        """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch.
-
-        A start coordinate moves only its own window, so one perturbed run per
-        coordinate serves every window at once.
-        """
-        weights, starts = self.split(theta)
-        p, n_win, n_c = weights.size, self.n_windows, 2 * self.n
-        h_w = 1e-6 * np.maximum(1.0, np.abs(weights))
-        h_s = 1e-6 * np.maximum(1.0, np.abs(starts))  # (W, 2n)
-        w_sets = np.vstack([weights, weights + np.diag(h_w), np.tile(weights, (n_c, 1))])
-        s_sets = np.repeat(starts[None], 1 + p + n_c, axis=0)
-        for c in range(n_c):
-            s_sets[1 + p + c, :, c] += h_s[:, c]
-        runs = self._runs(w_sets, s_sets)  # (P, W, H, n)
-        e = (self.targets - runs[0]).ravel()
-        if not np.all(np.isfinite(e)):
-            return np.inf, None, None
-        base = runs[0].reshape(1, -1)
-        jac_w = (runs[1 : 1 + p].reshape(p, -1) - base) / h_w[:, None]  # (p, n_res)
-        per_window = runs[0].reshape(n_win, -1).shape[1]
-        jac_s = np.zeros((n_win * n_c, n_win * per_window))
-        for c in range(n_c):
-            d = (runs[1 + p + c] - runs[0]).reshape(n_win, per_window) / h_s[:, [c]]
-            for w in range(n_win):
-                jac_s[w * n_c + c, w * per_window : (w + 1) * per_window] = d[w]
-        jac = np.vstack([jac_w, jac_s])
-        jac = np.where(np.isfinite(jac), jac, 0.0)  # a perturbation that diverges: no slope
-        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
+from agents.units.regressors import as_recordings, is_recording_list
 
 
 class MechanismHONU:
@@ -222,10 +128,9 @@ class MechanismHONU:
         self.gain: np.ndarray | None = None  # (n, n_in): B
         self.result: FitResult | None = None
         self.learner: Any = None  # the online learner adapting it (not saved)
-        self._coeffs: np.ndarray | None = None
 
-    def _stencil(self, y: np.ndarray, deriv: int) -> np.ndarray:
-        """The angles (deriv 0), velocities (1) or accelerations (2) by the stencil."""
+    def smooth(self, y: np.ndarray, deriv: int) -> np.ndarray:
+        """The angles (deriv 0), velocities (1) or accelerations (2) by the stencil (N, n)."""
         return savgol_filter(
             y, self.stencil, self.stencil_order, deriv=deriv, delta=self.dt, axis=0
         )
@@ -262,13 +167,13 @@ class MechanismHONU:
             raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
         return unit
 
-    def _q(self, y: np.ndarray) -> np.ndarray:
+    def angles_of(self, y: np.ndarray) -> np.ndarray:
         """The angles of output samples (..., n or 2n)."""
         return y[..., : y.shape[-1] // 2] if self.outputs == "state" else y
 
     def _recordings(self, u: Any, y: Any) -> list:
         """Validated recordings with the angles as outputs."""
-        return [(ui, self._q(yi)) for ui, yi in as_recordings(u, y)]
+        return [(ui, self.angles_of(yi)) for ui, yi in as_recordings(u, y)]
 
     # -- features ----------------------------------------------------------------------
     @staticmethod
@@ -424,8 +329,8 @@ class MechanismHONU:
                 raise ValueError(
                     f"a recording needs at least {self.stencil} samples, got {yi.shape[0]}"
                 )
-            v, a = self._stencil(yi, 1), self._stencil(yi, 2)
-            k = np.flatnonzero(_held(ui, half))
+            v, a = self.smooth(yi, 1), self.smooth(yi, 2)
+            k = np.flatnonzero(held_inputs(ui, half))
             rows_q.append(yi[k])
             rows_v.append(v[k])
             rows_a.append(a[k])
@@ -516,8 +421,11 @@ class MechanismHONU:
             return rhs / m[..., 0]
         return np.linalg.solve(m, rhs[..., None])[..., 0]
 
-    def _advance(self, q, v, u, weights=None):
-        """One sample period, RK4 with the input held (``substeps`` steps)."""
+    def advance(self, q, v, u, weights=None):
+        """Angles and velocities (B, n) one sample period later, the input held (RK4).
+
+        ``weights`` as :meth:`accelerations`; ``substeps`` RK4 steps per sample.
+        """
         h = self.dt / self.substeps
         for _ in range(self.substeps):
             a1 = self.accelerations(q, v, u, weights)
@@ -538,10 +446,11 @@ class MechanismHONU:
         free[np.arange(free.shape[0]), np.arange(free.shape[0]), 0] = False
         return free
 
-    def _pack(self) -> np.ndarray:
+    def pack_weights(self) -> np.ndarray:
+        """The fitted weights as one vector (the diagonal constants left out)."""
         return np.concatenate([self.mass[self._free()], self.bias.ravel(), self.gain.ravel()])
 
-    def _unpack(self, theta: np.ndarray):
+    def unpack_weights(self, theta: np.ndarray):
         """``(mass, bias, gain)`` of parameter vectors (P, n_theta), a leading axis P each."""
         free = self._free()
         n_m, n_b = int(free.sum()), self.bias.size
@@ -582,48 +491,11 @@ class MechanismHONU:
         learner = LevenbergMarquardt(max_epochs=20, tol=1e-6) if learner is None else learner
         if not isinstance(learner, LevenbergMarquardt):
             raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
-        half = self.stencil // 2
-        starts_q, starts_v, inputs, targets = [], [], [], []
-        for ui, yi in self._recordings(u, y):
-            if yi.shape[0] < self.stencil:
-                continue  # too short to smooth a starting state
-            q, v = self._stencil(yi, 0), self._stencil(yi, 1)
-            held = _held(ui, half)
-            k = half
-            while k + horizon < yi.shape[0]:
-                if held[k]:
-                    starts_q.append(q[k])
-                    starts_v.append(v[k])
-                    inputs.append(ui[k : k + horizon])
-                    targets.append(yi[k + 1 : k + horizon + 1])
-                    k += horizon
-                else:
-                    k += 1
-        if not starts_q:
-            raise ValueError(
-                f"no window of {horizon} samples starts inside a held input: use a shorter horizon"
-            )
-        problem = _FreeRunProblem(
-            self, np.array(starts_q), np.array(starts_v), np.array(inputs), np.array(targets)
-        )
-        start = np.concatenate([self._pack(), problem.starts0])
-        try:
-            result = fit_batch(problem, start, [learner])
-        except FloatingPointError:  # the starting weights already diverge on a window
-            result = FitResult(theta=start, status="diverged", loss=[np.inf])
-            result.message = (
-                f"the free run of the current weights diverges on a window of {horizon} "
-                "samples: weights unchanged (try a shorter horizon first)"
-            )
-        result.theta = problem.split(result.theta)[0]  # the window starts are not kept
-        result.thetas = [problem.split(t)[0] for t in result.thetas]
-        self.mass, self.bias, self.gain = (a[0] for a in self._unpack(result.theta[None]))
-        result.mode = "dynamic"
-        result.learners = [f"L-M on the free-run error, windows of {horizon}"]
+        result = refine_on_windows(self, self._recordings(u, y), horizon, learner)
         self.result = result
         return result
 
-    def _initial_state(self, y0, y1, u0, iterations: int = 6, v_start=None):
+    def shoot_velocity(self, y0, y1, u0, iterations: int = 6, v_start=None):
         """Velocities at the second sample: shoot from ``y0`` so the model reaches ``y1``.
 
         Gauss-Newton on the initial velocity (finite-difference Jacobian, n x n per
@@ -634,15 +506,15 @@ class MechanismHONU:
         n = y0.shape[1]
         eps = 1e-6
         for _ in range(iterations):
-            q1, _ = self._advance(y0, v0, u0)
+            q1, _ = self.advance(y0, v0, u0)
             r = q1 - y1
             jac = np.empty((y0.shape[0], n, n))
             for j in range(n):
                 dv = np.zeros(n)
                 dv[j] = eps
-                jac[:, :, j] = (self._advance(y0, v0 + dv, u0)[0] - q1) / eps
+                jac[:, :, j] = (self.advance(y0, v0 + dv, u0)[0] - q1) / eps
             v0 = v0 - np.linalg.solve(jac, r[..., None])[..., 0]
-        return self._advance(y0, v0, u0)[1]
+        return self.advance(y0, v0, u0)[1]
 
     # -- the step API (agents.core.protocol) --------------------------------------------
     def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
@@ -652,108 +524,26 @@ class MechanismHONU:
         n_out = self.mass.shape[0] * (2 if self.outputs == "state" else 1)
         check_channels(self.gain.shape[1], n_out, n_inputs, n_outputs, source)
 
-    def start(self, y_head: Any, u_head: Any = None) -> _MechanismState:
+    def start(self, y_head: Any, u_head: Any = None) -> MechanismState:
         """A state from measured angles ``y_head`` (h, n) and torques ``u_head`` (h - 1, m).
 
         Two samples fix the angle and velocity (shooting, as :meth:`simulate`); a head of
         one gives a state whose :meth:`step` returns None until :meth:`observe` adds one.
-        ``u_head`` None: zero torque.
+        ``u_head`` None: zero torque. With ``outputs="state"`` one sample is enough.
         """
-        if self.mass is None:
-            raise RuntimeError("the unit is not fitted yet: call fit() first")
-        y2 = as_2d("y_head", y_head, float)
-        n_in = self.gain.shape[1]
-        u2 = np.zeros((y2.shape[0] - 1, n_in)) if u_head is None else as_2d("u_head", u_head, float)
-        if u2.shape[0] < y2.shape[0] - 1 or u2.shape[1] != n_in:
-            raise ValueError(
-                f"a head of {y2.shape[0]} samples needs {y2.shape[0] - 1} torques of {n_in} "
-                f"channels, got u_head {u2.shape}"
-            )
-        state = _MechanismState(self._q(y2[:1]), self.stencil)
-        if self.outputs == "state":
-            state.v = y2[:1, state.q.shape[1] :]
-        for k in range(1, y2.shape[0]):
-            state.u_last = u2[k - 1 : k]
-            state.u_hist.append(u2[k - 1])
-            self.observe(state, y2[k])
-        return state
+        return stream.start(self, y_head, u_head)
 
-    def step(self, state: _MechanismState, u: Any) -> np.ndarray | None:
+    def step(self, state: MechanismState, u: Any) -> np.ndarray | None:
         """Advance angle and (hidden) velocity one sample under torque ``u`` (held)."""
-        ua = np.asarray(u, dtype=float).reshape(1, -1)
-        state.u_last = ua
-        state.u_hist.append(ua[0])
-        if state.v is None:
-            state.provisional = False
-            return None
-        state.q_prev = state.q
-        with np.errstate(all="ignore"):
-            state.q, state.v = self._advance(state.q, state.v, ua)
-        state.provisional = True
-        if self.outputs == "state":
-            return np.concatenate([state.q[0], state.v[0]])
-        return state.q[0].copy()
+        return stream.step(self, state, u)
 
-    def observe(self, state: _MechanismState, y: Any) -> None:
-        """The measured angles replace the prediction; the velocity is shot anew to reach them.
+    def observe(self, state: MechanismState, y: Any) -> None:
+        """The measured angles replace the prediction; the velocity is shot anew to reach them."""
+        stream.observe(self, state, y)
 
-        Shooting from the previous angles under the held torque (three Gauss-Newton
-        steps from the predicted velocity, or from the difference quotient).
-        """
-        y2 = np.asarray(y, dtype=float).reshape(1, -1)
-        if self.outputs == "state":  # angles and velocities measured: nothing to shoot
-            state.q, state.v = self._q(y2), y2[:, y2.shape[1] // 2 :]
-            state.provisional = False
-            state.y_hist.append(state.q[0])
-            return
-        previous = state.q_prev if state.provisional else state.q
-        v_start = state.v if state.provisional else None
-        with np.errstate(all="ignore"):
-            try:
-                iterations = 3 if v_start is not None else 6
-                state.v = self._initial_state(
-                    previous, y2, state.u_last, iterations=iterations, v_start=v_start
-                )
-            except np.linalg.LinAlgError:
-                state.v = np.full_like(y2, np.nan)
-        state.q = y2
-        state.provisional = False
-        state.y_hist.append(y2[0])
-
-    def adaptation(self, state: _MechanismState, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(C, e)`` of the inverse dynamics at the stencil's centre, for online learners.
-
-        The last ``stencil`` measured angles (``y`` the newest) give the centre sample's
-        velocity and acceleration by the fit's Savitzky-Golay stencil, so the row lags the
-        plant by ``stencil // 2`` samples. ``C`` is :meth:`design`'s row of each joint and
-        ``e = -q''_i - C_i . w_i`` its equation error. None until the stencil is full or
-        when the torque changed inside it (the acceleration jumps there).
-        """
-        window = [*list(state.y_hist)[1 - self.stencil :], self._q(np.asarray(y, float).ravel())]
-        inputs = list(state.u_hist)[1 - self.stencil :]
-        if len(window) < self.stencil or len(inputs) < self.stencil - 1:
-            return None
-        if any(np.any(u_k != inputs[0]) for u_k in inputs[1:]):
-            return None
-        win = np.array(window)  # (stencil, n)
-        coeffs = self._centre_coefficients()
-        q, v, a = win[self.stencil // 2][None], (coeffs[0] @ win)[None], (coeffs[1] @ win)[None]
-        rows = self.design(q, v, a, inputs[0][None])[0]  # (n, p)
-        e = -a[0] - np.einsum("ip,ip->i", rows, self.parameters)
-        return rows, e
-
-    def _centre_coefficients(self) -> np.ndarray:
-        """Savitzky-Golay weights (2, stencil) of the centre's velocity and acceleration."""
-        if self._coeffs is None:
-            self._coeffs = np.array(
-                [
-                    savgol_coeffs(
-                        self.stencil, self.stencil_order, deriv=d, delta=self.dt, use="dot"
-                    )
-                    for d in (1, 2)
-                ]
-            )
-        return self._coeffs
+    def adaptation(self, state: MechanismState, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(C, e)`` of the inverse dynamics at the stencil centre (``mechanism_stream``)."""
+        return stream.adaptation(self, state, y)
 
     # -- prediction --------------------------------------------------------------------
     def simulate(self, u: Any, y: Any) -> np.ndarray:
@@ -805,17 +595,17 @@ class MechanismHONU:
         limit = 1e3 * (1.0 + float(np.max(np.abs(y[:n_samples]))))
         with np.errstate(all="ignore"):
             try:
-                q = self._q(y[origins])
+                q = self.angles_of(y[origins])
                 if state:  # the velocity is measured
                     v = y[origins, q.shape[1] :]
                 else:
-                    v = self._initial_state(y[origins - 1], q, u[origins - 1])
+                    v = self.shoot_velocity(y[origins - 1], q, u[origins - 1])
             except np.linalg.LinAlgError:
                 return out
             for s in range(1, steps + 1):
                 t = origins + s  # trajectories predict y[t] after s steps
                 try:
-                    q, v = self._advance(q, v, u[np.minimum(t - 1, n_samples - 1)])
+                    q, v = self.advance(q, v, u[np.minimum(t - 1, n_samples - 1)])
                 except np.linalg.LinAlgError:  # a singular fitted mass matrix
                     break
                 bad = ~(np.abs(q) < limit).all(axis=1)

@@ -1,0 +1,135 @@
+"""The mechanism unit's step API and its online regressor rows (agents.core.protocol).
+
+A state holds the angles and the (hidden, or with ``outputs="state"`` measured) velocity,
+and the last ``stencil`` measured angles and torques, from which :func:`adaptation`
+forms the inverse-dynamics rows an online learner adapts the weights with.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.signal import savgol_coeffs
+
+from agents.units.regressors import as_2d
+
+if TYPE_CHECKING:
+    from agents.models.mechanism import MechanismHONU
+
+
+class MechanismState:
+    """One free run's state: angles and velocity (1, n), and the measured history."""
+
+    def __init__(self, y0: np.ndarray, stencil: int) -> None:
+        self.q, self.v, self.q_prev = y0, None, None
+        self.u_last: np.ndarray | None = None
+        self.provisional = False  # whether q is a prediction awaiting its measurement
+        self.y_hist: deque = deque([y0[0]], maxlen=stencil)  # measured angles, newest last
+        self.u_hist: deque = deque(maxlen=stencil)  # the torques applied, newest last
+
+
+def start(unit: MechanismHONU, y_head: Any, u_head: Any = None) -> MechanismState:
+    """A state from measured angles ``y_head`` (h, n) and torques ``u_head`` (h - 1, m).
+
+    Two samples fix the angle and velocity (shooting, as ``simulate``); a head of one
+    gives a state whose :func:`step` returns None until :func:`observe` adds one.
+    ``u_head`` None: zero torque.
+    """
+    if unit.mass is None:
+        raise RuntimeError("the unit is not fitted yet: call fit() first")
+    y2 = as_2d("y_head", y_head, float)
+    n_in = unit.gain.shape[1]
+    u2 = np.zeros((y2.shape[0] - 1, n_in)) if u_head is None else as_2d("u_head", u_head, float)
+    if u2.shape[0] < y2.shape[0] - 1 or u2.shape[1] != n_in:
+        raise ValueError(
+            f"a head of {y2.shape[0]} samples needs {y2.shape[0] - 1} torques of {n_in} "
+            f"channels, got u_head {u2.shape}"
+        )
+    state = MechanismState(unit.angles_of(y2[:1]), unit.stencil)
+    if unit.outputs == "state":
+        state.v = y2[:1, state.q.shape[1] :]
+    for k in range(1, y2.shape[0]):
+        state.u_last = u2[k - 1 : k]
+        state.u_hist.append(u2[k - 1])
+        unit.observe(state, y2[k])
+    return state
+
+
+def step(unit: MechanismHONU, state: MechanismState, u: Any) -> np.ndarray | None:
+    """Advance angle and (hidden) velocity one sample under torque ``u`` (held)."""
+    ua = np.asarray(u, dtype=float).reshape(1, -1)
+    state.u_last = ua
+    state.u_hist.append(ua[0])
+    if state.v is None:
+        state.provisional = False
+        return None
+    state.q_prev = state.q
+    with np.errstate(all="ignore"):
+        state.q, state.v = unit.advance(state.q, state.v, ua)
+    state.provisional = True
+    if unit.outputs == "state":
+        return np.concatenate([state.q[0], state.v[0]])
+    return state.q[0].copy()
+
+
+def observe(unit: MechanismHONU, state: MechanismState, y: Any) -> None:
+    """The measured angles replace the prediction; the velocity is shot anew to reach them.
+
+    Shooting from the previous angles under the held torque (three Gauss-Newton
+    steps from the predicted velocity, or from the difference quotient).
+    """
+    y2 = np.asarray(y, dtype=float).reshape(1, -1)
+    if unit.outputs == "state":  # angles and velocities measured: nothing to shoot
+        state.q, state.v = unit.angles_of(y2), y2[:, y2.shape[1] // 2 :]
+        state.provisional = False
+        state.y_hist.append(state.q[0])
+        return
+    previous = state.q_prev if state.provisional else state.q
+    v_start = state.v if state.provisional else None
+    with np.errstate(all="ignore"):
+        try:
+            iterations = 3 if v_start is not None else 6
+            state.v = unit.shoot_velocity(
+                previous, y2, state.u_last, iterations=iterations, v_start=v_start
+            )
+        except np.linalg.LinAlgError:
+            state.v = np.full_like(y2, np.nan)
+    state.q = y2
+    state.provisional = False
+    state.y_hist.append(y2[0])
+
+
+def adaptation(
+    unit: MechanismHONU, state: MechanismState, y: Any
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(C, e)`` of the inverse dynamics at the stencil's centre, for online learners.
+
+    The last ``stencil`` measured angles (``y`` the newest) give the centre sample's
+    velocity and acceleration by the fit's Savitzky-Golay stencil, so the row lags the
+    plant by ``stencil // 2`` samples. ``C`` is :meth:`design`'s row of each joint and
+    ``e = -q''_i - C_i . w_i`` its equation error. None until the stencil is full or
+    when the torque changed inside it (the acceleration jumps there).
+    """
+    window = [*list(state.y_hist)[1 - unit.stencil :], unit.angles_of(np.asarray(y, float).ravel())]
+    inputs = list(state.u_hist)[1 - unit.stencil :]
+    if len(window) < unit.stencil or len(inputs) < unit.stencil - 1:
+        return None
+    if any(np.any(u_k != inputs[0]) for u_k in inputs[1:]):
+        return None
+    win = np.array(window)  # (stencil, n)
+    coeffs = centre_coefficients(unit.stencil, unit.stencil_order, unit.dt)
+    q, v, a = win[unit.stencil // 2][None], (coeffs[0] @ win)[None], (coeffs[1] @ win)[None]
+    rows = unit.design(q, v, a, inputs[0][None])[0]  # (n, p)
+    e = -a[0] - np.einsum("ip,ip->i", rows, unit.parameters)
+    return rows, e
+
+
+@lru_cache(maxsize=32)
+def centre_coefficients(stencil: int, order: int, dt: float) -> np.ndarray:
+    """Savitzky-Golay weights (2, stencil) of the centre's velocity and acceleration."""
+    coeffs = np.array([savgol_coeffs(stencil, order, deriv=d, delta=dt, use="dot") for d in (1, 2)])
+    coeffs.setflags(write=False)
+    return coeffs

@@ -1,0 +1,149 @@
+"""The mechanism unit's output-error refinement: free runs of windows, fitted by L-M.
+
+The records are cut into windows that start inside held inputs (where the smoothed
+velocity is sound); every window is simulated from its own fitted start (multiple
+shooting), all windows and all perturbed weight sets in one batch.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.core.results import FitResult
+from agents.learners.batch import BatchedDifferences, LevenbergMarquardt, fit_batch
+
+
+def held_inputs(u: np.ndarray, half: int) -> np.ndarray:
+    """Samples k (N,) whose inputs ``u[k-half .. k+half-1]`` are one held value."""
+    steps = np.any(np.diff(u, axis=0) != 0, axis=1).astype(int)
+    changes = np.concatenate([[0], np.cumsum(steps)])  # segment index of every sample
+    k = np.arange(u.shape[0])
+    ok = (k >= half) & (k < u.shape[0] - half)
+    lo, hi = np.clip(k - half, 0, None), np.clip(k + half - 1, 0, u.shape[0] - 1)
+    return ok & (changes[lo] == changes[hi])
+
+
+class WindowedFreeRun(BatchedDifferences):
+    """Least squares on windowed free runs of a :class:`MechanismHONU` (for L-M).
+
+    The parameters are the unit's weights and every window's starting angle and velocity
+    (multiple shooting: a noisy measured start would otherwise bias the weights);
+    ``theta = [weights (p), starts (W, 2n)]``.
+    """
+
+    diverged_message = "the free run diverges at the current weights"
+
+    def __init__(self, unit, q0, v0, inputs, targets) -> None:
+        self.unit = unit
+        self.inputs, self.targets = inputs, targets  # (W, H, n_in), (W, H, n)
+        self.n_windows, self.n = q0.shape
+        self.starts0 = np.concatenate([q0, v0], axis=1).ravel()
+        self.n_residuals = targets.size
+        self.target_energy = 0.5 * float(np.sum(targets**2))
+        self.limit = 1e3 * (1.0 + float(np.max(np.abs(targets))))
+
+    def split(self, theta: np.ndarray):
+        """Weights (p,) and window starts (W, 2n) of a parameter vector."""
+        n_s = self.starts0.size
+        return theta[:-n_s], theta[-n_s:].reshape(self.n_windows, 2 * self.n)
+
+    def _runs(self, weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """Free runs (P, W, H, n) of the windows for weight vectors (P, p), starts (P, W, 2n)."""
+        n_sets, n_win = weights.shape[0], self.n_windows
+        unpacked = tuple(np.repeat(a, n_win, axis=0) for a in self.unit.unpack_weights(weights))
+        q = starts[..., : self.n].reshape(-1, self.n)
+        v = starts[..., self.n :].reshape(-1, self.n)
+        out = np.empty((n_sets * n_win, *self.targets.shape[1:]))
+        inputs = np.tile(self.inputs, (n_sets, 1, 1))  # (P * W, H, n_in), set-major like q
+        with np.errstate(all="ignore"):
+            for s in range(self.targets.shape[1]):
+                u = inputs[:, s]
+                try:
+                    q, v = self.unit.advance(q, v, u, unpacked)
+                except np.linalg.LinAlgError:  # a singular mass matrix somewhere
+                    out[:] = np.nan
+                    break
+                q = np.where(np.abs(q) < self.limit, q, np.nan)
+                out[:, s] = q
+        return out.reshape(n_sets, n_win, *self.targets.shape[1:])
+
+    def _normal_equations_at(self, theta: np.ndarray):
+        """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch.
+
+        A start coordinate moves only its own window, so one perturbed run per
+        coordinate serves every window at once.
+        """
+        weights, starts = self.split(theta)
+        p, n_win, n_c = weights.size, self.n_windows, 2 * self.n
+        h_w = 1e-6 * np.maximum(1.0, np.abs(weights))
+        h_s = 1e-6 * np.maximum(1.0, np.abs(starts))  # (W, 2n)
+        w_sets = np.vstack([weights, weights + np.diag(h_w), np.tile(weights, (n_c, 1))])
+        s_sets = np.repeat(starts[None], 1 + p + n_c, axis=0)
+        for c in range(n_c):
+            s_sets[1 + p + c, :, c] += h_s[:, c]
+        runs = self._runs(w_sets, s_sets)  # (P, W, H, n)
+        e = (self.targets - runs[0]).ravel()
+        if not np.all(np.isfinite(e)):
+            return np.inf, None, None
+        base = runs[0].reshape(1, -1)
+        jac_w = (runs[1 : 1 + p].reshape(p, -1) - base) / h_w[:, None]  # (p, n_res)
+        per_window = runs[0].reshape(n_win, -1).shape[1]
+        jac_s = np.zeros((n_win * n_c, n_win * per_window))
+        for c in range(n_c):
+            d = (runs[1 + p + c] - runs[0]).reshape(n_win, per_window) / h_s[:, [c]]
+            for w in range(n_win):
+                jac_s[w * n_c + c, w * per_window : (w + 1) * per_window] = d[w]
+        jac = np.vstack([jac_w, jac_s])
+        jac = np.where(np.isfinite(jac), jac, 0.0)  # a perturbation that diverges: no slope
+        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
+
+
+def refine_on_windows(
+    unit: Any, recordings: list, horizon: int, learner: LevenbergMarquardt
+) -> FitResult:
+    """Fit ``unit``'s weights on the free-run error of windows of ``horizon`` samples.
+
+    ``recordings``: (u (N, m), q (N, n)) pairs. The unit keeps the fitted weights (its
+    own if the first run already diverges: status ``"diverged"``).
+    """
+    half = unit.stencil // 2
+    starts_q, starts_v, inputs, targets = [], [], [], []
+    for ui, yi in recordings:
+        if yi.shape[0] < unit.stencil:
+            continue  # too short to smooth a starting state
+        q, v = unit.smooth(yi, 0), unit.smooth(yi, 1)
+        held = held_inputs(ui, half)
+        k = half
+        while k + horizon < yi.shape[0]:
+            if held[k]:
+                starts_q.append(q[k])
+                starts_v.append(v[k])
+                inputs.append(ui[k : k + horizon])
+                targets.append(yi[k + 1 : k + horizon + 1])
+                k += horizon
+            else:
+                k += 1
+    if not starts_q:
+        raise ValueError(
+            f"no window of {horizon} samples starts inside a held input: use a shorter horizon"
+        )
+    problem = WindowedFreeRun(
+        unit, np.array(starts_q), np.array(starts_v), np.array(inputs), np.array(targets)
+    )
+    start = np.concatenate([unit.pack_weights(), problem.starts0])
+    try:
+        result = fit_batch(problem, start, [learner])
+    except FloatingPointError:  # the starting weights already diverge on a window
+        result = FitResult(theta=start, status="diverged", loss=[np.inf])
+        result.message = (
+            f"the free run of the current weights diverges on a window of {horizon} "
+            "samples: weights unchanged (try a shorter horizon first)"
+        )
+    result.theta = problem.split(result.theta)[0]  # the window starts are not kept
+    result.thetas = [problem.split(t)[0] for t in result.thetas]
+    unit.mass, unit.bias, unit.gain = (a[0] for a in unit.unpack_weights(result.theta[None]))
+    result.mode = "dynamic"
+    result.learners = [f"L-M on the free-run error, windows of {horizon}"]
+    return result
