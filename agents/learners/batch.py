@@ -1,7 +1,7 @@
 """Batch learners: Levenberg-Marquardt and conjugate gradient (SPEC section 3).
 
-One front door, :func:`fit_batch`, validates the problem and runs the learners in order
-(the thesis runs L-M for some epochs, then CG); every learner returns the same
+One front door, :func:`agents.learners.front.fit_batch`, validates the problem and runs
+the learners in order (the thesis runs L-M for some epochs, then CG); every learner returns the same
 :class:`agents.core.results.FitResult` (weights, loss and weights per epoch, status, message).
 
 A problem supplies, for flattened weights ``theta`` (P,):
@@ -15,7 +15,6 @@ recurrent recursion each epoch.
 
 from __future__ import annotations
 
-import time
 from typing import Any, Protocol
 
 import numpy as np
@@ -264,185 +263,6 @@ class ConjugateGradient:
         result.theta = theta
         result.n_epochs += epochs
         result.learners.append(f"ConjugateGradient({epochs} epochs)")
-
-
-def _linear_data(problem: Problem, learner: Any) -> tuple[np.ndarray, np.ndarray]:
-    """``(Phi, Y)`` of a static problem linear in its weights, for the sparse learners."""
-    if not hasattr(problem, "phi") or not getattr(problem, "linear", False):
-        raise ValueError(
-            f"{type(learner).__name__} needs a unit linear in its weights, static mode"
-        )
-    return problem.phi, problem.targets
-
-
-class SequentialThreshold:
-    """Sequentially thresholded least squares (STLSQ, as SINDy's), for sparse units.
-
-    Solve least squares, drop every term whose contribution ``|w_j| rms(phi_j)`` is below
-    ``threshold * std(y)``, solve again on the terms kept, until the support stops
-    changing. Scale-free (contributions, not raw weights). Static units linear in their
-    weights only. The support is kept in ``result.support``; ``HONU.fit`` then trains only
-    those weights in a later dynamic fit (``unit.trainable``).
-
-    Parameters
-    ----------
-    threshold : float
-        Relative contribution below which a term is dropped.
-    max_iter : int
-        Solve-and-threshold rounds at most.
-    """
-
-    requires_linear = True
-
-    def __init__(self, threshold: float = 1e-3, max_iter: int = 20) -> None:
-        self.threshold = check_positive("threshold", threshold)
-        self.max_iter = check_int("max_iter", max_iter)
-
-    def hyperparameters(self) -> dict[str, Any]:
-        """The constructor arguments."""
-        return {"threshold": self.threshold, "max_iter": self.max_iter}
-
-    def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
-        """Fit the sparse least-squares weights; appends one epoch per round."""
-        phi, targets = _linear_data(problem, self)
-        rms = np.sqrt(np.mean(np.abs(phi) ** 2, axis=0))
-        w = np.zeros((targets.shape[1], phi.shape[1]), dtype=np.result_type(phi, targets))
-        support = np.ones(w.shape, dtype=bool)
-        rounds = 0
-        while rounds < self.max_iter:
-            rounds += 1
-            for o in range(targets.shape[1]):
-                cols = np.flatnonzero(support[o])
-                w[o] = 0.0
-                if cols.size:
-                    w[o, cols] = np.linalg.lstsq(phi[:, cols], targets[:, o], rcond=None)[0]
-            scale = np.std(targets, axis=0)[:, None]
-            keep = np.abs(w) * rms[None, :] >= self.threshold * np.where(scale > 0, scale, 1.0)
-            keep &= support
-            result.thetas.append(w.ravel().copy())
-            result.loss.append(2.0 * problem.loss(w.ravel()) / problem.n_residuals)
-            if np.array_equal(keep, support):
-                break
-            support = keep
-        result.theta = w.ravel().copy()
-        result.support = support.ravel().copy()
-        result.n_epochs += rounds
-        result.status, result.message = "converged", f"STLSQ: {int(support.sum())} terms kept"
-        result.learners.append(f"SequentialThreshold({rounds} rounds)")
-
-
-class ForwardSelection:
-    """Forward selection of terms (orthogonal least squares, as FROLS), for sparse units.
-
-    Per output, start with no term; at each step add the term that lowers the residual
-    the most, measured on its part orthogonal to the terms already chosen (modified
-    Gram-Schmidt: ``gain_j = (p_j . r)^2 / (p_j . p_j)``), and stop at ``max_terms`` or
-    when the information criterion ``N ln(RSS / N) + c k`` stops falling (Schwarz's
-    BIC, ``c = ln N``: consistent, it finds a true sparse support as N grows; Akaike's
-    AIC, ``c = 2``: keeps more small terms). The chosen terms'
-    weights are then solved by least squares. Static units linear in their weights only;
-    the support is kept in ``result.support``, as :class:`SequentialThreshold` does.
-
-    Parameters
-    ----------
-    max_terms : int, optional
-        Terms per output at most (default: all).
-    criterion : {"bic", "aic", None}
-        Stop when a term no longer pays for itself by this criterion; None adds terms
-        until ``max_terms``.
-    """
-
-    requires_linear = True
-
-    def __init__(self, max_terms: int | None = None, criterion: str | None = "bic") -> None:
-        self.max_terms = None if max_terms is None else check_int("max_terms", max_terms)
-        if criterion not in ("bic", "aic", None):
-            raise ValueError(f"criterion must be 'bic', 'aic' or None, got {criterion!r}")
-        self.criterion = criterion
-
-    def hyperparameters(self) -> dict[str, Any]:
-        """The constructor arguments."""
-        return {"max_terms": self.max_terms, "criterion": self.criterion}
-
-    def _select(self, phi: np.ndarray, y: np.ndarray) -> list[int]:
-        """The chosen columns of ``phi`` for target ``y``, in the order chosen."""
-        n, n_terms = phi.shape
-        p = phi.astype(np.result_type(phi, y), copy=True)  # columns made orthogonal as we go
-        norms0 = np.sum(np.abs(p) ** 2, axis=0)
-        r = y.copy()
-        chosen: list[int] = []
-        limit = min(self.max_terms or n_terms, n_terms, n - 1)
-        penalty = np.log(n) if self.criterion == "bic" else 2.0
-        score = n * np.log(max(float(np.vdot(r, r).real), 1e-300) / n)
-        while len(chosen) < limit:
-            norms = np.sum(np.abs(p) ** 2, axis=0)
-            usable = norms > 1e-12 * np.maximum(norms0, 1e-300)  # not in the span already
-            usable[chosen] = False
-            if not usable.any():
-                break
-            gains = np.where(usable, np.abs(p.conj().T @ r) ** 2 / np.where(usable, norms, 1), -1)
-            j = int(np.argmax(gains))
-            q = p[:, j] / np.sqrt(norms[j])
-            new_r = r - q * np.vdot(q, r)
-            rss = float(np.vdot(new_r, new_r).real)
-            new_score = n * np.log(max(rss, 1e-300) / n) + penalty * (len(chosen) + 1)
-            if self.criterion is not None and new_score >= score:
-                break
-            chosen.append(j)
-            r, score = new_r, new_score
-            p -= np.outer(q, q.conj() @ p)  # the other columns, orthogonal to q
-        return chosen
-
-    def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
-        """Select terms and solve their weights; one epoch per output."""
-        phi, targets = _linear_data(problem, self)
-        w = np.zeros((targets.shape[1], phi.shape[1]), dtype=np.result_type(phi, targets))
-        support = np.zeros(w.shape, dtype=bool)
-        for o in range(targets.shape[1]):
-            cols = self._select(phi, targets[:, o])
-            if cols:
-                w[o, cols] = np.linalg.lstsq(phi[:, cols], targets[:, o], rcond=None)[0]
-            support[o, cols] = True
-            result.thetas.append(w.ravel().copy())
-            result.loss.append(2.0 * problem.loss(w.ravel()) / problem.n_residuals)
-        result.theta = w.ravel().copy()
-        result.support = support.ravel().copy()
-        result.n_epochs += targets.shape[1]
-        result.status = "converged"
-        result.message = f"forward selection: {int(support.sum())} of {support.size} terms"
-        result.learners.append(f"ForwardSelection({self.criterion or 'max_terms'})")
-
-
-BATCH_LEARNERS = {
-    cls.__name__: cls
-    for cls in (LevenbergMarquardt, ConjugateGradient, SequentialThreshold, ForwardSelection)
-}
-
-
-def fit_batch(problem: Problem, theta0: np.ndarray, learners: list) -> FitResult:
-    """Run batch ``learners`` in order from ``theta0`` on ``problem``.
-
-    Validates the start and the problem's shapes first; returns one :class:`FitResult`
-    whose history spans all learners.
-    """
-    theta0 = np.asarray(theta0)
-    if theta0.ndim != 1 or not np.all(np.isfinite(theta0)):
-        raise ValueError(f"theta0 must be a finite vector, got shape {theta0.shape}")
-    for learner in learners:
-        if not isinstance(learner, tuple(BATCH_LEARNERS.values())):
-            raise TypeError(
-                f"batch learners must be {', '.join(BATCH_LEARNERS)}, got {type(learner).__name__}"
-            )
-    start = time.perf_counter()
-    loss0 = problem.loss(theta0)
-    result = FitResult(theta=theta0.copy(), loss=[2.0 * loss0 / problem.n_residuals])
-    result.thetas.append(theta0.copy())
-    for learner in learners:
-        learner.run(problem, result.theta, result)
-    if not np.isfinite(result.loss[-1]):
-        result.status, result.message = "diverged", "the loss is not finite"
-    result.seconds = time.perf_counter() - start
-    return result
 
 
 class StaticProblem:

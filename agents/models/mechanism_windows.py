@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from agents.core.results import FitResult
-from agents.learners.batch import BatchedDifferences, LevenbergMarquardt, fit_batch
+from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
+from agents.learners.front import fit_batch
 
 
 def held_inputs(u: np.ndarray, half: int) -> np.ndarray:

@@ -39,11 +39,8 @@ from agents.core.integrators import rk4_step
 from agents.core.progress import Progress
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
-from agents.learners.batch import (
-    BatchedDifferences,
-    LevenbergMarquardt,
-    fit_batch,
-)
+from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
+from agents.learners.front import fit_batch
 from agents.units.polynomial import col, n_features, term_names
 from agents.units.regressors import as_2d, as_recordings, is_recording_list
 

@@ -20,7 +20,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from agents.learners.batch import LevenbergMarquardt, StaticProblem, fit_batch
+from agents.learners.batch import LevenbergMarquardt, StaticProblem
+from agents.learners.front import fit_batch
 from agents.units.honu import HONU
 from agents.units.output_maps import ExponentialBasis, PolynomialBasis
 

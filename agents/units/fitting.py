@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from agents.core.results import FitResult
-from agents.learners.batch import fit_batch
+from agents.learners.front import fit_batch
 from agents.learners.online import OnlineLearner
 from agents.units.output_maps import shared_direct
 from agents.units.recurrent import fill_regressor, free_run, free_run_batch, sensitivity_step

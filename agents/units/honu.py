@@ -17,12 +17,8 @@ from agents.core.checks import check_count
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.core.version import __version__
-from agents.learners.batch import (
-    BATCH_LEARNERS,
-    LevenbergMarquardt,
-    StaticProblem,
-    fit_batch,
-)
+from agents.learners.batch import LevenbergMarquardt, StaticProblem
+from agents.learners.front import BATCH_LEARNERS, fit_batch
 from agents.learners.online import ONLINE_LEARNERS, OnlineLearner
 from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
 from agents.units.output_maps import PolynomialBasis
