@@ -28,7 +28,6 @@ alone (the corrections at zero), then every weight. Motivated by the Cascaded Ta
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -36,77 +35,12 @@ import numpy as np
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_count, check_int, check_positive
 from agents.core.integrators import rk4_step
-from agents.core.progress import Progress
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
-from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
-from agents.learners.front import fit_batch
+from agents.learners.batch import LevenbergMarquardt
+from agents.models import tank_fit
 from agents.units.polynomial import col, n_features, term_names
 from agents.units.regressors import as_2d, as_recordings, is_recording_list
-
-
-class _OutputErrorProblem(BatchedDifferences):
-    """Half the squared free-run error of a :class:`TankCascadeHONU` (for L-M).
-
-    ``theta = [weights, spill, initial levels (R, n)]``, R recordings; levels are read
-    clipped into ``[0, capacity]``. The learner sees only the parameters marked free
-    (the others stay at the values given to :meth:`begin`), divided by ``scale``: every
-    Jacobian column starts at unit norm, so L-M's damping ``I / mu`` treats levels
-    (order 1) and rate weights (order 0.01) alike. The loss run carries the Jacobian
-    (:class:`agents.learners.batch.BatchedDifferences`).
-    """
-
-    def __init__(self, unit: TankCascadeHONU, recordings) -> None:
-        self.unit = unit
-        self.inputs = [u for u, _ in recordings]
-        self.targets = [y[:, 0] for _, y in recordings]
-        self.n_residuals = sum(t.size for t in self.targets)
-        self.target_energy = 0.5 * float(sum(np.sum(t**2) for t in self.targets))
-        self.base = self.free = None
-        self.scale = 1.0
-
-    def begin(self, theta: np.ndarray, free: np.ndarray) -> np.ndarray:
-        """Fit ``theta[free]`` from ``theta``; the learner's (scaled) start."""
-        self.base, self.free, self.scale = theta.copy(), free, 1.0
-        self.forget()  # the same vector means other parameters now
-        _, a, _ = self.normal_equations(theta[free])
-        norms = np.sqrt(np.diag(a))
-        self.scale = 1.0 / np.where(norms > 0, norms, 1.0)
-        self.forget()
-        return theta[free] / self.scale
-
-    def full(self, z: np.ndarray) -> np.ndarray:
-        """The whole parameter vector(s) of the learner's vector(s) ``z``."""
-        theta = np.repeat(self.base[None], np.atleast_2d(z).shape[0], axis=0)
-        theta[:, self.free] = np.atleast_2d(z) * self.scale
-        return theta if np.ndim(z) == 2 else theta[0]
-
-    def split(self, theta: np.ndarray):
-        """Weights and spill ``(P, n_w + n - 1)`` and initial levels ``(P, R, n)``."""
-        n_init = len(self.targets) * self.unit.n_tanks
-        return theta[..., :-n_init], theta[..., -n_init:].reshape(
-            *theta.shape[:-1], len(self.targets), self.unit.n_tanks
-        )
-
-    def _errors(self, z: np.ndarray) -> np.ndarray:
-        """Free-run errors (P, n_residuals) of the learner's vectors (P, n_free)."""
-        params, levels = self.split(self.full(z))
-        errors = [
-            t - self.unit._run(u, levels[:, r], params)
-            for r, (u, t) in enumerate(zip(self.inputs, self.targets, strict=True))
-        ]
-        return np.concatenate(errors, axis=1)
-
-    def _normal_equations_at(self, theta: np.ndarray):
-        """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch."""
-        step = 1e-6 * np.maximum(1.0, np.abs(theta * self.scale)) / self.scale  # in theta: 1e-6
-        errors = self._errors(np.vstack([theta, theta + np.diag(step)]))
-        e = errors[0]
-        if not np.all(np.isfinite(e)):
-            return np.inf, None, None
-        jac = (e - errors[1:]) / step[:, None]  # d(prediction)/d(theta), (n_theta, n_res)
-        jac = np.where(np.isfinite(jac), jac, 0.0)
-        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
 
 
 class TankCascadeHONU:
@@ -189,7 +123,7 @@ class TankCascadeHONU:
     def n_inputs(self, value: int | None) -> None:
         self._n_inputs = value
         # where each tank's weights start in a parameter row, and where the spill starts
-        self._bounds = (
+        self.bounds: list[int] | None = (
             None if value is None else [int(b) for b in np.cumsum([0, *self._sizes(value)])]
         )
 
@@ -204,7 +138,7 @@ class TankCascadeHONU:
         """The fitted rates, one line per tank."""
         if self.weights is None:
             raise RuntimeError("the unit is not fitted yet")
-        bounds, lines = self._bounds, []
+        bounds, lines = self.bounds, []
         for i in range(self.n_tanks):
             names = term_names(self.order, self.regressor_names(i))
             w = self.weights[bounds[i] : bounds[i + 1]]
@@ -245,7 +179,7 @@ class TankCascadeHONU:
         ``params`` (B, n_w + n - 1): weights then spill fractions (used by the overflow,
         :meth:`_advance`).
         """
-        bounds = self._bounds
+        bounds = self.bounds
         root = np.sqrt(np.maximum(x, 0.0))
         out = np.empty_like(x)
         for i in range(self.n_tanks):
@@ -275,7 +209,7 @@ class TankCascadeHONU:
         finite-difference Jacobian of the fit needs.
         """
         h = self.dt / self.substeps
-        spill = params[:, self._bounds[-1] :]
+        spill = params[:, self.bounds[-1] :]
         for _ in range(self.substeps):
             x = np.maximum(rk4_step(lambda s: self.rates(s, u, params), x, h), 0.0)
             if self.capacity is not None:
@@ -286,7 +220,7 @@ class TankCascadeHONU:
                         x[:, i + 1] += spill[:, i] * excess
         return x
 
-    def _run(self, u: np.ndarray, levels: np.ndarray, params: np.ndarray, full=False):
+    def run(self, u: np.ndarray, levels: np.ndarray, params: np.ndarray, full=False):
         """Outputs (P, N) from initial levels (P, n) for parameter rows (P, ...)."""
         top = np.inf if self.capacity is None else self.capacity
         x = np.clip(levels, 0.0, top)
@@ -302,65 +236,7 @@ class TankCascadeHONU:
                 x = np.where(np.abs(x) < limit, x, np.nan)
         return (out, states) if full else out
 
-    # -- fitting -----------------------------------------------------------------------
-    def _guess(self, recordings, fraction: float) -> np.ndarray:
-        """A start: weights, spill and levels of a steady state at the mean input/output.
-
-        The time constant comes from a first-order ARX fit of the output; each tank gets
-        its share, and Torricelli's law linearized at the level L gives the outflow
-        coefficient ``k = 2 sqrt(L) / tau``.
-        """
-        u = np.vstack([r[0] for r in recordings])
-        y = np.concatenate([r[1][:, 0] for r in recordings])
-        regress = np.column_stack([y[:-1], np.ones(y.size - 1), *u[:-1].T])
-        a = float(np.linalg.lstsq(regress, y[1:], rcond=None)[0][0])
-        tau = -self.dt / np.log(np.clip(a, 0.05, 0.999)) / self.n_tanks
-        top = self.capacity if self.capacity is not None else float(np.max(y))
-        level_out = max(float(np.mean(y)), 1e-6)
-        levels = [fraction * top] * (self.n_tanks - 1) + [level_out]
-        flow = 2.0 * levels[0] / tau  # Q through every tank at the steady state
-        u_mean = np.mean(u, axis=0)
-        gains = flow / (u.shape[1] * np.where(np.abs(u_mean) > 1e-12, u_mean, 1.0))
-        bounds = self._bounds
-        lin = [np.zeros(b - a) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
-        lin[0][1 : 1 + u.shape[1]] = gains
-        lin[0][1 + u.shape[1]] = -flow / np.sqrt(levels[0])
-        for i in range(1, self.n_tanks):
-            lin[i][1] = flow / np.sqrt(levels[i - 1])
-            lin[i][2] = -flow / np.sqrt(levels[i])
-        starts = [[*levels[:-1], y_r[0, 0]] for _, y_r in recordings]
-        return np.concatenate([*lin, np.full(self.n_tanks - 1, 0.5), np.ravel(starts)])
-
-    def _torricelli(self, n_theta: int) -> np.ndarray:
-        """Which parameters the physics stage fits (constants, linear terms stay 0).
-
-        Those are the input and square-root weights, the spill fractions and the initial
-        levels.
-        """
-        mask = np.ones(n_theta, dtype=bool)
-        mask[: self._bounds[-1]] = False
-        m = self.n_inputs
-        mask[self._bounds[0] + 1 : self._bounds[0] + 2 + m] = True  # u, sqrt x_1
-        for i in range(1, self.n_tanks):
-            mask[self._bounds[i] + 1 : self._bounds[i] + 3] = True  # sqrt x_(i-1), sqrt x_i
-        return mask
-
-    def _fit_from(self, problem: _OutputErrorProblem, theta: np.ndarray) -> FitResult:
-        """L-M from ``theta``: Torricelli's law first, then every weight."""
-        stages = [self._torricelli(theta.size), np.ones(theta.size, dtype=bool)]
-        history = None
-        for free in stages:
-            result = fit_batch(problem, problem.begin(theta, free), [self._stage_learner()])
-            theta = problem.full(result.theta)
-            result.thetas = [problem.full(t) for t in result.thetas]
-            if history is not None:
-                result.loss = history.loss + result.loss[1:]
-                result.thetas = history.thetas + result.thetas[1:]
-                result.n_epochs += history.n_epochs
-            history = result
-        history.theta = theta
-        return history
-
+    # -- fitting (agents.models.tank_fit) -----------------------------------------------
     def fit(
         self,
         u: Any,
@@ -403,76 +279,10 @@ class TankCascadeHONU:
         if learner is not None and not isinstance(learner, LevenbergMarquardt):
             raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
         if init == "current" and self.weights is not None:
-            return self._refit(as_recordings(u, y), learner)
-        self._learner = learner
-        recs = as_recordings(u, y)
-        if recs[0][1].shape[1] != 1:
-            raise ValueError(f"y must be one level (one channel), got {recs[0][1].shape[1]}")
-        self.n_inputs = recs[0][0].shape[1]
-        n_w = self._bounds[-1]
-        if sum(r[1].shape[0] for r in recs) < 2 * (n_w + self.n_tanks):
-            raise ValueError(f"too few samples for {n_w + self.n_tanks} parameters")
-        problem = _OutputErrorProblem(self, recs)
-        begin, best, finals = time.perf_counter(), None, []
-        bar = Progress(len(self.starts), enabled=progress)
-        for fraction in self.starts:
-            try:
-                result = self._fit_from(problem, self._guess(recs, fraction))
-            except FloatingPointError:
-                finals.append(f"{fraction:g}: diverged")
-                bar.step(f"start {fraction:g}: diverged")
-                continue
-            rmse = float(np.sqrt(result.loss[-1]))
-            finals.append(f"{fraction:g}: {rmse:.4g}")
-            bar.step(f"start {fraction:g}: RMSE {rmse:.4g}")
-            if best is None or result.loss[-1] < best.loss[-1]:
-                best = result
-        if best is None:
-            raise FloatingPointError(
-                "the free run is not finite from any start: check the data's units and dt"
-            )
-        params, levels = problem.split(best.theta)
-        self.weights, self.spill = params[:n_w].copy(), params[n_w:].copy()
-        states = [
-            self._run(ui, lv[None], params[None], full=True)[1][0]
-            for (ui, _), lv in zip(recs, levels, strict=True)
-        ]
-        self.typical_levels = np.mean(np.vstack(states), axis=0)
-        best.theta = params.copy()
-        best.mode = "dynamic"
-        best.seconds = time.perf_counter() - begin
-        best.message = f"{best.message}; final training RMSE per start {', '.join(finals)}"
-        best.learners = [f"L-M on the free-run error, best of {len(self.starts)} starts"]
-        self.result = best
-        return best
-
-    def _stage_learner(self) -> LevenbergMarquardt:
-        """A fresh copy of the learner of one stage."""
-        template = getattr(self, "_learner", None)
-        if template is None:
-            return LevenbergMarquardt(self.max_epochs)
-        return LevenbergMarquardt(**template.hyperparameters())
-
-    def _refit(self, recs: list, learner: Any) -> FitResult:
-        """Every weight from the current ones, initial levels from each record's head."""
-        begin = time.perf_counter()
-        self._learner = learner
-        problem = _OutputErrorProblem(self, recs)
-        levels = [self.initial_levels(ui, yi[:, 0]) for ui, yi in recs]
-        theta = np.concatenate([self._params()[0], np.ravel(levels)])
-        result = fit_batch(
-            problem, problem.begin(theta, np.ones(theta.size, dtype=bool)), [self._stage_learner()]
-        )
-        n_w = self._bounds[-1]
-        params, _ = problem.split(problem.full(result.theta))
-        self.weights, self.spill = params[:n_w].copy(), params[n_w:].copy()
-        result.theta = params.copy()
-        result.thetas = [problem.split(problem.full(t))[0] for t in result.thetas]
-        result.mode = "dynamic"
-        result.seconds = time.perf_counter() - begin
-        result.learners = ["L-M on the free-run error, from the current weights"]
-        self.result = result
-        return result
+            self.result = tank_fit.refit(self, as_recordings(u, y), learner)
+            return self.result
+        self.result = tank_fit.fit_starts(self, as_recordings(u, y), learner, progress)
+        return self.result
 
     # -- the step API (agents.core.protocol) --------------------------------------------
     @property
@@ -482,7 +292,7 @@ class TankCascadeHONU:
 
     def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
         """Check that the unit is fitted for a stream of these channel counts."""
-        self._params()
+        self.params()
         check_channels(self.n_inputs, 1, n_inputs, n_outputs, source)
 
     def start(self, y_head: Any, u_head: Any = None) -> dict[str, Any]:
@@ -493,7 +303,7 @@ class TankCascadeHONU:
         gives a state whose :meth:`step` returns None until :meth:`observe` has
         completed it. ``u_head`` None: zero input.
         """
-        self._params()
+        self.params()
         y1 = as_2d("y_head", y_head, float)[:, 0]
         h = y1.shape[0]
         u2 = np.zeros((h - 1, self.n_inputs)) if u_head is None else as_2d("u_head", u_head, float)
@@ -512,7 +322,7 @@ class TankCascadeHONU:
             return
         y1, u_pad = np.array(state["y"]), np.vstack([*state["u"], np.zeros(self.n_inputs)])
         start = self.initial_levels(u_pad, y1)
-        state["levels"] = self._run(u_pad, start[None], self._params(), full=True)[1][:, -1]
+        state["levels"] = self.run(u_pad, start[None], self.params(), full=True)[1][:, -1]
 
     def step(self, state: dict[str, Any], u: Any) -> np.ndarray | None:
         """Advance the levels one sample under ``u`` (held); return the measured level."""
@@ -521,7 +331,7 @@ class TankCascadeHONU:
             state["u"].append(ua[0])
             return None
         with np.errstate(all="ignore"):
-            x = self._advance(state["levels"], ua, self._params())
+            x = self._advance(state["levels"], ua, self.params())
         state["levels"] = np.where(np.abs(x) < 1e6 * (1.0 + (self.capacity or 1.0)), x, np.nan)
         return state["levels"][0, -1:].copy()
 
@@ -547,7 +357,7 @@ class TankCascadeHONU:
         many = is_recording_list(u)
         us = list(u) if many else [u]
         ys = list(y) if many else [y]
-        params, outs = self._params(), []
+        params, outs = self.params(), []
         for ui, yi in zip(us, ys, strict=True):
             ua, ya = as_2d("u", ui, float), as_2d("y", yi, float)
             n_samples, m = ua.shape[0], min(self.n_init, ua.shape[0])
@@ -576,7 +386,8 @@ class TankCascadeHONU:
         return outs if many else outs[0]
 
     # -- prediction --------------------------------------------------------------------
-    def _params(self) -> np.ndarray:
+    def params(self) -> np.ndarray:
+        """The weights then the spill fractions as one parameter row (1, n_w + n - 1)."""
         if self.weights is None:
             raise RuntimeError("the unit is not fitted yet: call fit() or set_weights()")
         return np.concatenate([self.weights, self.spill])[None]
@@ -596,10 +407,10 @@ class TankCascadeHONU:
             return start
         top = np.inf if self.capacity is None else self.capacity
         start = np.clip(start, 0.0, top)
-        params = self._params()
+        params = self.params()
 
         def residual(levels):
-            return self._run(u[: head.shape[0]], levels[None], params)[0] - head
+            return self.run(u[: head.shape[0]], levels[None], params)[0] - head
 
         fit = least_squares(residual, start, bounds=(0.0, top))
         return fit.x
@@ -610,7 +421,7 @@ class TankCascadeHONU:
         The initial levels come from ``levels`` if given, else from the first ``n_init``
         samples of ``y`` (:meth:`initial_levels`). A list of recordings gives a list.
         """
-        params = self._params()
+        params = self.params()
         many = is_recording_list(u)
         us = list(u) if many else [u]
         ys = list(y) if many and y is not None else [y] * len(us)
@@ -627,7 +438,7 @@ class TankCascadeHONU:
                 raise ValueError("give the measured y (its first samples) or the levels")
             else:
                 start = self.initial_levels(ua, as_2d("y", yi, float)[:, 0])
-            outs.append(self._run(ua, start[None], params)[0])
+            outs.append(self.run(ua, start[None], params)[0])
         return outs if many else outs[0]
 
     # -- persistence -------------------------------------------------------------------

@@ -50,9 +50,9 @@ def test_a_full_tank_keeps_its_level_and_spills_a_fraction_of_the_excess():
     for unit in (full, free):
         unit.set_weights(WEIGHTS, [SPILL])
     x, u = np.array([[5.0, 2.0]]), np.array([[3.0]])
-    unclipped = free._advance(x, u, free._params())[0]
+    unclipped = free._advance(x, u, free.params())[0]
     assert unclipped[0] > 5.0
-    after = full._advance(x, u, full._params())[0]
+    after = full._advance(x, u, full.params())[0]
     assert after[0] == 5.0
     assert after[1] == pytest.approx(unclipped[1] + SPILL * (unclipped[0] - 5.0), rel=1e-12)
     # the last tank overflows too: the sensor saturates at the capacity
@@ -70,7 +70,7 @@ def test_the_first_samples_fix_the_hidden_level():
 def test_fit_recovers_a_cascade_that_overflows():
     plant, u = truth(capacity=8.0), steps(14, 50, 1.0, 3.5, 2)
     y = plant.simulate(u, levels=[3.0, 2.0])
-    states = plant._run(u[:, None], np.array([[3.0, 2.0]]), plant._params(), full=True)[1][0]
+    states = plant.run(u[:, None], np.array([[3.0, 2.0]]), plant.params(), full=True)[1][0]
     assert np.mean(states[:, 0] >= 8.0) > 0.05  # the upper tank overflows in training
     unit = TankCascadeHONU(dt=2.0, n_tanks=2, capacity=8.0, starts=(0.5,))
     result = unit.fit(u, y)
@@ -120,6 +120,6 @@ def test_an_order_2_rate_is_col2_of_the_tank_signals():
     w2[9] = 0.01  # the last term of col^2: x2^2
     unit.set_weights([w1, w2], [SPILL])
     x, u = np.array([[4.0, 9.0]]), np.array([[2.0]])
-    rates = unit.rates(x, u, unit._params())[0]
+    rates = unit.rates(x, u, unit.params())[0]
     assert rates[0] == pytest.approx(G * 2.0 - K1 * 2.0)
     assert rates[1] == pytest.approx(K1_IN * 2.0 - K2 * 3.0 + 0.01 * 81.0)
