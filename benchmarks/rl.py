@@ -82,11 +82,17 @@ def model_vs_plant(
     seed: int = 0,
     algo: str = "SAC",
     model: str = "MECH",
+    model_steps: int | None = None,
 ) -> dict[str, Any]:
     """Real-plant return of an agent trained on the model vs one trained on the plant.
 
+    The plant-trained agent takes ``agent_steps`` real steps (evaluated after each of
+    ``checkpoints`` chunks); the model-trained one ``model_steps`` steps of the model
+    (default ``agent_steps``: model steps cost no real step) after ``real_steps`` real
+    steps identified it. Both agents have the same hyperparameters and seed.
     ``model``: a key of :data:`MODELS` (default the mechanism unit, its state observed).
     """
+    model_steps = agent_steps if model_steps is None else model_steps
     import stable_baselines3 as sb3
     import torch
 
@@ -102,7 +108,7 @@ def model_vs_plant(
         )
         start = time.perf_counter()
         on_model = agent_cls("MlpPolicy", model_env, seed=seed, verbose=0)
-        on_model.learn(total_timesteps=agent_steps)
+        on_model.learn(total_timesteps=model_steps)
         model_train_seconds = time.perf_counter() - start
     model_return = evaluate(on_model)
     on_plant = agent_cls("MlpPolicy", gymnasium.make(PLANT, **PLANT_KWARGS), seed=seed, verbose=0)
@@ -120,7 +126,7 @@ def model_vs_plant(
         "on_model": {
             "real_steps": real_steps,
             "return": model_return,
-            "agent_steps": agent_steps,
+            "agent_steps": model_steps,
             "identify_seconds": fit_seconds,
             "train_seconds": model_train_seconds,
         },

@@ -235,7 +235,7 @@ def data(size: str = "full", figures: str | None = None) -> list[Task]:
 
 def rl(size: str = "full") -> list[Task]:
     """SB3 on the learned model against SB3 on the plant (needs the ``rl`` extra)."""
-    kwargs = {"real_steps": 2000, "agent_steps": 15000, "checkpoints": 5}
+    kwargs = {"real_steps": 2000, "agent_steps": 15000, "model_steps": 30000, "checkpoints": 5}
     if size != "full":
         kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
     seeds = (0, 1, 2) if size == "full" else (0,)

@@ -16,15 +16,15 @@ from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_count
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
-from agents.core.version import __version__
 from agents.learners.batch import LevenbergMarquardt, StaticProblem
 from agents.learners.front import BATCH_LEARNERS, fit_batch
-from agents.learners.online import ONLINE_LEARNERS, OnlineLearner
+from agents.learners.online import OnlineLearner
 from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
+from agents.units.honu_archive import restore_arrays, unit_arrays, unit_meta
 from agents.units.output_maps import PolynomialBasis
-from agents.units.polynomial import n_features, term_names
-from agents.units.recurrent import free_run
-from agents.units.regressors import Lags, as_2d, as_recordings, is_recording_list
+from agents.units.polynomial import format_equation, n_features, term_names
+from agents.units.recurrent import free_run, k_step
+from agents.units.regressors import Lags, StepState, as_2d, as_recordings, is_recording_list
 
 MODES = ("static", "dynamic")
 
@@ -150,26 +150,8 @@ class HONU:
 
         Terms with ``|w| <= threshold`` or below the printed precision are left out.
         """
-        names = self.term_names()
         outs = ["y"] if self.lags.n_out == 1 else [f"y{o + 1}" for o in range(self.lags.n_out)]
-        lines = []
-        for name, row in zip(outs, self.weights, strict=True):
-            parts = []
-            for w, term in zip(row, names, strict=True):
-                if abs(w) <= threshold or abs(w) < 0.5 * 10.0**-precision:
-                    continue
-                mag = f"{abs(w):.{precision}f}" if np.isrealobj(row) else f"({w:.{precision}f})"
-                sign = "-" if np.isrealobj(row) and w < 0 else "+"
-                text = mag if term == "1" else f"{mag} {term}"
-                parts.append((sign, text))
-            if not parts:
-                lines.append(f"{name}(k) = 0")
-                continue
-            first_sign, first = parts[0]
-            body = ("-" if first_sign == "-" else "") + first
-            body += "".join(f" {s} {t}" for s, t in parts[1:])
-            lines.append(f"{name}(k) = {body}")
-        return "\n".join(lines)
+        return format_equation(outs, self.term_names(), self.weights, precision, threshold)
 
     def __repr__(self) -> str:
         shape = ""
@@ -385,32 +367,11 @@ class HONU:
         outs = []
         for ui, yi in recs:
             zu, zy = self._inward(ui, yi)
-            out = self._outward(self._k_step(zu, zy, int(steps_ahead)))
+            out = self._outward(
+                k_step(self.basis, self.weights, self.lags, zu, zy, int(steps_ahead))
+            )
             outs.append(out[:, 0] if one_d else out)
         return outs if is_recording_list(u) else outs[0]
-
-    def _k_step(self, u: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
-        lags, m, n_samples = self.lags, self.max_lag, y.shape[0]
-        out = y.astype(np.result_type(y, self.weights))
-        if n_samples <= m:
-            return out
-        # every origin k0 = m-1 .. N-2 starts a trajectory from measured lags; all advance
-        # together, step s using the regressor at time k0 + s to predict y[k0 + s + 1]
-        origins = np.arange(m - 1, n_samples - 1)
-        hist = y[origins[:, None] - np.arange(lags.ny)]  # (origins, ny, n_out), newest first
-        x = np.empty((origins.size, lags.n), dtype=out.dtype)
-        for s in range(steps):
-            t = np.minimum(origins + s, n_samples - 1)  # late trajectories are discarded
-            lags.fill(x, hist, u[t[:, None] - np.arange(lags.nu)])
-            pred = self.basis.outputs(x, self.weights)
-            if s < steps - 1 and m + s < n_samples:
-                out[m + s] = pred[0]  # start-up: the first trajectory, s + 1 steps
-            if lags.ny:
-                hist = np.concatenate([pred[:, None, :], hist[:, :-1]], axis=1)
-        targets = origins + steps
-        keep = targets < n_samples
-        out[targets[keep]] = pred[keep]
-        return out
 
     def simulate(self, u: Any, y_init: Any) -> np.ndarray:
         """Free run: feed the unit's own outputs back from ``max_lag`` initial values.
@@ -461,7 +422,7 @@ class HONU:
             )
         self._weights = arr
 
-    def start(self, y_head: Any, u_head: Any = None) -> _StepState:
+    def start(self, y_head: Any, u_head: Any = None) -> StepState:
         """A free-run state from a head: ``y_head`` (h, n_out), ``u_head`` (h - 1, n_in).
 
         ``u_head`` None: the head was at rest (zero input). A head shorter than
@@ -482,7 +443,7 @@ class HONU:
                 f"a head of {y2.shape[0]} outputs ({self.lags.n_out} channels) needs "
                 f"{y2.shape[0] - 1} inputs of {n_in} channels, got u_head {u2.shape}"
             )
-        state = _StepState(self.lags, self.dtype)
+        state = StepState(self.lags, self.dtype)
         for k in range(y2.shape[0]):
             if k:
                 state.push_u(self._scale_u(u2[k - 1]))
@@ -497,7 +458,7 @@ class HONU:
         s = self.scaling
         return y if s is None else (y - s["y_mean"]) / s["y_std"]
 
-    def step(self, state: _StepState, u: Any) -> np.ndarray | None:
+    def step(self, state: StepState, u: Any) -> np.ndarray | None:
         """Predict ``y_{k+1}`` under ``u_k`` (physical units); the prediction enters the history.
 
         None while the history is shorter than the lags (the state is then only fed).
@@ -516,7 +477,7 @@ class HONU:
         state.provisional = True
         return yhat.copy() if scaling is None else yhat * scaling["y_std"] + scaling["y_mean"]
 
-    def observe(self, state: _StepState, y: Any) -> None:
+    def observe(self, state: StepState, y: Any) -> None:
         """The measured ``y`` replaces the last prediction in the history (or extends it)."""
         z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self._lags.n_out))
         if state.provisional:
@@ -525,7 +486,7 @@ class HONU:
         else:
             state.push_y(z)
 
-    def adaptation(self, state: _StepState, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    def adaptation(self, state: StepState, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
         """``(C, e)`` of the last step: ``C = dy/dW`` (``col^r(x_k)``) and ``e = y - W C``.
 
         The error is that of the current weights (a shared unit may have adapted on another
@@ -544,36 +505,12 @@ class HONU:
         """Set a subclass's own constructor settings from saved metadata (none here)."""
 
     def _meta(self) -> dict[str, Any]:
-        meta: dict[str, Any] = {
-            "class": type(self).__name__,
-            "package_version": __version__,
-            "order": self.order,
-            "ny": self.ny,
-            "nu": self.nu,
-            "n_inputs": self.lags.n_in,
-            "n_outputs": self.lags.n_out,
-            "normalize": self.normalize,
-        }
-        if self.learner is not None:
-            meta["learner"] = {
-                "class": type(self.learner).__name__,
-                "hyperparameters": self.learner.hyperparameters(),
-                "n_updates": self.learner.n_updates,
-                "n_refused": self.learner.n_refused,
-            }
-        return meta
-
-    def _arrays(self) -> dict[str, np.ndarray]:
-        arrays = {"weights": self.weights}
-        if self.scaling is not None:
-            arrays.update({f"scaling_{k}": v for k, v in self.scaling.items()})
-        if self.learner is not None:
-            arrays.update({f"learner_{k}": v for k, v in self.learner.state.items()})
-        return arrays
+        """The unit's settings for its file (a subclass adds its own)."""
+        return unit_meta(self)
 
     def save(self, path: Any):
         """Save to one file (JSON metadata and npz arrays, no pickle); return its Path."""
-        return save_archive(path, self._meta(), self._arrays())
+        return save_archive(path, self._meta(), unit_arrays(self))
 
     @classmethod
     def load(cls, path: Any) -> HONU:
@@ -588,16 +525,7 @@ class HONU:
             raise ValueError(f"{str(path)!r} holds a {name}, not a {cls.__name__}")
         try:
             unit = unit_cls._from_meta(meta)
-            unit.weights = arrays["weights"]
-            if any(k.startswith("scaling_") for k in arrays):
-                unit.scaling = {k[8:]: arrays[k] for k in arrays if k.startswith("scaling_")}
-            if "learner" in meta:
-                spec = meta["learner"]
-                learner = ONLINE_LEARNERS[spec["class"]](**spec["hyperparameters"])
-                learner.state = {k[8:]: arrays[k] for k in arrays if k.startswith("learner_")}
-                learner.n_updates, learner.n_refused = spec["n_updates"], spec["n_refused"]
-                learner.shape = unit.weights.shape
-                unit.learner = learner
+            restore_arrays(unit, meta, arrays)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
         return unit
@@ -616,29 +544,6 @@ class HONU:
             normalize=meta["normalize"],
         )
         return unit
-
-
-class _StepState:
-    """History of one free run, newest first: ``y_buf[0] = y_k``, ``u_buf[0] = u_k``."""
-
-    __slots__ = ("y_buf", "u_buf", "n_y", "n_u", "pending", "provisional")
-
-    def __init__(self, lags: Lags, dtype: type) -> None:
-        self.y_buf = np.zeros((max(lags.ny, 1), lags.n_out), dtype=dtype)
-        self.u_buf = np.zeros((max(lags.nu, 1), lags.n_in), dtype=dtype)
-        self.n_y = self.n_u = 0
-        self.pending: tuple | None = None  # the last step's regressor, weights, output, dy/dW
-        self.provisional = False  # whether y_buf[0] is a prediction awaiting its measurement
-
-    def push_y(self, y: np.ndarray) -> None:
-        self.y_buf[1:] = self.y_buf[:-1]
-        self.y_buf[0] = y
-        self.n_y += 1
-
-    def push_u(self, u: np.ndarray) -> None:
-        self.u_buf[1:] = self.u_buf[:-1]
-        self.u_buf[0] = u
-        self.n_u += 1
 
 
 class LNU(HONU):

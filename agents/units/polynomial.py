@@ -193,3 +193,31 @@ def term_names(order: int, regressor_names: list[str]) -> list[str]:
             parts.append(name if power == 1 else f"{name}^{power}")
         names.append("".join(parts))
     return names
+
+
+def format_equation(
+    outputs: list[str], names: list[str], weights: np.ndarray, precision: int, threshold: float
+) -> str:
+    """``y(k) = 1.305 y(k-1) - ...``: one line per output row of ``weights`` over ``names``.
+
+    Terms with ``|w| <= threshold`` or below the printed precision are left out; complex
+    weights print in parentheses.
+    """
+    lines = []
+    for name, row in zip(outputs, weights, strict=True):
+        parts = []
+        for w, term in zip(row, names, strict=True):
+            if abs(w) <= threshold or abs(w) < 0.5 * 10.0**-precision:
+                continue
+            mag = f"{abs(w):.{precision}f}" if np.isrealobj(row) else f"({w:.{precision}f})"
+            sign = "-" if np.isrealobj(row) and w < 0 else "+"
+            text = mag if term == "1" else f"{mag} {term}"
+            parts.append((sign, text))
+        if not parts:
+            lines.append(f"{name}(k) = 0")
+            continue
+        first_sign, first = parts[0]
+        body = ("-" if first_sign == "-" else "") + first
+        body += "".join(f" {s} {t}" for s, t in parts[1:])
+        lines.append(f"{name}(k) = {body}")
+    return "\n".join(lines)

@@ -172,3 +172,35 @@ def free_run_batch(
                     past = jac[:, k - lags.ny + 1 : k + 1][:, ::-1].reshape(n_b, n_y, -1)
                     s += np.einsum("boj,bjq->boq", g, past)
     return FreeRun(y=y, jacobian=jac, diverged_at=diverged)
+
+
+def k_step(
+    basis, P: np.ndarray, lags: Lags, u: np.ndarray, y: np.ndarray, steps: int
+) -> np.ndarray:  # noqa: N803
+    """``steps``-ahead predictions from every origin at once (see ``HONU.predict``).
+
+    Every origin ``k0 = max_lag - 1 .. N - 2`` starts a trajectory from its measured
+    lags; all advance together. The first ``max_lag`` rows copy ``y``; before
+    ``max_lag + steps - 1`` the first trajectory's shorter runs fill in.
+    """
+    lags, m, n_samples = lags, lags.max_lag, y.shape[0]
+    out = y.astype(np.result_type(y, P))
+    if n_samples <= m:
+        return out
+    # every origin k0 = m-1 .. N-2 starts a trajectory from measured lags; all advance
+    # together, step s using the regressor at time k0 + s to predict y[k0 + s + 1]
+    origins = np.arange(m - 1, n_samples - 1)
+    hist = y[origins[:, None] - np.arange(lags.ny)]  # (origins, ny, n_out), newest first
+    x = np.empty((origins.size, lags.n), dtype=out.dtype)
+    for s in range(steps):
+        t = np.minimum(origins + s, n_samples - 1)  # late trajectories are discarded
+        lags.fill(x, hist, u[t[:, None] - np.arange(lags.nu)])
+        pred = basis.outputs(x, P)
+        if s < steps - 1 and m + s < n_samples:
+            out[m + s] = pred[0]  # start-up: the first trajectory, s + 1 steps
+        if lags.ny:
+            hist = np.concatenate([pred[:, None, :], hist[:, :-1]], axis=1)
+    targets = origins + steps
+    keep = targets < n_samples
+    out[targets[keep]] = pred[keep]
+    return out

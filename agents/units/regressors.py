@@ -146,3 +146,28 @@ class Lags:
         """:meth:`matrix` of every recording, stacked (no row spans two recordings)."""
         parts = [self.matrix(u, y) for u, y in recordings]
         return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
+
+
+class StepState:
+    """History of one free run, newest first: ``y_buf[0] = y_k``, ``u_buf[0] = u_k``."""
+
+    __slots__ = ("y_buf", "u_buf", "n_y", "n_u", "pending", "provisional")
+
+    def __init__(self, lags: Lags, dtype: type) -> None:
+        self.y_buf = np.zeros((max(lags.ny, 1), lags.n_out), dtype=dtype)
+        self.u_buf = np.zeros((max(lags.nu, 1), lags.n_in), dtype=dtype)
+        self.n_y = self.n_u = 0
+        self.pending: tuple | None = None  # the last step's regressor, weights, output, dy/dW
+        self.provisional = False  # whether y_buf[0] is a prediction awaiting its measurement
+
+    def push_y(self, y: np.ndarray) -> None:
+        """``y`` becomes the newest output."""
+        self.y_buf[1:] = self.y_buf[:-1]
+        self.y_buf[0] = y
+        self.n_y += 1
+
+    def push_u(self, u: np.ndarray) -> None:
+        """``u`` becomes the newest input."""
+        self.u_buf[1:] = self.u_buf[:-1]
+        self.u_buf[0] = u
+        self.n_u += 1
