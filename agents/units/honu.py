@@ -16,17 +16,13 @@ from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_count
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
-from agents.learners.batch import LevenbergMarquardt, StaticProblem
-from agents.learners.front import BATCH_LEARNERS, fit_batch
 from agents.learners.online import OnlineLearner
-from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
 from agents.units.honu_archive import restore_arrays, unit_arrays, unit_meta
+from agents.units.honu_fit import fit_unit, static_least_squares
 from agents.units.output_maps import PolynomialBasis
 from agents.units.polynomial import format_equation, n_features, term_names
 from agents.units.recurrent import free_run, k_step
 from agents.units.regressors import Lags, StepState, as_2d, as_recordings, is_recording_list
-
-MODES = ("static", "dynamic")
 
 
 class HONU:
@@ -255,96 +251,16 @@ class HONU:
         -------
         FitResult
         """
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if init not in ("auto", "static", "current"):
-            raise ValueError(f"init must be 'auto', 'static' or 'current', got {init!r}")
-        check_count("epochs", epochs)
-        learners = self._learners(learner)
-        recs, _ = self._recordings(u, y)
-        for i, (ui, _) in enumerate(recs):
-            if ui.shape[0] <= self.max_lag:
-                raise ValueError(
-                    f"recording {i} has {ui.shape[0]} samples; the unit needs more than "
-                    f"{self.max_lag}"
-                )
-        if self.normalize and self.scaling is None:
-            self._fit_scaling(recs)
-        recs = [self._inward(ui, yi) for ui, yi in recs]
-        online = isinstance(learners, OnlineLearner)
-        if horizon is not None:
-            if mode != "dynamic" or online:
-                raise ValueError("horizon applies to dynamic batch fits (mode='dynamic', L-M)")
-            check_count("horizon", horizon)
-        if init == "static" or (init == "auto" and self._starts_from_static(mode, online)):
-            self._weights = self._static_least_squares(recs)
-        if online:
-            result = self._fit_online(recs, learners, mode, epochs, jacobian)
-        else:
-            if horizon is not None:
-                recs = windows(recs, self.max_lag, int(horizon))
-            result = self._fit_batch(recs, learners, mode)
-        self._weights = result.theta.reshape(self.weights.shape).astype(self.dtype)
-        if result.support is not None:
-            self.trainable = result.support.reshape(self.weights.shape)
-        self.result = result
-        return result
+        return fit_unit(self, u, y, learner, mode, epochs, jacobian, init, horizon)
 
-    def _learners(self, learner: Any):
-        if learner is None:
-            return [LevenbergMarquardt()]
-        if isinstance(learner, OnlineLearner):
-            return learner
-        seq = list(learner) if isinstance(learner, (list, tuple)) else [learner]
-        allowed = tuple(BATCH_LEARNERS.values())
-        for item in seq:
-            if not isinstance(item, allowed):
-                raise TypeError(
-                    "learner must be an online learner (GD, NGD, RLS, Adam), a batch learner "
-                    f"({', '.join(BATCH_LEARNERS)}) or a list of batch learners, "
-                    f"got {type(item).__name__}"
-                )
-        return seq
-
+    # hooks of the fit (agents.units.honu_fit) that a subclass may change
     def _starts_from_static(self, mode: str, online: bool) -> bool:
         """Whether ``init="auto"`` starts from the static solution: dynamic batch fits."""
         return mode == "dynamic" and not online
 
-    def _static_problem(self, recs: list):
-        x, targets = self.lags.stacked(recs)
-        if self.basis.linear:
-            return StaticProblem(self.features(x), targets)
-        return NonlinearStaticProblem(self.basis, x, targets)
-
     def _static_least_squares(self, recs: list) -> np.ndarray:
-        start = np.zeros(self.weights.size, self.dtype)
-        result = fit_batch(self._static_problem(recs), start, [LevenbergMarquardt()])
-        return result.theta.reshape(self.weights.shape)
-
-    def _fit_batch(self, recs: list, learners: list, mode: str) -> FitResult:
-        if mode == "static":
-            problem = self._static_problem(recs)
-        else:
-            if any(getattr(item, "requires_linear", False) for item in learners):
-                linear_only = [
-                    n for n, c in BATCH_LEARNERS.items() if getattr(c, "requires_linear", False)
-                ]
-                raise ValueError(
-                    f"{', '.join(linear_only[:-1])} and {linear_only[-1]} solve the static "
-                    "normal equations; in dynamic mode use LevenbergMarquardt"
-                )
-            return fit_dynamic(self.basis, self.lags, self.weights, self.trainable, recs, learners)
-        result = fit_batch(problem, self.weights.ravel().copy(), learners)
-        result.mode = mode
-        return result
-
-    def _fit_online(self, recs, learner, mode, epochs, jacobian) -> FitResult:
-        if learner.shape != self.weights.shape:
-            learner.reset(self.weights.shape, self.dtype)
-        self.learner = learner
-        return fit_online(
-            self.weights.copy(), self.basis, self.lags, recs, learner, mode, epochs, jacobian
-        )
+        """The static least-squares weights (n_out, l) of normalized recordings."""
+        return static_least_squares(self, recs)
 
     # -- prediction --------------------------------------------------------------------
     def features(self, x: np.ndarray) -> np.ndarray:

@@ -1,0 +1,119 @@
+"""How a HONU is fitted: validation, scaling, the start, then the batch or online learner.
+
+:meth:`agents.HONU.fit` calls :func:`fit_unit`; a subclass changes the start through the
+unit's hooks ``_starts_from_static`` and ``_static_least_squares`` (the ECV-HONU does).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.core.checks import check_count
+from agents.core.results import FitResult
+from agents.learners.batch import LevenbergMarquardt, StaticProblem
+from agents.learners.front import BATCH_LEARNERS, fit_batch
+from agents.learners.online import OnlineLearner
+from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
+
+MODES = ("static", "dynamic")
+
+
+def fit_unit(unit: Any, u, y, learner, mode, epochs, jacobian, init, horizon) -> FitResult:
+    """The body of :meth:`agents.HONU.fit` (see its parameters)."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if init not in ("auto", "static", "current"):
+        raise ValueError(f"init must be 'auto', 'static' or 'current', got {init!r}")
+    check_count("epochs", epochs)
+    learners = learners_of(learner)
+    recs, _ = unit._recordings(u, y)
+    for i, (ui, _) in enumerate(recs):
+        if ui.shape[0] <= unit.max_lag:
+            raise ValueError(
+                f"recording {i} has {ui.shape[0]} samples; the unit needs more than {unit.max_lag}"
+            )
+    if unit.normalize and unit.scaling is None:
+        unit._fit_scaling(recs)
+    recs = [unit._inward(ui, yi) for ui, yi in recs]
+    online = isinstance(learners, OnlineLearner)
+    if horizon is not None:
+        if mode != "dynamic" or online:
+            raise ValueError("horizon applies to dynamic batch fits (mode='dynamic', L-M)")
+        check_count("horizon", horizon)
+    if init == "static" or (init == "auto" and unit._starts_from_static(mode, online)):
+        unit._weights = unit._static_least_squares(recs)
+    if online:
+        result = fit_online_unit(unit, recs, learners, mode, epochs, jacobian)
+    else:
+        if horizon is not None:
+            recs = windows(recs, unit.max_lag, int(horizon))
+        result = fit_batch_unit(unit, recs, learners, mode)
+    unit._weights = result.theta.reshape(unit.weights.shape).astype(unit.dtype)
+    if result.support is not None:
+        unit.trainable = result.support.reshape(unit.weights.shape)
+    unit.result = result
+    return result
+
+
+def learners_of(learner: Any):
+    """The learners of a fit: an online learner, or a list of batch learners (default L-M)."""
+    if learner is None:
+        return [LevenbergMarquardt()]
+    if isinstance(learner, OnlineLearner):
+        return learner
+    seq = list(learner) if isinstance(learner, (list, tuple)) else [learner]
+    allowed = tuple(BATCH_LEARNERS.values())
+    for item in seq:
+        if not isinstance(item, allowed):
+            raise TypeError(
+                "learner must be an online learner (GD, NGD, RLS, Adam), a batch learner "
+                f"({', '.join(BATCH_LEARNERS)}) or a list of batch learners, "
+                f"got {type(item).__name__}"
+            )
+    return seq
+
+
+def static_problem(unit: Any, recs: list):
+    """The one-step problem of ``unit`` on recordings ``recs`` (linear or not)."""
+    x, targets = unit.lags.stacked(recs)
+    if unit.basis.linear:
+        return StaticProblem(unit.features(x), targets)
+    return NonlinearStaticProblem(unit.basis, x, targets)
+
+
+def static_least_squares(unit: Any, recs: list) -> np.ndarray:
+    """The static least-squares weights (n_out, l) of ``unit`` on recordings ``recs``."""
+    start = np.zeros(unit.weights.size, unit.dtype)
+    result = fit_batch(static_problem(unit, recs), start, [LevenbergMarquardt()])
+    return result.theta.reshape(unit.weights.shape)
+
+
+def fit_batch_unit(unit: Any, recs: list, learners: list, mode: str) -> FitResult:
+    """Batch learners on the static or dynamic (free-run) problem."""
+    if mode == "static":
+        problem = static_problem(unit, recs)
+    else:
+        if any(getattr(item, "requires_linear", False) for item in learners):
+            linear_only = [
+                n for n, c in BATCH_LEARNERS.items() if getattr(c, "requires_linear", False)
+            ]
+            raise ValueError(
+                f"{', '.join(linear_only[:-1])} and {linear_only[-1]} solve the static "
+                "normal equations; in dynamic mode use LevenbergMarquardt"
+            )
+        return fit_dynamic(unit.basis, unit.lags, unit.weights, unit.trainable, recs, learners)
+    result = fit_batch(problem, unit.weights.ravel().copy(), learners)
+    result.mode = mode
+    return result
+
+
+def fit_online_unit(unit: Any, recs, learner, mode, epochs, jacobian) -> FitResult:
+    """An online learner's passes; the unit keeps it (its state is saved with it)."""
+    if learner.shape != unit.weights.shape:
+        learner.reset(unit.weights.shape, unit.dtype)
+    unit.learner = learner
+    return fit_online(
+        unit.weights.copy(), unit.basis, unit.lags, recs, learner, mode, epochs, jacobian
+    )
