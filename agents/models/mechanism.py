@@ -37,8 +37,9 @@ from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import mechanism_stream as stream
+from agents.models.mechanism_fit import inverse_dynamics_least_squares
 from agents.models.mechanism_stream import MechanismState
-from agents.models.mechanism_windows import held_inputs, refine_on_windows
+from agents.models.mechanism_windows import refine_on_windows
 from agents.units.polynomial import col, term_names
 from agents.units.regressors import as_recordings, is_recording_list
 
@@ -295,7 +296,7 @@ class MechanismHONU:
         result.seconds = time.perf_counter() - start
         return result
 
-    def _sizes(self, n: int, n_in: int) -> tuple[int, int, int]:
+    def sizes(self, n: int, n_in: int) -> tuple[int, int, int]:
         """Lengths of a mass entry's and of h's features, and the weights per joint."""
         zero = np.zeros((1, n))
         l_m = self._col(self._angles(zero), self.mass_degree).shape[1]
@@ -320,51 +321,7 @@ class MechanismHONU:
 
     def _least_squares(self, u: Any, y: Any) -> FitResult:
         """One least-squares solve per joint of ``design . w = -q''`` (see :meth:`fit`)."""
-        start = time.perf_counter()
-        recs = self._recordings(u, y)
-        half = self.stencil // 2
-        rows_q, rows_v, rows_a, rows_u = [], [], [], []
-        for ui, yi in recs:
-            if yi.shape[0] < self.stencil:
-                raise ValueError(
-                    f"a recording needs at least {self.stencil} samples, got {yi.shape[0]}"
-                )
-            v, a = self.smooth(yi, 1), self.smooth(yi, 2)
-            k = np.flatnonzero(held_inputs(ui, half))
-            rows_q.append(yi[k])
-            rows_v.append(v[k])
-            rows_a.append(a[k])
-            rows_u.append(ui[k])
-        q, v, a, uu = (np.vstack(r) for r in (rows_q, rows_v, rows_a, rows_u))
-        n, n_in = q.shape[1], uu.shape[1]
-        l_m, l_h, n_w = self._sizes(n, n_in)
-        if q.shape[0] < 2 * n_w:
-            raise ValueError(
-                f"only {q.shape[0]} samples lie inside held inputs for {n_w} weights per "
-                "joint: record longer, or hold the inputs for more samples"
-            )
-        design = self.design(q, v, a, uu)
-        weights, squared = np.zeros((n, n_w)), []
-        for i in range(n):
-            scale = np.sqrt(np.mean(design[:, i] ** 2, axis=0))
-            scale[scale == 0] = 1.0  # a column that is zero on the data stays at weight 0
-            w = np.linalg.lstsq(design[:, i] / scale, -a[:, i], rcond=None)[0] / scale
-            squared.append(np.mean((design[:, i] @ w + a[:, i]) ** 2))
-            weights[i] = w
-        self.mass = np.zeros((n, n, l_m))
-        self.bias, self.gain = np.zeros((n, l_h)), np.zeros((n, n_in))
-        self.parameters = weights
-        used = q.shape[0]
-        total = sum(r[1].shape[0] for r in recs)
-        self.result = FitResult(
-            theta=weights.ravel(),
-            loss=[float(np.mean(squared))],
-            status="converged",
-            message=f"least squares on {used} of {total} samples (inputs held over the stencil)",
-            n_epochs=1,
-            seconds=time.perf_counter() - start,
-            learners=["least squares (inverse dynamics)"],
-        )
+        self.result = inverse_dynamics_least_squares(self, self._recordings(u, y))
         return self.result
 
     @property
@@ -579,43 +536,6 @@ class MechanismHONU:
             ya = ya[:, None] if one_d else ya
             if ya.shape[0] < 2:
                 raise ValueError("the unit needs the first two measured samples of y")
-            out = self._run(ua, ya, steps_ahead)
+            out = stream.runs(self, ua, ya, steps_ahead)
             outs.append(out[:, 0] if one_d else out)
         return outs if many else outs[0]
-
-    def _run(self, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
-        n_samples, state = u.shape[0], self.outputs == "state"
-        out = np.full((n_samples, y.shape[1]), np.nan)
-        out[:2] = y[:2]
-        if steps is None:  # the free run: one trajectory from the first two samples
-            origins = np.array([1])
-            steps = n_samples - 2
-        else:
-            origins = np.arange(1, n_samples - 1)
-        limit = 1e3 * (1.0 + float(np.max(np.abs(y[:n_samples]))))
-        with np.errstate(all="ignore"):
-            try:
-                q = self.angles_of(y[origins])
-                if state:  # the velocity is measured
-                    v = y[origins, q.shape[1] :]
-                else:
-                    v = self.shoot_velocity(y[origins - 1], q, u[origins - 1])
-            except np.linalg.LinAlgError:
-                return out
-            for s in range(1, steps + 1):
-                t = origins + s  # trajectories predict y[t] after s steps
-                try:
-                    q, v = self.advance(q, v, u[np.minimum(t - 1, n_samples - 1)])
-                except np.linalg.LinAlgError:  # a singular fitted mass matrix
-                    break
-                bad = ~(np.abs(q) < limit).all(axis=1)
-                q[bad], v[bad] = np.nan, np.nan
-                pred = np.concatenate([q, v], axis=1) if state else q
-                if origins[0] + s < n_samples and (s < steps or origins.size == 1):
-                    out[origins[0] + s] = pred[0]  # start-up: the first trajectory
-                if s == steps:
-                    ok = t < n_samples
-                    out[t[ok]] = pred[ok]
-                if origins.size == 1 and bad.all():
-                    break
-        return out

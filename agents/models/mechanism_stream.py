@@ -133,3 +133,46 @@ def centre_coefficients(stencil: int, order: int, dt: float) -> np.ndarray:
     coeffs = np.array([savgol_coeffs(stencil, order, deriv=d, delta=dt, use="dot") for d in (1, 2)])
     coeffs.setflags(write=False)
     return coeffs
+
+
+def runs(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
+    """``steps``-ahead predictions from every origin (None: the free run from the start).
+
+    Every origin's state comes from two measured samples (shooting) or, with the state
+    measured, from one; all trajectories advance in one batch.
+    """
+    n_samples, state = u.shape[0], unit.outputs == "state"
+    out = np.full((n_samples, y.shape[1]), np.nan)
+    out[:2] = y[:2]
+    if steps is None:  # the free run: one trajectory from the first two samples
+        origins = np.array([1])
+        steps = n_samples - 2
+    else:
+        origins = np.arange(1, n_samples - 1)
+    limit = 1e3 * (1.0 + float(np.max(np.abs(y[:n_samples]))))
+    with np.errstate(all="ignore"):
+        try:
+            q = unit.angles_of(y[origins])
+            if state:  # the velocity is measured
+                v = y[origins, q.shape[1] :]
+            else:
+                v = unit.shoot_velocity(y[origins - 1], q, u[origins - 1])
+        except np.linalg.LinAlgError:
+            return out
+        for s in range(1, steps + 1):
+            t = origins + s  # trajectories predict y[t] after s steps
+            try:
+                q, v = unit.advance(q, v, u[np.minimum(t - 1, n_samples - 1)])
+            except np.linalg.LinAlgError:  # a singular fitted mass matrix
+                break
+            bad = ~(np.abs(q) < limit).all(axis=1)
+            q[bad], v[bad] = np.nan, np.nan
+            pred = np.concatenate([q, v], axis=1) if state else q
+            if origins[0] + s < n_samples and (s < steps or origins.size == 1):
+                out[origins[0] + s] = pred[0]  # start-up: the first trajectory
+            if s == steps:
+                ok = t < n_samples
+                out[t[ok]] = pred[ok]
+            if origins.size == 1 and bad.all():
+                break
+    return out

@@ -1,0 +1,67 @@
+"""The mechanism unit's static fit: its inverse dynamics by one least-squares solve."""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from agents.core.results import FitResult
+from agents.models.mechanism_windows import held_inputs
+
+if TYPE_CHECKING:
+    from agents.models.mechanism import MechanismHONU
+
+
+def inverse_dynamics_least_squares(unit: MechanismHONU, recs: list) -> FitResult:
+    """One least-squares solve per joint of ``unit.design . w = -q''``; the unit keeps ``w``.
+
+    Velocities and accelerations by the unit's Savitzky-Golay stencil; only samples
+    whose stencil lies inside one held input (the acceleration jumps where the input
+    steps). Each design column is scaled to unit RMS before the solve.
+    """
+    start = time.perf_counter()
+    half = unit.stencil // 2
+    rows_q, rows_v, rows_a, rows_u = [], [], [], []
+    for ui, yi in recs:
+        if yi.shape[0] < unit.stencil:
+            raise ValueError(
+                f"a recording needs at least {unit.stencil} samples, got {yi.shape[0]}"
+            )
+        v, a = unit.smooth(yi, 1), unit.smooth(yi, 2)
+        k = np.flatnonzero(held_inputs(ui, half))
+        rows_q.append(yi[k])
+        rows_v.append(v[k])
+        rows_a.append(a[k])
+        rows_u.append(ui[k])
+    q, v, a, uu = (np.vstack(r) for r in (rows_q, rows_v, rows_a, rows_u))
+    n, n_in = q.shape[1], uu.shape[1]
+    l_m, l_h, n_w = unit.sizes(n, n_in)
+    if q.shape[0] < 2 * n_w:
+        raise ValueError(
+            f"only {q.shape[0]} samples lie inside held inputs for {n_w} weights per "
+            "joint: record longer, or hold the inputs for more samples"
+        )
+    design = unit.design(q, v, a, uu)
+    weights, squared = np.zeros((n, n_w)), []
+    for i in range(n):
+        scale = np.sqrt(np.mean(design[:, i] ** 2, axis=0))
+        scale[scale == 0] = 1.0  # a column that is zero on the data stays at weight 0
+        w = np.linalg.lstsq(design[:, i] / scale, -a[:, i], rcond=None)[0] / scale
+        squared.append(np.mean((design[:, i] @ w + a[:, i]) ** 2))
+        weights[i] = w
+    unit.mass = np.zeros((n, n, l_m))
+    unit.bias, unit.gain = np.zeros((n, l_h)), np.zeros((n, n_in))
+    unit.parameters = weights
+    used = q.shape[0]
+    total = sum(r[1].shape[0] for r in recs)
+    return FitResult(
+        theta=weights.ravel(),
+        loss=[float(np.mean(squared))],
+        status="converged",
+        message=f"least squares on {used} of {total} samples (inputs held over the stencil)",
+        n_epochs=1,
+        seconds=time.perf_counter() - start,
+        learners=["least squares (inverse dynamics)"],
+    )
