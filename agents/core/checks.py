@@ -26,6 +26,13 @@ def check_count(name: str, value: Any) -> int:
     return int(value)
 
 
+def check_choice(name: str, value: Any, choices: tuple) -> Any:
+    """``value``, or a ValueError naming ``name`` unless it is one of ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+    return value
+
+
 def check_positive(name: str, value: Any, upper: float | None = None) -> float:
     """``value`` as a float, or a ValueError unless finite, > 0 (and <= ``upper``)."""
     ok = isinstance(value, (int, float, np.floating)) and not isinstance(value, bool)

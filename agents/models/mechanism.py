@@ -32,7 +32,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from agents.core.archive import load_archive, save_archive
-from agents.core.checks import check_int, check_positive
+from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
@@ -108,9 +108,7 @@ class MechanismHONU:
         substeps: int = 4,
         outputs: str = "angles",
     ) -> None:
-        if outputs not in ("angles", "state"):
-            raise ValueError(f"outputs must be 'angles' or 'state', got {outputs!r}")
-        self.outputs = outputs
+        self.outputs = check_choice("outputs", outputs, ("angles", "state"))
         self.dt = check_positive("dt", dt)
         self.mass_degree = check_int("mass_degree", mass_degree, 0)
         self.gravity_degree = check_int("gravity_degree", gravity_degree, 1)
@@ -282,10 +280,8 @@ class MechanismHONU:
         FitResult
             Static: ``loss`` the mean squared equation error, ``message`` the samples used.
         """
-        if mode not in ("static", "dynamic"):
-            raise ValueError(f"mode must be 'static' or 'dynamic', got {mode!r}")
-        if init not in ("auto", "current"):
-            raise ValueError(f"init must be 'auto' or 'current', got {init!r}")
+        check_choice("mode", mode, ("static", "dynamic"))
+        check_choice("init", init, ("auto", "current"))
         if learner is not None and not isinstance(learner, LevenbergMarquardt):
             raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
         start = time.perf_counter()
@@ -518,12 +514,8 @@ class MechanismHONU:
         samples fix the state) and the inputs up to ``t - 1``; before that the first
         trajectory's shorter predictions fill in, and the first two samples are copied.
         """
-        if steps_ahead is not None and (
-            isinstance(steps_ahead, bool)
-            or not isinstance(steps_ahead, (int, np.integer))
-            or steps_ahead < 1
-        ):
-            raise ValueError(f"steps_ahead must be a positive integer or None, got {steps_ahead!r}")
+        if steps_ahead is not None:
+            check_count("steps_ahead", steps_ahead)
         many = is_recording_list(u)
         us = list(u) if many else [u]
         ys = list(y) if many else [y]

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from agents.core.archive import load_archive, save_archive
-from agents.core.checks import check_count, check_int, check_positive
+from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.integrators import rk4_step
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
@@ -274,8 +274,7 @@ class TankCascadeHONU:
                 f"the tank levels are hidden: only mode='dynamic' (the free-run error) can be "
                 f"fitted, got mode={mode!r}"
             )
-        if init not in ("auto", "current"):
-            raise ValueError(f"init must be 'auto' or 'current', got {init!r}")
+        check_choice("init", init, ("auto", "current"))
         if learner is not None and not isinstance(learner, LevenbergMarquardt):
             raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
         if init == "current" and self.weights is not None:

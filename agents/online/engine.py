@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.core.checks import check_choice
 from agents.core.protocol import Model, check_model, is_linear
 from agents.learners.online import OnlineLearner
 from agents.online.novelty import LearningEntropy
@@ -91,8 +92,7 @@ class OnlineIdentification:
                 f"{type(model).__name__} is not linear in its parameters: online learners "
                 "cannot adapt it (pass learner=None to predict and score only)"
             )
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        check_choice("mode", mode, MODES)
         self.mode = mode
         if learner is not None:
             shape = model.parameters.shape

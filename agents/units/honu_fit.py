@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.core.checks import check_count
+from agents.core.checks import check_choice, check_count
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt, StaticProblem
 from agents.learners.front import BATCH_LEARNERS, fit_batch
@@ -22,10 +22,8 @@ MODES = ("static", "dynamic")
 
 def fit_unit(unit: Any, u, y, learner, mode, epochs, jacobian, init, horizon) -> FitResult:
     """The body of :meth:`agents.HONU.fit` (see its parameters)."""
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    if init not in ("auto", "static", "current"):
-        raise ValueError(f"init must be 'auto', 'static' or 'current', got {init!r}")
+    check_choice("mode", mode, MODES)
+    check_choice("init", init, ("auto", "static", "current"))
     check_count("epochs", epochs)
     learners = learners_of(learner)
     recs, _ = unit._recordings(u, y)
