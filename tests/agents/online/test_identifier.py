@@ -188,3 +188,38 @@ def test_learning_entropy_arguments():
         LearningEntropy(window=1)
     with pytest.raises(ValueError, match="threshold must be in"):
         LearningEntropy(threshold=1.5)
+
+
+def test_vector_wrapper_adapts_a_mechanism_model_like_single_wrappers():
+    import copy
+
+    from agents import MechanismHONU
+    from benchmarks.plants import record
+
+    u = honu_gym.random_steps(np.random.default_rng(3), 1500, -2.0, 2.0, 20, 60)
+    fitted = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    fitted.fit(u, record("honu_gym/TorsionalPendulum-v0", u))
+    n = 2
+    vec = gymnasium.make_vec(
+        "honu_gym/TorsionalPendulum-v0", num_envs=n, vectorization_mode="vector_entry_point"
+    )
+    vwrap = VectorHonuIdentifier(vec, copy.deepcopy(fitted), RLS(lam=0.999), shared=False)
+    singles = [
+        HonuIdentifier(
+            gymnasium.make("honu_gym/TorsionalPendulum-v0"), copy.deepcopy(fitted), RLS(lam=0.999)
+        )
+        for _ in range(n)
+    ]
+    vwrap.reset(seed=7)
+    for i, s in enumerate(singles):
+        s.reset(seed=7 + i)
+    actions = np.repeat(honu_gym.random_steps(np.random.default_rng(4), 120, -2, 2, 20, 40), n)
+    for a in actions.reshape(-1, n):
+        records = vwrap.step(a[:, None])[-1]["identifier"]
+        for i, s in enumerate(singles):
+            info = s.step(a[i : i + 1])[-1]["identifier"]
+            if info["prediction"] is not None:
+                np.testing.assert_allclose(records[i]["prediction"], info["prediction"], rtol=1e-12)
+    assert all(s.engine.n_updates(0) > 0 for s in singles)
+    for i, s in enumerate(singles):
+        np.testing.assert_allclose(vwrap.units[i].parameters, s.unit.parameters, rtol=1e-12)
