@@ -33,6 +33,7 @@ from scipy.signal import savgol_filter
 
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
+from agents.core.integrators import rk4_step
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
@@ -379,18 +380,16 @@ class MechanismHONU:
 
         ``weights`` as :meth:`accelerations`; ``substeps`` RK4 steps per sample.
         """
-        h = self.dt / self.substeps
+        h, n = self.dt / self.substeps, q.shape[-1]
+
+        def rates(s: np.ndarray) -> np.ndarray:  # [q', q''] of the state s = [q, q']
+            q_s, v_s = s[..., :n], s[..., n:]
+            return np.concatenate([v_s, self.accelerations(q_s, v_s, u, weights)], axis=-1)
+
+        s = np.concatenate([q, v], axis=-1)
         for _ in range(self.substeps):
-            a1 = self.accelerations(q, v, u, weights)
-            q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = self.accelerations(q2, v2, u, weights)
-            q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = self.accelerations(q3, v3, u, weights)
-            q4, v4 = q + h * v3, v + h * a3
-            a4 = self.accelerations(q4, v4, u, weights)
-            q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
-            v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        return q, v
+            s = rk4_step(rates, s, h)
+        return s[..., :n], s[..., n:]
 
     # -- output-error refinement -------------------------------------------------------
     def _free(self) -> np.ndarray:
