@@ -126,3 +126,27 @@ def test_model_env_errors_are_named(exact_lnu):
     )
     custom.reset(seed=0)
     assert custom.step([0.5])[1] <= 0
+
+
+def test_a_diverging_model_ends_the_episode_with_one_warning():
+    unit = LNU(ny=1, nu=1, n_inputs=1, n_outputs=1)
+    unit.weights = [[0.5, 2.0, 0.0]]  # y(k+1) = 0.5 + 2 y(k): leaves any bound
+    env = ModelEnv(unit, "honu_gym/SecondOrder-v0")
+    bound = env.observation_space.high[0]
+    with pytest.warns(RuntimeWarning, match="left the observation space"):
+        env.reset(seed=0)
+        steps = 0
+        while True:
+            obs, _, terminated, truncated, info = env.step([0.0])
+            steps += 1
+            if truncated:
+                break
+            assert abs(obs[0]) <= bound and not info["model_diverged"]
+    assert info["model_diverged"] and steps < 10 and np.all(np.abs(obs) <= bound)
+    assert env.n_diverged == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the second divergence is counted, not warned
+        env.reset(seed=1)
+        while not env.step([0.0])[3]:
+            pass
+    assert env.n_diverged == 2
