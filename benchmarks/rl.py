@@ -8,6 +8,7 @@ learns (return against real steps used). Needs the ``rl`` extra.
 
 from __future__ import annotations
 
+import copy
 import tempfile
 import time
 from pathlib import Path
@@ -23,9 +24,9 @@ PLANT = "honu_gym/TorsionalPendulum-v0"
 PLANT_KWARGS = {"observe": "state", "normalize_actions": True}
 
 
-def evaluate(policy, n_episodes: int = 5, seed: int = 100) -> float:
-    """Mean return of a deterministic ``policy`` on the real plant."""
-    env = gymnasium.make(PLANT, **PLANT_KWARGS)
+def evaluate(policy, n_episodes: int = 5, seed: int = 100, env: Any = None) -> float:
+    """Mean return of a deterministic ``policy`` on the real plant (or on ``env``)."""
+    env = gymnasium.make(PLANT, **PLANT_KWARGS) if env is None else env
     returns = []
     for ep in range(n_episodes):
         obs, _ = env.reset(seed=seed + ep)
@@ -83,34 +84,28 @@ def model_vs_plant(
     algo: str = "SAC",
     model: str = "MECH",
     model_steps: int | None = None,
+    model_checkpoints: int = 1,
 ) -> dict[str, Any]:
     """Real-plant return of an agent trained on the model vs one trained on the plant.
 
     The plant-trained agent takes ``agent_steps`` real steps (evaluated after each of
     ``checkpoints`` chunks); the model-trained one ``model_steps`` steps of the model
     (default ``agent_steps``: model steps cost no real step) after ``real_steps`` real
-    steps identified it. Both agents have the same hyperparameters and seed.
-    ``model``: a key of :data:`MODELS` (default the mechanism unit, its state observed).
+    steps identified it. Both agents have the same hyperparameters and seed. With
+    ``model_checkpoints`` > 1 the model-trained agent is scored on the model after each
+    chunk (10 episodes of other seeds than the real test's: no real step) and the best
+    checkpoint is the one tested on the plant. ``model``: a key of :data:`MODELS`
+    (default the mechanism unit, its state observed).
     """
-    model_steps = agent_steps if model_steps is None else model_steps
     import stable_baselines3 as sb3
     import torch
 
+    model_steps = agent_steps if model_steps is None else model_steps
     # a small MLP trains faster on one thread (measured: SAC 47 steps/s on one, 30-52 on
     # two shared cores), and runs on both cores then do not fight over them
     torch.set_num_threads(1)
     agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
-    unit, fit_seconds = identify(real_steps, seed, model)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = unit.save(Path(tmp) / "pendulum.honu")
-        model_env = gymnasium.make(
-            "agents/HonuModel-v0", unit=str(path), plant=PLANT, plant_kwargs=PLANT_KWARGS
-        )
-        start = time.perf_counter()
-        on_model = agent_cls("MlpPolicy", model_env, seed=seed, verbose=0)
-        on_model.learn(total_timesteps=model_steps)
-        model_train_seconds = time.perf_counter() - start
-    model_return = evaluate(on_model)
+    on_model = train_on_model(agent_cls, real_steps, model_steps, model_checkpoints, seed, model)
     on_plant = agent_cls("MlpPolicy", gymnasium.make(PLANT, **PLANT_KWARGS), seed=seed, verbose=0)
     curve = []
     chunk = agent_steps // checkpoints
@@ -123,15 +118,42 @@ def model_vs_plant(
         "algo": algo,
         "model": model,
         "seed": seed,
-        "on_model": {
-            "real_steps": real_steps,
-            "return": model_return,
-            "agent_steps": model_steps,
-            "identify_seconds": fit_seconds,
-            "train_seconds": model_train_seconds,
-        },
+        "on_model": on_model,
         "on_plant": {"curve": curve, "train_seconds": plant_train_seconds},
         "random_policy_return": evaluate(_RandomPolicy(seed)),
+    }
+
+
+def train_on_model(
+    agent_cls: Any, real_steps: int, model_steps: int, model_checkpoints: int, seed: int, model: str
+) -> dict[str, Any]:
+    """Identify the plant, train an agent on the model, test it on the plant."""
+    unit, fit_seconds = identify(real_steps, seed, model)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = unit.save(Path(tmp) / "pendulum.honu")
+        model_env = gymnasium.make(
+            "agents/HonuModel-v0", unit=str(path), plant=PLANT, plant_kwargs=PLANT_KWARGS
+        )
+        start = time.perf_counter()
+        agent = agent_cls("MlpPolicy", model_env, seed=seed, verbose=0)
+        chunk, scores, best = model_steps // model_checkpoints, [], None
+        for _ in range(model_checkpoints):
+            agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
+            if model_checkpoints > 1:  # scored on the model: seeds apart from the test's
+                scores.append(evaluate(agent, n_episodes=10, seed=1000, env=model_env))
+                if scores[-1] == max(scores):
+                    best = copy.deepcopy(agent.policy.state_dict())
+        if best is not None:
+            agent.policy.load_state_dict(best)
+        train_seconds = time.perf_counter() - start
+    return {
+        "real_steps": real_steps,
+        "return": evaluate(agent),
+        "agent_steps": model_steps,
+        "checkpoint_returns_on_model": scores,
+        "chosen_checkpoint_steps": chunk * (1 + int(np.argmax(scores))) if scores else model_steps,
+        "identify_seconds": fit_seconds,
+        "train_seconds": train_seconds,
     }
 
 

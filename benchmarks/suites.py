@@ -235,7 +235,10 @@ def data(size: str = "full", figures: str | None = None) -> list[Task]:
 
 def rl(size: str = "full") -> list[Task]:
     """SB3 on the learned model against SB3 on the plant (needs the ``rl`` extra)."""
-    kwargs = {"real_steps": 2000, "agent_steps": 15000, "model_steps": 30000, "checkpoints": 5}
+    kwargs = {"real_steps": 2000, "agent_steps": 15000, "checkpoints": 5}
+    # model steps cost no real step: twice the plant agent's, the best of 6 checkpoints
+    # on the model (scored there, on other episodes than the real test's)
+    kwargs.update(model_steps=30000, model_checkpoints=6)
     if size != "full":
         kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
     seeds = (0, 1, 2) if size == "full" else (0,)

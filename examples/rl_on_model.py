@@ -20,11 +20,18 @@ parser.add_argument("--agent-steps", type=int, default=15000, help="real steps o
 parser.add_argument(
     "--model-steps", type=int, default=None, help="model steps (default: agent steps)"
 )
+parser.add_argument(
+    "--model-checkpoints", type=int, default=1, help="keep the best of these, scored on the model"
+)
 parser.add_argument("--algo", choices=("SAC", "PPO"), default="SAC")
 args = parser.parse_args()
 
 metrics = model_vs_plant(
-    args.real_steps, args.agent_steps, algo=args.algo, model_steps=args.model_steps
+    args.real_steps,
+    args.agent_steps,
+    algo=args.algo,
+    model_steps=args.model_steps,
+    model_checkpoints=args.model_checkpoints,
 )
 print(json.dumps(metrics, indent=1))
 print(f"figure: {figure(metrics, Path('rl_return_vs_real_steps.png'))}")
