@@ -35,6 +35,8 @@ class _Score:
         """Add one error and output; return the current NRMSE (the worst channel)."""
         self.count += 1
         a = max(1.0 / self.count, 1.0 / self.window)
+        if np.size(e) == 1:  # one channel: the same sums on floats (18 -> 3 us a step)
+            return self._add_one(a, complex(np.ravel(e)[0]), complex(np.ravel(y)[0]))
         e2, y = np.abs(e) ** 2, np.asarray(y)
         if self.count == 1:
             self.e2 = e2.astype(float)
@@ -47,6 +49,18 @@ class _Score:
             self.var = (1 - a) * (self.var + a * np.abs(delta) ** 2)
         std = np.sqrt(self.var)
         return float(np.max(np.sqrt(self.e2) / np.where(std > 0, std, 1.0)))
+
+    def _add_one(self, a: float, e: complex, y: complex) -> float:
+        """:meth:`add` of one channel, in Python floats (its errors and outputs complex)."""
+        if self.count == 1:
+            self.e2, self.mean, self.var = abs(e) ** 2, y, 0.0
+        else:
+            self.e2 = (1 - a) * self.e2 + a * abs(e) ** 2
+            delta = y - self.mean
+            self.mean = self.mean + a * delta
+            self.var = (1 - a) * (self.var + a * abs(delta) ** 2)
+        std = self.var**0.5
+        return self.e2**0.5 / (std if std > 0 else 1.0)
 
 
 class OnlineIdentification:

@@ -330,12 +330,12 @@ class HONU:
 
     @parameters.setter
     def parameters(self, value: np.ndarray) -> None:
-        # the per-step path of the online engine: the array is taken, not copied
+        # the per-step path of the online engine: the array is taken, not copied, and only
+        # its shape is checked (an online learner refuses non-finite updates itself; the
+        # finiteness sum again cost 6 % of a 3-output CNU step). Users set ``weights``.
         arr = np.asarray(value, dtype=self.dtype)
-        if self._weights is None or arr.shape != self._weights.shape or not np.isfinite(arr.sum()):
-            raise ValueError(
-                f"parameters must be finite with shape {self.weights.shape}, got {arr.shape}"
-            )
+        if self._weights is None or arr.shape != self._weights.shape:
+            raise ValueError(f"parameters must have shape {self.weights.shape}, got {arr.shape}")
         self._weights = arr
 
     def start(self, y_head: Any, u_head: Any = None) -> StepState:
