@@ -33,7 +33,7 @@ def _check_box(name: str, space: gym.Space) -> None:
         raise TypeError(f"HonuIdentifier requires a Box {name} space, got {type(space).__name__}")
 
 
-class _Channels:
+class Channels:
     """Which observation entries are outputs and which action/observation entries inputs."""
 
     def __init__(self, obs_space, act_space, outputs, inputs, obs_inputs) -> None:
@@ -59,7 +59,7 @@ class _Channels:
         return np.asarray(obs).reshape(-1)[self.outputs]
 
 
-def prepare(model: Model, channels: _Channels) -> None:
+def prepare(model: Model, channels: Channels) -> None:
     """Give the model the channel counts of the chosen entries (a fitted model checks them)."""
     check_model(model, "the identifier")
     model.prepare_stream(channels.inputs.size + channels.obs_inputs.size, channels.outputs.size)
@@ -126,7 +126,7 @@ class HonuIdentifier(gym.Wrapper):
         novelty: LearningEntropy | None = None,
     ) -> None:
         super().__init__(env)
-        self.channels = _Channels(
+        self.channels = Channels(
             env.observation_space, env.action_space, outputs, inputs, obs_inputs
         )
         prepare(unit, self.channels)
@@ -194,7 +194,7 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
         mode_meta = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         if mode_meta != gym.vector.AutoresetMode.NEXT_STEP:
             raise ValueError(f"VectorHonuIdentifier supports NEXT_STEP autoreset, got {mode_meta}")
-        self.channels = _Channels(
+        self.channels = Channels(
             env.single_observation_space, env.single_action_space, outputs, inputs, obs_inputs
         )
         prepare(unit, self.channels)

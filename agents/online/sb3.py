@@ -15,7 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.core.protocol import Model
 from agents.learners.online import OnlineLearner
 from agents.online.engine import OnlineIdentification
-from agents.online.identifier import _Channels, prepare
+from agents.online.identifier import Channels, prepare
 from agents.online.novelty import LearningEntropy
 
 
@@ -52,14 +52,14 @@ class IdentifierCallback(BaseCallback):
         super().__init__(verbose)
         self._spec = (unit, learner, outputs, inputs, obs_inputs, mode, novelty)
         self.engine: OnlineIdentification | None = None
-        self.channels: _Channels | None = None
+        self.channels: Channels | None = None
         self.errors: list[float] = []
         self.nrmse: list[float] = []
 
     def _on_training_start(self) -> None:
         unit, learner, outputs, inputs, obs_inputs, mode, novelty = self._spec
         env = self.training_env
-        self.channels = _Channels(
+        self.channels = Channels(
             env.observation_space, env.action_space, outputs, inputs, obs_inputs
         )
         prepare(unit, self.channels)
