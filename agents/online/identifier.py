@@ -56,6 +56,7 @@ class Channels:
         )
 
     def y(self, obs: np.ndarray) -> np.ndarray:
+        """The unit's output: the chosen observation entries."""
         return np.asarray(obs).reshape(-1)[self.outputs]
 
 
