@@ -238,10 +238,17 @@ def test_fit_episodes_trains_any_model(fitted, tmp_path):
         for k in range(len(u) - 1):
             env.step(np.atleast_1d(u[k]))
         env.close()
+    from agents.data.offline import _validation_nrmse, episode_signals
+    from agents.data.recording import read_episodes
+
     fresh = make()
     result = fit_episodes(fresh, tmp_path, max_epochs=4, patience=2, progress=False)
-    assert result.validation_nrmse[result.best_epoch] == min(result.validation_nrmse)
-    assert np.isfinite(result.validation_nrmse[result.best_epoch])
-    # the model keeps the best epoch's state: refitting a copy of the fitted one changes nothing
+    best = result.validation_nrmse[result.best_epoch]
+    assert best == min(result.validation_nrmse) and np.isfinite(best) and result.best_epoch >= 1
+    # the model keeps the best epoch's state: its validation score, measured anew, is that
+    episodes = read_episodes(tmp_path)
+    val = [episode_signals(episodes[i]) for i in result.validation_episodes]
+    assert _validation_nrmse(fresh, val) == pytest.approx(best, rel=1e-9)
+    # a fitted model is scored before its first epoch (epoch 0), not taken as untrained
     again = fit_episodes(copy.deepcopy(model), tmp_path, max_epochs=2, patience=1, progress=False)
-    assert again.validation_nrmse[again.best_epoch] <= again.validation_nrmse[0]
+    assert np.isfinite(again.validation_nrmse[0])
