@@ -100,7 +100,9 @@ def fit_episodes(
     first (``init="current"``; the first starts as the model's own fit does). After each,
     the mean free-run NRMSE on the validation episodes is measured, and training stops
     after ``patience`` epochs without improvement. The unit ends with the best epoch's
-    state (restored from a copy, so any model of the protocol works).
+    state (restored from a copy, so any model of the protocol works). A model with a fit
+    result is scored before the first epoch and continues from its parameters; one
+    without (new, or loaded from a file) starts as its own fit does.
 
     Parameters
     ----------

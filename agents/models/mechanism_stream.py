@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.signal import savgol_coeffs
 
-from agents.units.regressors import as_2d
+from agents.units.regressors import as_head
 
 if TYPE_CHECKING:
     from agents.models.mechanism import MechanismHONU
@@ -40,14 +40,8 @@ def start(unit: MechanismHONU, y_head: Any, u_head: Any = None) -> MechanismStat
     """
     if unit.mass is None:
         raise RuntimeError("the unit is not fitted yet: call fit() first")
-    y2 = as_2d("y_head", y_head, float)
-    n_in = unit.gain.shape[1]
-    u2 = np.zeros((y2.shape[0] - 1, n_in)) if u_head is None else as_2d("u_head", u_head, float)
-    if u2.shape[0] < y2.shape[0] - 1 or u2.shape[1] != n_in:
-        raise ValueError(
-            f"a head of {y2.shape[0]} samples needs {y2.shape[0] - 1} torques of {n_in} "
-            f"channels, got u_head {u2.shape}"
-        )
+    n_out = unit.mass.shape[0] * (2 if unit.outputs == "state" else 1)
+    y2, u2 = as_head(y_head, u_head, unit.gain.shape[1], n_out)
     state = MechanismState(unit.angles_of(y2[:1]), unit.stencil)
     if unit.outputs == "state":
         state.v = y2[:1, state.q.shape[1] :]

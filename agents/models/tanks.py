@@ -40,7 +40,7 @@ from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import tank_fit
 from agents.units.polynomial import col, n_features, term_names
-from agents.units.regressors import as_2d, as_recordings, is_recording_list
+from agents.units.regressors import as_2d, as_head, as_recordings, is_recording_list
 
 
 class TankCascadeHONU:
@@ -166,6 +166,11 @@ class TankCascadeHONU:
             self.typical_levels = np.full(self.n_tanks, 0.5 * (self.capacity or 1.0))
 
     @property
+    def divergence_limit(self) -> float:
+        """A level beyond which a run counts as diverged (NaN from there on)."""
+        return 1e6 * (1.0 + (self.capacity or 1.0))
+
+    @property
     def n_parameters(self) -> int:
         """Fitted weights and spill fractions (initial levels excluded)."""
         if self.weights is None:
@@ -226,7 +231,7 @@ class TankCascadeHONU:
         x = np.clip(levels, 0.0, top)
         out = np.empty((x.shape[0], u.shape[0]))
         states = np.empty((x.shape[0], u.shape[0], self.n_tanks)) if full else None
-        limit = 1e6 * (1.0 + (self.capacity or 1.0))
+        limit = self.divergence_limit
         with np.errstate(all="ignore"):
             for k in range(u.shape[0]):
                 out[:, k] = x[:, -1]
@@ -303,15 +308,8 @@ class TankCascadeHONU:
         completed it. ``u_head`` None: zero input.
         """
         self.params()
-        y1 = as_2d("y_head", y_head, float)[:, 0]
-        h = y1.shape[0]
-        u2 = np.zeros((h - 1, self.n_inputs)) if u_head is None else as_2d("u_head", u_head, float)
-        if u2.shape[0] < h - 1 or u2.shape[1] != self.n_inputs:
-            raise ValueError(
-                f"a head of {h} samples needs {h - 1} inputs of {self.n_inputs} channels, "
-                f"got u_head {u2.shape}"
-            )
-        state: dict[str, Any] = {"levels": None, "y": list(y1), "u": list(u2[: h - 1])}
+        y2, u2 = as_head(y_head, u_head, self.n_inputs, 1)
+        state: dict[str, Any] = {"levels": None, "y": list(y2[:, 0]), "u": list(u2)}
         self._complete(state)
         return state
 
@@ -331,7 +329,7 @@ class TankCascadeHONU:
             return None
         with np.errstate(all="ignore"):
             x = self._advance(state["levels"], ua, self.params())
-        state["levels"] = np.where(np.abs(x) < 1e6 * (1.0 + (self.capacity or 1.0)), x, np.nan)
+        state["levels"] = np.where(np.abs(x) < self.divergence_limit, x, np.nan)
         return state["levels"][0, -1:].copy()
 
     def observe(self, state: dict[str, Any], y: Any) -> None:

@@ -150,7 +150,7 @@ class OnlineIdentification:
 
         None until the episode has enough history for the model.
         """
-        prediction = self.units[0 if self.shared else i].step(self.states[i], u)
+        prediction = self.units[self._owner(i)].step(self.states[i], u)
         self.pending[i] = prediction
         return prediction
 
@@ -160,7 +160,7 @@ class OnlineIdentification:
         Returns the identifier's info: prediction, error, running NRMSE, update count,
         whether this update was refused, the novelty score.
         """
-        k = 0 if self.shared else i
+        k = self._owner(i)
         model, learner, state = self.units[k], self.learners[k], self.states[i]
         prediction = self.pending[i]
         self.pending[i] = None

@@ -22,7 +22,14 @@ from agents.units.honu_fit import fit_unit, static_least_squares
 from agents.units.output_maps import PolynomialBasis
 from agents.units.polynomial import format_equation, n_features, term_names
 from agents.units.recurrent import free_run, k_step
-from agents.units.regressors import Lags, StepState, as_2d, as_recordings, is_recording_list
+from agents.units.regressors import (
+    Lags,
+    StepState,
+    as_2d,
+    as_head,
+    as_recordings,
+    is_recording_list,
+)
 
 
 class HONU:
@@ -193,10 +200,7 @@ class HONU:
         self.scaling = {"u_mean": u_mean, "u_std": u_std, "y_mean": y_mean, "y_std": y_std}
 
     def _inward(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self.scaling is None:
-            return u, y
-        s = self.scaling
-        return (u - s["u_mean"]) / s["u_std"], (y - s["y_mean"]) / s["y_std"]
+        return self._scale_u(u), self._scale_y(y)
 
     def _outward(self, y: np.ndarray) -> np.ndarray:
         if self.scaling is None:
@@ -347,18 +351,7 @@ class HONU:
         """
         if self.normalize and self.scaling is None:
             raise ValueError("a normalize=True unit needs its scaling: fit it offline first")
-        y2 = as_2d("y_head", y_head, self.dtype)
-        n_in = self.lags.n_in
-        u2 = (
-            np.zeros((y2.shape[0] - 1, n_in))
-            if u_head is None
-            else as_2d("u_head", u_head, self.dtype)
-        )
-        if u2.shape[0] < y2.shape[0] - 1 or u2.shape[1] != n_in or y2.shape[1] != self.lags.n_out:
-            raise ValueError(
-                f"a head of {y2.shape[0]} outputs ({self.lags.n_out} channels) needs "
-                f"{y2.shape[0] - 1} inputs of {n_in} channels, got u_head {u2.shape}"
-            )
+        y2, u2 = as_head(y_head, u_head, self.lags.n_in, self.lags.n_out, self.dtype)
         state = StepState(self.lags, self.dtype)
         for k in range(y2.shape[0]):
             if k:
@@ -379,9 +372,8 @@ class HONU:
 
         None while the history is shorter than the lags (the state is then only fed).
         """
-        lags, scaling = self._lags, self.scaling  # the per-step path: no property calls
-        z = np.asarray(u, dtype=self.dtype).reshape(lags.n_in)
-        state.push_u(z if scaling is None else (z - scaling["u_mean"]) / scaling["u_std"])
+        lags = self._lags  # the per-step path: no property calls
+        state.push_u(self._scale_u(np.asarray(u, dtype=self.dtype).reshape(lags.n_in)))
         if state.n_y < lags.ny or state.n_u < lags.nu:
             state.pending = None
             return None
@@ -391,7 +383,7 @@ class HONU:
         state.pending = (x, weights, yhat, direct)
         state.push_y(yhat)
         state.provisional = True
-        return yhat.copy() if scaling is None else yhat * scaling["y_std"] + scaling["y_mean"]
+        return self._outward(yhat)  # a new array: the buffer holds a copy of yhat
 
     def observe(self, state: StepState, y: Any) -> None:
         """The measured ``y`` replaces the last prediction in the history (or extends it)."""

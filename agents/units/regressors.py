@@ -35,6 +35,21 @@ def as_2d(name: str, a: Any, dtype: type) -> np.ndarray:
     return arr
 
 
+def as_head(
+    y_head: Any, u_head: Any, n_in: int, n_out: int, dtype: type = np.float64
+) -> tuple[np.ndarray, np.ndarray]:
+    """A step API head: ``y_head`` (h, n_out) and the h - 1 inputs during it (None: zeros)."""
+    y2 = as_2d("y_head", y_head, dtype)
+    h = y2.shape[0]
+    u2 = np.zeros((h - 1, n_in), dtype) if u_head is None else as_2d("u_head", u_head, dtype)
+    if y2.shape[1] != n_out or u2.shape[0] < h - 1 or u2.shape[1] != n_in:
+        raise ValueError(
+            f"a head of {h} samples of {n_out} output(s) needs {h - 1} inputs of {n_in} "
+            f"channel(s), got y_head {y2.shape} and u_head {u2.shape}"
+        )
+    return y2, u2[: h - 1]
+
+
 def as_recordings(u: Any, y: Any, dtype: type = np.float64) -> list[tuple[np.ndarray, np.ndarray]]:
     """Validate one recording or a list of recordings into (u (N, m), y (N, p)) pairs.
 

@@ -120,9 +120,7 @@ def test_fit_predicts_held_out_data(fitted):
 def test_step_api_is_the_free_run(fitted):
     _, model, _, (u, y), _, _ = fitted
     m = max(model.max_lag, 2)
-    sim = model.simulate(u, y[:m]) if not isinstance(model, TankCascadeHONU) else None
-    if sim is None:  # the tank's head fixes its levels from several samples
-        sim = model.simulate(u, y[:m])
+    sim = model.simulate(u, y[:m])
     state = model.start(y[:m], u[: m - 1])
     stepped = [np.ravel(model.step(state, u[k])) for k in range(m - 1, len(u) - 1)]
     np.testing.assert_allclose(np.concatenate(stepped), np.ravel(sim[m:]), rtol=1e-9, atol=1e-12)
