@@ -31,3 +31,13 @@ def record(env_id: str, u: np.ndarray, seed: int = 0, **env_kwargs: Any) -> np.n
 def steps(seed: int, n: int, low: float, high: float, hold: tuple[int, int]) -> np.ndarray:
     """The thesis's training signal: random steps (:func:`honu_gym.random_steps`)."""
     return honu_gym.random_steps(np.random.default_rng(seed), n, low, high, *hold)
+
+
+def smooth(seed: int, n: int, dt: float, f_max: float, low: float, high: float) -> np.ndarray:
+    """A band-limited random-phase multisine (:func:`honu_gym.multisine`) up to ``f_max`` Hz.
+
+    Centred in [low, high], RMS a third of the half-range, clipped to the range.
+    """
+    centre, half = (low + high) / 2, (high - low) / 2
+    u = honu_gym.multisine(np.random.default_rng(seed), n, dt, f_max, amplitude=half / 3)
+    return np.clip(centre + u, low, high)

@@ -30,7 +30,8 @@ from agents import (
 )
 from agents import LevenbergMarquardt as LM
 from benchmarks.metrics import free_run_score, nrmse
-from benchmarks.plants import record, steps
+from agents.core.checks import check_choice, check_count
+from benchmarks.plants import record, smooth, steps
 
 # env id, kwargs, train range, test range, hold range, ny, nu, complex output
 PLANTS: dict[str, dict[str, Any]] = {
@@ -42,6 +43,7 @@ PLANTS: dict[str, dict[str, Any]] = {
         hold=(20, 60),
         ny=6,
         nu=4,
+        f_max=0.5,
     ),
     "p_pendulum": dict(
         env="honu_gym/PControlledPendulum-v0",
@@ -51,6 +53,7 @@ PLANTS: dict[str, dict[str, Any]] = {
         hold=(20, 60),
         ny=6,
         nu=4,
+        f_max=0.5,
     ),
     "second_order": dict(
         env="honu_gym/SecondOrder-v0",
@@ -60,6 +63,7 @@ PLANTS: dict[str, dict[str, Any]] = {
         hold=(10, 40),
         ny=6,
         nu=6,
+        f_max=1.0,
     ),
     "first_order": dict(
         env="honu_gym/FirstOrder-v0",
@@ -69,6 +73,7 @@ PLANTS: dict[str, dict[str, Any]] = {
         hold=(10, 40),
         ny=2,
         nu=2,
+        f_max=1.0,
     ),
     "manipulator": dict(
         env="honu_gym/PlanarManipulator-v0",
@@ -78,6 +83,7 @@ PLANTS: dict[str, dict[str, Any]] = {
         hold=(20, 60),
         ny=3,
         nu=3,
+        f_max=1.0,
     ),
     "impedance": dict(
         env="honu_gym/Impedance-v0",
@@ -88,6 +94,7 @@ PLANTS: dict[str, dict[str, Any]] = {
         ny=2,
         nu=2,
         complex=True,
+        f_max=0.01,
     ),
 }
 
@@ -170,13 +177,25 @@ def plant_dt(plant: str) -> float:
     return dt
 
 
-def plant_data(plant: str, seed: int, n_train: int, n_test: int):
-    """Training and test records of ``plant``: ((u, y), (u_test, y_test)); seeded."""
+def plant_data(plant: str, seed: int, n_train: int, n_test: int, excitation: str = "steps"):
+    """Training and test records of ``plant``: ((u, y), (u_test, y_test)); seeded.
+
+    ``excitation``: ``"steps"``, the thesis's random held steps; ``"multisine"``, a
+    random-phase multisine up to ``f_max`` Hz (smooth: no held input anywhere), of RMS a
+    third of the amplitude range, clipped to it.
+    """
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {sorted(PLANTS)}, got {plant!r}")
+    check_choice("excitation", excitation, ("steps", "multisine"))
     spec = PLANTS[plant]
-    u = steps(seed, n_train, *spec["train"], spec["hold"])
-    u_test = steps(seed + 1000, n_test, *spec["test"], spec["hold"])
+    if excitation == "steps":
+        u = steps(seed, n_train, *spec["train"], spec["hold"])
+        u_test = steps(seed + 1000, n_test, *spec["test"], spec["hold"])
+    else:
+        u, u_test = (
+            smooth(seed + offset, n, plant_dt(plant), spec["f_max"], *spec[part])
+            for offset, n, part in ((0, n_train, "train"), (1000, n_test, "test"))
+        )
     y = record(spec["env"], u, **spec["kwargs"])
     y_test = record(spec["env"], u_test, **spec["kwargs"])
     if spec.get("complex"):
@@ -195,42 +214,57 @@ def score_unit(
     horizons: tuple[int, ...] = (20, 100),
     noise: float = 0.0,
     horizon: int | None = None,
+    noise_seed: int = 0,
+    head: int | None = None,
+    excitation: str = "steps",
+    fit_options: dict[str, Any] | None = None,
+    model_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Fit ``unit`` with ``learner`` in ``mode`` on ``plant``; score it on the test record.
 
-    ``noise`` adds Gaussian noise of ``noise * std(y)`` to the training outputs (seeded);
-    the test record stays noise-free. ``horizon`` trains a dynamic L-M fit on windows of
-    that many samples (multiple shooting). Returns one-step, free-run (or the divergence
-    sample) and H-step NRMSE, fit seconds and microseconds per training sample.
+    ``noise`` adds Gaussian noise of ``noise * std(y)`` to the measured outputs, training
+    and test alike (realization ``noise_seed``); the model sees the noisy test record and
+    is scored against the clean one. The free run starts from the first ``head`` test
+    samples (default ``max(max_lag, ny)`` of the plant's lags), which the model may use
+    to estimate its initial state, and is scored after them. ``horizon`` trains a
+    dynamic fit on windows of that many samples (multiple shooting). ``excitation``
+    ``"steps"`` (the thesis's held steps) or ``"multisine"`` (band-limited, smooth; see
+    :func:`plant_data`). Returns one-step, free-run (or the divergence sample) and
+    H-step NRMSE, fit seconds and microseconds per training sample.
     """
     if unit not in UNITS:
         raise ValueError(f"unit must be one of {sorted(UNITS)}, got {unit!r}")
     if learner not in LEARNERS:
         raise ValueError(f"learner must be one of {sorted(LEARNERS)}, got {learner!r}")
     spec, recipe = PLANTS[plant], LEARNERS[learner]
-    (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
+    (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test, excitation)
+    seen = y_test
     if noise:
-        rng = np.random.default_rng(seed + 7)
+        rng = np.random.default_rng(seed + 7 + 1000 * noise_seed)
         y = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
+        seen = y_test + noise * np.std(y_test, axis=0) * rng.normal(size=np.shape(y_test))
+    model_kw = {**recipe.model_options, **(model_options or {})}
     try:
-        model = UNITS[unit](Plant(spec["ny"], spec["nu"], plant_dt(plant)), **recipe.model_options)
+        model = UNITS[unit](Plant(spec["ny"], spec["nu"], plant_dt(plant)), **model_kw)
     except TypeError as exc:
         raise ValueError(f"the learner {learner!r} does not go with the unit {unit!r}") from exc
     options = {**recipe.fit_options, **({} if horizon is None else {"horizon": horizon})}
+    options.update(fit_options or {})
     start = time.perf_counter()
     result = model.fit(u, y, learner=recipe.learner(), mode=mode, **options)
     n_weights = model.n_parameters
     fit_seconds = time.perf_counter() - start
     m = model.max_lag
+    head = max(m, spec["ny"]) if head is None else check_count("head", head)
     real = not spec.get("complex")
 
     def part(a):
         return np.real(a) if real else a
 
     with np.errstate(all="ignore"):  # a diverging free run is scored, not warned about
-        free = free_run_score(part(model.simulate(u_test, y_test)), y_test, m)
+        free = free_run_score(part(model.simulate(u_test, seen[:head])), y_test, head)
     out = {
-        "one_step_nrmse": [float(v) for v in nrmse(part(model.predict(u_test, y_test)), y_test, m)],
+        "one_step_nrmse": [float(v) for v in nrmse(part(model.predict(u_test, seen)), y_test, m)],
         "free_run_nrmse": free.nrmse,
         "diverged_at": free.diverged_at,
         "fit_seconds": fit_seconds,
@@ -240,7 +274,7 @@ def score_unit(
     }
     for h in horizons:
         with np.errstate(all="ignore"):
-            pred = part(model.predict(u_test, y_test, steps_ahead=h))
+            pred = part(model.predict(u_test, seen, steps_ahead=h))
         ok = np.all(np.isfinite(pred))
         out[f"h{h}_nrmse"] = [float(v) for v in nrmse(pred, y_test, m)] if ok else None
     return out

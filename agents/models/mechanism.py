@@ -40,7 +40,8 @@ from agents.learners.batch import LevenbergMarquardt
 from agents.models import mechanism_stream as stream
 from agents.models.mechanism_fit import inverse_dynamics_least_squares
 from agents.models.mechanism_stream import MechanismState
-from agents.models.mechanism_windows import refine_on_windows
+from agents.models.mechanism_weak import weak_least_squares
+from agents.models.mechanism_windows import held_inputs, refine_on_windows
 from agents.units.polynomial import col, term_names
 from agents.units.regressors import as_recordings, is_recording_list
 
@@ -108,11 +109,20 @@ class MechanismHONU:
         stencil_order: int | None = None,
         substeps: int = 4,
         outputs: str = "angles",
+        spring: bool = False,
+        coulomb: bool | float = False,
+        actuator_lag: str | float | None = None,
     ) -> None:
         self.outputs = check_choice("outputs", outputs, ("angles", "state"))
+        self.spring = bool(spring)
+        self.coulomb = _check_option("coulomb", coulomb, (False, True))
+        self.actuator_lag = _check_option("actuator_lag", actuator_lag, (None, "fit"))
+        # the fitted (or given) Coulomb velocity scale and actuator time constant
+        self.coulomb_scale = None if isinstance(self.coulomb, bool) else self.coulomb
+        self.lag = None if self.actuator_lag in (None, "fit") else self.actuator_lag
         self.dt = check_positive("dt", dt)
         self.mass_degree = check_int("mass_degree", mass_degree, 0)
-        self.gravity_degree = check_int("gravity_degree", gravity_degree, 1)
+        self.gravity_degree = check_int("gravity_degree", gravity_degree, 0)
         self.velocity_degree = check_int("velocity_degree", velocity_degree, 1)
         self.velocity_trig_degree = check_int("velocity_trig_degree", velocity_trig_degree, 0)
         self.stencil = check_int("stencil", stencil, 3)
@@ -146,6 +156,11 @@ class MechanismHONU:
         "stencil_order",
         "substeps",
         "outputs",
+        "spring",
+        "coulomb",
+        "actuator_lag",
+        "coulomb_scale",
+        "lag",
     )
 
     def save(self, path: Any):
@@ -161,7 +176,8 @@ class MechanismHONU:
         """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
         meta, arrays = load_archive(path, of_class=cls.__name__)
         try:
-            unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
+            unit = cls(**{k: meta[k] for k in cls._SETTINGS[:-2] if k in meta})
+            unit.coulomb_scale, unit.lag = meta.get("coulomb_scale"), meta.get("lag")
             unit.mass, unit.bias, unit.gain = arrays["mass"], arrays["bias"], arrays["gain"]
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
@@ -191,15 +207,22 @@ class MechanismHONU:
             return col(base, degree)
         return base if degree == 1 else base[..., :1]
 
-    def _h_features(self, base: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Gravity terms, then trigonometric times velocity monomials (no constant)."""
+    def _h_features(self, base: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """h's features: gravity terms, trigonometric times velocity monomials (no constant),
+        then the optional spring ``q`` and smooth Coulomb friction ``tanh(q' / scale)``.
+        """
         grav = self._col(base, self.gravity_degree)
         trig = self._col(base, self.velocity_trig_degree)
         vel = self._col(
             np.concatenate([np.ones(v.shape[:-1] + (1,)), v], axis=-1), self.velocity_degree
         )
         prod = trig[..., :, None] * vel[..., None, 1:]
-        return np.concatenate([grav, prod.reshape(*prod.shape[:-2], -1)], axis=-1)
+        parts = [grav, prod.reshape(*prod.shape[:-2], -1)]
+        if self.spring:
+            parts.append(q)
+        if self.coulomb is not False:
+            parts.append(np.tanh(v / (self.coulomb_scale or 1.0)))
+        return np.concatenate(parts, axis=-1)
 
     def _names(self, n: int) -> tuple[list[str], list[str]]:
         """Names of a mass entry's terms and of h's terms."""
@@ -213,7 +236,10 @@ class MechanismHONU:
         prods = [
             v if t == "1" else f"{t}{v}" for t in trig for v in names(vel, self.velocity_degree)[1:]
         ]
-        return names(base, self.mass_degree), names(base, self.gravity_degree) + prods
+        extra = [f"q{j + 1}" for j in range(n)] if self.spring else []
+        if self.coulomb is not False:
+            extra += [f"tanh(q{j + 1}'/{self.coulomb_scale or 1.0:.3g})" for j in range(n)]
+        return names(base, self.mass_degree), names(base, self.gravity_degree) + prods + extra
 
     def equation(self, precision: int = 4) -> str:
         """The fitted inverse dynamics, one line per joint: ``sum_j M_ij q_j'' + h_i = B_i u``."""
@@ -254,6 +280,9 @@ class MechanismHONU:
         mode: str = "static",
         init: str = "auto",
         horizon: int = 200,
+        estimator: str = "auto",
+        width: int | None = None,
+        sparsity: float = 0.0,
     ) -> FitResult:
         """Fit the weights: the inverse dynamics by least squares, then optionally the free run.
 
@@ -275,6 +304,19 @@ class MechanismHONU:
             Dynamic: ``"current"`` refines the current weights (no least-squares start).
         horizon : int
             Dynamic: samples per window of :meth:`refine`.
+        estimator : {"auto", "weak", "differences"}
+            How the equation error is formed. ``"weak"``: the equation integrated against
+            test functions (:mod:`agents.models.mechanism_weak`), for any input signal
+            and for noisy angles; ``"differences"``: central differences at the samples
+            whose stencil lies inside one held input (exact on clean held-step data);
+            ``"auto"``: differences when at least 80 % of the samples lie inside held
+            inputs, else weak.
+        width : int, optional
+            Weak form: samples per test function (default 41).
+        sparsity : float
+            Weak form: drop every term whose contribution is below ``sparsity`` times the
+            equation's RMS (thresholded least squares, the weak SINDy method); the
+            refinement keeps the dropped terms at zero. 0: every term.
 
         Returns
         -------
@@ -283,11 +325,12 @@ class MechanismHONU:
         """
         check_choice("mode", mode, ("static", "dynamic"))
         check_choice("init", init, ("auto", "current"))
+        check_choice("estimator", estimator, ("auto", "weak", "differences"))
         if learner is not None and not isinstance(learner, LevenbergMarquardt):
             raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
         start = time.perf_counter()
         if mode == "static" or init == "auto" or self.mass is None:
-            result = self._least_squares(u, y)
+            result = self._least_squares(u, y, estimator, width, sparsity)
         if mode == "dynamic":
             result = self.refine(u, y, horizon=horizon, learner=learner)
         result.seconds = time.perf_counter() - start
@@ -297,7 +340,7 @@ class MechanismHONU:
         """Lengths of a mass entry's and of h's features, and the weights per joint."""
         zero = np.zeros((1, n))
         l_m = self._col(self._angles(zero), self.mass_degree).shape[1]
-        l_h = self._h_features(self._angles(zero), zero).shape[1]
+        l_h = self._h_features(self._angles(zero), zero, zero).shape[1]
         return l_m, l_h, n * l_m - 1 + l_h + n_in
 
     def design(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -309,17 +352,55 @@ class MechanismHONU:
         """
         n = q.shape[1]
         base = self._angles(q)
-        trig, hf = self._col(base, self.mass_degree), self._h_features(base, v)
+        trig, hf = self._col(base, self.mass_degree), self._h_features(base, v, q)
         rows = []
         for i in range(n):
             blocks = [trig[:, 1:] * a[:, [j]] if j == i else trig * a[:, [j]] for j in range(n)]
             rows.append(np.hstack([*blocks, hf, -u]))
         return np.stack(rows, axis=1)
 
-    def _least_squares(self, u: Any, y: Any) -> FitResult:
-        """One least-squares solve per joint of ``design . w = -q''`` (see :meth:`fit`)."""
-        self.result = inverse_dynamics_least_squares(self, self._recordings(u, y))
+    def _least_squares(
+        self, u: Any, y: Any, estimator: str, width: int | None, sparsity: float
+    ) -> FitResult:
+        """One least-squares solve per joint of the equation error (see :meth:`fit`)."""
+        recs = self._recordings(u, y)
+        if estimator == "auto":
+            held = sum(int(held_inputs(ui, self.stencil // 2).sum()) for ui, _ in recs)
+            estimator = "differences" if held >= 0.8 * sum(len(ui) for ui, _ in recs) else "weak"
+        if estimator == "weak":
+            width = 41 if width is None else check_int("width", width, 5)
+            if not (isinstance(sparsity, (int, float)) and 0 <= sparsity < np.inf):
+                raise ValueError(f"sparsity must be a number >= 0, got {sparsity!r}")
+            self.result = weak_least_squares(self, recs, width, sparsity)
+        else:
+            self.result = inverse_dynamics_least_squares(self, recs)
         return self.result
+
+    def set_weights(self, weights: np.ndarray) -> None:
+        """Allocate the weight arrays for ``weights`` (n, p) of a fit and set them."""
+        n = weights.shape[0]
+        n_in = weights.shape[1] - self.sizes(n, 0)[2]
+        l_m, l_h, _ = self.sizes(n, n_in)
+        self.mass = np.zeros((n, n, l_m))
+        self.bias, self.gain = np.zeros((n, l_h)), np.zeros((n, n_in))
+        self.parameters = weights
+
+    def torques(self, u: np.ndarray) -> np.ndarray:
+        """The torques (N, m) that inputs ``u`` (N, m) apply: the inputs, or their lagged values.
+
+        With an actuator lag ``tau`` the torque ``x`` follows ``tau x' = u - x`` (from
+        ``x = u[0]``); each sample period holds the exact mean of ``x`` over the period,
+        ``u[k] + (x[k] - u[k]) (tau / dt) (1 - exp(-dt / tau))``.
+        """
+        if not self.lag:
+            return u
+        a = np.exp(-self.dt / self.lag)
+        x, out = u[0].astype(float), np.empty_like(u, dtype=float)
+        mean = self.lag / self.dt * (1.0 - a)
+        for k in range(u.shape[0]):
+            out[k] = u[k] + (x - u[k]) * mean
+            x = a * x + (1.0 - a) * u[k]
+        return out
 
     @property
     def parameters(self) -> np.ndarray:
@@ -370,7 +451,7 @@ class MechanismHONU:
         else:
             m = np.einsum("...ijt,...t->...ij", mass, self._col(base, self.mass_degree))
         rhs = np.einsum("...ik,...k->...i", gain, u)
-        rhs = rhs - np.einsum("...il,...l->...i", bias, self._h_features(base, v))
+        rhs = rhs - np.einsum("...il,...l->...i", bias, self._h_features(base, v, q))
         if q.shape[-1] == 1:  # one joint: a division, not a batched LAPACK call
             return rhs / m[..., 0]
         return np.linalg.solve(m, rhs[..., None])[..., 0]
@@ -530,3 +611,13 @@ class MechanismHONU:
             out = stream.runs(self, ua, ya, steps_ahead)
             outs.append(out[:, 0] if one_d else out)
         return outs if many else outs[0]
+
+
+def _check_option(name: str, value: Any, words: tuple) -> Any:
+    """``value`` if it is one of ``words`` (compared by identity, so True is not 1.0) or a
+    positive finite number (returned as a float)."""
+    if any(value is w or (isinstance(w, str) and value == w) for w in words):
+        return value
+    if isinstance(value, (bool, str)) or value is None:
+        raise ValueError(f"{name} must be one of {words} or a positive number, got {value!r}")
+    return check_positive(name, value)

@@ -34,7 +34,7 @@ def inverse_dynamics_least_squares(unit: MechanismHONU, recs: list) -> FitResult
         rows_q.append(yi[k])
         rows_v.append(v[k])
         rows_a.append(a[k])
-        rows_u.append(ui[k])
+        rows_u.append(unit.torques(ui)[k])
     q, v, a, uu = (np.vstack(r) for r in (rows_q, rows_v, rows_a, rows_u))
     n, n_in = q.shape[1], uu.shape[1]
     l_m, l_h, n_w = unit.sizes(n, n_in)
@@ -44,16 +44,8 @@ def inverse_dynamics_least_squares(unit: MechanismHONU, recs: list) -> FitResult
             "joint: record longer, or hold the inputs for more samples"
         )
     design = unit.design(q, v, a, uu)
-    weights, squared = np.zeros((n, n_w)), []
-    for i in range(n):
-        scale = np.sqrt(np.mean(design[:, i] ** 2, axis=0))
-        scale[scale == 0] = 1.0  # a column that is zero on the data stays at weight 0
-        w = np.linalg.lstsq(design[:, i] / scale, -a[:, i], rcond=None)[0] / scale
-        squared.append(np.mean((design[:, i] @ w + a[:, i]) ** 2))
-        weights[i] = w
-    unit.mass = np.zeros((n, n, l_m))
-    unit.bias, unit.gain = np.zeros((n, l_h)), np.zeros((n, n_in))
-    unit.parameters = weights
+    weights, squared = solve_joints(design, -a)
+    unit.set_weights(weights)
     used = q.shape[0]
     total = sum(r[1].shape[0] for r in recs)
     return FitResult(
@@ -65,3 +57,31 @@ def inverse_dynamics_least_squares(unit: MechanismHONU, recs: list) -> FitResult
         seconds=time.perf_counter() - start,
         learners=["least squares (inverse dynamics)"],
     )
+
+
+def solve_joints(design: np.ndarray, targets: np.ndarray, sparsity: float = 0.0):
+    """Least squares per joint of ``design[:, i] . w_i = targets[:, i]``: weights (n, p), MSEs.
+
+    Each design column is scaled to unit RMS before the solve; a column that is zero on
+    the data stays at weight 0. ``sparsity > 0``: sequentially thresholded least squares
+    (SINDy's STLSQ) -- drop every term whose contribution ``|w_j| rms(column_j)`` is below
+    ``sparsity * rms(target)``, solve again on the terms kept, until the support settles.
+    """
+    n, n_w = design.shape[1], design.shape[2]
+    weights, squared = np.zeros((n, n_w)), np.zeros(n)
+    for i in range(n):
+        scale = np.sqrt(np.mean(design[:, i] ** 2, axis=0))
+        keep = scale > 0
+        scaled = design[:, i] / np.where(keep, scale, 1.0)
+        bound = sparsity * np.sqrt(np.mean(targets[:, i] ** 2))
+        for _ in range(n_w):
+            w = np.zeros(n_w)
+            w[keep] = np.linalg.lstsq(scaled[:, keep], targets[:, i], rcond=None)[0]
+            small = keep & (np.abs(w) < bound)
+            if not small.any() or small.sum() == keep.sum():
+                break
+            keep &= ~small
+        w = w / np.where(scale > 0, scale, 1.0)
+        squared[i] = np.mean((design[:, i] @ w - targets[:, i]) ** 2)
+        weights[i] = w
+    return weights, squared

@@ -129,28 +129,103 @@ def centre_coefficients(stencil: int, order: int, dt: float) -> np.ndarray:
     return coeffs
 
 
-def runs(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
-    """``steps``-ahead predictions from every origin (None: the free run from the start).
+def head_fit(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, iterations: int = 4):
+    """The free runs that best fit heads ``y`` (B, h, n) under torques ``u`` (B, >= h - 1, m).
 
-    Every origin's state comes from two measured samples (shooting) or, with the state
-    measured, from one; all trajectories advance in one batch.
+    Least squares over every head sample: Gauss-Newton on each head's 2n initial values
+    (finite-difference Jacobian, every head and perturbation in one batch), started from
+    a straight line through the head (with two samples: shooting through them). Each
+    head keeps its best iterate. Returns the states at the heads' ends, ``q, v`` (B, n),
+    and the fitted trajectories (B, h, n).
     """
+    n_b, h, n = y.shape
+    t = np.arange(h) * unit.dt
+    slope = ((t - t.mean())[None, :, None] * (y - y.mean(axis=1, keepdims=True))).sum(axis=1)
+    slope = slope / max(float(np.sum((t - t.mean()) ** 2)), 1e-300)
+    theta = np.concatenate([y.mean(axis=1) - slope * t.mean(), slope], axis=1)  # (B, 2n)
+    n_p = 2 * n
+
+    def run(th: np.ndarray, copies: int):  # (B * copies, 2n) -> angles, end velocities
+        q, v = th[:, :n], th[:, n:]
+        torque = np.repeat(u, copies, axis=0)
+        out = np.empty((th.shape[0], h, n))
+        out[:, 0] = q
+        for k in range(1, h):
+            q, v = unit.advance(q, v, torque[:, k - 1])
+            out[:, k] = q
+        return out, v
+
+    traj, v_end = run(theta, 1)
+    cost = np.sum((traj - y) ** 2, axis=(1, 2))
+    best_traj, best_v = traj, v_end
+    step = 1e-6 * np.maximum(1.0, np.abs(theta))
+    for _ in range(iterations):
+        sets = np.repeat(theta, n_p, axis=0) + (step[:, :, None] * np.eye(n_p)).transpose(0, 2, 1).reshape(-1, n_p)
+        moved, _ = run(sets, n_p)
+        jac = (moved.reshape(n_b, n_p, h * n) - traj.reshape(n_b, 1, h * n)) / step[:, :, None]
+        jac = np.where(np.isfinite(jac), jac, 0.0)
+        r = (traj - y).reshape(n_b, h * n)
+        r = np.where(np.isfinite(r), r, 0.0)
+        normal = jac @ jac.transpose(0, 2, 1) + 1e-12 * np.eye(n_p)
+        theta = theta - np.linalg.solve(normal, (jac @ r[..., None]))[..., 0]
+        traj, v_end = run(theta, 1)
+        new = np.sum((traj - y) ** 2, axis=(1, 2))
+        better = new < cost  # NaN (a divergence) is never better
+        cost = np.where(better, new, cost)
+        best_traj = np.where(better[:, None, None], traj, best_traj)
+        best_v = np.where(better[:, None], v_end, best_v)
+    return best_traj[:, -1], best_v, best_traj
+
+
+def origin_states(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, origins: np.ndarray):
+    """States (B, n) at every origin from the ``stencil`` samples up to it (:func:`head_fit`).
+
+    Origins with fewer samples before them use all they have.
+    """
+    window = unit.stencil
+    q, v = np.empty((origins.size, y.shape[1])), np.empty((origins.size, y.shape[1]))
+    late = origins >= window - 1
+    if late.any():
+        idx = origins[late][:, None] + np.arange(1 - window, 1)[None, :]  # (B, window)
+        q[late], v[late], _ = head_fit(unit, u[idx[:, :-1]], y[idx])
+    for i in np.flatnonzero(~late):
+        t0 = origins[i]
+        q[i : i + 1], v[i : i + 1], _ = head_fit(unit, u[None, :t0], y[None, : t0 + 1])
+    return q, v
+
+
+def runs(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
+    """``steps``-ahead predictions from every origin (None: the free run from the head ``y``).
+
+    Every k-step origin's state comes from two measured samples (shooting) or, with the
+    state measured, from one; all trajectories advance in one batch. The free run starts
+    from the state fitted to every sample of ``y`` (:func:`head_fit`; the output over
+    the head is that fitted trajectory). Only ``y`` sets the divergence limit.
+    """
+    u = unit.torques(u)
     n_samples, state = u.shape[0], unit.outputs == "state"
     out = np.full((n_samples, y.shape[1]), np.nan)
-    out[:2] = y[:2]
-    if steps is None:  # the free run: one trajectory from the first two samples
-        origins = np.array([1])
-        steps = n_samples - 2
-    else:
-        origins = np.arange(1, n_samples - 1)
     limit = 1e3 * (1.0 + float(np.max(np.abs(y[:n_samples]))))
     with np.errstate(all="ignore"):
         try:
-            q = unit.angles_of(y[origins])
-            if state:  # the velocity is measured
-                v = y[origins, q.shape[1] :]
+            if steps is None:  # the free run: one trajectory from the head
+                head = min(y.shape[0], n_samples)
+                origins = np.array([head - 1])
+                steps = n_samples - head
+                if state:  # the velocity is measured
+                    out[:head] = y[:head]
+                    q, v = unit.angles_of(y[head - 1 : head]), y[head - 1 : head, y.shape[1] // 2 :]
+                else:
+                    q, v, trajectory = head_fit(unit, u[None, : head - 1], y[None, :head])
+                    out[:head] = trajectory[0]
             else:
-                v = unit.shoot_velocity(y[origins - 1], q, u[origins - 1])
+                out[:2] = y[:2]
+                origins = np.arange(1, n_samples - 1)
+                q = unit.angles_of(y[origins])
+                if state:
+                    v = y[origins, q.shape[1] :]
+                else:
+                    q, v = origin_states(unit, u, y, origins)
         except np.linalg.LinAlgError:
             return out
         for s in range(1, steps + 1):

@@ -1,8 +1,8 @@
 """The mechanism unit's output-error refinement: free runs of windows, fitted by L-M.
 
-The records are cut into windows that start inside held inputs (where the smoothed
-velocity is sound); every window is simulated from its own fitted start (multiple
-shooting), all windows and all perturbed weight sets in one batch.
+The records are cut into windows; every window is simulated from its own fitted start
+(multiple shooting: the smoothed angle and velocity are only the first guess), all
+windows and all perturbed weight sets in one batch.
 """
 
 from __future__ import annotations
@@ -109,26 +109,19 @@ def refine_on_windows(
     ``recordings``: (u (N, m), q (N, n)) pairs. The unit keeps the fitted weights (its
     own if the first run already diverges: status ``"diverged"``).
     """
-    half = unit.stencil // 2
     starts_q, starts_v, inputs, targets = [], [], [], []
     for ui, yi in recordings:
         if yi.shape[0] < unit.stencil:
             continue  # too short to smooth a starting state
-        q, v = unit.smooth(yi, 0), unit.smooth(yi, 1)
-        held = held_inputs(ui, half)
-        k = half
-        while k + horizon < yi.shape[0]:
-            if held[k]:
-                starts_q.append(q[k])
-                starts_v.append(v[k])
-                inputs.append(ui[k : k + horizon])
-                targets.append(yi[k + 1 : k + horizon + 1])
-                k += horizon
-            else:
-                k += 1
+        q, v, torques = unit.smooth(yi, 0), unit.smooth(yi, 1), unit.torques(ui)
+        for k in range(unit.stencil // 2, yi.shape[0] - horizon, horizon):
+            starts_q.append(q[k])
+            starts_v.append(v[k])
+            inputs.append(torques[k : k + horizon])
+            targets.append(yi[k + 1 : k + horizon + 1])
     if not starts_q:
         raise ValueError(
-            f"no window of {horizon} samples starts inside a held input: use a shorter horizon"
+            f"no recording holds a window of {horizon} samples: use a shorter horizon"
         )
     problem = WindowedFreeRun(
         unit, np.array(starts_q), np.array(starts_v), np.array(inputs), np.array(targets)
