@@ -29,8 +29,8 @@ from agents import (
     as_complex,
 )
 from agents import LevenbergMarquardt as LM
-from benchmarks.metrics import free_run_score, nrmse
 from agents.core.checks import check_choice, check_count
+from benchmarks.metrics import free_run_score, nrmse
 from benchmarks.plants import record, smooth, steps
 
 # env id, kwargs, train range, test range, hold range, ny, nu, complex output

@@ -208,8 +208,10 @@ class MechanismHONU:
         return base if degree == 1 else base[..., :1]
 
     def _h_features(self, base: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """h's features: gravity terms, trigonometric times velocity monomials (no constant),
-        then the optional spring ``q`` and smooth Coulomb friction ``tanh(q' / scale)``.
+        """The features of h: gravity, trigonometric times velocity monomials, options.
+
+        The options follow: the spring ``q`` and smooth Coulomb friction
+        ``tanh(q' / scale)``. The gravity terms' constant is an offset torque.
         """
         grav = self._col(base, self.gravity_degree)
         trig = self._col(base, self.velocity_trig_degree)
@@ -614,8 +616,10 @@ class MechanismHONU:
 
 
 def _check_option(name: str, value: Any, words: tuple) -> Any:
-    """``value`` if it is one of ``words`` (compared by identity, so True is not 1.0) or a
-    positive finite number (returned as a float)."""
+    """``value`` if it is one of ``words`` or else a positive finite number (a float).
+
+    Compared by identity, so True is not taken for 1.0.
+    """
     if any(value is w or (isinstance(w, str) and value == w) for w in words):
         return value
     if isinstance(value, (bool, str)) or value is None:

@@ -160,7 +160,8 @@ def head_fit(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, iterations: int 
     best_traj, best_v = traj, v_end
     step = 1e-6 * np.maximum(1.0, np.abs(theta))
     for _ in range(iterations):
-        sets = np.repeat(theta, n_p, axis=0) + (step[:, :, None] * np.eye(n_p)).transpose(0, 2, 1).reshape(-1, n_p)
+        nudges = (step[:, :, None] * np.eye(n_p)).transpose(0, 2, 1).reshape(-1, n_p)
+        sets = np.repeat(theta, n_p, axis=0) + nudges
         moved, _ = run(sets, n_p)
         jac = (moved.reshape(n_b, n_p, h * n) - traj.reshape(n_b, 1, h * n)) / step[:, :, None]
         jac = np.where(np.isfinite(jac), jac, 0.0)

@@ -48,10 +48,10 @@ def test_functions(n_samples: int, width: int, dt: float):
     phi = np.where(inside, base**POWER, 0.0)
     r = half * dt
     d1 = np.where(inside, -2.0 * POWER * s * base ** (POWER - 1) / r, 0.0)
+    curve = 4.0 * POWER * (POWER - 1) * s**2 * base ** (POWER - 2)
     d2 = np.where(
         inside,
-        (-2.0 * POWER * base ** (POWER - 1) + 4.0 * POWER * (POWER - 1) * s**2 * base ** (POWER - 2))
-        / r**2,
+        (curve - 2.0 * POWER * base ** (POWER - 1)) / r**2,
         0.0,
     )
     antiderivative = _antiderivative(s) * r  # int phi dt from the support's start

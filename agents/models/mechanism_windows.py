@@ -120,9 +120,7 @@ def refine_on_windows(
             inputs.append(torques[k : k + horizon])
             targets.append(yi[k + 1 : k + horizon + 1])
     if not starts_q:
-        raise ValueError(
-            f"no recording holds a window of {horizon} samples: use a shorter horizon"
-        )
+        raise ValueError(f"no recording holds a window of {horizon} samples: use a shorter horizon")
     problem = WindowedFreeRun(
         unit, np.array(starts_q), np.array(starts_v), np.array(inputs), np.array(targets)
     )
