@@ -41,7 +41,7 @@ from agents.models import mechanism_stream as stream
 from agents.models.mechanism_fit import inverse_dynamics_least_squares
 from agents.models.mechanism_stream import MechanismState
 from agents.models.mechanism_weak import weak_least_squares
-from agents.models.mechanism_windows import held_inputs, refine_on_windows
+from agents.models.mechanism_windows import refine_on_windows
 from agents.units.polynomial import col, term_names
 from agents.units.regressors import as_recordings, is_recording_list
 
@@ -311,8 +311,8 @@ class MechanismHONU:
             test functions (:mod:`agents.models.mechanism_weak`), for any input signal
             and for noisy angles; ``"differences"``: central differences at the samples
             whose stencil lies inside one held input (exact on clean held-step data);
-            ``"auto"``: differences when at least 80 % of the samples lie inside held
-            inputs, else weak.
+            ``"auto"``: differences when the inputs are held steps (they change at
+            under 20 % of the samples), else weak.
         width : int, optional
             Weak form: samples per test function (default 41).
         sparsity : float
@@ -366,9 +366,10 @@ class MechanismHONU:
     ) -> FitResult:
         """One least-squares solve per joint of the equation error (see :meth:`fit`)."""
         recs = self._recordings(u, y)
-        if estimator == "auto":
-            held = sum(int(held_inputs(ui, self.stencil // 2).sum()) for ui, _ in recs)
-            estimator = "differences" if held >= 0.8 * sum(len(ui) for ui, _ in recs) else "weak"
+        if estimator == "auto":  # held steps: the inputs change at under 20 % of the samples
+            changes = sum(int(np.any(np.diff(ui, axis=0) != 0, axis=1).sum()) for ui, _ in recs)
+            held = changes < 0.2 * sum(len(ui) for ui, _ in recs)
+            estimator = "differences" if held else "weak"
         if estimator == "weak":
             width = 41 if width is None else check_int("width", width, 5)
             if not (isinstance(sparsity, (int, float)) and 0 <= sparsity < np.inf):

@@ -134,15 +134,16 @@ def head_fit(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, iterations: int 
 
     Least squares over every head sample: Gauss-Newton on each head's 2n initial values
     (finite-difference Jacobian, every head and perturbation in one batch), started from
-    a straight line through the head (with two samples: shooting through them). Each
+    a straight line through its first five samples (two samples: shooting through them). Each
     head keeps its best iterate. Returns the states at the heads' ends, ``q, v`` (B, n),
     and the fitted trajectories (B, h, n).
     """
     n_b, h, n = y.shape
-    t = np.arange(h) * unit.dt
-    slope = ((t - t.mean())[None, :, None] * (y - y.mean(axis=1, keepdims=True))).sum(axis=1)
-    slope = slope / max(float(np.sum((t - t.mean()) ** 2)), 1e-300)
-    theta = np.concatenate([y.mean(axis=1) - slope * t.mean(), slope], axis=1)  # (B, 2n)
+    first = y[:, : min(h, 5)]  # a straight line through the first samples starts it
+    t = np.arange(first.shape[1]) * unit.dt
+    slope = ((t - t.mean())[None, :, None] * (first - first.mean(axis=1, keepdims=True))).sum(1)
+    slope = slope / float(np.sum((t - t.mean()) ** 2))
+    theta = np.concatenate([first.mean(axis=1) - slope * t.mean(), slope], axis=1)  # (B, 2n)
     n_p = 2 * n
 
     def run(th: np.ndarray, copies: int):  # (B * copies, 2n) -> angles, end velocities

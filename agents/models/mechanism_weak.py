@@ -34,29 +34,29 @@ POWER = 4  # phi = (1 - s^2)^4: phi, phi', phi'' and phi''' vanish at the suppor
 
 
 def test_functions(n_samples: int, width: int, dt: float):
-    """``phi``, ``phi'`` and ``phi''`` (K, N) at the samples, and ``int phi`` per interval (K, N-1).
+    """The test functions' centres (K,) and their kernels at the samples of one support.
 
-    ``width`` samples per support (``r = (width - 1) / 2`` periods); centres every
-    ``r / 2`` samples. The interval integrals are exact (``phi`` is a polynomial).
+    ``width`` samples per support (odd: ``r = (width - 1) / 2`` periods), centres every
+    ``max(1, r // 2)`` samples. Kernels (width,) of ``phi dt``, ``phi' dt``, ``phi'' dt``
+    and (width - 1,) of ``int phi`` over each sample period (exact: ``phi`` is a
+    polynomial), for :func:`integrate`.
     """
-    half = (width - 1) / 2
-    centres = np.arange(half, n_samples - 1 - half + 1e-9, max(1.0, half / 2))
-    t = np.arange(n_samples)[None, :] - centres[:, None]  # in samples
-    s = np.clip(t / half, -1.0, 1.0)
-    inside = np.abs(t) < half
+    half = (width - 1) // 2
+    centres = np.arange(half, n_samples - half, max(1, half // 2))
+    s = np.arange(-half, half + 1) / half
     base = 1.0 - s**2
-    phi = np.where(inside, base**POWER, 0.0)
     r = half * dt
-    d1 = np.where(inside, -2.0 * POWER * s * base ** (POWER - 1) / r, 0.0)
+    phi = base**POWER * dt
+    d1 = -2.0 * POWER * s * base ** (POWER - 1) / r * dt
     curve = 4.0 * POWER * (POWER - 1) * s**2 * base ** (POWER - 2)
-    d2 = np.where(
-        inside,
-        (curve - 2.0 * POWER * base ** (POWER - 1)) / r**2,
-        0.0,
-    )
-    antiderivative = _antiderivative(s) * r  # int phi dt from the support's start
-    interval = np.diff(antiderivative, axis=1)
-    return phi, d1, d2, interval
+    d2 = (curve - 2.0 * POWER * base ** (POWER - 1)) / r**2 * dt
+    interval = np.diff(_antiderivative(s)) * r
+    return centres, (phi, d1, d2, interval)
+
+
+def integrate(kernel: np.ndarray, f: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """``sum_k kernel[k] f[s + k]`` for every support start s: (K,) or (K, columns)."""
+    return np.lib.stride_tricks.sliding_window_view(f, kernel.size, axis=0)[starts] @ kernel
 
 
 def _antiderivative(s: np.ndarray) -> np.ndarray:
@@ -88,28 +88,30 @@ def weak_rows(unit: MechanismHONU, u: np.ndarray, q: np.ndarray, width: int):
     ``u`` are the torques (after the actuator lag), ``q`` the measured angles.
     """
     n_samples, n = q.shape
-    phi, d1, d2, interval = test_functions(n_samples, width, unit.dt)
-    dt = unit.dt
+    centres, (phi, d1, d2, interval) = test_functions(n_samples, width, unit.dt)
+
+    def weigh(kernel: np.ndarray, f: np.ndarray) -> np.ndarray:
+        return integrate(kernel, f, centres - (width - 1) // 2)
+
     v = unit.smooth(q, 1)
     base = unit._angles(q)
     trig = unit._col(base, unit.mass_degree)
     trig_dt = trig_rate(unit, q, v)
-    hf = unit._h_features(base, v, q)
+    hw = weigh(phi, unit._h_features(base, v, q))
     _, h_names = unit._names(n)
-    hw = (phi @ hf) * dt
     for j in range(n):  # viscous terms: int phi q_j' = -int phi' q_j (no velocity estimate)
         if f"q{j + 1}'" in h_names:
-            hw[:, h_names.index(f"q{j + 1}'")] = -(d1 @ q[:, j]) * dt
-    uw = interval @ u[:-1]  # u[k] held over [t_k, t_k+1]
+            hw[:, h_names.index(f"q{j + 1}'")] = -weigh(d1, q[:, j])
+    uw = weigh(interval, u[:-1])  # u[k] held over [t_k, t_k+1]
     rows = []
     for i in range(n):
         blocks = []
         for j in range(n):
-            moving = -(d1 @ (trig * v[:, [j]]) + phi @ (trig_dt * v[:, [j]])) * dt
-            moving[:, 0] = (d2 @ q[:, j]) * dt  # the constant entry: exact
+            moving = -(weigh(d1, trig * v[:, [j]]) + weigh(phi, trig_dt * v[:, [j]]))
+            moving[:, 0] = weigh(d2, q[:, j])  # the constant entry: exact
             blocks.append(moving[:, 1:] if j == i else moving)
         rows.append(np.hstack([*blocks, hw, -uw]))
-    targets = -(d2 @ q) * dt
+    targets = -weigh(d2, q)
     return np.stack(rows, axis=1), targets
 
 

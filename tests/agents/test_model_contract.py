@@ -129,8 +129,9 @@ def test_step_api_is_the_free_run(fitted):
 def test_long_prediction_is_the_free_run_and_one_step_is_step_then_observe(fitted):
     _, model, _, (u, y), _, _ = fitted
     u, y = u[:120], y[:120]
+    head = y[: max(model.max_lag, 2)]  # the samples a long prediction has at its origin
     np.testing.assert_allclose(
-        model.predict(u, y, steps_ahead=len(u)), model.simulate(u, y), rtol=1e-9, atol=1e-12
+        model.predict(u, y, steps_ahead=len(u)), model.simulate(u, head), rtol=1e-9, atol=1e-12
     )
     state = model.start(y[:1])
     one = []

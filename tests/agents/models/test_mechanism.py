@@ -50,7 +50,7 @@ def test_the_arm_runs_free_at_larger_torques_than_it_was_trained_on(arm):
     assert outside.any(axis=1).mean() > 0.2  # the test swings beyond the training angles
     sim = unit.simulate(u_test, y_test[:2])
     assert np.max(np.abs(sim - y_test)) < 1e-4  # measured 1.6e-5 rad
-    np.testing.assert_array_equal(sim[:2], y_test[:2])
+    np.testing.assert_allclose(sim[:2], y_test[:2], atol=1e-12)  # the head: its fitted run
 
 
 def test_predictions_ahead_run_from_measured_states(arm):
@@ -60,7 +60,7 @@ def test_predictions_ahead_run_from_measured_states(arm):
     assert np.max(np.abs(one - y_test)) < 1e-8  # measured 7e-10
     # a horizon as long as the record is the free run from the first two samples
     np.testing.assert_allclose(
-        unit.predict(u_test, y_test, steps_ahead=298), unit.simulate(u_test, y_test), atol=1e-12
+        unit.predict(u_test, y_test, steps_ahead=298), unit.simulate(u_test, y_test[:2]), atol=1e-12
     )
     ten = unit.predict(u_test, y_test, steps_ahead=10)
     assert np.all(np.isfinite(ten)) and np.max(np.abs(ten - y_test)) < 1e-6
@@ -144,7 +144,7 @@ def test_refine_keeps_weights_that_diverge_and_checks_its_arguments(noisy_pendul
     result = unit.refine(u, y, horizon=500)
     assert result.status == "diverged" and "weights unchanged" in result.message
     np.testing.assert_array_equal(unit.bias, kept)
-    with pytest.raises(ValueError, match="no window of 5000 samples"):
+    with pytest.raises(ValueError, match="no recording holds a window of 5000 samples"):
         unit.refine(u, y, horizon=5000)
 
 
