@@ -22,6 +22,7 @@ from agents.core.protocol import LinearInParameters, Model
 from agents.core.results import FitResult
 from agents.core.version import __version__ as __version__
 from agents.data.saved import load_model
+from agents.data.selection import Selection, select
 from agents.learners.batch import ConjugateGradient, LevenbergMarquardt
 from agents.learners.front import fit_batch
 from agents.learners.online import GD, NGD, RLS, Adam, OnlineLearner
@@ -49,6 +50,8 @@ __all__ = [
     "LinearInParameters",
     "Model",
     "load_model",
+    "select",
+    "Selection",
     "LNU",
     "NGD",
     "QNU",
