@@ -144,6 +144,22 @@ def units(size: str = "full") -> list[Task]:
             task = _unit_task("units", unit, learner, "static", plant, 0, *n_research)
             name = task.name + (f", output noise {noise:g}" if noise else "")
             tasks.append(Task("units", name, task.function, {**task.kwargs, "noise": noise}))
+    # the noise recipes, worst case over 2 data seeds x 5 noise realizations (smooth inputs
+    # too for the pendulum); reduced: one draw of the pendulum's
+    recipes = product(("pendulum", "p_pendulum", "manipulator"), (0.01, 0.05), ("steps",))
+    recipes = [*recipes, ("pendulum", 0.01, "multisine"), ("pendulum", 0.05, "multisine")]
+    for plant, noise, excitation in recipes if size == "full" else [("pendulum", 0.01, "steps")]:
+        kwargs = {"plant": plant, "noise": noise, "excitation": excitation}
+        if size != "full":
+            kwargs.update(seeds=(0,), realizations=1, n_train=1200, n_test=300)
+        tasks.append(
+            Task(
+                "units",
+                f"noise recipe on {plant}, {excitation}, output noise {noise:g} (worst case)",
+                "benchmarks.realistic:noise_recipe",
+                kwargs,
+            )
+        )
     for seed, model in product(seeds, ("CNU", "MECH")):
         if size != "full" and model == "MECH":
             continue  # its one-step observer reshoots the velocity: 15-25 ms a step here
