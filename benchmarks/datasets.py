@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from agents import HONU, LevenbergMarquardt, SinusoidalHONU, TankCascadeHONU
+from agents import HONU, LevenbergMarquardt, MechanismHONU, SinusoidalHONU, TankCascadeHONU
 from benchmarks.figures import draw, ylim_of
 
 DATASETS = ("emps", "cascaded_tanks", "silverbox", "coupled_drives")
@@ -189,6 +189,30 @@ TANK_MODELS: dict[str, tuple[Any, Any]] = {
 }
 
 
+def _axis(bench: Benchmark, **options: Any) -> MechanismHONU:
+    """A prismatic axis (no angles): ``q'' + c0 + c1 q' + c2 tanh(q' / s) = b u``."""
+    return MechanismHONU(
+        bench.ts,
+        mass_degree=0,
+        gravity_degree=0,
+        velocity_degree=1,
+        velocity_trig_degree=0,
+        coulomb=True,
+        stencil=21,
+        stencil_order=3,
+        **options,
+    )
+
+
+# the mechanism unit for a motor-driven axis with friction (EMPS): the weak form (test
+# functions of 201 samples, 0.2 s), then the free-run refinement on windows of 2000
+AXIS_MODELS: dict[str, tuple[Any, Any]] = {
+    "mechanism (axis, Coulomb), weak form + refine": (
+        _axis,
+        lambda: {"mode": "dynamic", "estimator": "weak", "width": 201, "horizon": 2000},
+    ),
+}
+
 # peers on the same splits (the ``peers`` extra): SysIdentPy FROLS, polynomial NARX
 PEER_MODELS = {
     "SysIdentPy FROLS poly-2 (2 lags)": {"degree": 2, "lags": 2},
@@ -204,7 +228,9 @@ def score_on(
     starts: tuple[float, ...] | None = None,
     figures: str | None = None,
 ):
-    """Fit ``model`` (a key of :data:`MODELS`, :data:`TANK_MODELS` or :data:`PEER_MODELS`).
+    """Fit ``model`` (a key of one of the model tables) on ``name``; score every test.
+
+    The tables: :data:`MODELS`, :data:`TANK_MODELS`, :data:`AXIS_MODELS`, :data:`PEER_MODELS`.
 
     Returns the free-run test RMSE (and R^2) of every test record; ``starts`` overrides
     a tank model's starting fractions (fewer starts: a faster, less thorough fit).
@@ -220,7 +246,7 @@ def score_on(
 
         simulate = frols_on_records(train_u, train_y, **PEER_MODELS[model])
     else:
-        make, options = {**MODELS, **TANK_MODELS}[model]
+        make, options = {**MODELS, **TANK_MODELS, **AXIS_MODELS}[model]
         unit = make(bench) if starts is None else make(bench, starts=tuple(starts))
         unit.fit(train_u, train_y, **options())
         simulate = unit.simulate
@@ -273,6 +299,7 @@ def tasks(size: str = "full", figures: str | None = None):
     pairs = [(n, m) for n in names for m in models]
     if size == "full":
         pairs += [("cascaded_tanks", m) for m in TANK_MODELS]
+        pairs += [("emps", m) for m in AXIS_MODELS]
         pairs += [(n, m) for n in names for m in PEER_MODELS]
     for name, model in pairs:
         kwargs: dict[str, Any] = {
