@@ -137,6 +137,7 @@ class MechanismHONU:
         self.bias: np.ndarray | None = None  # (n, l_h): h_i = bias[i] . h-features
         self.gain: np.ndarray | None = None  # (n, n_in): B
         self.result: FitResult | None = None
+        self.support: np.ndarray | None = None  # the terms a sparse fit kept (n, p), or all
         self.learner: Any = None  # the online learner adapting it (not saved)
 
     def smooth(self, y: np.ndarray, deriv: int) -> np.ndarray:
@@ -476,25 +477,37 @@ class MechanismHONU:
         return s[..., :n], s[..., n:]
 
     # -- output-error refinement -------------------------------------------------------
-    def _free(self) -> np.ndarray:
-        """Which mass-matrix weights are fitted: all but each diagonal's constant."""
+    def _free(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Which weights the refinement fits: masks of ``mass``, ``bias`` and ``gain``.
+
+        Every weight but each diagonal's constant (fixed at 1), and with a sparse fit's
+        ``support`` only the terms it kept.
+        """
         free = np.ones(self.mass.shape, dtype=bool)
         free[np.arange(free.shape[0]), np.arange(free.shape[0]), 0] = False
-        return free
+        if self.support is None:
+            return free, np.ones(self.bias.shape, bool), np.ones(self.gain.shape, bool)
+        kept = (self.mass, self.bias.copy(), self.gain.copy())  # the setter writes in place
+        self.parameters = self.support.astype(float)  # the support in the arrays' layout
+        masks = (free & (self.mass != 0), self.bias != 0, self.gain != 0)
+        self.mass, self.bias, self.gain = kept
+        return masks
 
     def pack_weights(self) -> np.ndarray:
-        """The fitted weights as one vector (the diagonal constants left out)."""
-        return np.concatenate([self.mass[self._free()], self.bias.ravel(), self.gain.ravel()])
+        """The refined weights as one vector (see :meth:`_free`)."""
+        masks = self._free()
+        arrays = (self.mass, self.bias, self.gain)
+        return np.concatenate([a[m] for a, m in zip(arrays, masks, strict=True)])
 
     def unpack_weights(self, theta: np.ndarray):
         """``(mass, bias, gain)`` of parameter vectors (P, n_theta), a leading axis P each."""
-        free = self._free()
-        n_m, n_b = int(free.sum()), self.bias.size
-        mass = np.broadcast_to(self.mass, (theta.shape[0], *self.mass.shape)).copy()
-        mass[:, free] = theta[:, :n_m]
-        bias = theta[:, n_m : n_m + n_b].reshape(-1, *self.bias.shape)
-        gain = theta[:, n_m + n_b :].reshape(-1, *self.gain.shape)
-        return mass, bias, gain
+        out, pos = [], 0
+        for array, mask in zip((self.mass, self.bias, self.gain), self._free(), strict=True):
+            full = np.broadcast_to(array, (theta.shape[0], *array.shape)).copy()
+            full[:, mask] = theta[:, pos : pos + int(mask.sum())]
+            pos += int(mask.sum())
+            out.append(full)
+        return tuple(out)
 
     def refine(self, u: Any, y: Any, horizon: int = 200, learner: Any = None) -> FitResult:
         """Refine the least-squares weights on the free-run (output) error.

@@ -46,6 +46,7 @@ def inverse_dynamics_least_squares(unit: MechanismHONU, recs: list) -> FitResult
     design = unit.design(q, v, a, uu)
     weights, squared = solve_joints(design, -a)
     unit.set_weights(weights)
+    unit.support = None
     used = q.shape[0]
     total = sum(r[1].shape[0] for r in recs)
     return FitResult(

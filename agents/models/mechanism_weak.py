@@ -150,6 +150,7 @@ def weak_least_squares(
                 best = (score, scale, lag, weights, squared, design.shape[0])
     _, unit.coulomb_scale, unit.lag, weights, squared, n_rows = best
     unit.set_weights(weights)
+    unit.support = weights != 0 if sparsity > 0 else None
     chosen = []
     if unit.coulomb is True:
         chosen.append(f"Coulomb scale {unit.coulomb_scale:.3g} rad/s")
