@@ -158,3 +158,19 @@ def test_the_free_run_reads_only_its_head(clean_pendulum):
         clean_pendulum.simulate(u, y[:20]), clean_pendulum.simulate(u, changed[:20])
     )
     assert np.max(np.abs(clean_pendulum.simulate(u, y[:20]) - y)) < 1e-5
+
+
+def test_a_sparse_weak_fit_finds_the_pendulum_s_terms_and_refine_keeps_them():
+    u = smooth_torque(8, 3000)
+    y = record(u)[:, 0]
+    noisy = y + 0.01 * np.std(y) * np.random.default_rng(8).normal(size=y.shape)
+    unit = MechanismHONU(
+        DT, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, stencil=21, stencil_order=3
+    )
+    unit.fit(u, noisy, estimator="weak", sparsity=0.003)
+    _, names = unit._names(1)
+    kept = [n for n, k in zip(names, unit.support[0, :-1], strict=True) if k]
+    assert kept == ["sin(q1)", "q1'"] and unit.support[0, -1]  # and the gain
+    unit.refine(u, noisy, horizon=500)
+    assert np.count_nonzero(unit.parameters) == 3
+    np.testing.assert_allclose(constants(unit), (J, MGL, FD), rtol=0.01)
