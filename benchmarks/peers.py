@@ -129,7 +129,7 @@ def padasip_nlms(
         filt.adapt(t, c)
     seconds = time.perf_counter() - start
     unit.weights = filt.w
-    sim = unit.simulate(u_test, y_test)
+    sim = unit.simulate(u_test, y_test[: unit.max_lag])
     out = _scores(sim, y_test, unit.max_lag, seconds, n_train)
     out["one_step_nrmse"] = [
         float(v) for v in nrmse(unit.predict(u_test, y_test), y_test, unit.max_lag)

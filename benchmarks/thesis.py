@@ -59,7 +59,8 @@ def settle_sample(errors: np.ndarray, threshold: float, window: int = 50) -> int
 
 def _free(unit: HONU, u: np.ndarray, y: np.ndarray, sim: np.ndarray | None = None):
     """Free-run score of ``unit`` on (u, y); ``sim`` passes its free run computed before."""
-    score = free_run_score(unit.simulate(u, y) if sim is None else sim, y, unit.max_lag)
+    sim = unit.simulate(u, y[: unit.max_lag]) if sim is None else sim
+    score = free_run_score(sim, y, unit.max_lag)
     return {"free_run_nrmse": score.nrmse, "diverged_at": score.diverged_at}
 
 
@@ -83,7 +84,7 @@ def second_order_online(size: str = "full", figures: str | None = None) -> dict[
             "seconds": result.seconds,
         }
         errors.append((None, result.errors[:, 0], f"{name} a-priori error"))
-        tests.append((None, unit.simulate(u_test, y_test), f"frozen {name} LNU"))
+        tests.append((None, unit.simulate(u_test, y_test[: unit.max_lag]), f"frozen {name} LNU"))
     if figures:
         draw(
             Path(figures) / "thesis_fig09-12_second_order.png",
@@ -106,7 +107,7 @@ def p_controlled_pendulum(size: str = "full", figures: str | None = None) -> dic
     unit = CNU(ny=6, nu=4, normalize=True)
     result = unit.fit(u, y, mode="dynamic", learner=LM(max_epochs=20))
     if figures:
-        sim = unit.simulate(u_test, y_test)
+        sim = unit.simulate(u_test, y_test[: unit.max_lag])
         draw(
             Path(figures) / "thesis_fig13-15_p_controlled.png",
             "P-controlled pendulum, CNU",
@@ -139,12 +140,12 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
     # beyond the thesis: a unit periodic in the angle, one least-squares solve
     angle = SinusoidalHONU(3, 3, 3, angle_outputs=True)
     angle.fit(u, y)
-    angle_sim = angle.simulate(u_test, y_test)
+    angle_sim = angle.simulate(u_test, y_test[: angle.max_lag])
     mechanism = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
     mechanism.fit(u, y)
     if figures:
         with np.errstate(all="ignore"):
-            sim = dynamic.simulate(u_test, y_test)
+            sim = dynamic.simulate(u_test, y_test[: dynamic.max_lag])
         draw(
             Path(figures) / "thesis_fig16-19_pendulum.png",
             "torsional pendulum, CNU",
@@ -201,7 +202,7 @@ def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any
     # beyond the thesis: the arm's inverse dynamics as HONUs, run free on the larger torques
     mechanism = MechanismHONU(0.01)
     mechanism.fit(u, y)
-    mech_sim = mechanism.simulate(u_test, y_test)
+    mech_sim = mechanism.simulate(u_test, y_test[:2])
     if figures:
         draw(
             Path(figures) / "thesis_fig20-24_manipulator.png",
@@ -269,7 +270,7 @@ def impedance(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     ):
         unit = CVHONU(order=1, ny=2, nu=2, normalize=True)
         result = unit.fit(u, z, learner=learner, mode=mode, epochs=epochs)
-        z_sim = unit.simulate(u_test, z_test)
+        z_sim = unit.simulate(u_test, z_test[: unit.max_lag])
         out[name] = {
             "free_run_nrmse_real": float(nrmse(z_sim.real, z_test.real, 2)[0]),
             "free_run_nrmse_imag": float(nrmse(z_sim.imag, z_test.imag, 2)[0]),

@@ -35,7 +35,7 @@ print("thesis eq 49:     y(k) = 1.3050 y(k-1) - 0.6049 y(k-2) + 0.1628 u1(k-1) +
 online = LNU(ny=6, nu=6)
 result = online.fit(u_train, y_train, learner=NGD(), mode="dynamic")
 for name, unit in (("static LNU(2, 2)", static), ("online NGD LNU(6, 6)", online)):
-    y_sim = unit.simulate(u_test, y_test)
+    y_sim = unit.simulate(u_test, y_test[: unit.max_lag])
     nrmse = np.sqrt(np.mean((y_sim - y_test) ** 2)) / np.std(y_test)
     print(f"{name:22s} free-run NRMSE on new steps: {nrmse:.2e}")
 print(f"online adaptation: {result.seconds * 1e6 / len(u_train):.1f} us per sample")

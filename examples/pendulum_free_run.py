@@ -1,11 +1,13 @@
 """The thesis's open problem: identify the pendulum in free run at larger inputs than trained.
 
-Run: ``python examples/pendulum_free_run.py [--noise 0.01] [--plot out.png]``. Records random
-torque steps up to 2 N m on ``honu_gym/TorsionalPendulum-v0`` (training) and up to 2.5 N m
-(test: the pendulum swings over the top, to 14 rad), fits ``MechanismHONU`` (inverse dynamics
-``q'' + g . [1, sin q, cos q] + c . [q', q'^2] = b u``, 6 weights) by least squares, refines
-it on the free-run error when the training angles are noisy, and scores the free run of the
-test from its first two samples.
+Run: ``python examples/pendulum_free_run.py [--noise 0.01] [--excitation multisine]
+[--plot out.png]``. Records random torque steps up to 2 N m on
+``honu_gym/TorsionalPendulum-v0`` (training) and up to 2.5 N m (test: the pendulum swings
+over the top, to 14 rad) -- or smooth multisines of the same ranges -- fits
+``MechanismHONU`` (inverse dynamics ``q'' + g . [1, sin q, cos q] + c . [q', q'^2] = b u``,
+6 weights) by least squares, refines it on the free-run error when the angles are noisy,
+and scores the free run of the test, started from its first 6 (noisy) samples, against
+the clean test angles.
 """
 
 import argparse
@@ -20,30 +22,42 @@ from benchmarks.plants import record  # y[k+1] follows u[k]
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--noise", type=float, default=0.0, help="output noise, fraction of std(y)")
+parser.add_argument("--excitation", choices=("steps", "multisine"), default="steps")
 parser.add_argument("--plot", default=None, help="write the test's free run to this PNG")
 args = parser.parse_args()
 
 PLANT = "honu_gym/TorsionalPendulum-v0"
 dt = gymnasium.make(PLANT).unwrapped.plant.dt
-u_train = honu_gym.random_steps(np.random.default_rng(0), 4000, -2.0, 2.0, 20, 60)
-u_test = honu_gym.random_steps(np.random.default_rng(1000), 2000, -2.5, 2.5, 20, 60)
+if args.excitation == "steps":
+    u_train = honu_gym.random_steps(np.random.default_rng(0), 4000, -2.0, 2.0, 20, 60)
+    u_test = honu_gym.random_steps(np.random.default_rng(1000), 2000, -2.5, 2.5, 20, 60)
+else:  # band-limited to 0.5 Hz, RMS a third of the range, clipped to it
+    u_train, u_test = (
+        np.clip(honu_gym.multisine(np.random.default_rng(s), n, dt, 0.5, a / 3), -a, a)
+        for s, n, a in ((0, 4000, 2.0), (1000, 2000, 2.5))
+    )
 y_train, y_test = record(PLANT, u_train), record(PLANT, u_test)
+y_seen = y_test  # what the model is given of the test: its head
 if args.noise:
     rng = np.random.default_rng(7)
     y_train = y_train + args.noise * np.std(y_train) * rng.normal(size=y_train.shape)
+    y_seen = y_test + args.noise * np.std(y_test) * rng.normal(size=y_test.shape)
 
-# one joint, constant inertia: gravity [1, sin, cos], friction [q', q'^2]; smoothed
-# differences (21 samples, order 6) and one RK4 step per sample when refining noisy data
-smooth = {"stencil": 21, "stencil_order": 6, "substeps": 1} if args.noise else {}
+# one joint, constant inertia: gravity [1, sin, cos], friction [q', q'^2]. Noisy angles:
+# the weak form with a wide low-order velocity fit, then the free-run refinement with one
+# RK4 step per sample (the README's recipe)
+smooth = {"stencil": 21, "stencil_order": 3, "substeps": 1} if args.noise else {}
 unit = MechanismHONU(dt, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **smooth)
 start = time.perf_counter()
-unit.fit(u_train, y_train)
 if args.noise:
-    unit.refine(u_train, y_train, horizon=1000)
+    unit.fit(u_train, y_train, mode="dynamic", estimator="weak", horizon=1000)
+else:
+    unit.fit(u_train, y_train)  # held steps: central differences; a multisine: weak form
 seconds = time.perf_counter() - start
 
-y_sim = unit.simulate(u_test, y_test[:2])
-nrmse = np.sqrt(np.mean((y_sim - y_test)[2:] ** 2)) / np.std(y_test[2:])
+HEAD = 6
+y_sim = unit.simulate(u_test, y_seen[:HEAD])  # the initial state fitted to the head
+nrmse = np.sqrt(np.mean((y_sim - y_test)[HEAD:] ** 2)) / np.std(y_test[HEAD:])
 peak = np.max(np.abs(y_test))
 print(f"training |u| <= 2 N m, test |u| <= 2.5 N m, test angles up to {peak:.1f} rad")
 print(f"output noise {args.noise:g} of std(y); fit {seconds:.2f} s, {unit.n_parameters} weights")

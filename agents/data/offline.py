@@ -67,7 +67,7 @@ def _validation_nrmse(unit: Model, signals: list) -> float:
     scores = []
     for u, y in signals:
         with np.errstate(all="ignore"):
-            sim = unit.simulate(u, y)
+            sim = unit.simulate(u, y[: max(unit.max_lag, 2)])  # the head only
         err = (sim - y)[unit.max_lag :]
         if not np.all(np.isfinite(err)):
             return np.inf

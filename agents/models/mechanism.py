@@ -92,7 +92,7 @@ class MechanismHONU:
     >>> _ = unit.fit(u, y)
     >>> round(float(unit.gain[0, 0]), 4)  # B / M = 1 / 0.2
     5.0
-    >>> float(np.max(np.abs(unit.simulate(u, y) - y))) < 1e-5
+    >>> float(np.max(np.abs(unit.simulate(u, y[:10]) - y))) < 1e-5  # a head of 10
     True
     """
 

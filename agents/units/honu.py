@@ -21,7 +21,7 @@ from agents.units.honu_archive import restore_arrays, unit_arrays, unit_meta
 from agents.units.honu_fit import fit_unit, static_least_squares
 from agents.units.output_maps import PolynomialBasis
 from agents.units.polynomial import format_equation, n_features, term_names
-from agents.units.recurrent import free_run, k_step
+from agents.units.recurrent import fit_initial, free_run, k_step
 from agents.units.regressors import (
     Lags,
     StepState,
@@ -301,13 +301,16 @@ class HONU:
         u : array (N,) or (N, n_inputs)
             Inputs over the whole horizon.
         y_init : array (>= max_lag,) or (>= max_lag, n_outputs)
-            Measured initial outputs; the first ``max_lag`` are used (a full measured
-            record may be passed).
+            The measured head. With ``max_lag`` samples they start the run; with more,
+            the ``max_lag`` initial values are fitted so that the free run best fits
+            every head sample (least squares, :func:`agents.units.recurrent.fit_initial`):
+            noise on the head averages out. Pass only the head (not the record to come).
 
         Returns
         -------
         ndarray, shaped (N,) or (N, n_outputs) like ``y_init``; the first ``max_lag``
-        rows copy ``y_init``. After a divergence (non-finite output) the rest is NaN.
+        rows are the initial values used. After a divergence (non-finite output) the
+        rest is NaN.
         """
         u2, y02 = as_2d("u", u, self.dtype), as_2d("y_init", y_init, self.dtype)
         self._check_channels(u2.shape[1], y02.shape[1])
@@ -315,8 +318,9 @@ class HONU:
             raise ValueError(
                 f"y_init must hold at least max_lag={self.max_lag} samples, got {y02.shape[0]}"
             )
-        zu, zy = self._inward(u2, y02[: self.max_lag])
-        out = self._outward(free_run(self.basis, self.weights, self.lags, zu, zy).y)
+        zu, zy = self._inward(u2, y02[: u2.shape[0]])
+        start = fit_initial(self.basis, self.weights, self.lags, zu, zy)
+        out = self._outward(free_run(self.basis, self.weights, self.lags, zu, start).y)
         return out[:, 0] if np.ndim(y_init) == 1 else out
 
     # -- the step API (agents.core.protocol) --------------------------------------------

@@ -204,3 +204,47 @@ def k_step(
     keep = targets < n_samples
     out[targets[keep]] = pred[keep]
     return out
+
+
+def fit_initial(
+    basis,
+    P: np.ndarray,
+    lags: Lags,
+    u: np.ndarray,
+    y_head: np.ndarray,
+    iterations: int = 4,  # noqa: N803
+) -> np.ndarray:
+    """Initial outputs (max_lag, n_out) whose free run best fits every sample of ``y_head``.
+
+    Least squares over the head (h, n_out), the initial values included: Gauss-Newton
+    with a finite-difference Jacobian, every perturbed start run in one batch
+    (:func:`free_run_batch`), from the measured values; the best iterate is kept. A head
+    of ``max_lag`` samples is returned as it is (nothing to fit).
+    """
+    m, (h, n_out) = lags.max_lag, y_head.shape
+    best = y_head[:m].copy()
+    if h <= m or not np.isrealobj(y_head):
+        return best
+    n_theta, uh = m * n_out, u[None, :h]
+    eps = 1e-6 * max(1.0, float(np.max(np.abs(y_head))))
+
+    def runs(starts: np.ndarray) -> np.ndarray:  # (B, m, n_out) -> (B, h, n_out)
+        out = free_run_batch(basis, P, lags, np.repeat(uh, starts.shape[0], axis=0), starts)
+        return out.y
+
+    theta, base = best.copy(), runs(best[None])[0]
+    cost = float(np.sum((base - y_head) ** 2))
+    for _ in range(iterations if np.isfinite(cost) else 0):
+        starts = theta[None] + eps * np.eye(n_theta).reshape(n_theta, m, n_out)
+        jac = ((runs(starts) - base[None]) / eps).reshape(n_theta, -1).T
+        if not np.all(np.isfinite(jac)):
+            break
+        theta = theta - np.linalg.lstsq(jac, (base - y_head).ravel(), rcond=None)[0].reshape(
+            m, n_out
+        )
+        base = runs(theta[None])[0]
+        new = float(np.sum((base - y_head) ** 2))
+        if not new < cost:  # no gain (or a divergence): keep the best so far
+            break
+        cost, best = new, theta.copy()
+    return best

@@ -261,3 +261,25 @@ def test_online_dynamic_fit_reports_a_diverging_free_run(eq49_data):
     with np.errstate(all="raise"):  # no overflow happens: divergence is caught first
         result = unit.fit(u, 10 * y + 1.0, learner=GD(mu=1e-9), mode="dynamic")
     assert result.status == "diverged" and "the free run diverged 1 time(s)" in result.message
+
+
+def test_the_free_run_starts_from_every_head_sample():
+    # eq 49 known exactly: from a noisy head of 12 samples the fitted start tracks the
+    # clean response better than the first two noisy samples do, on most seeds
+    unit = LNU(ny=2, nu=2, n_inputs=1, n_outputs=1)
+    unit.weights = EQ49[None]
+    wins, errors = 0, {2: [], 12: []}
+    for seed in range(20):
+        rng = np.random.default_rng(200 + seed)
+        u = steps(rng, 80)
+        clean = simulate_eq49(u)
+        noisy = clean + 0.05 * rng.normal(size=80)
+        for h in errors:
+            run = unit.simulate(u, noisy[:h])
+            errors[h].append(np.sqrt(np.mean((run[12:20] - clean[12:20]) ** 2)))
+        wins += errors[12][-1] < errors[2][-1]
+    assert wins >= 15 and np.mean(errors[12]) < 0.75 * np.mean(errors[2])  # measured 17, 0.6
+    # with a clean head the fitted start is the measured one
+    u = steps(np.random.default_rng(9), 60)
+    clean = simulate_eq49(u)
+    np.testing.assert_allclose(unit.simulate(u, clean[:12]), clean, atol=1e-9)
