@@ -58,6 +58,7 @@ class CVHONU(HONU):
     """
 
     dtype: ClassVar[type] = np.complex128
+    itemsize: ClassVar[int] = 16
 
 
 class ECVHONU(CVHONU):

@@ -73,6 +73,7 @@ class HONU:
     """
 
     dtype: ClassVar[type] = np.float64
+    itemsize: ClassVar[int] = 8  # bytes per weight
 
     def __init__(
         self,
@@ -218,6 +219,7 @@ class HONU:
         jacobian: str = "exact",
         init: str = "auto",
         horizon: int | None = None,
+        memory_limit: int | None = None,
     ) -> FitResult:
         """Fit the weights on one recording or a list of recordings.
 
@@ -250,12 +252,16 @@ class HONU:
             Starting weights. ``"auto"``: a dynamic batch fit starts from the static
             least-squares solution (an ECV-HONU: every batch fit from scratch starts from
             its polynomial part's), everything else from the current weights.
+        memory_limit : int, optional
+            Bytes the fit may need at most (None: half the machine's memory); a unit
+            too big for it is refused before anything is allocated, with the weight
+            count, the bytes and the ways out (:mod:`agents.units.sizes`).
 
         Returns
         -------
         FitResult
         """
-        return fit_unit(self, u, y, learner, mode, epochs, jacobian, init, horizon)
+        return fit_unit(self, u, y, learner, mode, epochs, jacobian, init, horizon, memory_limit)
 
     # hooks of the fit (agents.units.honu_fit) that a subclass may change
     def _starts_from_static(self, mode: str, online: bool) -> bool:

@@ -16,16 +16,25 @@ from agents.learners.batch import LevenbergMarquardt, StaticProblem
 from agents.learners.front import BATCH_LEARNERS, fit_batch
 from agents.learners.online import OnlineLearner
 from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
+from agents.units.regressors import as_recordings
+from agents.units.sizes import check_fit_size
 
 MODES = ("static", "dynamic")
 
 
-def fit_unit(unit: Any, u, y, learner, mode, epochs, jacobian, init, horizon) -> FitResult:
+def fit_unit(
+    unit: Any, u, y, learner, mode, epochs, jacobian, init, horizon, memory_limit=None
+) -> FitResult:
     """The body of :meth:`agents.HONU.fit` (see its parameters)."""
     check_choice("mode", mode, MODES)
     check_choice("init", init, ("auto", "static", "current"))
     check_count("epochs", epochs)
     learners = learners_of(learner)
+    raw = as_recordings(u, y, dtype=unit.dtype)  # the sizes, before the unit allocates
+    kind = "batch" if not isinstance(learners, OnlineLearner) else type(learners).__name__
+    n_in, n_out = raw[0][0].shape[1], raw[0][1].shape[1]
+    n_samples = sum(r[0].shape[0] for r in raw)
+    check_fit_size(unit, n_in, n_out, n_samples, mode, kind, memory_limit)
     recs, _ = unit._recordings(u, y)
     for i, (ui, _) in enumerate(recs):
         if ui.shape[0] <= unit.max_lag:
