@@ -55,10 +55,15 @@ def machine() -> dict[str, Any]:
 
 def execute(task: Task) -> dict[str, Any]:
     """Run one task; a failure becomes a record with ``status="error"``, never a crash."""
+    from threadpoolctl import threadpool_limits
+
     module, func = task.function.split(":")
     start = time.perf_counter()
     try:
-        metrics = getattr(importlib.import_module(module), func)(**task.kwargs)
+        # one BLAS thread in every run, whatever the backend: serial, joblib and dask
+        # give identical numbers, and small problems do not lose time to threading
+        with threadpool_limits(limits=1, user_api="blas"):
+            metrics = getattr(importlib.import_module(module), func)(**task.kwargs)
         status, error = "ok", None
     except Exception as exc:  # noqa: BLE001 - one broken run must not end the suite
         metrics, status = {}, "error"

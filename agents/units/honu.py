@@ -194,7 +194,9 @@ class HONU:
         y_all = np.vstack([y for _, y in recs])
 
         def stats(a: np.ndarray):
-            std = np.std(a, axis=0)
+            peak = np.max(np.abs(a), axis=0)
+            peak = np.where(peak > 0, peak, 1.0)  # so huge values do not square to inf
+            std = np.std(a / peak, axis=0) * peak
             return np.mean(a, axis=0), np.where(std > 0, std, 1.0)
 
         (u_mean, u_std), (y_mean, y_std) = stats(u_all), stats(y_all)

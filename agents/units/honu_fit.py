@@ -44,6 +44,7 @@ def fit_unit(
     if unit.normalize and unit.scaling is None:
         unit._fit_scaling(recs)
     recs = [unit._inward(ui, yi) for ui, yi in recs]
+    check_scale(unit, recs)
     online = isinstance(learners, OnlineLearner)
     if horizon is not None:
         if mode != "dynamic" or online:
@@ -124,3 +125,13 @@ def fit_online_unit(unit: Any, recs, learner, mode, epochs, jacobian) -> FitResu
     return fit_online(
         unit.weights.copy(), unit.basis, unit.lags, recs, learner, mode, epochs, jacobian
     )
+
+
+def check_scale(unit: Any, recs: list) -> None:
+    """Refuse data whose terms ``x^r`` (and their squares) would overflow float64."""
+    peak = max(float(np.max(np.abs(a), initial=0.0)) for rec in recs for a in rec)
+    if peak > 0 and unit.order * np.log10(peak) > 150:
+        raise ValueError(
+            f"the data's scale (max |u|, |y| = {peak:.3g}) makes the order-{unit.order} "
+            "terms overflow: pass normalize=True to the unit, or rescale the signals"
+        )

@@ -16,8 +16,16 @@ from agents.core.checks import check_int
 
 
 def is_recording_list(u: Any) -> bool:
-    """Whether ``u`` is a list of recordings (a list of arrays) rather than one signal."""
-    return isinstance(u, (list, tuple)) and len(u) > 0 and np.ndim(u[0]) >= 1
+    """Whether ``u`` is a list of recordings (a list of numpy arrays) rather than one signal.
+
+    A nested Python list (``[[1.0, 2.0], ...]``) is one recording, as numpy reads it.
+    """
+    return (
+        isinstance(u, (list, tuple))
+        and len(u) > 0
+        and isinstance(u[0], np.ndarray)
+        and u[0].ndim >= 1
+    )
 
 
 def as_2d(name: str, a: Any, dtype: type) -> np.ndarray:
@@ -56,6 +64,12 @@ def as_recordings(u: Any, y: Any, dtype: type = np.float64) -> list[tuple[np.nda
     A list of arrays means separate recordings; regressors never span their boundaries.
     """
     many = is_recording_list(u)
+    if many != is_recording_list(y):
+        lists, one = ("u", "y") if many else ("y", "u")
+        raise ValueError(
+            f"{lists} is a list of recordings (arrays) but {one} is one signal: pass both "
+            "as lists of arrays, one per recording, or both as single arrays"
+        )
     us = list(u) if many else [u]
     ys = list(y) if many else [y]
     if len(us) != len(ys):

@@ -283,3 +283,25 @@ def test_the_free_run_starts_from_every_head_sample():
     u = steps(np.random.default_rng(9), 60)
     clean = simulate_eq49(u)
     np.testing.assert_allclose(unit.simulate(u, clean[:12]), clean, atol=1e-9)
+
+
+def test_data_too_large_for_the_terms_is_refused_with_the_way_out():
+    u = np.random.default_rng(0).normal(size=300)
+    y = np.cumsum(u) * 1e200
+    with pytest.raises(ValueError, match="data's scale .* pass normalize=True"):
+        CNU(2, 2).fit(u, y)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning escapes either
+        assert CNU(2, 2, normalize=True).fit(u, y).status == "converged"
+
+
+def test_a_nested_list_is_one_recording_and_mixed_lists_are_refused():
+    u = [[0.1 * i, 0.2] for i in range(60)]
+    y = [[np.sin(0.1 * i), 0.3 * np.cos(0.2 * i)] for i in range(60)]
+    unit = LNU(2, 2)
+    unit.fit(u, y)
+    assert (unit.lags.n_in, unit.lags.n_out) == (2, 2)  # one recording of 2 x 2 channels
+    with pytest.raises(ValueError, match="u is a list of recordings .* y is one signal"):
+        LNU(2, 2).fit([np.zeros(10), np.zeros(10)], np.zeros(500))
