@@ -157,11 +157,12 @@ class HonuIdentifier(gym.Wrapper):
         return obs, info
 
     def step(self, action: Any):
-        """Predict ``y_{k+1}``, step the environment, then adapt on the observed ``y_{k+1}``."""
+        """Step the environment, predict ``y_{k+1}`` from the state before, adapt on it."""
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
-        self.engine.predict(0, self.channels.u(action, self._obs))
+        # the inner step first: an action the plant rejects (it raises) changes nothing here
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self.engine.predict(0, self.channels.u(action, self._obs))
         info = dict(info)
         info["identifier"] = self.engine.observe(0, self.channels.y(obs))
         self._obs = obs
@@ -221,10 +222,10 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
         """Predict, step all, adapt each sub-environment (restart those autoresetting)."""
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
+        obs, rewards, terminated, truncated, infos = self.env.step(actions)  # may refuse
         for i in range(self.num_envs):
             if not self._ended[i]:
                 self.engine.predict(i, self.channels.u(actions[i], self._obs[i]))
-        obs, rewards, terminated, truncated, infos = self.env.step(actions)
         records = []
         for i in range(self.num_envs):
             if self._ended[i]:  # this step was the sub-environment's reset

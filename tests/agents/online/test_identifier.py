@@ -223,3 +223,41 @@ def test_vector_wrapper_adapts_a_mechanism_model_like_single_wrappers():
     assert all(s.engine.n_updates(0) > 0 for s in singles)
     for i, s in enumerate(singles):
         np.testing.assert_allclose(vwrap.units[i].parameters, s.unit.parameters, rtol=1e-12)
+
+
+def test_an_action_the_plant_rejects_leaves_the_identifier_unchanged():
+    u = honu_gym.random_steps(np.random.default_rng(3), 60, -1.5, 1.5, 5, 15)
+
+    def run(bad_at):
+        env = HonuIdentifier(
+            gymnasium.make("honu_gym/TorsionalPendulum-v0"), CNU(ny=2, nu=1), NGD()
+        )
+        env.reset(seed=0)
+        predictions = []
+        for k in range(60):
+            if k == bad_at:
+                with pytest.raises(ValueError):
+                    env.step([np.nan])
+            predictions.append(env.step([u[k]])[4]["identifier"]["prediction"])
+        return predictions, env.unit.weights.copy()
+
+    clean, dirty = run(None), run(20)
+    assert [None if p is None else list(p) for p in clean[0]] == [
+        None if p is None else list(p) for p in dirty[0]
+    ]
+    np.testing.assert_array_equal(clean[1], dirty[1])
+
+
+def test_a_vector_identifier_is_unchanged_by_a_rejected_step():
+    def run(bad):
+        vec = gymnasium.make_vec("honu_gym/TorsionalPendulum-v0", num_envs=4)
+        env = VectorHonuIdentifier(vec, CNU(ny=2, nu=1), NGD(), shared=False)
+        env.reset(seed=0)
+        for k in range(30):
+            if bad and k == 10:
+                with pytest.raises(ValueError):
+                    env.step(np.full((4, 1), np.nan))
+            env.step(np.full((4, 1), np.sin(0.3 * k)))
+        return np.array([unit.weights for unit in env.units])
+
+    np.testing.assert_array_equal(run(False), run(True))
