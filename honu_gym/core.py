@@ -160,10 +160,9 @@ class _PlantStepper:
         """Validate ``action`` and map it to clipped physical units, shape (B, nu)."""
         shape = self.action_space.shape
         expect = shape if batch is None else (batch, *shape)
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be numeric of shape {expect}, got {action!r}") from exc
+        if not _is_number_or_numbers(action):  # strings, complex numbers, objects
+            raise ValueError(f"action must be real numbers of shape {expect}, got {action!r}")
+        a = np.asarray(action, dtype=np.float64)
         if batch is None and a.ndim == 0 and shape == (1,):
             a = a.reshape(1)
         if a.shape != expect:
@@ -189,23 +188,66 @@ class _PlantStepper:
         """Return the info arrays of the batch: true state, time and plant entries."""
         return {"state": x.copy(), "time": t.copy(), **self.plant.extra_info(t, x)}
 
-    def start(self, rng: np.random.Generator, options: dict[str, Any] | None):
-        """Return the initial state (nx,) and task (nk,) of one plant under ``options``."""
-        options = {} if options is None else dict(options)
+    def check_options(self, options: Any) -> tuple[np.ndarray | None, np.ndarray]:
+        """Validate reset ``options`` (no random draw): the given state or None, the task.
+
+        A state must lie inside the declared envelope (``state_bound``, and its outputs
+        inside the observation space's); every bad option is named with the type it needs.
+        """
         allowed = ("state", *self.plant.option_keys)
-        unknown = sorted(set(options) - set(allowed))
+        if options is None:
+            options = {}
+        if not isinstance(options, dict):
+            raise ValueError(
+                f"reset options must be a dict with keys among {list(allowed)}, "
+                f"got {type(options).__name__} {options!r}"
+            )
+        unknown = sorted(set(options) - set(allowed), key=str)
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(allowed)}")
-        if "state" in options:
-            x0 = np.asarray(options["state"], dtype=np.float64)
-            nx = len(self.plant.state_names)
-            if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
+        for key in self.plant.option_keys:
+            if key in options and not _is_number_or_numbers(options[key]):
                 raise ValueError(
-                    f"options['state'] must be {nx} finite numbers, got {options['state']!r}"
+                    f"options[{key!r}] must be a number or numbers, got {options[key]!r}"
                 )
-        else:
+        try:
+            task = np.asarray(self.plant.task(options), dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"a reset option is invalid: {exc}") from exc
+        x0 = None
+        if "state" in options:
+            nx = len(self.plant.state_names)
+            need = f"options['state'] must be {nx} finite numbers"
+            if not _is_number_or_numbers(options["state"]):
+                raise ValueError(f"{need}, got {options['state']!r}")
+            x0 = np.asarray(options["state"], dtype=np.float64)
+            if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
+                raise ValueError(f"{need}, got {options['state']!r}")
+            bound = np.asarray(self.plant.state_bound, dtype=np.float64)
+            y0 = self.plant.output(x0[None])[0]
+            centre, y_bound = self.plant.output_centre, self.plant.output_bound
+            if np.any(np.abs(x0) > bound) or np.any(np.abs(y0 - centre) > y_bound):
+                raise ValueError(
+                    f"options['state'] {options['state']!r} lies outside the plant's envelope "
+                    f"(|state| <= {bound.tolist()})"
+                )
+        return x0, task
+
+    def start(self, rng: np.random.Generator, options: dict[str, Any] | None):
+        """Return the initial state (nx,) and task (nk,) of one plant under ``options``."""
+        x0, task = self.check_options(options)
+        if x0 is None:
             x0 = np.asarray(self.plant.initial_state(rng), dtype=np.float64)
-        return x0, np.asarray(self.plant.task(options), dtype=np.float64)
+        return x0, task
+
+
+def _is_number_or_numbers(value: Any) -> bool:
+    """Whether ``value`` is a real number or a (nested) sequence or array of them."""
+    try:
+        kind = np.asarray(value).dtype.kind
+    except (TypeError, ValueError):  # ragged
+        return False
+    return kind in "biuf"
 
 
 class PlantEnv(gym.Env):
@@ -262,7 +304,12 @@ class PlantEnv(gym.Env):
         return self._x[0].copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start an episode; ``options`` may set ``"state"`` and the plant's task keys."""
+        """Start an episode; ``options`` may set ``"state"`` and the plant's task keys.
+
+        Options are checked before anything changes: a rejected reset leaves the
+        environment (and its random generator) as it was.
+        """
+        self._stepper.check_options(options)
         super().reset(seed=seed)
         x0, task = self._stepper.start(self.np_random, options)
         self._x, self._task, self._t = x0[None, :], task[None, :], np.zeros(1)
@@ -388,7 +435,24 @@ class PlantVectorEnv(VectorEnv):
         self._x[i], self._task[i], self._t[i], self._steps[i] = x0, task, 0.0, 0
 
     def reset(self, *, seed: int | list[int | None] | None = None, options=None):
-        """Reset every plant; an int ``seed`` seeds plant i with ``seed + i``."""
+        """Reset every plant; an int ``seed`` seeds plant i with ``seed + i``.
+
+        A rejected reset (bad seed or options) changes nothing.
+        """
+        self._stepper.check_options(options)
+        ok_seed = seed is None or (
+            isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+        )
+        if not ok_seed and not (
+            isinstance(seed, (list, tuple))
+            and all(
+                s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, bool))
+                for s in seed
+            )
+        ):
+            raise ValueError(
+                f"seed must be an int, None or a list of {self.num_envs} ints or None, got {seed!r}"
+            )
         if isinstance(seed, (int, np.integer)):
             seeds: list[int | None] = [int(seed) + i for i in range(self.num_envs)]
         elif seed is None:

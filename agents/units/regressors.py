@@ -31,9 +31,14 @@ def is_recording_list(u: Any) -> bool:
 def as_2d(name: str, a: Any, dtype: type) -> np.ndarray:
     """``a`` as a finite (N, channels) array of ``dtype``; a 1-D signal becomes one column."""
     try:
-        arr = np.asarray(a, dtype=dtype)
-    except (TypeError, ValueError) as exc:
+        kind = np.asarray(a).dtype.kind
+    except (TypeError, ValueError) as exc:  # ragged
         raise TypeError(f"{name} must be a numeric array, got {type(a).__name__}") from exc
+    if kind not in "biufc":  # strings and objects are not data, even when they parse
+        raise TypeError(f"{name} must be a numeric array, got {np.asarray(a).dtype} entries")
+    if kind == "c" and not np.issubdtype(dtype, np.complexfloating):
+        raise TypeError(f"{name} is complex: complex data belongs to CVHONU or ECVHONU")
+    arr = np.asarray(a, dtype=dtype)
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2:

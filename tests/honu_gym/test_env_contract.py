@@ -124,7 +124,7 @@ def test_wrongly_shaped_action_raises(env_id):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action must have shape"):
         env.step(np.zeros(env.action_space.shape[0] + 1))
-    with pytest.raises(ValueError, match="action must be numeric"):
+    with pytest.raises(ValueError, match="action must be real numbers"):
         env.step("left")
 
 
@@ -222,3 +222,56 @@ def test_human_rendering_headless():
     env.reset(seed=0)
     env.step([1.0])
     env.close()
+
+
+@pytest.mark.parametrize(
+    "env_id, bad",
+    [
+        ("honu_gym/PControlledPendulum-v0", {"reference": np.nan}),
+        ("honu_gym/PlanarManipulator-v0", {"target": [0, np.nan]}),
+        ("honu_gym/TorsionalPendulum-v0", {"state": [1e300, 0.0]}),
+    ],
+)
+def test_a_rejected_reset_changes_nothing(env_id, bad):
+    def episode_starts(fail):
+        env = gymnasium.make(env_id, noise_std=0.01)  # the observation draws from np_random
+        first = env.reset(seed=0)[0]
+        if fail:
+            with pytest.raises(ValueError):
+                env.reset(options=bad)
+        return first, env.reset()[0], env.step(env.action_space.low)[0]
+
+    for a, b in zip(episode_starts(False), episode_starts(True), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_reset_options_of_the_wrong_type_are_named():
+    env = gymnasium.make("honu_gym/PControlledPendulum-v0")
+    for options, match in [
+        ("abc", "reset options must be a dict"),
+        ([1, 2], "reset options must be a dict"),
+        ({"state": "abc"}, r"options\['state'\] must be 2 finite numbers"),
+        ({"reference": "abc"}, r"options\['reference'\] must be a number"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            env.reset(options=options)
+    vec = gymnasium.make_vec("honu_gym/TorsionalPendulum-v0", num_envs=2)
+    for seed in (1.5, "abc", [1, "x"]):
+        with pytest.raises(ValueError, match="seed must be an int, None or a list of 2"):
+            vec.reset(seed=seed)
+
+
+@pytest.mark.parametrize("env_id", honu_gym.ENV_IDS)
+def test_a_state_outside_the_envelope_is_refused(env_id):
+    env = gymnasium.make(env_id)
+    nx = len(env.unwrapped.plant.state_names)
+    with pytest.raises(ValueError, match="outside the plant's envelope"):
+        env.reset(options={"state": [1e300] * nx})
+
+
+@pytest.mark.parametrize("action", [["1.5"], np.array([1.0 + 1.0j]), [None]])
+def test_strings_complex_and_objects_are_not_actions(action):
+    env = gymnasium.make("honu_gym/TorsionalPendulum-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be real numbers"):
+        env.step(action)

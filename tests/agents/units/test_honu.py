@@ -305,3 +305,11 @@ def test_a_nested_list_is_one_recording_and_mixed_lists_are_refused():
     assert (unit.lags.n_in, unit.lags.n_out) == (2, 2)  # one recording of 2 x 2 channels
     with pytest.raises(ValueError, match="u is a list of recordings .* y is one signal"):
         LNU(2, 2).fit([np.zeros(10), np.zeros(10)], np.zeros(500))
+
+
+def test_complex_or_string_data_into_a_real_unit_is_refused():
+    u = np.random.default_rng(0).normal(size=50)
+    with pytest.raises(TypeError, match="complex data belongs to CVHONU"):
+        LNU(2, 2).fit(u, u * (1 + 1j))
+    with pytest.raises(TypeError, match="numeric array"):
+        LNU(2, 2).fit(u, [str(v) for v in u])
