@@ -2,6 +2,9 @@
 
 The archive holds ``__meta__`` (the JSON text as uint8 bytes) and the named arrays. It is
 written to a temporary file and renamed, so a crash never leaves a half-written file.
+Temporary files are named ``.<target name>.<pid>.<random>.honu-tmp``: one left by a
+process that died is recognizable (:func:`stale_temporaries`) and removed by the next save
+into that directory (a recorder finishes complete episodes instead).
 """
 
 from __future__ import annotations
@@ -9,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -19,28 +21,67 @@ FORMAT = "honu-gym-unit"
 FORMAT_VERSION = 1
 
 
+TEMP_SUFFIX = ".honu-tmp"
+
+
+def stale_temporaries(directory: str | os.PathLike, name: str = "*") -> list[Path]:
+    """Temporary files in ``directory`` (for target ``name``) whose writing process is dead."""
+    out = []
+    for tmp in Path(directory).glob(f".{name}.*{TEMP_SUFFIX}"):
+        parts = tmp.name[: -len(TEMP_SUFFIX)].split(".")
+        try:
+            pid = int(parts[-2])
+        except (IndexError, ValueError):
+            continue
+        if pid != os.getpid() and not _alive(pid):
+            out.append(tmp)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
 def save_archive(
     path: str | os.PathLike,
     meta: dict[str, Any],
     arrays: dict[str, np.ndarray],
     kind: str = FORMAT,
+    exclusive: bool = False,
 ):
     """Write ``meta`` and ``arrays`` to ``path`` atomically; return the Path.
 
     ``kind`` names the content (``honu-gym-unit``, ``honu-gym-episode``); readers check it.
+    ``exclusive``: never replace an existing file (``FileExistsError`` instead): the
+    finished file is hard-linked into place, which fails if the name is taken.
     """
     path = Path(path)
     if "__meta__" in arrays:
         raise ValueError("the array name '__meta__' is reserved")
     header = {"format": kind, "format_version": FORMAT_VERSION, **meta}
     blob = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=".tmp")
+    directory = path.parent if str(path.parent) else Path(".")
+    for stale in stale_temporaries(directory, path.name):  # a crashed save of this file
+        stale.unlink(missing_ok=True)
+    fd, tmp = tempfile.mkstemp(
+        dir=directory, prefix=f".{path.name}.{os.getpid()}.", suffix=TEMP_SUFFIX
+    )
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez_compressed(f, __meta__=blob, **arrays)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        if exclusive:
+            os.link(tmp, path)  # atomic, and refuses an existing name
+            os.unlink(tmp)
+        else:
+            os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -59,27 +100,30 @@ def load_archive(
     if not path.is_file():
         raise FileNotFoundError(f"no {kind} file at {str(path)!r}")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if "__meta__" not in data.files:
-                raise ValueError("it has no '__meta__' entry")
-            meta = json.loads(data["__meta__"].tobytes().decode())
-            arrays = {k: data[k] for k in data.files if k != "__meta__"}
-    except (
-        zipfile.BadZipFile,
-        OSError,
-        EOFError,
-        json.JSONDecodeError,
-        UnicodeDecodeError,
-        KeyError,
-        ValueError,
-    ) as exc:
-        raise ValueError(f"{str(path)!r} is not a readable {kind} file: {exc}") from exc
+        with open(path, "rb") as handle:  # our handle: closed on every path
+            data = np.load(handle, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise ValueError("it is a single numpy array, not an npz archive")
+            with data:
+                if "__meta__" not in data.files:
+                    raise ValueError("it has no '__meta__' entry")
+                meta = json.loads(data["__meta__"].tobytes().decode())
+                arrays = {k: data[k] for k in data.files if k != "__meta__"}
+    except MemoryError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zlib, zip, npy header, JSON: all one answer
+        raise ValueError(
+            f"{str(path)!r} is not a readable {kind} file: {type(exc).__name__}: {exc}"
+        ) from exc
     found = meta.get("format") if isinstance(meta, dict) else None
     if found != kind:
         raise ValueError(f"{str(path)!r} is not a {kind} file (format={found!r})")
-    if meta.get("format_version", 0) > FORMAT_VERSION:
+    version = meta.get("format_version", 0)
+    if not isinstance(version, int) or isinstance(version, bool) or version < 0:
+        raise ValueError(f"{str(path)!r} has a damaged format_version {version!r}")
+    if version > FORMAT_VERSION:
         raise ValueError(
-            f"{str(path)!r} has format version {meta['format_version']}; this version of "
+            f"{str(path)!r} has format version {version}; this version of "
             f"honu-gym reads up to {FORMAT_VERSION}"
         )
     if of_class is not None and meta.get("class") != of_class:

@@ -10,6 +10,7 @@ loads a directory of them.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -17,7 +18,7 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 
-from agents.core.archive import load_archive, save_archive
+from agents.core.archive import load_archive, save_archive, stale_temporaries
 
 EPISODE_FORMAT = "honu-gym-episode"
 
@@ -94,6 +95,29 @@ class RolloutRecorder(gym.Wrapper):
         existing = sorted(self.directory.glob("episode_*.npz"))
         self.next_index = int(existing[-1].stem.split("_")[1]) + 1 if existing else 0
         self._buffer: dict[str, list] | None = None
+        self._recover()
+
+    def _recover(self) -> None:
+        """Finish the episodes a crashed recorder wrote but did not rename; drop the rest."""
+        for tmp in stale_temporaries(self.directory, "episode_*"):
+            try:
+                meta, arrays = load_archive(tmp, kind=EPISODE_FORMAT)
+            except ValueError:  # cut off while being written
+                tmp.unlink(missing_ok=True)
+                continue
+            meta = {k: v for k, v in meta.items() if k not in ("format", "format_version")}
+            self._write(meta, arrays)
+            tmp.unlink(missing_ok=True)
+
+    def _write(self, meta: dict, arrays: dict) -> Path:
+        """Write an episode under the next free name; a name another recorder took is skipped."""
+        while True:
+            path = self.directory / f"episode_{self.next_index:06d}.npz"
+            self.next_index += 1
+            try:
+                return save_archive(path, meta, arrays, kind=EPISODE_FORMAT, exclusive=True)
+            except FileExistsError:
+                continue
 
     def _start(self, obs, info) -> None:
         self._buffer = {
@@ -151,9 +175,7 @@ class RolloutRecorder(gym.Wrapper):
             "complete": complete,
             "info_keys": list(b["info"]),
         }
-        path = self.directory / f"episode_{self.next_index:06d}.npz"
-        save_archive(path, meta, arrays, kind=EPISODE_FORMAT)
-        self.next_index += 1
+        self._write(meta, arrays)
 
 
 def read_episode(path: str | os.PathLike) -> Episode:
@@ -180,12 +202,29 @@ def read_episode(path: str | os.PathLike) -> Episode:
     return episode
 
 
-def read_episodes(directory: str | os.PathLike) -> list[Episode]:
-    """Read every ``episode_*.npz`` of ``directory`` in order (temporary files are skipped)."""
+def read_episodes(directory: str | os.PathLike, skip_damaged: bool = False) -> list[Episode]:
+    """Read every ``episode_*.npz`` of ``directory`` in order (temporary files are skipped).
+
+    A damaged file raises ``ValueError`` naming it; with ``skip_damaged=True`` it is
+    left out with a warning that names every one skipped, and the rest are read.
+    """
     root = Path(directory)
     if not root.is_dir():
         raise FileNotFoundError(f"no episode directory at {str(root)!r}")
-    return [read_episode(p) for p in sorted(root.glob("episode_*.npz"))]
+    episodes, damaged = [], []
+    for p in sorted(root.glob("episode_*.npz")):
+        try:
+            episodes.append(read_episode(p))
+        except ValueError as exc:
+            if not skip_damaged:
+                raise
+            damaged.append(f"{p.name} ({exc})")
+    if damaged:
+        warnings.warn(
+            f"skipped {len(damaged)} damaged episode file(s): " + "; ".join(damaged),
+            stacklevel=2,
+        )
+    return episodes
 
 
 def export_minari(

@@ -232,6 +232,13 @@ def fit_initial(
         out = free_run_batch(basis, P, lags, np.repeat(uh, starts.shape[0], axis=0), starts)
         return out.y
 
+    with np.errstate(all="ignore"):  # a diverging unit's head cost is inf: nothing fitted
+        return _gauss_newton_start(runs, best, y_head, iterations, eps, n_theta)
+
+
+def _gauss_newton_start(runs, best, y_head, iterations, eps, n_theta):
+    """Gauss-Newton on the initial values of :func:`fit_initial` (the best iterate)."""
+    m, n_out = best.shape
     theta, base = best.copy(), runs(best[None])[0]
     cost = float(np.sum((base - y_head) ** 2))
     for _ in range(iterations if np.isfinite(cost) else 0):

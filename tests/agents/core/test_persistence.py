@@ -94,3 +94,74 @@ def test_no_pickle_inside(tmp_path, data):
     assert "__meta__.npy" in names and "weights.npy" in names
     with np.load(path, allow_pickle=False) as f:  # loads without pickle
         assert f["weights"].dtype == np.float64
+
+
+@pytest.fixture(scope="module")
+def saved_blob(tmp_path_factory):
+    u = steps(np.random.default_rng(0), 200)
+    unit = CNU(ny=2, nu=2, normalize=True)
+    unit.fit(u, simulate_eq49(u), learner=RLS())
+    return unit.save(tmp_path_factory.mktemp("blob") / "unit.honu").read_bytes()
+
+
+def _load_bytes(tmp_path, blob):
+    import warnings
+
+    path = tmp_path / "flipped.honu"
+    path.write_bytes(blob)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a leaked file handle is a ResourceWarning
+        try:
+            HONU.load(path)
+        except ValueError as exc:
+            assert str(path) in str(exc)
+
+
+def test_every_damaged_file_raises_the_one_value_error(tmp_path, saved_blob):
+    rng = np.random.default_rng(1)
+    for _ in range(150):  # single-byte flips anywhere
+        blob = bytearray(saved_blob)
+        blob[int(rng.integers(len(blob)))] ^= int(rng.integers(1, 256))
+        _load_bytes(tmp_path, bytes(blob))
+    for cut in (10, len(saved_blob) // 3, len(saved_blob) - 5):  # truncations
+        _load_bytes(tmp_path, saved_blob[:cut])
+
+
+def test_fuzzed_bytes_never_escape_as_another_error(tmp_path_factory, saved_blob):
+    hypothesis = pytest.importorskip("hypothesis")
+    st = hypothesis.strategies
+    directory = tmp_path_factory.mktemp("fuzz")
+
+    @hypothesis.settings(max_examples=60, deadline=None)
+    @hypothesis.given(st.integers(0, len(saved_blob) - 1), st.binary(min_size=1, max_size=8))
+    def check(at, chunk):
+        _load_bytes(directory, saved_blob[:at] + chunk + saved_blob[at + len(chunk) :])
+
+    check()
+
+
+def test_a_plain_npy_and_a_damaged_version_are_value_errors(tmp_path):
+    npy = tmp_path / "plain.npy"
+    np.save(npy, np.zeros(3))
+    with pytest.raises(ValueError, match="single numpy array, not an npz archive"):
+        HONU.load(npy)
+    odd = save_archive(tmp_path / "v.honu", {"class": "LNU"}, {"weights": np.zeros(2)})
+    import json
+
+    with np.load(odd) as f:
+        meta = json.loads(f["__meta__"].tobytes())
+    meta["format_version"] = "2"
+    blob = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "v2.npz", __meta__=blob, weights=np.zeros(2))
+    with pytest.raises(ValueError, match="damaged format_version '2'"):
+        HONU.load(tmp_path / "v2.npz")
+
+
+def test_a_crashed_save_leaves_a_recognizable_temporary_that_the_next_save_removes(tmp_path, data):
+    u, y = data
+    unit = LNU(ny=1, nu=1)
+    unit.fit(u, y)
+    stale = tmp_path / ".unit.honu.999999999.abcd.honu-tmp"  # no such process
+    stale.write_bytes(b"half a file")
+    unit.save(tmp_path / "unit.honu")
+    assert not stale.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["unit.honu"]

@@ -175,3 +175,33 @@ def test_export_to_minari(tmp_path, monkeypatch):
     original = read_episodes(tmp_path / "eps")[0]
     np.testing.assert_allclose(first.observations, original.observations)
     np.testing.assert_allclose(first.actions, original.actions)
+
+
+def test_two_recorders_on_one_directory_never_overwrite_each_other(tmp_path):
+    envs = [
+        RolloutRecorder(gymnasium.make("honu_gym/SecondOrder-v0", max_episode_steps=5), tmp_path)
+        for _ in range(2)
+    ]
+    for round_ in range(2):
+        for env in envs:
+            env.reset(seed=round_)
+            for _ in range(5):
+                env.step(env.action_space.sample())
+    assert len(list(tmp_path.glob("episode_*.npz"))) == 4
+    assert len(read_episodes(tmp_path)) == 4
+
+
+def test_a_crashed_recorder_s_episodes_are_finished_or_dropped_and_damage_is_named(tmp_path):
+    record_episodes(tmp_path, 2, steps=10)
+    done = tmp_path / "episode_000001.npz"
+    # a complete episode whose rename a SIGKILL stopped, and a half-written one
+    (tmp_path / ".episode_000002.npz.999999999.x.honu-tmp").write_bytes(done.read_bytes())
+    (tmp_path / ".episode_000003.npz.999999999.y.honu-tmp").write_bytes(b"half")
+    RolloutRecorder(gymnasium.make("honu_gym/SecondOrder-v0"), tmp_path).close()
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["episode_000000.npz", "episode_000001.npz", "episode_000002.npz"]
+    (tmp_path / "episode_000001.npz").write_bytes(b"damaged")
+    with pytest.raises(ValueError, match="episode_000001.npz"):
+        read_episodes(tmp_path)
+    with pytest.warns(UserWarning, match="skipped 1 damaged episode file.*episode_000001"):
+        assert len(read_episodes(tmp_path, skip_damaged=True)) == 2
