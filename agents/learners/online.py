@@ -37,11 +37,16 @@ class OnlineLearner:
     Parameters
     ----------
     explode : float
-        An update is refused when it makes a weight non-finite or when the a-posteriori
-        error ``e - dw . c`` exceeds ``explode`` times the error's scale, ``|e|`` plus its
-        running mean ``err_scale`` (so that small steps on an already small error pass):
-        the last good weights and state are kept and ``n_refused`` counts it.
+        An update is refused when it makes a weight non-finite (or above 1e100) or when
+        the a-posteriori error ``e - dw . c`` exceeds ``explode`` times the error's
+        scale, ``|e|`` plus its running mean ``err_scale`` (so that small steps on an
+        already small error pass); for the descent learners (GD, NGD, RLS) also when it
+        exceeds ``|e|`` itself (an overshooting step: the step size is too large). The
+        last good weights and state are kept and ``n_refused`` counts it.
     """
+
+    descends = False  # whether each step must lower the sample's a-posteriori error
+    setting = "its step size"  # the hyperparameter to change when the fit fails
 
     def __init__(self, explode: float = 10.0) -> None:
         self.explode = check_positive("explode", explode)
@@ -75,19 +80,24 @@ class OnlineLearner:
 
         ``W`` is not modified; on refusal the same ``W`` is returned and the state kept.
         """
-        dw, next_state = self._increment(C, e)
-        w_new = W + dw
-        if len(e) == 1:  # the common single-output unit: scalar arithmetic is cheaper
-            size = abs(e[0])
-            e_post = abs(e[0] - dw[0] @ C[0])
-        else:
-            size = float(np.max(np.abs(e)))
-            e_post = float(np.max(np.abs(e - np.einsum("ij,ij->i", dw, C))))
-        # |e_post| <= explode (|e| + mean |e|); a finite sum means every weight is finite
-        ok = e_post <= self.explode * (size + self.err_scale) + 1e-12
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
+            dw, next_state = self._increment(C, e)
+            w_new = W + dw
+            if len(e) == 1:  # the common single-output unit: scalar arithmetic is cheaper
+                size = abs(e[0])
+                e_post = abs(e[0] - dw[0] @ C[0])
+            else:
+                size = float(np.max(np.abs(e)))
+                e_post = float(np.max(np.abs(e - np.einsum("ij,ij->i", dw, C))))
+            # |e_post| <= explode (|e| + mean |e|); a descent step (GD, NGD, RLS) must not
+            # overshoot either: |e_post| <= |e|; and the weights stay finite and below
+            # 1e100 (a finite sum below it means every weight is)
+            bound = size if self.descends else self.explode * (size + self.err_scale)
+            ok = e_post <= bound * (1.0 + 1e-9) + 1e-12
+            total = w_new.sum()
         if size == size:  # not NaN
             self.err_scale += 0.01 * (size - self.err_scale)
-        if not (ok and np.isfinite(w_new.sum())):
+        if not (ok and abs(total) < 1e100 and np.isfinite(total)):
             self.n_refused += 1
             return W, False
         if callable(next_state):
@@ -101,15 +111,20 @@ class OnlineLearner:
 class GD(OnlineLearner):
     """Gradient descent, thesis eq 43: ``dw = mu e conj(c)``.
 
+    Each accepted step lowers the sample's a-posteriori error (else it is refused).
+
     Parameters
     ----------
     mu : float
         Step size (learning rate).
     """
 
+    descends = True
+
     def __init__(self, mu: float = 0.01, explode: float = 10.0) -> None:
         super().__init__(explode)
         self.mu = check_positive("mu", mu)
+        self.setting = f"mu (now {self.mu:g}): lower it"
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments, for saving."""
@@ -150,22 +165,47 @@ class RLS(OnlineLearner):
     ``scale``; read
     R with :meth:`covariance`. One R per output.
 
+    Forgetting without excitation makes ``R`` grow as ``lam^-k`` (covariance wind-up):
+    after a quiet stretch it overflows and learning never resumes. The trace of ``R`` is
+    therefore bounded by ``max_trace`` (default ``trace(R_0) = l / delta``, the prior's
+    uncertainty): the division by ``lam`` is cut to what keeps the trace at the bound.
+    This is the trace-limited forgetting of Åström and Wittenmark (Adaptive Control,
+    2nd ed., 1995, section 11.2: "keep the trace of P bounded"); with excitation the
+    trace stays far below the bound and RLS is unchanged.
+
     Parameters
     ----------
     lam : float
         Forgetting factor in (0, 1]; 1 keeps all the past (the least-squares solution).
     delta : float
         Small positive number; ``R_0 = I / delta`` (a weak prior on zero weights).
+    max_trace : float, optional
+        The bound on ``trace(R)`` of each output (None: ``l / delta``).
     """
 
-    def __init__(self, lam: float = 1.0, delta: float = 1e-3, explode: float = 10.0) -> None:
+    descends = True
+
+    def __init__(
+        self,
+        lam: float = 1.0,
+        delta: float = 1e-3,
+        explode: float = 10.0,
+        max_trace: float | None = None,
+    ) -> None:
         super().__init__(explode)
         self.lam = check_positive("lam", lam, upper=1.0)
         self.delta = check_positive("delta", delta)
+        self.max_trace = None if max_trace is None else check_positive("max_trace", max_trace)
+        self.setting = f"lam (now {self.lam:g}): raise it toward 1, or delta (now {self.delta:g})"
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments, for saving."""
-        return {"lam": self.lam, "delta": self.delta, **super().hyperparameters()}
+        return {
+            "lam": self.lam,
+            "delta": self.delta,
+            "max_trace": self.max_trace,
+            **super().hyperparameters(),
+        }
 
     def _initial_state(self, shape, dtype):
         n_out, n_w = shape
@@ -198,7 +238,11 @@ class RLS(OnlineLearner):
             for o in range(n_out):
                 # R <- (R - (R c*)(R c*)^H / denom) / lam, as S -= ... / scale, scale /= lam
                 her(-1.0 / (denom[o] * scale[o]), _conj(rc[o]), lower=1, a=S[o].T, overwrite_a=1)
-            scale[:] /= self.lam
+            if self.lam < 1.0:  # forget, but keep trace(R) <= the bound (no wind-up)
+                bound = S.shape[1] / self.delta if self.max_trace is None else self.max_trace
+                trace = scale * np.einsum("ijj->i", S).real
+                grow = np.minimum(1.0 / self.lam, bound / np.maximum(trace, 1e-300))
+                scale[:] *= np.maximum(grow, 1.0)
             for o in np.flatnonzero(scale > 1e100):  # fold the scale back before overflow
                 S[o] *= scale[o]
                 scale[o] = 1.0
@@ -223,6 +267,7 @@ class Adam(OnlineLearner):
     ) -> None:
         super().__init__(explode)
         self.alpha = check_positive("alpha", alpha)
+        self.setting = f"alpha (now {self.alpha:g}): lower it"
         for name, value in (("beta1", beta1), ("beta2", beta2)):
             if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
                 raise ValueError(f"{name} must be in [0, 1), got {value!r}")

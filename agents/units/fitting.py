@@ -172,6 +172,8 @@ def fit_online(
             prepared = [(np.ascontiguousarray(basis.features(x)), t) for x, t in prepared]
     errors: list[np.ndarray] = []
     diverged: list[tuple[int, int]] = []
+    passes = np.errstate(over="ignore", invalid="ignore")  # overflows are judged below
+    passes.__enter__()
     for _ in range(epochs):
         errors = []
         if mode == "static":
@@ -209,12 +211,15 @@ def fit_online(
         result.thetas.append(P.ravel().copy())
         err = np.array(errors)
         result.loss.append(float(np.mean(np.abs(err) ** 2)) if err.size else np.nan)
+    passes.__exit__(None, None, None)
     result.theta = P.ravel().copy()
     result.n_epochs = epochs
     result.errors = np.array(errors).reshape(-1, n_out)
     result.n_refused = learner.n_refused - refused_before
     result.status = "completed"
     result.message = f"{epochs} online pass(es); {result.n_refused} update(s) refused"
+    power = float(np.mean([np.mean(np.abs(y) ** 2) for _, y in recordings]))
+    judge_online(result, learner, len(errors), power)
     if diverged:
         rec, sample = diverged[-1]
         result.status = "diverged"
@@ -225,6 +230,35 @@ def fit_online(
     result.learners.append(f"{type(learner).__name__}({epochs} passes)")
     result.seconds = time.perf_counter() - start
     return result
+
+
+def judge_online(result: FitResult, learner, n_steps: int, power: float) -> None:
+    """Mark an online fit ``diverged`` (its error grows) or ``stalled`` (updates refused).
+
+    Growth: the last tenth of the errors (or the last pass) has a mean squared error 10x
+    the first tenth's (or the first pass's) and above the targets' mean square
+    ``power`` (worse than predicting zero), or is not finite. Stalled: more than half
+    the updates were refused. The message names the learner setting to change.
+    """
+    errors = np.abs(result.errors) ** 2
+    tenth = max(1, len(errors) // 10)
+    with np.errstate(all="ignore"):
+        first, last = float(np.mean(errors[:tenth])), float(np.mean(errors[-tenth:]))
+    losses = np.asarray(result.loss, dtype=float)
+    grew = not np.isfinite(last) or last > max(10.0 * first, power) + 1e-300
+    grew = grew or (losses.size > 1 and not losses[-1] <= max(10.0 * losses[0], power))
+    refused = result.n_refused / max(1, n_steps)
+    name = type(learner).__name__
+    if grew:
+        result.status = "diverged"
+        result.message += (
+            f"; the error grew ({first:.3g} -> {last:.3g}): {name}'s {learner.setting}"
+        )
+    elif refused > 0.5:
+        result.status = "stalled"
+        result.message += (
+            f"; {100 * refused:.0f} % of the updates were refused: {name}'s {learner.setting}"
+        )
 
 
 class NonlinearStaticProblem:
