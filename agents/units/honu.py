@@ -17,7 +17,7 @@ from agents.core.checks import check_count
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.online import OnlineLearner
-from agents.units.honu_archive import restore_arrays, unit_arrays, unit_meta
+from agents.units.honu_archive import check_counts, restore_arrays, unit_arrays, unit_meta
 from agents.units.honu_fit import fit_unit, static_least_squares
 from agents.units.output_maps import PolynomialBasis
 from agents.units.polynomial import format_equation, n_features, term_names
@@ -444,6 +444,7 @@ class HONU:
         if not issubclass(unit_cls, cls):
             raise ValueError(f"{str(path)!r} holds a {name}, not a {cls.__name__}")
         try:
+            check_counts(meta, arrays)  # before the unit allocates anything
             unit = unit_cls._from_meta(meta)
             restore_arrays(unit, meta, arrays)
         except (KeyError, TypeError, ValueError) as exc:

@@ -45,15 +45,58 @@ def unit_arrays(unit: Any) -> dict[str, np.ndarray]:
     return arrays
 
 
+def check_counts(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    """Refuse lag and channel counts the file's weights cannot hold, before allocating.
+
+    Every unit has at least one weight per regressor entry (its linear terms), so
+    ``1 + ny n_out + nu n_in`` cannot exceed the saved weights per output.
+    """
+    counts = {k: meta.get(k) for k in ("order", "ny", "nu", "n_inputs", "n_outputs")}
+    for name, value in counts.items():
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise ValueError(f"{name} must be a count, got {value!r}")
+    weights = arrays.get("weights")
+    if weights is None or weights.ndim != 2 or weights.shape[0] != counts["n_outputs"]:
+        raise ValueError(
+            f"the weights must be ({counts['n_outputs']}, l), got "
+            f"{None if weights is None else weights.shape}"
+        )
+    entries = 1 + counts["ny"] * counts["n_outputs"] + counts["nu"] * counts["n_inputs"]
+    if entries > weights.shape[1] + 2 * counts["n_outputs"]:  # angle units: sin and cos
+        raise ValueError(
+            f"ny={counts['ny']}, nu={counts['nu']} need {entries} regressor entries, more "
+            f"than the {weights.shape[1]} saved weights per output"
+        )
+
+
 def restore_arrays(unit: Any, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-    """Give a unit built from ``meta`` its saved weights, scaling and learner."""
+    """Give a unit built from ``meta`` its saved weights, scaling and learner, all checked."""
     unit.weights = arrays["weights"]
     if any(k.startswith("scaling_") for k in arrays):
-        unit.scaling = {k[8:]: arrays[k] for k in arrays if k.startswith("scaling_")}
+        scaling = {k[8:]: arrays[k] for k in arrays if k.startswith("scaling_")}
+        widths = {"u": unit.lags.n_in, "y": unit.lags.n_out}
+        for key in ("u_mean", "u_std", "y_mean", "y_std"):
+            a = scaling.get(key)
+            if a is None or a.shape != (widths[key[0]],) or not np.all(np.isfinite(a)):
+                raise ValueError(f"scaling {key} must be {widths[key[0]]} finite numbers")
+            if key.endswith("std") and np.any(a <= 0):
+                raise ValueError(f"scaling {key} must be positive, got {a}")
+        unit.scaling = scaling
     if "learner" in meta:
         spec = meta["learner"]
         learner = ONLINE_LEARNERS[spec["class"]](**spec["hyperparameters"])
-        learner.state = {k[8:]: arrays[k] for k in arrays if k.startswith("learner_")}
+        state = {k[8:]: arrays[k] for k in arrays if k.startswith("learner_")}
+        expected = learner._initial_state(unit.weights.shape, unit.weights.dtype)
+        for key, like in expected.items():
+            got = state.get(key)
+            if got is None or got.shape != like.shape or not np.all(np.isfinite(got)):
+                raise ValueError(
+                    f"learner state {key} must be finite with shape {like.shape}, got "
+                    f"{None if got is None else got.shape}"
+                )
+        if "scale" in state and np.any(state["scale"] <= 0):
+            raise ValueError("learner state scale must be positive")
+        learner.state = state
         learner.n_updates, learner.n_refused = spec["n_updates"], spec["n_refused"]
         learner.shape = unit.weights.shape
         unit.learner = learner

@@ -165,3 +165,31 @@ def test_a_crashed_save_leaves_a_recognizable_temporary_that_the_next_save_remov
     stale.write_bytes(b"half a file")
     unit.save(tmp_path / "unit.honu")
     assert not stale.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["unit.honu"]
+
+
+def test_crafted_archives_are_refused_at_load(tmp_path, data):
+    u, y = data
+    unit = CNU(ny=2, nu=2, normalize=True)
+    unit.fit(u, y, learner=RLS(lam=0.99))
+    from agents.core.archive import load_archive
+
+    meta, arrays = load_archive(unit.save(tmp_path / "good.honu"))
+    meta = {k: v for k, v in meta.items() if k not in ("format", "format_version")}
+    cov = "learner_unscaled_covariance"
+    cases = {
+        "scaling of the wrong shape": ({}, {"scaling_u_mean": np.zeros(3)}),
+        "zero std": ({}, {"scaling_y_std": np.zeros(1)}),
+        "NaN in the learner state": ({}, {cov: np.full_like(arrays[cov], np.nan)}),
+        "a wrong-shaped R": ({}, {cov: np.zeros((1, 3, 3))}),
+        "a missing R": ({}, {cov: None}),
+        "a non-positive scale": ({}, {"learner_scale": np.zeros(1)}),
+        "ny = 10**6": ({"ny": 10**6}, {}),
+        "a negative count": ({"nu": -1}, {}),
+    }
+    for label, (meta_change, array_change) in cases.items():
+        crafted = {**arrays, **array_change}
+        crafted = {k: v for k, v in crafted.items() if v is not None}
+        path = save_archive(tmp_path / "crafted.honu", {**meta, **meta_change}, crafted)
+        with pytest.raises(ValueError, match="is a damaged unit file"):
+            HONU.load(path)
+        assert label
