@@ -116,11 +116,11 @@ class LinearPlant(Plant):
 
     def transition(self, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``x_{k+1} = A x_k + B (u_k - u0)``, batched."""
-        return x @ self.at + (u - self.u0) @ self.bt
+        return _rows_times(x, self.at) + _rows_times(u - self.u0, self.bt)
 
     def output(self, x: np.ndarray) -> np.ndarray:
         """``y_k = C x_k + y0``."""
-        return x @ self.ct + self.y0
+        return _rows_times(x, self.ct) + self.y0
 
     def reward(self, x: np.ndarray, u: np.ndarray, task: np.ndarray) -> np.ndarray:
         """Tracking reward ``-|y - reference|^2``."""
@@ -129,6 +129,18 @@ class LinearPlant(Plant):
     def output_reward(self, y: np.ndarray, u: np.ndarray, task: np.ndarray) -> np.ndarray:
         """The same reward from the outputs ``y`` (B, ny)."""
         return -np.sum((y - task) ** 2, axis=1)
+
+
+def _rows_times(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``x @ m`` summed in one fixed order, so a batch of one gives the batch's bits.
+
+    BLAS picks other kernels (and summation orders) for other batch sizes; the single
+    environment and the vector environment must agree exactly.
+    """
+    out = x[:, :1] * m[0]
+    for j in range(1, m.shape[0]):
+        out = out + x[:, j : j + 1] * m[j]
+    return out
 
 
 @dataclass(frozen=True)

@@ -275,3 +275,31 @@ def test_strings_complex_and_objects_are_not_actions(action):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action must be real numbers"):
         env.step(action)
+
+
+def test_fuzzed_reset_options_give_a_valid_start_or_a_value_error():
+    hypothesis = pytest.importorskip("hypothesis")
+    st = hypothesis.strategies
+    values = st.one_of(
+        st.none(),
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.integers(-(10**6), 10**6),
+        st.text(max_size=3),
+        st.lists(st.floats(-1e3, 1e3), max_size=5),
+        st.lists(st.text(max_size=2), max_size=3),
+    )
+    keys = st.sampled_from(["state", "reference", "target", "goal"])
+    options = st.one_of(st.dictionaries(keys, values, max_size=3), values)
+    envs = {eid: gymnasium.make(eid) for eid in honu_gym.ENV_IDS}
+
+    @hypothesis.settings(max_examples=80, deadline=None)
+    @hypothesis.given(st.sampled_from(sorted(envs)), options)
+    def check(env_id, opts):
+        env = envs[env_id]
+        try:
+            obs, _ = env.reset(seed=0, options=opts)
+        except ValueError:
+            return
+        assert env.observation_space.contains(obs)
+
+    check()

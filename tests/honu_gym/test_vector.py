@@ -19,7 +19,7 @@ def test_vector_entry_point_equals_single_envs(env_id):
     singles = [gymnasium.make(env_id, **kwargs) for _ in range(n)]
     obs_v, info_v = vec.reset(seed=seed)
     obs_s = np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(singles)])
-    np.testing.assert_allclose(obs_v, obs_s, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(obs_v, obs_s)  # bit-identical, not merely close
     rng = np.random.default_rng(0)
     for _ in range(steps):
         actions = rng.uniform(
@@ -29,11 +29,9 @@ def test_vector_entry_point_equals_single_envs(env_id):
         )
         obs_v, rew_v, term_v, trunc_v, info_v = vec.step(actions)
         results = [env.step(a) for env, a in zip(singles, actions, strict=True)]
-        np.testing.assert_allclose(obs_v, np.stack([r[0] for r in results]), rtol=1e-13, atol=1e-13)
-        np.testing.assert_allclose(rew_v, [r[1] for r in results], rtol=1e-13, atol=1e-13)
-        np.testing.assert_allclose(
-            info_v["state"], np.stack([r[4]["state"] for r in results]), rtol=1e-13, atol=1e-13
-        )
+        np.testing.assert_array_equal(obs_v, np.stack([r[0] for r in results]))
+        np.testing.assert_array_equal(rew_v, [r[1] for r in results])
+        np.testing.assert_array_equal(info_v["state"], np.stack([r[4]["state"] for r in results]))
 
 
 def test_vector_autoreset_next_step_matches_sync_vector_env():
