@@ -4,27 +4,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium
 import numpy as np
 
 import honu_gym
 
 
 def record(env_id: str, u: np.ndarray, seed: int = 0, **env_kwargs: Any) -> np.ndarray:
-    """Apply the input sequence ``u`` (N,) or (N, m) to a fresh plant; return its outputs.
+    """The outputs of a fresh plant under ``u`` (N,) or (N, m) (:func:`honu_gym.record`).
 
-    The outputs are aligned with the inputs: ``y[0]`` is the observation after reset and
-    ``y[k+1]`` follows the action ``u[k]`` (the HONU regressor convention). No time limit.
+    ``y[0]`` is the observation after reset and ``y[k+1]`` follows the action ``u[k]``
+    (the HONU regressor convention). No time limit; one output comes back 1-D.
     """
-    env = gymnasium.make(env_id, max_episode_steps=None, **env_kwargs)
-    u2 = np.asarray(u, dtype=np.float64)
-    u2 = u2[:, None] if u2.ndim == 1 else u2
-    obs, _ = env.reset(seed=seed)
-    y = np.empty((u2.shape[0], obs.shape[0]))
-    y[0] = obs
-    for k in range(u2.shape[0] - 1):
-        y[k + 1] = env.step(u2[k])[0]
-    env.close()
+    y = honu_gym.record(env_id, u, seed=seed, **env_kwargs).y
     return y[:, 0] if y.shape[1] == 1 else y
 
 

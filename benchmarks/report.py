@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.core.archive import usual_permissions
 from benchmarks.schema import SCHEMA_VERSION, validate
 
 
@@ -41,6 +42,7 @@ def write_json(out: Path, records: list[dict], command: list[str]) -> Path:
     fd, tmp = tempfile.mkstemp(dir=out, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         json.dump(document, f, indent=1)
+    usual_permissions(tmp)
     os.replace(tmp, path)
     return path
 

@@ -7,7 +7,10 @@ Importing the package registers the environment ids::
     honu_gym/SecondOrder-v0           honu_gym/FirstOrder-v0
 
 Each has a native vectorized version: ``gymnasium.make_vec(id, num_envs=N,
-vectorization_mode="vector_entry_point")``.
+vectorization_mode="vector_entry_point")``. Without importing the package, gymnasium
+imports it from the id's module prefix:
+``gymnasium.make("honu_gym:honu_gym/TorsionalPendulum-v0")``.
+:func:`record` excites any of them and returns ``u, y`` and the true state.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from honu_gym.pendulum import (
     pendulum_dynamics,
     pendulum_energy,
 )
+from honu_gym.recording import Recording, record
 
 __version__ = "0.1.0"
 
@@ -74,6 +78,8 @@ for _name, (_entry, _vector, _steps) in ENVIRONMENTS.items():
         )
 
 __all__ = [
+    "Recording",
+    "record",
     "ENV_IDS",
     "FirstOrder",
     "FirstOrderEnv",

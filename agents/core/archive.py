@@ -48,6 +48,13 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def usual_permissions(path: str | os.PathLike) -> None:
+    """Give a file made by ``mkstemp`` (0600) the mode ``open`` gives: 0666 & ~umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
 def save_archive(
     path: str | os.PathLike,
     meta: dict[str, Any],
@@ -77,6 +84,7 @@ def save_archive(
             np.savez_compressed(f, __meta__=blob, **arrays)
             f.flush()
             os.fsync(f.fileno())
+        usual_permissions(tmp)
         if exclusive:
             os.link(tmp, path)  # atomic, and refuses an existing name
             os.unlink(tmp)

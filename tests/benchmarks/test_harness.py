@@ -120,3 +120,14 @@ def test_thesis_experiments_draw_their_figures(tmp_path):
     (rec,) = run_tasks(tasks, progress=False)
     assert rec["status"] == "ok" and rec["metrics"]["thesis"] == "fig 25-27"
     assert (tmp_path / "thesis_fig25-27_impedance.png").stat().st_size > 1000
+
+
+def test_results_json_gets_the_usual_permissions(tmp_path):
+    import os
+
+    from benchmarks.report import write_json
+
+    mask = os.umask(0)
+    os.umask(mask)
+    path = write_json(tmp_path, [], ["honu-bench", "quick"])
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask

@@ -193,3 +193,15 @@ def test_crafted_archives_are_refused_at_load(tmp_path, data):
         with pytest.raises(ValueError, match="is a damaged unit file"):
             HONU.load(path)
         assert label
+
+
+def test_saved_files_get_the_usual_permissions(tmp_path, data):
+    import os
+
+    u, y = data
+    unit = LNU(ny=1, nu=1)
+    unit.fit(u, y)
+    mask = os.umask(0)
+    os.umask(mask)
+    path = unit.save(tmp_path / "unit.honu")
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask

@@ -1,0 +1,37 @@
+"""Every Python snippet of the README runs, in order, as a reader would paste them."""
+
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+SKIP = "<!-- readme-test: skip"
+
+
+def snippets():
+    """The README's ```python blocks, each with whether a skip marker precedes it."""
+    text = README.read_text()
+    out = []
+    for match in re.finditer(r"```python\n(.*?)```", text, flags=re.S):
+        before = text[: match.start()].rstrip().splitlines()[-1] if match.start() else ""
+        out.append((match.group(1), before.startswith(SKIP)))
+    return out
+
+
+def test_every_readme_snippet_runs(tmp_path, monkeypatch):
+    blocks = snippets()
+    assert len(blocks) >= 8
+    assert sum(skipped for _, skipped in blocks) <= 1  # only the minutes-long tank fit
+    monkeypatch.chdir(tmp_path)  # snippets write files (pendulum.honu, episodes/)
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    namespace: dict = {}
+    for i, (code, skipped) in enumerate(blocks):
+        if skipped:
+            compile(code, f"README snippet {i}", "exec")  # still valid Python
+            continue
+        try:
+            exec(compile(code, f"README snippet {i}", "exec"), namespace)  # noqa: S102
+        except Exception as exc:  # noqa: BLE001 - say which snippet broke
+            pytest.fail(f"README snippet {i} raised {type(exc).__name__}: {exc}\n{code}")
