@@ -15,27 +15,83 @@ from benchmarks import report
 from benchmarks.runner import BACKENDS, run_tasks
 from benchmarks.suites import SUITES, build
 
+SUITE_HELP = {
+    "quick": "LNU and CNU by L-M on two plants and two thesis checks (under 2 min)",
+    "thesis": "every experiment of the thesis (SPEC section 6) with its verdict and figure",
+    "units": "unit type x learner x mode x plant x seed; the noise recipes (worst case); "
+    "payload novelty",
+    "speed": "micro-benchmarks against their anchors; cost against size (log-log slopes)",
+    "peers": "SysIdentPy FROLS, PySINDy and padasip on the same splits (the peers extra)",
+    "data": "the measured benchmarks (EMPS, Cascaded Tanks, Silverbox, coupled drives); "
+    "needs --data-dir or HONU_DATA",
+    "rl": "Stable-Baselines3 on the learned model against on the plant (the rl extra)",
+}
+
+
+def _parser() -> argparse.ArgumentParser:
+    suites = "\n".join(f"  {name:7s} {text}" for name, text in SUITE_HELP.items())
+    parser = argparse.ArgumentParser(
+        prog="honu-bench",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=f"suites:\n{suites}\n\nOutputs in --out: results.json (one record per run, "
+        "schema in benchmarks/schema.py), results.md (tables), figures/*.png, and "
+        "results.partial.jsonl while it runs (nothing finished is lost on a crash).",
+    )
+    parser.add_argument("suites", nargs="+", choices=SUITES, help="suites to run, in order")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("honu-bench-results"),
+        help="output folder (default: honu-bench-results)",
+    )
+    parser.add_argument(
+        "--size",
+        choices=("full", "reduced"),
+        default="full",
+        help="full: the benchmark; reduced: every suite shrunk to seconds (for tests)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="serial",
+        help="serial; joblib (local cores); dask (a cluster)",
+    )
+    parser.add_argument("--jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address (dask backend; default: start a local cluster)",
+    )
+    parser.add_argument("--data-dir", default=None, help="directory of the measured benchmarks")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit code (1 if a run failed)."""
-    parser = argparse.ArgumentParser(prog="honu-bench", description=__doc__.splitlines()[0])
-    parser.add_argument("suites", nargs="+", choices=SUITES, help="suites to run, in order")
-    parser.add_argument("--out", type=Path, default=Path("honu-bench-results"))
-    parser.add_argument("--size", choices=("full", "reduced"), default="full")
-    parser.add_argument("--backend", choices=BACKENDS, default="serial")
-    parser.add_argument("--jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
-    parser.add_argument("--scheduler", default=None, help="Dask scheduler address (dask backend)")
-    parser.add_argument("--data-dir", default=None, help="directory of the measured benchmarks")
-    parser.add_argument("--no-progress", action="store_true")
+    """Entry point; returns the process exit code (1 if a run failed, 2 if nothing ran)."""
+    parser = _parser()
     args = parser.parse_args(argv)
-    if args.backend == "dask" and not args.scheduler:
-        parser.error("--backend dask needs --scheduler ADDRESS")
     if args.data_dir:
         import os
 
         os.environ["HONU_DATA"] = args.data_dir
     figures = str(args.out / "figures")
-    tasks = [t for suite in args.suites for t in build(suite, args.size, figures)]
+    tasks = []
+    for suite in args.suites:
+        built = build(suite, args.size, figures)
+        if not built:
+            print(
+                f"honu-bench: the {suite} suite has nothing to run"
+                + (
+                    " (no measured data: pass --data-dir DIR or set HONU_DATA)"
+                    if suite == "data"
+                    else ""
+                ),
+                file=sys.stderr,
+            )
+            return 2
+        tasks += built
     done: list[dict] = []
     partial = args.out / "results.partial.jsonl"
     args.out.mkdir(parents=True, exist_ok=True)

@@ -95,7 +95,8 @@ def run_tasks(
     Parameters
     ----------
     backend : {"serial", "joblib", "dask"}
-        ``joblib`` uses the local cores; ``dask`` needs ``scheduler``, an address
+        ``joblib`` uses the local cores; ``dask`` takes ``scheduler`` (None: a local
+        cluster is started), an address
         (``tcp://host:8786``) or a ``distributed.Client``.
     on_record : callable, optional
         Called with each record as it arrives (the CLI saves partial results with it,
@@ -123,10 +124,12 @@ def run_tasks(
         for i, rec in enumerate(results):
             collect(i, rec)
     else:
-        if scheduler is None:
-            raise ValueError("the dask backend needs scheduler=ADDRESS or a distributed.Client")
-        from distributed import Client, as_completed
+        from distributed import Client, LocalCluster, as_completed
 
+        cluster = None
+        if scheduler is None:  # no scheduler given: a local cluster, one process per core
+            cluster = LocalCluster(threads_per_worker=1, dashboard_address=None)
+            scheduler = cluster.scheduler_address
         client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
         try:
             futures = {client.submit(execute, t, pure=False): i for i, t in enumerate(tasks)}
@@ -135,4 +138,6 @@ def run_tasks(
         finally:
             if client is not scheduler:
                 client.close()
+            if cluster is not None:
+                cluster.close()
     return [r for r in records if r is not None]

@@ -110,8 +110,25 @@ def test_bad_arguments_are_named():
         suites.build("everything")
     with pytest.raises(ValueError, match="backend must be one of"):
         run_tasks([], backend="mpi")
-    with pytest.raises(ValueError, match="the dask backend needs scheduler"):
-        run_tasks([], backend="dask")
+
+
+def test_the_dask_backend_starts_a_local_cluster_without_a_scheduler():
+    pytest.importorskip("distributed")
+    tasks = suites.build("quick", "reduced")[:1]
+    (rec,) = run_tasks(tasks, backend="dask", progress=False)
+    assert rec["status"] == "ok"
+
+
+def test_the_cli_describes_its_suites_and_refuses_an_empty_run(tmp_path, capsys, monkeypatch):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    text = capsys.readouterr().out
+    for suite in suites.SUITES:
+        assert f"  {suite} " in text
+    assert "default: honu-bench-results" in text and "reduced:" in text
+    monkeypatch.setenv("HONU_DATA", str(tmp_path / "none"))
+    assert cli.main(["data", "--out", str(tmp_path / "out")]) == 2
+    assert "pass --data-dir DIR or set HONU_DATA" in capsys.readouterr().err
 
 
 def test_thesis_experiments_draw_their_figures(tmp_path):
