@@ -92,6 +92,7 @@ class HONU:
         self._lags: Lags | None = None
         self.basis: PolynomialBasis | None = None
         self._weights: np.ndarray | None = None
+        self._trained = False  # fitted, or weights set: predict and simulate may run
         self.scaling: dict[str, np.ndarray] | None = None
         self.result: FitResult | None = None
         self.learner: OnlineLearner | None = None
@@ -144,6 +145,14 @@ class HONU:
                 f"weights must be finite with shape {self.weights.shape}, got {arr.shape}"
             )
         self._weights = arr.copy()
+        self._trained = True
+
+    def _check_trained(self, what: str) -> None:
+        if not self._trained:
+            raise RuntimeError(
+                f"{what}() before fit(): the unit's weights are still the zeros it was made "
+                "with; call fit(u, y) (or set unit.weights) first"
+            )
 
     def term_names(self) -> list[str]:
         """Names of the ``l`` terms, SysIdentPy style (``y(k-1)u1(k-1)``)."""
@@ -291,6 +300,7 @@ class HONU:
         Returns an array shaped like ``y`` (a list of arrays for a list of recordings).
         """
         check_count("steps_ahead", steps_ahead)
+        self._check_trained("predict")
         recs, one_d = self._recordings(u, y)
         outs = []
         for ui, yi in recs:
@@ -320,6 +330,7 @@ class HONU:
         rows are the initial values used. After a divergence (non-finite output) the
         rest is NaN.
         """
+        self._check_trained("simulate")
         u2, y02 = as_2d("u", u, self.dtype), as_2d("y_init", y_init, self.dtype)
         self._check_channels(u2.shape[1], y02.shape[1])
         if y02.shape[0] < self.max_lag:
@@ -353,6 +364,7 @@ class HONU:
         if self._weights is None or arr.shape != self._weights.shape:
             raise ValueError(f"parameters must have shape {self.weights.shape}, got {arr.shape}")
         self._weights = arr
+        self._trained = True
 
     def start(self, y_head: Any, u_head: Any = None) -> StepState:
         """A free-run state from a head: ``y_head`` (h, n_out), ``u_head`` (h - 1, n_in).

@@ -41,6 +41,8 @@ def fit_unit(
             raise ValueError(
                 f"recording {i} has {ui.shape[0]} samples; the unit needs more than {unit.max_lag}"
             )
+    if not online_learner(learners):
+        check_rows(unit, recs)
     if unit.normalize and unit.scaling is None:
         unit._fit_scaling(recs)
     recs = [unit._inward(ui, yi) for ui, yi in recs]
@@ -59,6 +61,7 @@ def fit_unit(
             recs = windows(recs, unit.max_lag, int(horizon))
         result = fit_batch_unit(unit, recs, learners, mode)
     unit._weights = result.theta.reshape(unit.weights.shape).astype(unit.dtype)
+    unit._trained = True
     if result.support is not None:
         unit.trainable = result.support.reshape(unit.weights.shape)
     unit.result = result
@@ -134,4 +137,23 @@ def check_scale(unit: Any, recs: list) -> None:
         raise ValueError(
             f"the data's scale (max |u|, |y| = {peak:.3g}) makes the order-{unit.order} "
             "terms overflow: pass normalize=True to the unit, or rescale the signals"
+        )
+
+
+def online_learner(learners: Any) -> bool:
+    """Whether the fit is sample by sample (an online learner) rather than batch."""
+    return isinstance(learners, OnlineLearner)
+
+
+def check_rows(unit: Any, recs: list) -> None:
+    """Refuse a batch fit with fewer regressor rows than weights per output (under-determined)."""
+    n_samples = sum(u.shape[0] for u, _ in recs)
+    rows = sum(max(0, u.shape[0] - unit.max_lag) for u, _ in recs)
+    n_weights = unit.weights.shape[1]
+    if rows < n_weights:
+        need = n_weights + unit.max_lag * len(recs)
+        raise ValueError(
+            f"{n_samples} samples give {rows} regressor rows for {n_weights} weights per output: "
+            f"record at least {need} samples (a gymnasium episode ends at 200 steps; "
+            "honu_gym.record lifts the limit), or lower the order or the lags"
         )
