@@ -105,7 +105,7 @@ def run_tasks(
     tasks = list(tasks)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    bar = Progress(len(tasks), progress)
+    bar = Progress(len(tasks), progress, desc="honu-bench", delay=0.0)
     records: list[dict[str, Any] | None] = [None] * len(tasks)
 
     def collect(i: int, rec: dict) -> None:

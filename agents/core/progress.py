@@ -1,31 +1,43 @@
-"""A one-line progress bar on stderr, with no dependency."""
+"""Progress bars: tqdm (``tqdm.auto``, so notebooks get their widget), one per long loop.
+
+A bar appears only once its loop has run for ``delay`` seconds (short work stays quiet)
+and shows the count, the rate and tqdm's time estimate; ``enabled=False`` turns it off.
+"""
 
 from __future__ import annotations
 
 import sys
-import time
+
+from tqdm.auto import tqdm
 
 
 class Progress:
-    """Draw ``[####....] done/total elapsed label`` on stderr, one redraw per step."""
+    """A tqdm bar over ``total`` items: :meth:`step` counts one and shows its label."""
 
-    def __init__(self, total: int, enabled: bool = True, stream=None) -> None:
-        self.total, self.done, self.enabled = total, 0, enabled and total > 0
-        self.stream = sys.stderr if stream is None else stream
-        self.start = time.perf_counter()
+    def __init__(
+        self, total: int, enabled: bool = True, stream=None, desc: str = "", delay: float = 2.0
+    ) -> None:
+        self.total, self.done = total, 0
+        self.enabled = bool(enabled) and total > 0
+        self.bar = tqdm(
+            total=total,
+            desc=desc or None,
+            disable=not self.enabled,
+            file=sys.stderr if stream is None else stream,
+            delay=delay,
+            dynamic_ncols=True,
+            leave=True,
+        )
 
     def step(self, label: str = "") -> None:
-        """Count one finished item and redraw."""
+        """Count one finished item; show ``label`` beside the bar."""
         self.done += 1
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * self.done / self.total)
-        elapsed = time.perf_counter() - self.start
-        self.stream.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-            f"{elapsed:6.1f}s {label[:40]:40s}"
-        )
+        if self.enabled:
+            self.bar.set_postfix_str(label[:60], refresh=False)
+        self.bar.update(1)
         if self.done == self.total:
-            self.stream.write("\n")
-        self.stream.flush()
+            self.close()
+
+    def close(self) -> None:
+        """End the bar (also when the loop stops early)."""
+        self.bar.close()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -144,7 +145,7 @@ def fit_episodes(
     result.validation_nrmse.append(best)
     best_copy = copy.deepcopy(unit) if fitted else None
     mu, since_best = lm.mu, 0
-    bar = Progress(max_epochs, progress)
+    bar = Progress(max_epochs, progress, desc="fit_episodes", delay=0.0)
     for epoch in range(1, max_epochs + 1):
         init = "current" if fitted or epoch > 1 else "auto"
         if batch:
@@ -169,8 +170,15 @@ def fit_episodes(
             break
     else:
         result.stopped = f"reached max_epochs={max_epochs}"
-    if bar.enabled and bar.done < bar.total:
-        bar.stream.write("\n")
+    bar.close()
+    if not np.isfinite(result.validation_nrmse).any():
+        warnings.warn(
+            "fit_episodes: the free run diverged (or left the data's range) on the validation "
+            "episodes after every epoch, so no epoch is better than the start (best_epoch 0): "
+            "try mode='static' first, a smaller learner step, fewer lags, or longer episodes",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     if best_copy is not None:
         _restore(unit, best_copy)
     return result

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg
 
 from agents.core.checks import check_int, check_positive
+from agents.core.progress import Progress
 from agents.core.results import FitResult
 
 
@@ -106,6 +107,8 @@ class LevenbergMarquardt:
         Stop when an epoch lowers the loss by less than ``tol`` times the loss.
     ridge : float
         Tikhonov term ``ridge * ||theta||^2 / 2`` added to the loss (0: none).
+    progress : bool
+        Show a bar of the epochs (tqdm) once a fit has run for 2 s; False: never.
     """
 
     def __init__(
@@ -117,6 +120,7 @@ class LevenbergMarquardt:
         max_tries: int = 12,
         tol: float = 1e-10,
         ridge: float = 0.0,
+        progress: bool = True,
     ) -> None:
         self.max_epochs = check_int("max_epochs", max_epochs)
         self.mu = None if mu is None else check_positive("mu", mu)
@@ -125,6 +129,7 @@ class LevenbergMarquardt:
         if self.mu_grow < 1 or self.mu_shrink >= 1:
             raise ValueError(f"need mu_grow >= 1 and mu_shrink < 1, got {mu_grow}, {mu_shrink}")
         self.max_tries = check_int("max_tries", max_tries)
+        self.progress = bool(progress)  # a bar once a fit has run 2 s (tqdm)
         self.tol = float(tol)
         if not (isinstance(ridge, (int, float)) and np.isfinite(ridge) and ridge >= 0):
             raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
@@ -133,7 +138,7 @@ class LevenbergMarquardt:
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments."""
-        keys = ("max_epochs", "mu", "mu_grow", "mu_shrink", "max_tries", "tol", "ridge")
+        keys = ("max_epochs", "mu", "mu_grow", "mu_shrink", "max_tries", "tol", "ridge", "progress")
         return {k: getattr(self, k) for k in keys}
 
     def _objective(self, problem: Problem, theta: np.ndarray):
@@ -172,6 +177,7 @@ class LevenbergMarquardt:
         epochs = 0
         result.status = "max_epochs"
         result.message = f"L-M: reached max_epochs={self.max_epochs}"
+        bar = Progress(self.max_epochs, self.progress, desc="L-M epochs", delay=2.0)
         while epochs < self.max_epochs:
             for _ in range(self.max_tries):
                 # dw = (J^H J + I / mu)^{-1} J^H e
@@ -190,6 +196,7 @@ class LevenbergMarquardt:
             epochs += 1
             result.thetas.append(theta.copy())
             result.loss.append(2.0 * new_loss / problem.n_residuals)
+            bar.step(f"loss {result.loss[-1]:.3g}")
             if improvement <= self.tol * new_loss:
                 result.status = "converged"
                 result.message = f"L-M: relative improvement below tol={self.tol}"
@@ -199,6 +206,7 @@ class LevenbergMarquardt:
                 result.message = "L-M: the fit is exact to rounding"
                 break
             loss, a, b = self._objective(problem, theta)
+        bar.close()
         result.theta = theta
         result.n_epochs += epochs
         result.learners.append(f"LevenbergMarquardt({epochs} epochs)")

@@ -169,7 +169,7 @@ def fit_starts(
         raise ValueError(f"too few samples for {n_w + unit.n_tanks} parameters")
     problem = OutputErrorProblem(unit, recs)
     begin, best, finals = time.perf_counter(), None, []
-    bar = Progress(len(unit.starts), enabled=progress)
+    bar = Progress(len(unit.starts), enabled=progress, desc="tank fit: starts", delay=0.0)
     for fraction in unit.starts:
         try:
             result = fit_from(unit, problem, guess(unit, recs, fraction), template)

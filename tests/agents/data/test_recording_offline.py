@@ -131,7 +131,8 @@ def test_offline_online_training_stops_early_and_keeps_the_best(tmp_path, capsys
         assert epochs_run == result.best_epoch + 3  # stopped `patience` epochs after the best
     else:
         assert result.stopped == "reached max_epochs=40" and epochs_run == 40
-    assert "epoch 1: validation NRMSE" in capsys.readouterr().err
+    err = capsys.readouterr().err  # a tqdm bar (it redraws at most ten times a second)
+    assert "fit_episodes" in err and "validation NRMSE" in err
     # the unit holds the best epoch's weights: their validation score is the best one
     from agents.data.offline import _validation_nrmse
 
