@@ -5,27 +5,22 @@ Run: ``python examples/identify_plant.py``. Records a random-step experiment on
 dynamic one online by NGD, and scores both in free run on new steps.
 """
 
-import gymnasium
+import argparse
+
 import numpy as np
 
 import honu_gym
 from agents import LNU, NGD
 
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("--samples", type=int, default=3000, help="training samples (default 3000)")
+args = parser.parse_args()
 
-def record(env, u, seed):
-    """Apply the input sequence ``u``; return the measured outputs aligned with it."""
-    obs, _ = env.reset(seed=seed)
-    y = [obs[0]]
-    for uk in u[:-1]:
-        obs, *_ = env.step([uk])
-        y.append(obs[0])
-    return np.array(y)
-
-
-env = gymnasium.make("honu_gym/SecondOrder-v0", max_episode_steps=None)
-u_train = honu_gym.random_steps(np.random.default_rng(0), 3000, -1.0, 1.0, 10, 40)
+u_train = honu_gym.random_steps(np.random.default_rng(0), args.samples, -1.0, 1.0, 10, 40)
 u_test = honu_gym.random_steps(np.random.default_rng(1), 600, -1.0, 1.0, 10, 40)
-y_train, y_test = record(env, u_train, 0), record(env, u_test, 1)
+plant = "honu_gym/SecondOrder-v0"
+y_train = honu_gym.record(plant, u_train, seed=0).y[:, 0]  # no episode limit
+y_test = honu_gym.record(plant, u_test, seed=1).y[:, 0]
 
 static = LNU(ny=2, nu=2)
 static.fit(u_train, y_train)

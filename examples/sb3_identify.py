@@ -1,38 +1,49 @@
-"""Train a Stable-Baselines3 agent on a plant while a CNU identifies the plant online.
+"""Train a Stable-Baselines3 agent on a plant while a HONU identifies the plant online.
 
-Run: ``python examples/sb3_identify.py [--steps 20000] [--algo SAC|PPO]``. Needs the ``rl``
-extra. The agent learns to swing up the torsional pendulum; an IdentifierCallback adapts
-a cubic neural unit (ny = 3, nu = 2, NGD) on every transition the agent collects, and the
-script prints how its one-step error fell and saves the unit.
+Run: ``python examples/sb3_identify.py [--steps 20000] [--algo PPO|SAC]``. Needs the ``rl``
+extra. The defaults (PPO, 20,000 steps) take about a minute on 2 cores; SAC learns more
+per step but runs far slower per step on a CPU (``--algo SAC --steps 5000``: minutes). The agent learns to swing up the torsional pendulum; an IdentifierCallback adapts
+a quadratic angle unit (ny = 3, nu = 2, NGD; periodic in the angle, so a pendulum that
+spins over the top stays inside what it knows) on every transition the agent collects,
+and the script prints how its one-step error fell and saves the unit.
 """
 
 import argparse
 
 import gymnasium
 import numpy as np
+import torch
 from stable_baselines3 import PPO, SAC
 
 import honu_gym  # noqa: F401 - registers the plants
-from agents import CNU, NGD
+from agents import NGD, SinusoidalHONU
 from agents.online.sb3 import IdentifierCallback
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-parser.add_argument("--steps", type=int, default=20000)
-parser.add_argument("--algo", choices=("SAC", "PPO"), default="SAC")
-parser.add_argument("--out", default="pendulum_cnu.honu")
+parser.add_argument("--steps", type=int, default=20000, help="agent steps (default 20000)")
+parser.add_argument("--algo", choices=("PPO", "SAC"), default="PPO", help="default PPO")
+parser.add_argument("--out", default="pendulum_cnu.honu", help="where the unit is saved")
 args = parser.parse_args()
+torch.set_num_threads(1)  # small networks: one thread is faster than two shared ones
 
 env = gymnasium.make("honu_gym/TorsionalPendulum-v0", normalize_actions=True)
-unit = CNU(ny=3, nu=2)
+unit = SinusoidalHONU(2, ny=3, nu=2, angle_outputs=True)  # periodic in the angle
 callback = IdentifierCallback(unit, NGD(mu=0.5))
 algo = {"SAC": SAC, "PPO": PPO}[args.algo]
+try:  # SB3's bar needs tqdm and rich (the rl extra's sb3[extra]); without them: none
+    import rich  # noqa: F401
+
+    PROGRESS = True
+except ImportError:
+    PROGRESS = False
 model = algo("MlpPolicy", env, seed=0, verbose=0)
-model.learn(total_timesteps=args.steps, callback=callback)
+print(f"training {args.algo} for {args.steps} steps while a HONU identifies the pendulum ...")
+model.learn(total_timesteps=args.steps, callback=callback, progress_bar=PROGRESS)
 
 errors = np.array(callback.errors)
 quarter = max(1, len(errors) // 4)
 print(
-    f"{args.algo} trained {args.steps} steps; CNU one-step |error|: first quarter "
+    f"{args.algo} trained {args.steps} steps; the unit's one-step |error|: first quarter "
     f"{errors[:quarter].mean():.2e} rad, last quarter {errors[-quarter:].mean():.2e} rad; "
     f"running NRMSE {callback.nrmse[-1]:.3g}"
 )
