@@ -389,6 +389,19 @@ class PlantVectorEnv(VectorEnv):
     Sub-environment i is seeded with ``seed + i`` and draws from its own generator, so the
     results equal N :class:`PlantEnv` seeded alike (as ``SyncVectorEnv`` seeds them).
     Episodes end by ``max_episode_steps``; autoreset is ``NEXT_STEP``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant every sub-environment steps.
+    num_envs : int
+        Sub-environments.
+    max_episode_steps : int or None
+        Truncation (None: never).
+    render_mode : {None, "rgb_array"}
+        One frame per plant.
+    observe, noise_std, normalize_actions
+        As :class:`PlantEnv`.
     """
 
     metadata: dict[str, Any] = {

@@ -170,7 +170,20 @@ class ImpedanceParams:
 
 
 class Impedance(LinearPlant):
-    """Temperature-dependent complex impedance; see ImpedanceEnv."""
+    """Temperature-dependent complex impedance; see ImpedanceEnv.
+
+    Parameters
+    ----------
+    params : ImpedanceParams or None
+        Physical constants (None: the defaults); any of its fields may also be given as
+        a keyword (``alpha=...``).
+    dt : float
+        Sampling period (s).
+    temperature_limits : (float, float)
+        The action's range (C).
+    reference : (float, float) or None
+        The task's ``[Re z, Im z]`` (ohm); None: the nominal impedance.
+    """
 
     output_names = ("Re z (ohm)", "Im z (ohm)")
     action_names = ("temperature T (C)",)
@@ -214,7 +227,20 @@ class SecondOrderParams:
 
 
 class SecondOrder(LinearPlant):
-    """The discrete second-order system of eq 49; see SecondOrderEnv."""
+    """The discrete second-order system of eq 49; see SecondOrderEnv.
+
+    Parameters
+    ----------
+    params : SecondOrderParams or None
+        Physical constants (None: the defaults); any of its fields may also be given as
+        a keyword (``a1=...``).
+    dt : float
+        Sampling period (s).
+    action_limit : float
+        The input bound.
+    reference : float
+        The tracking task's set point.
+    """
 
     output_names = ("y",)
     action_names = ("u",)
@@ -250,7 +276,20 @@ class FirstOrderParams:
 
 
 class FirstOrder(LinearPlant):
-    """The first-order lag of chapter 6; see FirstOrderEnv."""
+    """The first-order lag of chapter 6; see FirstOrderEnv.
+
+    Parameters
+    ----------
+    params : FirstOrderParams or None
+        Physical constants (None: the defaults); any of its fields may also be given as
+        a keyword (``tau=...``).
+    dt : float
+        Sampling period (s).
+    action_limit : float
+        The input bound.
+    reference : float
+        The tracking task's set point.
+    """
 
     output_names = ("y",)
     action_names = ("u",)
@@ -303,6 +342,10 @@ class ImpedanceEnv(PlantEnv):
     >>> complex(obs[0], obs[1])
     (10+2j)
 
+    Arguments: ``render_mode`` (None: these plants do not render), every keyword of
+    :class:`Impedance` and of :class:`honu_gym.PlantEnv` (``observe``, ``noise_std``,
+    ``normalize_actions``).
+
     ## Version history
     v0: first release.
     """
@@ -332,6 +375,10 @@ class SecondOrderEnv(PlantEnv):
     >>> round(float(env.step([1.0])[0][0]), 6)  # y1 = 0.1628, y2 = 1.305 y1 + 0.3002
     0.512654
 
+    Arguments: ``render_mode`` (None: these plants do not render), every keyword of
+    :class:`SecondOrder` and of :class:`honu_gym.PlantEnv` (``observe``, ``noise_std``,
+    ``normalize_actions``).
+
     ## Version history
     v0: first release.
     """
@@ -353,6 +400,10 @@ class FirstOrderEnv(PlantEnv):
     >>> _ = env.reset(seed=0)
     >>> round(float(env.step([1.0])[0][0]), 6)  # 1 - exp(-0.1 / 2)
     0.048771
+
+    Arguments: ``render_mode`` (None: these plants do not render), every keyword of
+    :class:`FirstOrder` and of :class:`honu_gym.PlantEnv` (``observe``, ``noise_std``,
+    ``normalize_actions``).
 
     ## Version history
     v0: first release.

@@ -24,6 +24,25 @@ class ManipulatorParams:
     about the link's centre (None: ``m_i l_i^2 / 12``). ``friction_i`` is joint viscous
     friction (N m s/rad). The gearbox of eq 35-38 has ratio ``eta_i``, motor inertia
     ``Im_i`` (kg m^2) and motor friction ``fm_i``; the defaults (1, 0, 0) remove it.
+
+    Parameters
+    ----------
+    m1, m2 : float
+        Link masses (kg).
+    l1, l2 : float
+        Link lengths (m).
+    I1, I2 : float or None
+        Inertias about the links' centres (kg m^2); None: ``m l^2 / 12``.
+    g : float
+        Gravity (m/s^2).
+    friction1, friction2 : float
+        Joint viscous friction (N m s/rad).
+    eta1, eta2 : float
+        Gear ratios.
+    Im1, Im2 : float
+        Motor inertias (kg m^2).
+    fm1, fm2 : float
+        Motor viscous friction (N m s/rad).
     """
 
     m1: float = 1.0
@@ -172,7 +191,24 @@ def manipulator_energy(
 
 
 class PlanarManipulator(Plant):
-    """Two-link arm with a reach task and an optional payload; see PlanarManipulatorEnv."""
+    """Two-link arm with a reach task and an optional payload; see PlanarManipulatorEnv.
+
+    Parameters
+    ----------
+    params : ManipulatorParams or None
+        Physical constants (None: the defaults); any of its fields may also be given as
+        a keyword (``m2=...``).
+    dt : float
+        Sampling period (s).
+    drive : {"both", "joint1"}
+        Which joints have a motor (the action's size).
+    torque_limit : float or (float, float)
+        Motor torque bounds (N m).
+    target : (float, float)
+        The reach task's joint angles (rad).
+    substeps, integrator, initial_spread
+        As :class:`honu_gym.TorsionalPendulum`.
+    """
 
     state_names = ("q1 (rad)", "q2 (rad)", "q1' (rad/s)", "q2' (rad/s)")
     output_names = ("q1 (rad)", "q2 (rad)")

@@ -93,7 +93,24 @@ def angle_normalize(a: np.ndarray) -> np.ndarray:
 
 
 class TorsionalPendulum(Plant):
-    """Torsional pendulum plant (eq 16-18) with a swing-up task; see TorsionalPendulumEnv."""
+    """Torsional pendulum plant (eq 16-18) with a swing-up task; see TorsionalPendulumEnv.
+
+    Parameters
+    ----------
+    params : PendulumParams or None
+        Physical constants (None: the defaults); any of its fields may also be given as
+        a keyword (``fd=...``).
+    dt : float
+        Sampling period (s).
+    substeps : int
+        Integrator steps per sample period.
+    integrator : {"rk4", "euler"}
+        The integration scheme.
+    torque_limit : float
+        The action bound (N m).
+    initial_spread : float
+        Reset angle drawn uniformly in +-initial_spread (rad); 0: at rest, hanging.
+    """
 
     state_names = ("theta (rad)", "omega (rad/s)")
     output_names = ("theta (rad)",)
@@ -147,7 +164,24 @@ class TorsionalPendulum(Plant):
 
 
 class PControlledPendulum(TorsionalPendulum):
-    """Pendulum under a P controller (eq 19) with a set-point task; see PControlledPendulumEnv."""
+    """Pendulum under a P controller (eq 19) with a set-point task; see PControlledPendulumEnv.
+
+    Parameters
+    ----------
+    params : PendulumParams or None
+        Physical constants (None: the defaults); any of its fields may also be given as
+        a keyword (``fd=...``).
+    dt : float
+        Sampling period (s).
+    kp : float
+        Controller gain: the torque is ``kp (theta_d - theta)``.
+    reference_limit : float
+        Bound of the reference angle theta_d, the action (rad).
+    reference : float
+        The set point of the task (rad).
+    substeps, integrator, initial_spread
+        As :class:`TorsionalPendulum`.
+    """
 
     action_names = ("reference angle theta_d (rad)",)
     option_keys = ("reference",)
@@ -294,6 +328,9 @@ class PControlledPendulumEnv(PlantEnv):
     >>> obs, info = env.reset(seed=0, options={"reference": 0.5})
     >>> env.unwrapped.plant.kp
     3.0
+
+    Arguments: ``render_mode`` ("rgb_array", "human" or None), every keyword of
+    :class:`PControlledPendulum` and of :class:`honu_gym.PlantEnv`.
 
     ## Version history
     v0: first release.

@@ -117,6 +117,9 @@ class GD(OnlineLearner):
     ----------
     mu : float
         Step size (learning rate).
+    explode : float
+        The guard's factor (:class:`OnlineLearner`): a step whose a-posteriori error
+        passes ``explode`` times the error's scale is refused.
     """
 
     descends = True
@@ -140,6 +143,14 @@ class NGD(GD):
 
     The normalization makes the step independent of the regressor's magnitude; with
     ``0 < mu < 2`` the a-posteriori error of a static unit shrinks.
+
+    Parameters
+    ----------
+    mu : float
+        Step size in (0, 2).
+    explode : float
+        The guard's factor (:class:`OnlineLearner`): a step whose a-posteriori error
+        passes ``explode`` times the error's scale is refused.
     """
 
     def __init__(self, mu: float = 0.5, explode: float = 10.0) -> None:
@@ -179,6 +190,9 @@ class RLS(OnlineLearner):
         Forgetting factor in (0, 1]; 1 keeps all the past (the least-squares solution).
     delta : float
         Small positive number; ``R_0 = I / delta`` (a weak prior on zero weights).
+    explode : float
+        The guard's factor (:class:`OnlineLearner`): a step whose a-posteriori error
+        passes ``explode`` times the error's scale is refused.
     max_trace : float, optional
         The bound on ``trace(R)`` of each output (None: ``l / delta``).
     """
@@ -255,6 +269,18 @@ class Adam(OnlineLearner):
 
     ``m = b1 m + (1 - b1) g``, ``v = b2 v + (1 - b2) |g|^2``,
     ``dw = -alpha m_hat / (sqrt(v_hat) + eps)`` with the bias-corrected moments.
+
+    Parameters
+    ----------
+    alpha : float
+        Step size.
+    beta1, beta2 : float
+        Decay rates of the first and second moments, in [0, 1).
+    eps : float
+        Keeps the division finite.
+    explode : float
+        The guard's factor (:class:`OnlineLearner`): a step whose a-posteriori error
+        passes ``explode`` times the error's scale is refused.
     """
 
     def __init__(

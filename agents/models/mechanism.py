@@ -74,6 +74,15 @@ class MechanismHONU:
         the state ``[q, q']`` (2n columns: a plant whose velocities are measured, such as
         an environment with ``observe="state"``). The fit uses the angles alone; with
         the state measured, a free run starts from the measured velocity.
+    spring : bool
+        Add a term linear in each angle to h (a spring, or a P controller closing the
+        loop on the angle: its input is then the reference).
+    coulomb : bool or float
+        Add smooth Coulomb friction ``tanh(q' / s)`` per joint to h; True fits ``s`` on a
+        grid by the weak form's residual, a float fixes it (rad/s).
+    actuator_lag : None, "fit" or float
+        A first-order lag ``tau x' = u - x`` between the input and the torque (a voltage
+        driving a motor current); "fit" chooses ``tau`` on a grid, a float fixes it (s).
 
     Examples
     --------

@@ -177,6 +177,25 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
     step after a sub-environment ended is its autoreset step (``NEXT_STEP``): it restarts
     that history instead of adapting. ``info["identifier"]`` holds one entry per
     sub-environment in lists.
+
+    Parameters
+    ----------
+    env : gymnasium.vector.VectorEnv
+        A vector environment with the ``NEXT_STEP`` autoreset.
+    unit : Model
+        As :class:`HonuIdentifier`.
+    learner : OnlineLearner or None
+        As :class:`HonuIdentifier` (copied per sub-environment when not shared).
+    outputs, inputs, obs_inputs : sequences of int, optional
+        As :class:`HonuIdentifier`, per sub-environment.
+    mode : {"static", "dynamic"}
+        As :class:`HonuIdentifier`.
+    shared : bool
+        One unit for every sub-environment (True) or one copy each (False).
+    learning : bool
+        Adapt (True) or only predict (False).
+    novelty : LearningEntropy, optional
+        As :class:`HonuIdentifier`.
     """
 
     def __init__(

@@ -41,7 +41,19 @@ def as_complex(pairs: np.ndarray) -> np.ndarray:
 class CVHONU(HONU):
     """Complex-valued HONU (thesis eq 68-70): complex inputs, weights and outputs.
 
-    Arguments, methods and save format as :class:`agents.HONU`; arrays are complex128.
+    Methods and save format as :class:`agents.HONU`; arrays are complex128;
+    ``y(k+1) = w . col^r(x_k)`` with complex ``x_k``.
+
+    Parameters
+    ----------
+    order : int
+        r >= 1.
+    ny, nu : int
+        Output and input lags.
+    n_outputs, n_inputs : int, optional
+        Channel counts; None takes them from the first data given to ``fit``.
+    normalize : bool
+        Fit on standardized signals (complex mean and real std; saved with the unit).
 
     Examples
     --------
@@ -70,6 +82,19 @@ class ECVHONU(CVHONU):
     A batch fit from zero weights starts from ``omega = omega0`` (a constructor argument,
     default 0.1) and the least-squares W for it.
     ``weights`` is ``[W | Omega]`` per output; :attr:`omega` is the second part.
+
+    Parameters
+    ----------
+    order : int
+        r >= 1.
+    ny, nu : int
+        Output and input lags.
+    n_outputs, n_inputs : int, optional
+        Channel counts; None takes them from the first data given to ``fit``.
+    normalize : bool
+        Fit on standardized signals (complex mean and real std; saved with the unit).
+    omega0 : complex
+        The exponents' starting value of a batch fit from zero weights.
     """
 
     def __init__(

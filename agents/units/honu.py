@@ -480,21 +480,60 @@ class HONU:
 
 
 class LNU(HONU):
-    """Linear neural unit: a :class:`HONU` of order 1 (arguments as HONU, no ``order``)."""
+    """Linear neural unit: a :class:`HONU` of order 1.
+
+    ``y(k+1) = w . col^1(x_k)``, ``x_k = [1, y(k), ..., y(k-ny+1), u(k), ..., u(k-nu+1)]``.
+
+    Parameters
+    ----------
+    ny, nu : int
+        Output and input lags.
+    n_outputs, n_inputs : int, optional
+        Channel counts; None takes them from the first data given to :meth:`fit`.
+    normalize : bool
+        Fit on standardized signals (saved with the unit); predictions come back in
+        physical units.
+    """
 
     def __init__(self, ny: int, nu: int, n_outputs=None, n_inputs=None, normalize=False):
         super().__init__(1, ny, nu, n_outputs, n_inputs, normalize)
 
 
 class QNU(HONU):
-    """Quadratic neural unit: a :class:`HONU` of order 2."""
+    """Quadratic neural unit: a :class:`HONU` of order 2.
+
+    ``y(k+1) = w . col^2(x_k)``, ``x_k = [1, y(k), ..., y(k-ny+1), u(k), ..., u(k-nu+1)]``.
+
+    Parameters
+    ----------
+    ny, nu : int
+        Output and input lags.
+    n_outputs, n_inputs : int, optional
+        Channel counts; None takes them from the first data given to :meth:`fit`.
+    normalize : bool
+        Fit on standardized signals (saved with the unit); predictions come back in
+        physical units.
+    """
 
     def __init__(self, ny: int, nu: int, n_outputs=None, n_inputs=None, normalize=False):
         super().__init__(2, ny, nu, n_outputs, n_inputs, normalize)
 
 
 class CNU(HONU):
-    """Cubic neural unit: a :class:`HONU` of order 3."""
+    """Cubic neural unit: a :class:`HONU` of order 3.
+
+    ``y(k+1) = w . col^3(x_k)``, ``x_k = [1, y(k), ..., y(k-ny+1), u(k), ..., u(k-nu+1)]``.
+
+    Parameters
+    ----------
+    ny, nu : int
+        Output and input lags.
+    n_outputs, n_inputs : int, optional
+        Channel counts; None takes them from the first data given to :meth:`fit`.
+    normalize : bool
+        Fit on standardized signals (saved with the unit); predictions come back in
+        physical units.
+    """
 
     def __init__(self, ny: int, nu: int, n_outputs=None, n_inputs=None, normalize=False):
         super().__init__(3, ny, nu, n_outputs, n_inputs, normalize)
