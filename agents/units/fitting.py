@@ -5,11 +5,13 @@ Everything here works in the unit's internal (normalized) signals.
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
 
 from agents.core.results import FitResult
+from agents.learners.batch import LevenbergMarquardt
 from agents.learners.front import fit_batch
 from agents.learners.online import OnlineLearner
 from agents.units.output_maps import shared_direct
@@ -303,6 +305,15 @@ class NonlinearStaticProblem:
         return 0.5 * float(np.sum(np.abs(e) ** 2)), a, b
 
 
+def _capped(learner, epochs: int):
+    """A copy of an L-M learner with at most ``epochs`` epochs (other learners as they are)."""
+    if not isinstance(learner, LevenbergMarquardt) or learner.max_epochs <= epochs:
+        return learner
+    capped = copy.copy(learner)
+    capped.max_epochs = epochs
+    return capped
+
+
 def fit_dynamic(
     basis, lags: Lags, weights: np.ndarray, trainable, recs: list, learners: list
 ) -> FitResult:
@@ -331,12 +342,14 @@ def fit_dynamic(
             pass
     longest = max(u.shape[0] for u, _ in recs)
     stages, horizon, result = [], 2, None
+    # the intermediate stages only need weights that run stably: 20 L-M epochs each
+    staged = [_capped(item, 20) for item in learners]
     while horizon < longest:
         windowed = problem(windows(recs, lags.max_lag, horizon))
         if not np.isfinite(windowed.loss(theta)):
             break  # even this horizon diverges from the current weights
         try:
-            result = fit_batch(windowed, theta, learners)
+            result = fit_batch(windowed, theta, staged)
         except FloatingPointError:
             break
         theta = result.theta
@@ -356,9 +369,12 @@ def fit_dynamic(
         if result is None:
             result = FitResult(theta=theta, loss=[np.inf], thetas=[theta.copy()])
         result.status = "diverged"
+        reached = horizon // 4 if stages else 0
         result.message = (
             f"the free run diverges on the whole records; fitted on windows up to "
-            f"H={horizon // 4 if stages else 0} samples"
+            f"H={reached} samples. Try fit(..., mode='dynamic', horizon={max(reached, 2)}) "
+            "(windows from measured starts: multiple shooting), a static fit, or a lower "
+            "order or fewer lags"
         )
     result.learners = stages
     return _expanded(result, full)
