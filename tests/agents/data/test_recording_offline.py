@@ -206,3 +206,15 @@ def test_a_crashed_recorder_s_episodes_are_finished_or_dropped_and_damage_is_nam
         read_episodes(tmp_path)
     with pytest.warns(UserWarning, match="skipped 1 damaged episode file.*episode_000001"):
         assert len(read_episodes(tmp_path, skip_damaged=True)) == 2
+
+
+def test_fit_episodes_warns_when_every_validation_run_diverges(tmp_path):
+    record_episodes(tmp_path, 4, steps=60)
+
+    class Exploding(LNU):
+        def simulate(self, u, y_init):  # a model whose free run always diverges
+            return np.full((len(u), 1), np.inf)
+
+    with pytest.warns(RuntimeWarning, match="diverged .* on the validation episodes after every"):
+        result = fit_episodes(Exploding(ny=2, nu=2), tmp_path, max_epochs=3, progress=False)
+    assert result.best_epoch == 0

@@ -313,3 +313,22 @@ def test_complex_or_string_data_into_a_real_unit_is_refused():
         LNU(2, 2).fit(u, u * (1 + 1j))
     with pytest.raises(TypeError, match="numeric array"):
         LNU(2, 2).fit(u, [str(v) for v in u])
+
+
+def test_errors_that_teach_too_few_samples_and_use_before_fit():
+    u = steps(np.random.default_rng(5), 200)
+    y = simulate_eq49(u)
+    with pytest.raises(
+        ValueError,
+        match=r"200 samples give 194 regressor rows for 286 weights per output: record at least "
+        r"292 samples .*honu_gym.record lifts the limit",
+    ):
+        CNU(ny=6, nu=4).fit(u, y)
+    with pytest.raises(ValueError, match="3 samples give 1 regressor rows for 5 weights"):
+        LNU(2, 2).fit(u[:3], y[:3])
+    fresh = CNU(ny=2, nu=2, n_inputs=1, n_outputs=1)
+    for call in (lambda: fresh.predict(u, y), lambda: fresh.simulate(u, y[:2])):
+        with pytest.raises(RuntimeError, match=r"before fit\(\): .* call fit\(u, y\)"):
+            call()
+    online = LNU(ny=2, nu=2).fit(u[:6], y[:6], learner=NGD())  # online: sample by sample
+    assert online.status in ("completed", "stalled", "diverged")
