@@ -1,11 +1,14 @@
 """Identify a plant from a budget of real steps, train SB3 on the learned model, test on the plant.
 
-Run: ``python examples/rl_on_model.py [--real-steps 2000] [--agent-steps 15000]
-[--model-steps 30000]``. Needs the ``rl`` and ``plot`` extras. The model is a
+Run: ``python examples/rl_on_model.py [--real-steps 1000] [--agent-steps 3000]
+[--model-steps 3000]``. Needs the ``rl`` and ``plot`` extras. The model is a
 ``MechanismHONU`` of the torsional pendulum (its state observed) identified from
 ``--real-steps`` plant steps; prints the real-plant return of a SAC agent trained on it
-for ``--model-steps`` model steps and of one trained on the plant for ``--agent-steps``
-real steps, and writes ``rl_return_vs_real_steps.png``.
+for ``--model-steps`` model steps, of one trained on the plant for ``--agent-steps`` real
+steps and of the random policy, and writes ``rl_return_vs_real_steps.png``. The defaults
+take about 2 minutes on 2 cores (measured: model-trained -992, plant-trained -1041 after
+3000 real steps, random -1770); the benchmark's setting is ``--real-steps 2000
+--agent-steps 15000 --model-steps 30000 --model-checkpoints 6`` (about 25 minutes).
 """
 
 import argparse
@@ -15,8 +18,10 @@ from pathlib import Path
 from benchmarks.rl import figure, model_vs_plant
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-parser.add_argument("--real-steps", type=int, default=2000)
-parser.add_argument("--agent-steps", type=int, default=15000, help="real steps of the plant agent")
+parser.add_argument(
+    "--real-steps", type=int, default=1000, help="plant steps that identify the model"
+)
+parser.add_argument("--agent-steps", type=int, default=3000, help="real steps of the plant agent")
 parser.add_argument(
     "--model-steps", type=int, default=None, help="model steps (default: agent steps)"
 )
@@ -34,4 +39,10 @@ metrics = model_vs_plant(
     model_checkpoints=args.model_checkpoints,
 )
 print(json.dumps(metrics, indent=1))
+print(
+    f"real-plant return: trained on the model {metrics['on_model']['return']:.0f} "
+    f"({args.real_steps} real steps), trained on the plant "
+    f"{metrics['on_plant']['curve'][-1]['return']:.0f} ({args.agent_steps} real steps), "
+    f"random policy {metrics['random_policy_return']:.0f}"
+)
 print(f"figure: {figure(metrics, Path('rl_return_vs_real_steps.png'))}")
