@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from agents.core.progress import Progress
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.learners.front import fit_batch
@@ -176,6 +177,8 @@ def fit_online(
     diverged: list[tuple[int, int]] = []
     passes = np.errstate(over="ignore", invalid="ignore")  # overflows are judged below
     passes.__enter__()
+    per_pass = sum(max(0, len(y) - m) for _, y in recordings)
+    bar = Progress(epochs * per_pass, desc=f"{type(learner).__name__} online", delay=2.0)
     for _ in range(epochs):
         errors = []
         if mode == "static":
@@ -210,10 +213,12 @@ def fit_online(
                         )
                     P, _ = learner.update(P, direct, e)  # noqa: N806
                     errors.append(e)
+        bar.bar.update(per_pass)  # one redraw per pass: nothing added to the per-sample loop
         result.thetas.append(P.ravel().copy())
         err = np.array(errors)
         result.loss.append(float(np.mean(np.abs(err) ** 2)) if err.size else np.nan)
     passes.__exit__(None, None, None)
+    bar.close()
     result.theta = P.ravel().copy()
     result.n_epochs = epochs
     result.errors = np.array(errors).reshape(-1, n_out)
