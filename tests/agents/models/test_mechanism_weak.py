@@ -1,10 +1,9 @@
 """The mechanism unit on any input: the weak form, its terms, and the head's initial state."""
 
-import gymnasium
 import numpy as np
 import pytest
 
-import honu_gym  # noqa: F401 - registers the plants
+import honu_gym
 from agents.models.mechanism import MechanismHONU
 from agents.models.mechanism_stream import head_fit
 from honu_gym.excitation import multisine
@@ -17,12 +16,8 @@ FD = 0.6
 
 
 def record(u, env_id="honu_gym/TorsionalPendulum-v0", **kwargs):
-    env = gymnasium.make(env_id, max_episode_steps=None, **kwargs)
-    obs, _ = env.reset(seed=0)
-    y = [obs]
-    for k in range(len(u) - 1):
-        y.append(env.step(np.atleast_1d(u[k]))[0])
-    return np.array(y)
+    """The plant's outputs (N, p) under ``u``, from reset(seed=0) (the data recipe)."""
+    return honu_gym.record(env_id, np.asarray(u, float), **kwargs).y
 
 
 def smooth_torque(seed, n=4000):
