@@ -160,9 +160,13 @@ class _PlantStepper:
         """Validate ``action`` and map it to clipped physical units, shape (B, nu)."""
         shape = self.action_space.shape
         expect = shape if batch is None else (batch, *shape)
-        if not _is_number_or_numbers(action):  # strings, complex numbers, objects
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError):  # ragged
+            a = np.asarray(None)
+        if a.dtype.kind not in "biuf":  # strings, complex numbers, objects: one check
             raise ValueError(f"action must be real numbers of shape {expect}, got {action!r}")
-        a = np.asarray(action, dtype=np.float64)
+        a = a.astype(np.float64, copy=False)
         if batch is None and a.ndim == 0 and shape == (1,):
             a = a.reshape(1)
         if a.shape != expect:

@@ -80,21 +80,22 @@ class OnlineLearner:
 
         ``W`` is not modified; on refusal the same ``W`` is returned and the state kept.
         """
-        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
-            dw, next_state = self._increment(C, e)
-            w_new = W + dw
-            if len(e) == 1:  # the common single-output unit: scalar arithmetic is cheaper
-                size = abs(e[0])
-                e_post = abs(e[0] - dw[0] @ C[0])
-            else:
-                size = float(np.max(np.abs(e)))
-                e_post = float(np.max(np.abs(e - np.einsum("ij,ij->i", dw, C))))
-            # |e_post| <= explode (|e| + mean |e|); a descent step (GD, NGD, RLS) must not
-            # overshoot either: |e_post| <= |e|; and the weights stay finite and below
-            # 1e100 (a finite sum below it means every weight is)
-            bound = size if self.descends else self.explode * (size + self.err_scale)
-            ok = e_post <= bound * (1.0 + 1e-9) + 1e-12
-            total = w_new.sum()
+        # no np.errstate here (1 us of a 10 us update): the fits run their passes inside
+        # one; an overflow gives inf or NaN, which the checks below refuse
+        dw, next_state = self._increment(C, e)
+        w_new = W + dw
+        if len(e) == 1:  # the common single-output unit: scalar arithmetic is cheaper
+            size = abs(e[0])
+            e_post = abs(e[0] - dw[0] @ C[0])
+        else:
+            size = float(np.max(np.abs(e)))
+            e_post = float(np.max(np.abs(e - np.einsum("ij,ij->i", dw, C))))
+        # |e_post| <= explode (|e| + mean |e|); a descent step (GD, NGD, RLS) must not
+        # overshoot either: |e_post| <= |e|; and the weights stay finite and below 1e100
+        # (a finite sum below it means every weight is)
+        bound = size if self.descends else self.explode * (size + self.err_scale)
+        ok = e_post <= bound * (1.0 + 1e-9) + 1e-12
+        total = w_new.sum()
         if size == size:  # not NaN
             self.err_scale += 0.01 * (size - self.err_scale)
         if not (ok and abs(total) < 1e100 and np.isfinite(total)):
