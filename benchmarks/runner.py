@@ -16,7 +16,7 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
-from agents.core.progress import Progress
+from agents.core.progress import Progress, quiet
 
 BACKENDS = ("serial", "joblib", "dask")
 
@@ -62,7 +62,7 @@ def execute(task: Task) -> dict[str, Any]:
     try:
         # one BLAS thread in every run, whatever the backend: serial, joblib and dask
         # give identical numbers, and small problems do not lose time to threading
-        with threadpool_limits(limits=1, user_api="blas"):
+        with threadpool_limits(limits=1, user_api="blas"), quiet():  # the suite has its bar
             metrics = getattr(importlib.import_module(module), func)(**task.kwargs)
         status, error = "ok", None
     except Exception as exc:  # noqa: BLE001 - one broken run must not end the suite

@@ -7,8 +7,21 @@ and shows the count, the rate and tqdm's time estimate; ``enabled=False`` turns 
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 
 from tqdm.auto import tqdm
+
+_QUIET = [0]  # how many quiet() blocks are open: no bar inside them
+
+
+@contextmanager
+def quiet():
+    """No progress bar inside this block (a harness running many fits shows its own)."""
+    _QUIET[0] += 1
+    try:
+        yield
+    finally:
+        _QUIET[0] -= 1
 
 
 class Progress:
@@ -18,7 +31,7 @@ class Progress:
         self, total: int, enabled: bool = True, stream=None, desc: str = "", delay: float = 2.0
     ) -> None:
         self.total, self.done = total, 0
-        self.enabled = bool(enabled) and total > 0
+        self.enabled = bool(enabled) and total > 0 and not _QUIET[0]
         self.bar = tqdm(
             total=total,
             desc=desc or None,
