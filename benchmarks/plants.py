@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 import honu_gym
+from honu_gym.recording import excitation_signal
 
 
 def record(env_id: str, u: np.ndarray, seed: int = 0, **env_kwargs: Any) -> np.ndarray:
@@ -25,10 +26,9 @@ def steps(seed: int, n: int, low: float, high: float, hold: tuple[int, int]) -> 
 
 
 def smooth(seed: int, n: int, dt: float, f_max: float, low: float, high: float) -> np.ndarray:
-    """A band-limited random-phase multisine (:func:`honu_gym.multisine`) up to ``f_max`` Hz.
+    """A band-limited multisine up to ``f_max`` Hz in [low, high] (one channel, (n,)).
 
-    Centred in [low, high], RMS a third of the half-range, clipped to the range.
+    :func:`honu_gym.recording.excitation_signal`: RMS a third of the half-range, clipped.
     """
-    centre, half = (low + high) / 2, (high - low) / 2
-    u = honu_gym.multisine(np.random.default_rng(seed), n, dt, f_max, amplitude=half / 3)
-    return np.clip(centre + u, low, high)
+    bounds = np.array([low]), np.array([high])
+    return excitation_signal("multisine", n, *bounds, dt, seed, f_max)[:, 0]

@@ -6,9 +6,10 @@ Run: ``python examples/rl_on_model.py [--real-steps 1000] [--agent-steps 3000]
 ``--real-steps`` plant steps; prints the real-plant return of a SAC agent trained on it
 for ``--model-steps`` model steps, of one trained on the plant for ``--agent-steps`` real
 steps and of the random policy, and writes ``rl_return_vs_real_steps.png``. The defaults
-take about 2 minutes on 2 cores (measured: model-trained -992, plant-trained -1041 after
-3000 real steps, random -1770); the benchmark's setting is ``--real-steps 2000
---agent-steps 15000 --model-steps 30000 --model-checkpoints 6`` (about 25 minutes).
+take about 2 minutes on 2 cores (measured on seed 0 only: model-trained -992,
+plant-trained -1041 after 3000 real steps, random -1770); the benchmark's setting is
+``--real-steps 2000 --agent-steps 15000 --model-steps 30000 --model-checkpoints 6``
+(about 25 minutes).
 """
 
 import argparse

@@ -160,13 +160,9 @@ class _PlantStepper:
         """Validate ``action`` and map it to clipped physical units, shape (B, nu)."""
         shape = self.action_space.shape
         expect = shape if batch is None else (batch, *shape)
-        try:
-            a = np.asarray(action)
-        except (TypeError, ValueError):  # ragged
-            a = np.asarray(None)
-        if a.dtype.kind not in "biuf":  # strings, complex numbers, objects: one check
+        a = _real_array(action)
+        if a is None:
             raise ValueError(f"action must be real numbers of shape {expect}, got {action!r}")
-        a = a.astype(np.float64, copy=False)
         if batch is None and a.ndim == 0 and shape == (1,):
             a = a.reshape(1)
         if a.shape != expect:
@@ -210,7 +206,7 @@ class _PlantStepper:
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(allowed)}")
         for key in self.plant.option_keys:
-            if key in options and not _is_number_or_numbers(options[key]):
+            if key in options and _real_array(options[key]) is None:
                 raise ValueError(
                     f"options[{key!r}] must be a number or numbers, got {options[key]!r}"
                 )
@@ -222,9 +218,9 @@ class _PlantStepper:
         if "state" in options:
             nx = len(self.plant.state_names)
             need = f"options['state'] must be {nx} finite numbers"
-            if not _is_number_or_numbers(options["state"]):
+            x0 = _real_array(options["state"])
+            if x0 is None:
                 raise ValueError(f"{need}, got {options['state']!r}")
-            x0 = np.asarray(options["state"], dtype=np.float64)
             if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
                 raise ValueError(f"{need}, got {options['state']!r}")
             bound = np.asarray(self.plant.state_bound, dtype=np.float64)
@@ -237,21 +233,29 @@ class _PlantStepper:
                 )
         return x0, task
 
-    def start(self, rng: np.random.Generator, options: dict[str, Any] | None):
-        """Return the initial state (nx,) and task (nk,) of one plant under ``options``."""
-        x0, task = self.check_options(options)
+    def start(self, rng: np.random.Generator, checked: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """The initial state (nx,) and task (nk,) of one plant.
+
+        ``checked`` is :meth:`check_options`'s result: the given state, or None to draw
+        one from ``rng``.
+        """
+        x0, task = checked
         if x0 is None:
             x0 = np.asarray(self.plant.initial_state(rng), dtype=np.float64)
         return x0, task
 
 
-def _is_number_or_numbers(value: Any) -> bool:
-    """Whether ``value`` is a real number or a (nested) sequence or array of them."""
+def _real_array(value: Any) -> np.ndarray | None:
+    """``value`` as a float64 array if it is real numbers (nested or not), else None.
+
+    Strings, complex numbers, objects and ragged lists are None, even when numpy could
+    parse or cast them.
+    """
     try:
-        kind = np.asarray(value).dtype.kind
+        a = np.asarray(value)
     except (TypeError, ValueError):  # ragged
-        return False
-    return kind in "biuf"
+        return None
+    return a.astype(np.float64, copy=False) if a.dtype.kind in "biuf" else None
 
 
 class PlantEnv(gym.Env):
@@ -313,9 +317,9 @@ class PlantEnv(gym.Env):
         Options are checked before anything changes: a rejected reset leaves the
         environment (and its random generator) as it was.
         """
-        self._stepper.check_options(options)
+        checked = self._stepper.check_options(options)
         super().reset(seed=seed)
-        x0, task = self._stepper.start(self.np_random, options)
+        x0, task = self._stepper.start(self.np_random, checked)
         self._x, self._task, self._t = x0[None, :], task[None, :], np.zeros(1)
         obs = self._stepper.observation(self._x, [self.np_random])[0]
         if self.render_mode == "human":
@@ -448,7 +452,7 @@ class PlantVectorEnv(VectorEnv):
         self._done = np.zeros(self.num_envs, dtype=bool)
 
     def _reset_one(self, i: int, options: dict[str, Any] | None) -> None:
-        x0, task = self._stepper.start(self._rngs[i], options)
+        x0, task = self._stepper.start(self._rngs[i], self._stepper.check_options(options))
         self._x[i], self._task[i], self._t[i], self._steps[i] = x0, task, 0.0, 0
 
     def reset(self, *, seed: int | list[int | None] | None = None, options=None):
@@ -456,7 +460,7 @@ class PlantVectorEnv(VectorEnv):
 
         A rejected reset (bad seed or options) changes nothing.
         """
-        self._stepper.check_options(options)
+        checked = self._stepper.check_options(options)  # once, for every plant
         ok_seed = seed is None or (
             isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
         )
@@ -481,7 +485,7 @@ class PlantVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or self._x is None:
                 self._rngs[i] = np.random.default_rng(s)
-        starts = [self._stepper.start(rng, options) for rng in self._rngs]
+        starts = [self._stepper.start(rng, checked) for rng in self._rngs]
         self._x = np.stack([x0 for x0, _ in starts])
         self._task = np.stack([task for _, task in starts])
         self._t[:], self._steps[:] = 0.0, 0

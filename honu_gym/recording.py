@@ -32,18 +32,25 @@ class Recording:
 
 
 def excitation_signal(
-    kind: str, n: int, low: np.ndarray, high: np.ndarray, dt: float, seed: int
+    kind: str,
+    n: int,
+    low: np.ndarray,
+    high: np.ndarray,
+    dt: float,
+    seed: int,
+    f_max: float | None = None,
 ) -> np.ndarray:
     """An (n, m) input signal of ``kind`` inside [low, high] per channel, seeded.
 
     ``"steps"``: random steps held 20-60 samples (the thesis's); ``"aprbs"``: the same
-    with a real step at every hold; ``"multisine"``: random-phase multisine up to a
-    tenth of the sampling rate, RMS a third of the half-range, clipped; ``"chirp"``: a
-    sweep from 0 to a tenth of the sampling rate over the record.
+    with a real step at every hold; ``"multisine"``: random-phase multisine up to
+    ``f_max`` Hz, RMS a third of the half-range, clipped; ``"chirp"``: a sweep from 0 to
+    ``f_max`` over the record. ``f_max`` None: a tenth of the sampling rate.
     """
     if kind not in EXCITATIONS:
         raise ValueError(f"excitation must be an array or one of {EXCITATIONS}, got {kind!r}")
     rng = np.random.default_rng(seed)
+    f_max = 0.1 / dt if f_max is None else f_max
     centre, half = (low + high) / 2, (high - low) / 2
     columns = []
     for c, h in zip(centre, half, strict=True):
@@ -52,9 +59,9 @@ def excitation_signal(
         elif kind == "aprbs":
             x = aprbs(rng, n, c - h, c + h, 20, 60)
         elif kind == "multisine":
-            x = np.clip(c + multisine(rng, n, dt, 0.1 / dt, amplitude=h / 3), c - h, c + h)
+            x = np.clip(c + multisine(rng, n, dt, f_max, amplitude=h / 3), c - h, c + h)
         else:
-            x = c + chirp(n, dt, 0.0, 0.1 / dt, amplitude=h)
+            x = c + chirp(n, dt, 0.0, f_max, amplitude=h)
         columns.append(x)
     return np.column_stack(columns)
 

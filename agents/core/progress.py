@@ -51,6 +51,11 @@ class Progress:
         if self.done == self.total:
             self.close()
 
+    def advance(self, n: int) -> None:
+        """Count ``n`` items at once (a loop too hot for a call per item)."""
+        self.done += n
+        self.bar.update(n)
+
     def close(self) -> None:
         """End the bar (also when the loop stops early)."""
         self.bar.close()

@@ -25,24 +25,24 @@ from agents.units.sinusoidal import SinusoidalHONU
 SMOOTH = {"stencil": 21, "stencil_order": 3}
 
 
-def _mechanisms(*extra: tuple[str, dict]) -> dict[str, Callable]:
-    minimal = {"mass_degree": 0, "gravity_degree": 1, "velocity_trig_degree": 0}
-    out = {
-        "MECH minimal": (minimal, True),
-        "MECH minimal, Coulomb": ({**minimal, "coulomb": True}, True),
-        "MECH minimal, actuator lag": ({**minimal, "actuator_lag": "fit"}, True),
-        "MECH full": ({}, True),
-        **dict(extra),
-    }
-    return {
-        name: (lambda dt, n_in, n_out, o=options, r=refine: _mechanism(dt, o, r))
-        for name, (options, refine) in out.items()
-    }
+MINIMAL = {"mass_degree": 0, "gravity_degree": 1, "velocity_trig_degree": 0}  # one joint
 
 
-def _mechanism(dt: float, options: dict, refine: bool):
-    fit = {"mode": "dynamic", "horizon": 1000} if refine else {"mode": "static"}
-    return MechanismHONU(dt, **SMOOTH, **options), fit
+def _mechanism(**options: Any) -> Callable:
+    """A mechanism candidate: the noise-robust settings, least squares then refine."""
+
+    def make(dt, n_in, n_out):
+        return MechanismHONU(dt, **SMOOTH, **options), {"mode": "dynamic", "horizon": 1000}
+
+    return make
+
+
+MECHANISMS = {
+    "MECH minimal": _mechanism(**MINIMAL),
+    "MECH minimal, Coulomb": _mechanism(**MINIMAL, coulomb=True),
+    "MECH minimal, actuator lag": _mechanism(**MINIMAL, actuator_lag="fit"),
+    "MECH full": _mechanism(),
+}
 
 
 def _honu(order: int, ny: int, nu: int, mode: str):
@@ -70,36 +70,12 @@ GENERIC = {
 # kind of data -> {name: factory(dt, n_inputs, n_outputs) -> (model, fit options)}
 CANDIDATES: dict[str, dict[str, Callable]] = {
     # a torque (or a voltage through a motor) drives a mechanism whose angles are measured
-    "mechanism": {**_mechanisms(), "ANG-CNU(3,3) static": _angles(3, 3, 3)},
+    "mechanism": {**MECHANISMS, "ANG-CNU(3,3) static": _angles(3, 3, 3)},
     # a controller closes the loop on the angle; the input is its reference
     "closed_loop": {
-        **_mechanisms(
-            (
-                "MECH minimal, spring",
-                (
-                    {
-                        "mass_degree": 0,
-                        "gravity_degree": 1,
-                        "velocity_trig_degree": 0,
-                        "spring": True,
-                    },
-                    True,
-                ),
-            ),
-            (
-                "MECH minimal, spring, Coulomb",
-                (
-                    {
-                        "mass_degree": 0,
-                        "gravity_degree": 1,
-                        "velocity_trig_degree": 0,
-                        "spring": True,
-                        "coulomb": True,
-                    },
-                    True,
-                ),
-            ),
-        ),
+        **MECHANISMS,
+        "MECH minimal, spring": _mechanism(**MINIMAL, spring=True),
+        "MECH minimal, spring, Coulomb": _mechanism(**MINIMAL, spring=True, coulomb=True),
         "ANG-CNU(3,3) static": _angles(3, 3, 3),
         **GENERIC,
     },

@@ -213,7 +213,7 @@ def fit_online(
                         )
                     P, _ = learner.update(P, direct, e)  # noqa: N806
                     errors.append(e)
-        bar.bar.update(per_pass)  # one redraw per pass: nothing added to the per-sample loop
+        bar.advance(per_pass)  # one redraw per pass: nothing added to the per-sample loop
         result.thetas.append(P.ravel().copy())
         err = np.array(errors)
         result.loss.append(float(np.mean(np.abs(err) ** 2)) if err.size else np.nan)

@@ -167,7 +167,21 @@ def test_a_crashed_save_leaves_a_recognizable_temporary_that_the_next_save_remov
     assert not stale.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["unit.honu"]
 
 
-def test_crafted_archives_are_refused_at_load(tmp_path, data):
+COV = "learner_unscaled_covariance"
+CRAFTED = {  # what a crafted file changes: (metadata, arrays; None removes an array)
+    "scaling of the wrong shape": ({}, {"scaling_u_mean": np.zeros(3)}),
+    "zero std": ({}, {"scaling_y_std": np.zeros(1)}),
+    "NaN in the learner state": ({}, {COV: "nan"}),
+    "a wrong-shaped R": ({}, {COV: np.zeros((1, 3, 3))}),
+    "a missing R": ({}, {COV: None}),
+    "a non-positive scale": ({}, {"learner_scale": np.zeros(1)}),
+    "ny = 10**6": ({"ny": 10**6}, {}),
+    "a negative count": ({"nu": -1}, {}),
+}
+
+
+@pytest.mark.parametrize("case", list(CRAFTED))
+def test_crafted_archives_are_refused_at_load(tmp_path, data, case):
     u, y = data
     unit = CNU(ny=2, nu=2, normalize=True)
     unit.fit(u, y, learner=RLS(lam=0.99))
@@ -175,24 +189,14 @@ def test_crafted_archives_are_refused_at_load(tmp_path, data):
 
     meta, arrays = load_archive(unit.save(tmp_path / "good.honu"))
     meta = {k: v for k, v in meta.items() if k not in ("format", "format_version")}
-    cov = "learner_unscaled_covariance"
-    cases = {
-        "scaling of the wrong shape": ({}, {"scaling_u_mean": np.zeros(3)}),
-        "zero std": ({}, {"scaling_y_std": np.zeros(1)}),
-        "NaN in the learner state": ({}, {cov: np.full_like(arrays[cov], np.nan)}),
-        "a wrong-shaped R": ({}, {cov: np.zeros((1, 3, 3))}),
-        "a missing R": ({}, {cov: None}),
-        "a non-positive scale": ({}, {"learner_scale": np.zeros(1)}),
-        "ny = 10**6": ({"ny": 10**6}, {}),
-        "a negative count": ({"nu": -1}, {}),
-    }
-    for label, (meta_change, array_change) in cases.items():
-        crafted = {**arrays, **array_change}
-        crafted = {k: v for k, v in crafted.items() if v is not None}
-        path = save_archive(tmp_path / "crafted.honu", {**meta, **meta_change}, crafted)
-        with pytest.raises(ValueError, match="is a damaged unit file"):
-            HONU.load(path)
-        assert label
+    meta_change, array_change = CRAFTED[case]
+    crafted = {**arrays, **array_change}
+    if isinstance(crafted.get(COV), str):
+        crafted[COV] = np.full_like(arrays[COV], np.nan)
+    crafted = {k: v for k, v in crafted.items() if v is not None}
+    path = save_archive(tmp_path / "crafted.honu", {**meta, **meta_change}, crafted)
+    with pytest.raises(ValueError, match="is a damaged unit file"):
+        HONU.load(path)
 
 
 def test_saved_files_get_the_usual_permissions(tmp_path, data):
