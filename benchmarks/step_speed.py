@@ -99,16 +99,25 @@ def bench_identifier(n_steps: int = 3000) -> list[Row]:
     )
     user = per_step(nlms_user_loop(make(), actions, 6, 4, 0.5, output), n_steps)
     bare = per_step(_env_loop(make(), actions), n_steps)
-    rows = [_row("HonuIdentifier(Pendulum-v1) CNU(6,4)+NGD (us/step) / user's loop", ours, user,
-                 "<= 1.3")]
+    rows = [
+        _row(
+            "HonuIdentifier(Pendulum-v1) CNU(6,4)+NGD (us/step) / user's loop", ours, user, "<= 1.3"
+        )
+    ]
     rls_steps = n_steps // 3
     rls = per_step(
         _env_loop(HonuIdentifier(make(), CNU(6, 4), RLS(), outputs=[output]), actions[:rls_steps]),
         rls_steps,
     )
     alone = rls_update_alone(rls_steps)
-    rows.append(_row("  wrapper's cost with RLS (us/step over the bare step) / RLS update alone",
-                     rls - bare, alone, "<= 1.5"))
+    rows.append(
+        _row(
+            "  wrapper's cost with RLS (us/step over the bare step) / RLS update alone",
+            rls - bare,
+            alone,
+            "<= 1.5",
+        )
+    )
     return rows
 
 
@@ -158,8 +167,9 @@ def bench_ngd_update(n_steps: int = 3000, n_w: int = 286) -> list[Row]:
         for ck, tk in zip(c, t, strict=True):
             f.adapt(tk, ck)
 
-    rows.append(_row("  NGD update (us) / padasip FilterNLMS", us, per_step(pa, n_steps, 3),
-                     "<= 1.5"))
+    rows.append(
+        _row("  NGD update (us) / padasip FilterNLMS", us, per_step(pa, n_steps, 3), "<= 1.5")
+    )
     return rows
 
 
@@ -189,8 +199,9 @@ def bench_free_run(n_steps: int = 4000) -> list[Row]:
 
     ours = best_time(lambda: unit.simulate(u, y0)) / n_steps * 1e6
     ref = best_time(numpy_loop) / n_steps * 1e6
-    return [_row("free run, dynamic CNU(6,4), 4000 steps (us/step) / numpy loop", ours, ref,
-                 "<= 1.2")]
+    return [
+        _row("free run, dynamic CNU(6,4), 4000 steps (us/step) / numpy loop", ours, ref, "<= 1.2")
+    ]
 
 
 def bench_vector_identifier(num_envs: int = 256, n_steps: int = 50) -> list[Row]:
@@ -199,7 +210,9 @@ def bench_vector_identifier(num_envs: int = 256, n_steps: int = 50) -> list[Row]
     rng = np.random.default_rng(5)
     actions = rng.uniform(-2, 2, (n_steps, num_envs, 1))
     make = lambda: gymnasium.make_vec(  # noqa: E731
-        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+        env_id,
+        num_envs=num_envs,
+        vectorization_mode="vector_entry_point",
         max_episode_steps=None,
     )
     rows = []
@@ -209,10 +222,17 @@ def bench_vector_identifier(num_envs: int = 256, n_steps: int = 50) -> list[Row]
         wrapped = VectorHonuIdentifier(make(), CNU(2, 2), NGD(), shared=shared)
         us = per_step(_env_loop(wrapped, actions), n_steps * num_envs, 3)
         kind = "shared unit" if shared else "per-env units"
-        rows.append(_row(f"VectorHonuIdentifier x{num_envs}, {kind} (us/sub-env step) / "
-                         "batched numpy NLMS", us, user, "<= 1.5 and <= 1.5 us"))
-    rows.append(_row(f"  bare make_vec x{num_envs} step (us/sub-env step) / batched NLMS",
-                     bare, user, ""))
+        rows.append(
+            _row(
+                f"VectorHonuIdentifier x{num_envs}, {kind} (us/sub-env step) / batched numpy NLMS",
+                us,
+                user,
+                "<= 1.5 and <= 1.5 us",
+            )
+        )
+    rows.append(
+        _row(f"  bare make_vec x{num_envs} step (us/sub-env step) / batched NLMS", bare, user, "")
+    )
     return rows
 
 
@@ -248,7 +268,8 @@ def batched_nlms_loop(env, actions, ny: int, nu: int, mu: float) -> Callable:
 def bench_vector_reset(num_envs: int = 65_536) -> list[Row]:
     """``make_vec(...).reset(seed=0)`` of 65,536 pendulums against CartPoleVectorEnv's."""
     ours = gymnasium.make_vec(
-        "honu_gym/TorsionalPendulum-v0", num_envs=num_envs,
+        "honu_gym/TorsionalPendulum-v0",
+        num_envs=num_envs,
         vectorization_mode="vector_entry_point",
     )
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv

@@ -79,3 +79,54 @@ def integrate(
         k4 = f(ti + h, x + h * k3, u, params)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
+
+
+def integrate_second_order(
+    acceleration: Callable[[Any, Any], Any],
+    q: Any,
+    v: Any,
+    dt: float,
+    substeps: int = 1,
+    method: str = "rk4",
+) -> tuple[Any, Any]:
+    """:func:`integrate` for ``q'' = acceleration(q, q')`` on floats or on arrays alike.
+
+    The state ``x = [q, v]`` with ``x' = [v, acceleration(q, v)]``; the stages and the
+    sums are those of :func:`integrate`, written per component, so one plant (Python
+    floats, ``math.sin``) and a batch (arrays, ``np.sin``) run the same operations in the
+    same order and give the same bits. One plant costs 3.7 us for RK4 x 4 this way
+    against 106 us through arrays of one (a per-component loop over lists: 11.7 us).
+
+    Parameters
+    ----------
+    acceleration : callable
+        ``(q, v) -> q''`` with the input held (a closure over it).
+    q, v : float or ndarray (B,)
+        Position and velocity at the start of the period.
+    dt, substeps, method
+        As :func:`integrate`.
+
+    Returns
+    -------
+    tuple
+        ``(q, v)`` at the end of the period.
+    """
+    h = dt / substeps
+    half = 0.5 * h
+    sixth = h / 6.0
+    for _ in range(substeps):
+        if method == "euler":
+            q, v = q + h * v, v + h * acceleration(q, v)
+            continue
+        a1 = acceleration(q, v)
+        q2, v2 = q + half * v, v + half * a1
+        a2 = acceleration(q2, v2)
+        q3, v3 = q + half * v2, v + half * a2
+        a3 = acceleration(q3, v3)
+        q4, v4 = q + h * v3, v + h * a3
+        a4 = acceleration(q4, v4)
+        q, v = (
+            q + sixth * (v + 2.0 * v2 + 2.0 * v3 + v4),
+            v + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        )
+    return q, v

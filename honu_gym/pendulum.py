@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from honu_gym.core import Plant, PlantEnv, check_positive, params_with_overrides, vector_entry_point
-from honu_gym.integrators import check_integrator, integrate
+from honu_gym.integrators import check_integrator, integrate_second_order
 from honu_gym.rendering import draw_chain
 
 
@@ -67,8 +68,17 @@ def pendulum_dynamics(t: np.ndarray, x: np.ndarray, u: np.ndarray, p: PendulumPa
     """
     dxdt = np.empty_like(x)
     dxdt[:, 0] = x[:, 1]
-    dxdt[:, 1] = (u[:, 0] - p.mgl * np.sin(x[:, 0]) - p.fd * x[:, 1]) / p.J
+    dxdt[:, 1] = pendulum_acceleration(x[:, 0], x[:, 1], u[:, 0], p)
     return dxdt
+
+
+def pendulum_acceleration(theta, omega, torque, p: PendulumParams, sin=np.sin):
+    """``omega' = (u - m g l sin(theta) - fd omega) / J`` (eq 18) on floats or arrays.
+
+    One plant passes floats and ``math.sin``, a batch arrays and ``np.sin`` (the two
+    agree to the bit on float64).
+    """
+    return (torque - p.mgl * sin(theta) - p.fd * omega) / p.J
 
 
 def p_controlled_dynamics(t: np.ndarray, x: np.ndarray, u: np.ndarray, p: tuple):
@@ -80,6 +90,21 @@ def p_controlled_dynamics(t: np.ndarray, x: np.ndarray, u: np.ndarray, p: tuple)
     params, kp = p
     torque = kp * (u[:, :1] - x[:, :1])
     return pendulum_dynamics(t, x, torque, params)
+
+
+def _one_or_batch(x: np.ndarray) -> tuple[bool, Any, Any]:
+    """Whether ``x`` (B, 2) is one plant, and its angle and velocity as floats or columns.
+
+    One plant steps on Python floats: arithmetic on arrays of one costs 10x more.
+    """
+    if x.shape[0] == 1:
+        theta, omega = x[0].tolist()
+        return True, theta, omega
+    return False, x[:, 0], x[:, 1]
+
+
+def _stack(one: bool, theta, omega) -> np.ndarray:
+    return np.array([[theta, omega]]) if one else np.stack((theta, omega), axis=1)
 
 
 def pendulum_energy(x: np.ndarray, p: PendulumParams) -> np.ndarray:
@@ -145,8 +170,19 @@ class TorsionalPendulum(Plant):
 
     def transition(self, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Integrate eq 18 over one period with the torque held."""
-        return integrate(
-            pendulum_dynamics, t, x, u, self.params, self.dt, self.substeps, self.integrator
+        one, theta, omega = _one_or_batch(x)
+        torque, sin = (float(u[0, 0]), math.sin) if one else (u[:, 0], np.sin)
+        p = self.params
+        return _stack(
+            one,
+            *integrate_second_order(
+                lambda q, v: pendulum_acceleration(q, v, torque, p, sin),
+                theta,
+                omega,
+                self.dt,
+                self.substeps,
+                self.integrator,
+            ),
         )
 
     def output(self, x: np.ndarray) -> np.ndarray:
@@ -155,8 +191,11 @@ class TorsionalPendulum(Plant):
 
     def reward(self, x: np.ndarray, u: np.ndarray, task: np.ndarray) -> np.ndarray:
         """Swing-up reward ``-(wrap(theta - pi)^2 + 0.1 omega^2 + 0.001 u^2)``."""
-        err = angle_normalize(x[:, 0] - np.pi)
-        return -(err**2 + 0.1 * x[:, 1] ** 2 + 0.001 * u[:, 0] ** 2)
+        one, theta, omega = _one_or_batch(x)
+        torque = float(u[0, 0]) if one else u[:, 0]
+        err = angle_normalize(theta - np.pi)
+        # products, not ** 2: a float's pow may differ from numpy's square in the last bit
+        return np.reshape(-(err * err + 0.1 * (omega * omega) + 0.001 * (torque * torque)), -1)
 
     def render_frame(self, x: np.ndarray, task: np.ndarray) -> np.ndarray:
         """Draw the pendulum; the upright target in grey."""
@@ -215,20 +254,28 @@ class PControlledPendulum(TorsionalPendulum):
 
     def transition(self, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Integrate the closed loop over one period with theta_d held."""
-        return integrate(
-            p_controlled_dynamics,
-            t,
-            x,
-            u,
-            (self.params, self.kp),
-            self.dt,
-            self.substeps,
-            self.integrator,
+        one, theta, omega = _one_or_batch(x)
+        ref, sin = (float(u[0, 0]), math.sin) if one else (u[:, 0], np.sin)
+        p, kp = self.params, self.kp
+        return _stack(
+            one,
+            *integrate_second_order(
+                # torque kp (theta_d - theta), eq 19
+                lambda q, v: pendulum_acceleration(q, v, kp * (ref - q), p, sin),
+                theta,
+                omega,
+                self.dt,
+                self.substeps,
+                self.integrator,
+            ),
         )
 
     def reward(self, x: np.ndarray, u: np.ndarray, task: np.ndarray) -> np.ndarray:
         """Tracking reward ``-((theta - theta_ref)^2 + 0.1 omega^2)``."""
-        return -((x[:, 0] - task[:, 0]) ** 2 + 0.1 * x[:, 1] ** 2)
+        one, theta, omega = _one_or_batch(x)
+        ref = float(task[0, 0]) if one else task[:, 0]
+        err = theta - ref
+        return np.reshape(-(err * err + 0.1 * (omega * omega)), -1)
 
     def render_frame(self, x: np.ndarray, task: np.ndarray) -> np.ndarray:
         """Draw the pendulum; the set point in grey."""

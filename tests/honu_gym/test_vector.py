@@ -73,3 +73,24 @@ def test_vector_rendering_gives_one_frame_per_plant():
     vec.reset(seed=0)
     frames = vec.render()
     assert len(frames) == 2 and frames[0].dtype == np.uint8
+
+
+@pytest.mark.parametrize("integrator, substeps", [("rk4", 1), ("euler", 3)])
+@pytest.mark.parametrize(
+    "env_id", ["honu_gym/TorsionalPendulum-v0", "honu_gym/PControlledPendulum-v0"]
+)
+def test_one_pendulum_on_floats_equals_the_batch_to_the_bit(env_id, integrator, substeps):
+    # one plant steps on Python floats, a batch on arrays: the same bits, swings over the top
+    kwargs = {"integrator": integrator, "substeps": substeps, "initial_spread": 3.0}
+    vec = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+    singles = [gymnasium.make(env_id, **kwargs) for _ in range(3)]
+    vec.reset(seed=3)
+    for i, env in enumerate(singles):
+        env.reset(seed=3 + i)
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        actions = rng.uniform(vec.single_action_space.low, vec.single_action_space.high, (3, 1))
+        obs_v, rew_v, *_ = vec.step(actions)
+        results = [env.step(a) for env, a in zip(singles, actions, strict=True)]
+        np.testing.assert_array_equal(obs_v, np.stack([r[0] for r in results]))
+        np.testing.assert_array_equal(rew_v, [r[1] for r in results])
