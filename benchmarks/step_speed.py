@@ -277,7 +277,17 @@ def bench_vector_reset(num_envs: int = 65_536) -> list[Row]:
     theirs = CartPoleVectorEnv(num_envs=num_envs)
     us = best_time(lambda: ours.reset(seed=0), 3) * 1e3
     ref = best_time(lambda: theirs.reset(seed=0), 3) * 1e3
-    return [_row(f"make_vec x{num_envs} reset (ms) / CartPoleVectorEnv reset", us, ref, "")]
+    drawn = gymnasium.make_vec(
+        "honu_gym/TorsionalPendulum-v0",
+        num_envs=num_envs,
+        vectorization_mode="vector_entry_point",
+        initial_spread=0.1,
+    )
+    random = best_time(lambda: drawn.reset(seed=0), 1) * 1e3
+    return [
+        _row(f"make_vec x{num_envs} reset (ms) / CartPoleVectorEnv reset", us, ref, ""),
+        _row("  the same with random starts (a generator per plant) / CartPole", random, ref, ""),
+    ]
 
 
 BENCHES = (

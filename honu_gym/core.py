@@ -64,6 +64,15 @@ class Plant:
         """Draw the starting state of one plant, shape (nx,)."""
         raise NotImplementedError
 
+    @property
+    def random_start(self) -> bool:
+        """Whether :meth:`initial_state` draws from its generator.
+
+        False: it returns the same state and never touches the generator, so a vector of
+        plants starts (and autoresets) without making one generator per plant.
+        """
+        return True
+
     def task(self, options: dict[str, Any]) -> np.ndarray:
         """Return the task vector (reference or target) of one plant, shape (nk,)."""
         return np.zeros(0)
@@ -399,7 +408,10 @@ class PlantVectorEnv(VectorEnv):
     """N plants of one type stepped in one numpy call (``vector_entry_point``).
 
     Sub-environment i is seeded with ``seed + i`` and draws from its own generator, so the
-    results equal N :class:`PlantEnv` seeded alike (as ``SyncVectorEnv`` seeds them).
+    results equal N :class:`PlantEnv` seeded alike (as ``SyncVectorEnv`` seeds them). A
+    generator is made when first needed (a random start, measurement noise): a plant
+    with a fixed start (:attr:`Plant.random_start` False) resets and autoresets as one
+    broadcast, 65,536 plants in about 4 ms.
     Episodes end by ``max_episode_steps``; autoreset is ``NEXT_STEP``.
 
     Parameters
@@ -448,16 +460,36 @@ class PlantVectorEnv(VectorEnv):
         self.single_observation_space = self._stepper.observation_space
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
+        # made when first needed (a random start, noise): 8.5 us each, 0.56 s for 65,536
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._seeds: list[int | None] = [None] * self.num_envs  # for the generators to come
         self._x: np.ndarray | None = None
         self._t = np.zeros(self.num_envs)
         self._task = np.zeros((self.num_envs, 0))
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._done = np.zeros(self.num_envs, dtype=bool)
+        self._default_start = self._stepper.check_options(None)  # an autoreset's
 
-    def _reset_one(self, i: int, options: dict[str, Any] | None) -> None:
-        x0, task = self._stepper.start(self._rngs[i], self._stepper.check_options(options))
-        self._x[i], self._task[i], self._t[i], self._steps[i] = x0, task, 0.0, 0
+    def _rng(self, i: int) -> np.random.Generator:
+        """Sub-environment i's generator, made from its seed when first needed."""
+        rng = self._rngs[i]
+        if rng is None:
+            rng = self._rngs[i] = np.random.default_rng(self._seeds[i])
+        return rng
+
+    def _noise_rngs(self) -> list[np.random.Generator]:
+        return [self._rng(i) for i in range(self.num_envs)] if self._stepper.noisy else []
+
+    def _start(self, idx: np.ndarray, checked: tuple) -> None:
+        """Start the plants ``idx``: one draw each for a random start, else one broadcast."""
+        if self.plant.random_start and checked[0] is None:
+            starts = [self._stepper.start(self._rng(i), checked) for i in idx]
+            self._x[idx] = np.stack([x0 for x0, _ in starts])
+            self._task[idx] = np.stack([task for _, task in starts])
+        else:
+            x0, task = self._stepper.start(None, checked)
+            self._x[idx], self._task[idx] = x0, task
+        self._t[idx], self._steps[idx] = 0.0, 0
 
     def reset(self, *, seed: int | list[int | None] | None = None, options=None):
         """Reset every plant; an int ``seed`` seeds plant i with ``seed + i``.
@@ -479,22 +511,25 @@ class PlantVectorEnv(VectorEnv):
                 f"seed must be an int, None or a list of {self.num_envs} ints or None, got {seed!r}"
             )
         if isinstance(seed, (int, np.integer)):
-            seeds: list[int | None] = [int(seed) + i for i in range(self.num_envs)]
+            seeds: list[int | None] = list(range(int(seed), int(seed) + self.num_envs))
         elif seed is None:
             seeds = [None] * self.num_envs
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed list must have {self.num_envs} entries, got {len(seeds)}")
-        for i, s in enumerate(seeds):
-            if s is not None or self._x is None:
-                self._rngs[i] = np.random.default_rng(s)
-        starts = [self._stepper.start(rng, checked) for rng in self._rngs]
-        self._x = np.stack([x0 for x0, _ in starts])
-        self._task = np.stack([task for _, task in starts])
-        self._t[:], self._steps[:] = 0.0, 0
+        if isinstance(seed, (int, np.integer)) or self._x is None:  # every generator anew
+            self._rngs, self._seeds = [None] * self.num_envs, seeds
+        else:
+            for i, s in enumerate(seeds):
+                if s is not None:
+                    self._rngs[i], self._seeds[i] = None, s
+        if self._x is None:
+            self._x = np.empty((self.num_envs, len(self.plant.state_names)))
+            self._task = np.empty((self.num_envs, checked[1].size))
+        self._start(np.arange(self.num_envs), checked)
         self._done[:] = False
-        obs = self._stepper.observation(self._x, self._rngs)
+        obs = self._stepper.observation(self._x, self._noise_rngs())
         return obs, self._info()
 
     def step(self, actions: Any):
@@ -506,8 +541,8 @@ class PlantVectorEnv(VectorEnv):
         reward = self.plant.reward(x_next, u, self._task).astype(np.float64)
         self._x, self._t = x_next, self._t + self.plant.dt
         self._steps += 1
-        for i in np.flatnonzero(self._done):
-            self._reset_one(i, None)
+        if self._done.any():
+            self._start(np.flatnonzero(self._done), self._default_start)
         reward[self._done] = 0.0
         terminated = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is None:
@@ -516,7 +551,7 @@ class PlantVectorEnv(VectorEnv):
             truncated = self._steps >= self.max_episode_steps
         truncated[self._done] = False
         self._done = truncated.copy()
-        obs = self._stepper.observation(self._x, self._rngs)
+        obs = self._stepper.observation(self._x, self._noise_rngs())
         return obs, reward, terminated, truncated, self._info()
 
     def _info(self) -> dict[str, Any]:

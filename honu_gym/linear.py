@@ -110,6 +110,11 @@ class LinearPlant(Plant):
         """At rest: the state of a constant input u0."""
         return np.zeros(self.a.shape[0])
 
+    @property
+    def random_start(self) -> bool:
+        """Always False: the plant starts at rest."""
+        return False
+
     def task(self, options: dict[str, Any]) -> np.ndarray:
         """The set point: ``options["reference"]`` or the constructor's."""
         return self._check_reference(options.get("reference", self.reference))

@@ -258,7 +258,14 @@ class PlanarManipulator(Plant):
 
     def initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """At rest hanging down, plus uniform noise of +-initial_spread on every entry."""
+        if not self.random_start:
+            return np.zeros(4)
         return rng.uniform(-self.initial_spread, self.initial_spread, size=4)
+
+    @property
+    def random_start(self) -> bool:
+        """Whether the start is drawn (``initial_spread > 0``)."""
+        return self.initial_spread > 0
 
     def task(self, options: dict[str, Any]) -> np.ndarray:
         """Target joint angles: ``options["target"]`` or the constructor's."""

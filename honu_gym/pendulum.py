@@ -166,7 +166,14 @@ class TorsionalPendulum(Plant):
 
     def initial_state(self, rng: np.random.Generator) -> np.ndarray:
         """At rest hanging down, plus uniform noise of +-initial_spread on both entries."""
+        if not self.random_start:
+            return np.zeros(2)
         return rng.uniform(-self.initial_spread, self.initial_spread, size=2)
+
+    @property
+    def random_start(self) -> bool:
+        """Whether the start is drawn (``initial_spread > 0``)."""
+        return self.initial_spread > 0
 
     def transition(self, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Integrate eq 18 over one period with the torque held."""

@@ -34,9 +34,17 @@ def test_vector_entry_point_equals_single_envs(env_id):
         np.testing.assert_array_equal(info_v["state"], np.stack([r[4]["state"] for r in results]))
 
 
-def test_vector_autoreset_next_step_matches_sync_vector_env():
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"initial_spread": 0.2, "noise_std": 0.01},  # a generator per plant from the start
+        {"noise_std": 0.01},  # a fixed start: generators made when the noise needs them
+        {},  # no generator at all: the reset and autoresets are broadcasts
+    ],
+)
+def test_vector_autoreset_next_step_matches_sync_vector_env(kwargs):
     env_id = "honu_gym/TorsionalPendulum-v0"
-    kwargs = {"initial_spread": 0.2, "noise_std": 0.01, "max_episode_steps": 5}
+    kwargs = {**kwargs, "max_episode_steps": 5}
     vec = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
     sync = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="sync", **kwargs)
     np.testing.assert_allclose(vec.reset(seed=1)[0], sync.reset(seed=1)[0], rtol=1e-13)
@@ -45,6 +53,11 @@ def test_vector_autoreset_next_step_matches_sync_vector_env():
         out_v, out_s = vec.step(a), sync.step(a)
         for x, y in zip(out_v[:4], out_s[:4], strict=True):
             np.testing.assert_allclose(x, y, rtol=1e-13, atol=1e-13)
+    vec.reset()  # seed None: the generators go on
+    sync.reset()
+    for k in range(3):
+        a = np.full((3, 1), np.cos(k))
+        np.testing.assert_allclose(vec.step(a)[0], sync.step(a)[0], rtol=1e-13, atol=1e-13)
     assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
 
 
