@@ -84,21 +84,23 @@ class OnlineLearner:
         # one; an overflow gives inf or NaN, which the checks below refuse
         dw, next_state = self._increment(C, e)
         w_new = W + dw
-        if len(e) == 1:  # the common single-output unit: scalar arithmetic is cheaper
-            size = abs(e[0])
-            e_post = abs(e[0] - dw[0] @ C[0])
+        if len(e) == 1:  # the common single-output unit: Python scalars are cheaper
+            e0 = e.item()
+            size = abs(e0)
+            # vdot flattens (one row) and conjugates dw: dw . c for real, conj(dw) . c else
+            e_post = abs(e0 - (np.vdot(dw, C) if dw.dtype.kind == "f" else dw[0] @ C[0]))
         else:
             size = float(np.max(np.abs(e)))
             e_post = float(np.max(np.abs(e - np.einsum("ij,ij->i", dw, C))))
         # |e_post| <= explode (|e| + mean |e|); a descent step (GD, NGD, RLS) must not
         # overshoot either: |e_post| <= |e|; and the weights stay finite and below 1e100
-        # (a finite sum below it means every weight is)
+        # (a sum below it means every weight is finite: NaN and inf fail the comparison)
         bound = size if self.descends else self.explode * (size + self.err_scale)
         ok = e_post <= bound * (1.0 + 1e-9) + 1e-12
-        total = w_new.sum()
+        total = w_new.sum().item()
         if size == size:  # not NaN
             self.err_scale += 0.01 * (size - self.err_scale)
-        if not (ok and abs(total) < 1e100 and np.isfinite(total)):
+        if not (ok and abs(total) < 1e100):
             self.n_refused += 1
             return W, False
         if callable(next_state):
@@ -159,6 +161,8 @@ class NGD(GD):
 
     def _increment(self, C, e):  # noqa: N803
         # dw = mu / (1 + ||c||^2) e conj(c)
+        if len(e) == 1 and C.dtype.kind == "f":  # one real output: floats (3x cheaper)
+            return C * (self.mu * e.item() / (1.0 + np.vdot(C, C))), self.state
         cc = _conj(C)
         norm2 = np.einsum("ij,ij->i", C, cc).real
         return (self.mu / (1.0 + norm2) * e)[:, None] * cc, self.state

@@ -12,6 +12,7 @@ the model's public step API only: any model that speaks the protocol works.
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import numpy as np
@@ -35,8 +36,8 @@ class _Score:
         """Add one error and output; return the current NRMSE (the worst channel)."""
         self.count += 1
         a = max(1.0 / self.count, 1.0 / self.window)
-        if np.size(e) == 1:  # one channel: the same sums on floats (18 -> 3 us a step)
-            return self._add_one(a, complex(np.ravel(e)[0]), complex(np.ravel(y)[0]))
+        if e.size == 1:  # one channel: the same sums on floats (18 -> 1 us a step)
+            return self._add_one(a, e.item(), np.asarray(y).item())
         e2, y = np.abs(e) ** 2, np.asarray(y)
         if self.count == 1:
             self.e2 = e2.astype(float)
@@ -51,7 +52,7 @@ class _Score:
         return float(np.max(np.sqrt(self.e2) / np.where(std > 0, std, 1.0)))
 
     def _add_one(self, a: float, e: complex, y: complex) -> float:
-        """:meth:`add` of one channel, in Python floats (its errors and outputs complex)."""
+        """:meth:`add` of one channel, in Python floats (or complex numbers)."""
         if self.count == 1:
             self.e2, self.mean, self.var = abs(e) ** 2, y, 0.0
         else:
@@ -186,14 +187,17 @@ class OnlineIdentification:
                         info["novelty"] = detector.update(w_new - weights)
                         info["novel"] = detector.is_novel
                     model.parameters = w_new
-        error = np.asarray(y) - prediction
-        info.update(
-            prediction=prediction,
-            error=error,
-            nrmse=self.scores[k].add(error, y),
-            n_updates=0 if learner is None else learner.n_updates,
+        error = y - prediction
+        info["prediction"] = prediction
+        info["error"] = error
+        info["nrmse"] = self.scores[k].add(error, y)
+        info["n_updates"] = 0 if learner is None else learner.n_updates
+        finite = (
+            math.isfinite(abs(prediction.item()))  # one output: a float test (1.5 -> 0.1 us)
+            if prediction.size == 1
+            else bool(np.isfinite(prediction).all())
         )
-        info["diverged"] = info["refused"] or not bool(np.all(np.isfinite(prediction)))
+        info["diverged"] = info["refused"] or not finite
         if self.mode == "static":  # dynamic: the model's own prediction stays in its state
             model.observe(state, y)
         return info

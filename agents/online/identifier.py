@@ -45,9 +45,15 @@ class Channels:
         self.obs_inputs = _indices("obs_inputs", obs_inputs, n_obs, False)
         if self.outputs.size == 0 or self.inputs.size + self.obs_inputs.size == 0:
             raise ValueError("the identifier needs at least one output and one input entry")
+        # the common case, every action entry and no observation one: the action as it is
+        self._action_only = self.obs_inputs.size == 0 and np.array_equal(
+            self.inputs, np.arange(n_act)
+        )
 
     def u(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """The unit's input: chosen action entries, then chosen observation entries."""
+        if self._action_only:
+            return np.asarray(action, float).reshape(-1)
         return np.concatenate(
             [
                 np.asarray(action, float).reshape(-1)[self.inputs],

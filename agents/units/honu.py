@@ -397,11 +397,12 @@ class HONU:
         None while the history is shorter than the lags (the state is then only fed).
         """
         lags = self._lags  # the per-step path: no property calls
-        state.push_u(self._scale_u(np.asarray(u, dtype=self.dtype).reshape(lags.n_in)))
+        u = np.asarray(u, dtype=self.dtype)
+        state.push_u(u if self.scaling is None else self._scale_u(u.reshape(lags.n_in)))
         if state.n_y < lags.ny or state.n_u < lags.nu:
             state.pending = None
             return None
-        x = lags.fill(np.empty(lags.n, dtype=self.dtype), state.y_buf, state.u_buf)
+        x = state.x.copy()  # the state's x moves on with the prediction; adaptation needs it
         weights = self._weights
         yhat, direct = self.basis.step(x, weights)
         state.pending = (x, weights, yhat, direct)
@@ -411,7 +412,9 @@ class HONU:
 
     def observe(self, state: StepState, y: Any) -> None:
         """The measured ``y`` replaces the last prediction in the history (or extends it)."""
-        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self._lags.n_out))
+        z = np.asarray(y, dtype=self.dtype)
+        if self.scaling is not None:
+            z = self._scale_y(z.reshape(self._lags.n_out))
         if state.provisional:
             state.y_buf[0] = z
             state.provisional = False
@@ -429,7 +432,9 @@ class HONU:
         x, weights_then, yhat, direct = state.pending
         if self._weights is not weights_then:
             yhat, direct = self.basis.step(x, self._weights)
-        z = self._scale_y(np.asarray(y, dtype=self.dtype).reshape(self._lags.n_out))
+        z = np.asarray(y, dtype=self.dtype)
+        if self.scaling is not None:
+            z = self._scale_y(z.reshape(self._lags.n_out))
         return direct, z - yhat
 
     # -- persistence -------------------------------------------------------------------

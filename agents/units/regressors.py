@@ -183,13 +183,27 @@ class Lags:
 
 
 class StepState:
-    """History of one free run, newest first: ``y_buf[0] = y_k``, ``u_buf[0] = u_k``."""
+    """History of one free run, newest first: ``y_buf[0] = y_k``, ``u_buf[0] = u_k``.
 
-    __slots__ = ("y_buf", "u_buf", "n_y", "n_u", "pending", "provisional")
+    The buffers are views into the regressor ``x`` (:meth:`Lags.fill`'s layout), so a
+    push updates ``x`` in place and a step reads it with no copy (a buffer of an absent
+    lag, ny or nu = 0, is a row of its own).
+    """
+
+    __slots__ = ("x", "y_buf", "u_buf", "n_y", "n_u", "pending", "provisional")
 
     def __init__(self, lags: Lags, dtype: type) -> None:
-        self.y_buf = np.zeros((max(lags.ny, 1), lags.n_out), dtype=dtype)
-        self.u_buf = np.zeros((max(lags.nu, 1), lags.n_in), dtype=dtype)
+        self.x = np.zeros(lags.n, dtype=dtype)
+        self.x[0] = 1.0
+        y_end = lags.y_slice.stop
+        if lags.ny:
+            self.y_buf = self.x[1:y_end].reshape(lags.ny, lags.n_out)
+        else:
+            self.y_buf = np.zeros((1, lags.n_out), dtype=dtype)
+        if lags.nu:
+            self.u_buf = self.x[y_end:].reshape(lags.nu, lags.n_in)
+        else:
+            self.u_buf = np.zeros((1, lags.n_in), dtype=dtype)
         self.n_y = self.n_u = 0
         self.pending: tuple | None = None  # the last step's regressor, weights, output, dy/dW
         self.provisional = False  # whether y_buf[0] is a prediction awaiting its measurement
