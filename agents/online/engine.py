@@ -53,13 +53,16 @@ class _Score:
 
     def _add_one(self, a: float, e: complex, y: complex) -> float:
         """:meth:`add` of one channel, in Python floats (or complex numbers)."""
+        m = abs(e)
+        e2 = m * m  # a product overflows to inf; a float's ** 2 raises OverflowError
         if self.count == 1:
-            self.e2, self.mean, self.var = abs(e) ** 2, y, 0.0
+            self.e2, self.mean, self.var = e2, y, 0.0
         else:
-            self.e2 = (1 - a) * self.e2 + a * abs(e) ** 2
+            self.e2 = (1 - a) * self.e2 + a * e2
             delta = y - self.mean
             self.mean = self.mean + a * delta
-            self.var = (1 - a) * (self.var + a * abs(delta) ** 2)
+            d = abs(delta)
+            self.var = (1 - a) * (self.var + a * (d * d))
         std = self.var**0.5
         return self.e2**0.5 / (std if std > 0 else 1.0)
 

@@ -15,7 +15,9 @@ from gymnasium import spaces
 
 from agents.core.protocol import Model, check_model
 from agents.learners.online import OnlineLearner
-from agents.online.engine import OnlineIdentification
+from agents.core.checks import check_choice
+from agents.online.batched import BatchedIdentification, can_batch
+from agents.online.engine import MODES, OnlineIdentification
 from agents.online.novelty import LearningEntropy
 
 
@@ -181,8 +183,16 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
     ``shared=True`` adapts one unit on every sub-environment's steps; ``shared=False``
     gives each its own copy (``units[i]``), identical to a single identifier on it. The
     step after a sub-environment ended is its autoreset step (``NEXT_STEP``): it restarts
-    that history instead of adapting. ``info["identifier"]`` holds one entry per
-    sub-environment in lists.
+    that history instead of adapting. ``info["identifier"]`` is a dict of arrays with one
+    row per sub-environment (the keys of :class:`HonuIdentifier`'s; ``prediction``,
+    ``error`` and ``nrmse`` NaN where not ``ready``).
+
+    A HONU with real weights under GD, NGD, RLS or Adam (and no novelty detector) runs
+    batched (:mod:`agents.online.batched`): one numpy computation per step for all
+    sub-environments, per-environment weights as one stack; a shared unit under GD or
+    NGD then takes the mean of the sub-environments' increments each step. Other models
+    and learners step each sub-environment in turn (a shared unit then adapts on one
+    after the other).
 
     Parameters
     ----------
@@ -225,21 +235,44 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
             env.single_observation_space, env.single_action_space, outputs, inputs, obs_inputs
         )
         prepare(unit, self.channels)
-        self.engine = OnlineIdentification(unit, learner, env.num_envs, shared, mode, novelty)
-        self.engine.learning = learning
+        check_choice("mode", mode, MODES)
+        if can_batch(unit, learner, shared, novelty):
+            self.batched = BatchedIdentification(unit, learner, env.num_envs, shared, mode)
+            self.engine = None
+        else:
+            self.batched = None
+            self.engine = OnlineIdentification(unit, learner, env.num_envs, shared, mode, novelty)
+        self.learning = learning
         self._obs: np.ndarray | None = None
         self._ended = np.zeros(env.num_envs, dtype=bool)
 
     @property
+    def learning(self) -> bool:
+        """Whether steps adapt the units."""
+        return (self.batched or self.engine).learning
+
+    @learning.setter
+    def learning(self, value: bool) -> None:
+        (self.batched or self.engine).learning = bool(value)
+
+    @property
     def units(self) -> list[Model]:
         """The unit of each sub-environment (the same object when shared)."""
+        if self.batched is not None:
+            self.batched.sync_learners()  # the learners' counters and states, as saved
+            units = self.batched.units
+            return units * self.num_envs if self.batched.shared else list(units)
         return [self.engine.unit_of(i) for i in range(self.num_envs)]
 
     def reset(self, *, seed=None, options=None):
         """Reset every sub-environment and its history."""
         obs, info = self.env.reset(seed=seed, options=options)
-        for i in range(self.num_envs):
-            self.engine.reset_stream(i, self.channels.y(obs[i]))
+        if self.batched is not None:
+            y = np.asarray(obs, float).reshape(self.num_envs, -1)[:, self.channels.outputs]
+            self.batched.restart(np.ones(self.num_envs, dtype=bool), y)
+        else:
+            for i in range(self.num_envs):
+                self.engine.reset_stream(i, self.channels.y(obs[i]))
         self._obs, self._ended[:] = obs, False
         return obs, info
 
@@ -248,6 +281,8 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         obs, rewards, terminated, truncated, infos = self.env.step(actions)  # may refuse
+        if self.batched is not None:
+            return self._step_batched(actions, obs, rewards, terminated, truncated, infos)
         for i in range(self.num_envs):
             if not self._ended[i]:
                 self.engine.predict(i, self.channels.u(actions[i], self._obs[i]))
@@ -272,5 +307,45 @@ class VectorHonuIdentifier(gym.vector.VectorWrapper):
         self._ended = np.logical_or(terminated, truncated)
         self._obs = obs
         infos = dict(infos)
-        infos["identifier"] = records
+        infos["identifier"] = _as_arrays(records, self.channels.outputs.size)
         return obs, rewards, terminated, truncated, infos
+
+    def _step_batched(self, actions, obs, rewards, terminated, truncated, infos):
+        n, ch = self.num_envs, self.channels
+        active = ~self._ended
+        a = np.asarray(actions, float).reshape(n, -1)[:, ch.inputs]
+        if ch.obs_inputs.size:
+            previous = np.asarray(self._obs, float).reshape(n, -1)[:, ch.obs_inputs]
+            a = np.concatenate([a, previous], axis=1)
+        y = np.asarray(obs, float).reshape(n, -1)[:, ch.outputs]
+        self.batched.predict(a, active)
+        record = self.batched.observe(y, active)
+        if self._ended.any():  # these steps were the sub-environments' resets
+            self.batched.restart(self._ended, y)
+        self._ended = np.logical_or(terminated, truncated)
+        self._obs = obs
+        infos = dict(infos)
+        infos["identifier"] = record
+        return obs, rewards, terminated, truncated, infos
+
+
+def _as_arrays(records: list[dict[str, Any]], n_out: int) -> dict[str, np.ndarray]:
+    """The per-sub-environment records as one dict of arrays (NaN where not ready)."""
+    blank = np.full(n_out, np.nan)
+
+    def column(key, default):
+        return np.array([default if r.get(key) is None else r[key] for r in records])
+
+    return {
+        "ready": column("ready", False).astype(bool),
+        "prediction": np.array(
+            [blank if r["prediction"] is None else r["prediction"] for r in records]
+        ),
+        "error": np.array([blank if r["error"] is None else r["error"] for r in records]),
+        "nrmse": column("nrmse", np.nan).astype(float),
+        "n_updates": column("n_updates", 0).astype(np.int64),
+        "refused": column("refused", False).astype(bool),
+        "diverged": column("diverged", False).astype(bool),
+        "novelty": column("novelty", 0.0).astype(float),
+        "novel": column("novel", False).astype(bool),
+    }

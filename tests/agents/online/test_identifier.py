@@ -4,8 +4,19 @@ import pytest
 from gymnasium import spaces
 
 import honu_gym
-from agents import CNU, LNU, NGD, RLS, HonuIdentifier, LearningEntropy, VectorHonuIdentifier
-from agents.units.polynomial import col_one
+from agents import (
+    CNU,
+    GD,
+    LNU,
+    NGD,
+    QNU,
+    RLS,
+    Adam,
+    HonuIdentifier,
+    LearningEntropy,
+    VectorHonuIdentifier,
+)
+from agents.units.polynomial import col, col_one
 
 
 class WhiteNoiseEnv(gymnasium.Env):
@@ -218,8 +229,9 @@ def test_vector_wrapper_adapts_a_mechanism_model_like_single_wrappers():
         records = vwrap.step(a[:, None])[-1]["identifier"]
         for i, s in enumerate(singles):
             info = s.step(a[i : i + 1])[-1]["identifier"]
+            assert records["ready"][i] == (info["prediction"] is not None)
             if info["prediction"] is not None:
-                np.testing.assert_allclose(records[i]["prediction"], info["prediction"], rtol=1e-12)
+                np.testing.assert_allclose(records["prediction"][i], info["prediction"], rtol=1e-12)
     assert all(s.engine.n_updates(0) > 0 for s in singles)
     for i, s in enumerate(singles):
         np.testing.assert_allclose(vwrap.units[i].parameters, s.unit.parameters, rtol=1e-12)
@@ -261,3 +273,97 @@ def test_a_vector_identifier_is_unchanged_by_a_rejected_step():
         return np.array([unit.weights for unit in env.units])
 
     np.testing.assert_array_equal(run(False), run(True))
+
+
+def _vector_and_singles(n, learner, mode, unit, **plant):
+    env_id = "honu_gym/TorsionalPendulum-v0"
+    vec = gymnasium.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **plant)
+    vwrap = VectorHonuIdentifier(vec, unit(), learner(), shared=False, mode=mode)
+    singles = [
+        HonuIdentifier(gymnasium.make(env_id, **plant), unit(), learner(), mode=mode)
+        for _ in range(n)
+    ]
+    return vwrap, singles
+
+
+@pytest.mark.parametrize(
+    "learner",
+    [lambda: GD(mu=0.02), lambda: RLS(lam=0.99), lambda: Adam(alpha=0.003), lambda: NGD(mu=0.3)],
+    ids=["GD", "RLS", "Adam", "NGD"],
+)
+@pytest.mark.parametrize("mode", ["static", "dynamic"])
+def test_batched_per_env_units_equal_single_identifiers(learner, mode):
+    # the batched engine (one stack of weights) against N loop identifiers, autoresets included
+    n = 3
+    # a free-running CNU from zero weights may diverge, and then rounding grows with it
+    unit = (lambda: CNU(ny=2, nu=2)) if mode == "static" else (lambda: LNU(ny=2, nu=2))
+    vwrap, singles = _vector_and_singles(
+        n, learner, mode, unit, initial_spread=0.3, max_episode_steps=40
+    )
+    assert vwrap.batched is not None
+    vwrap.reset(seed=2)
+    for i, s in enumerate(singles):
+        s.reset(seed=2 + i)
+    rng = np.random.default_rng(4)
+    ended = [False] * n
+    for _ in range(95):
+        actions = rng.uniform(-3, 3, (n, 1))
+        rec = vwrap.step(actions)[-1]["identifier"]
+        for i, s in enumerate(singles):
+            if ended[i]:
+                s.reset()
+                ended[i] = False
+                assert not rec["ready"][i]
+                continue
+            _, _, te, tr, info = s.step(actions[i])
+            ended[i] = te or tr
+            info = info["identifier"]
+            assert rec["ready"][i] == info["ready"]
+            if info["ready"]:
+                np.testing.assert_allclose(rec["prediction"][i], info["prediction"], rtol=1e-9)
+                np.testing.assert_allclose(rec["nrmse"][i], info["nrmse"], rtol=1e-9)
+                assert rec["n_updates"][i] == info["n_updates"]
+    for i, s in enumerate(singles):
+        np.testing.assert_allclose(vwrap.units[i].weights, s.unit.weights, rtol=1e-9, atol=1e-12)
+        assert vwrap.units[i].learner.n_updates == s.unit.learner.n_updates
+
+
+def test_a_shared_batched_unit_takes_the_mean_of_the_increments():
+    # one step by hand: W + mean_i mu e_i phi_i / (1 + |phi_i|^2) over the sub-environments
+    n, mu = 5, 0.4
+    vec = gymnasium.make_vec(
+        "honu_gym/TorsionalPendulum-v0", num_envs=n, vectorization_mode="vector_entry_point",
+        initial_spread=0.5,
+    )
+    unit = QNU(ny=1, nu=1, n_inputs=1, n_outputs=1)
+    unit.weights = np.random.default_rng(0).normal(size=unit.weights.shape) * 0.1
+    w0 = unit.weights.copy()
+    wrap = VectorHonuIdentifier(vec, unit, NGD(mu=mu), shared=True)
+    obs, _ = wrap.reset(seed=1)
+    actions = np.linspace(-2, 2, n)[:, None]
+    obs2, *_ , info = wrap.step(actions)
+    x = np.column_stack([np.ones(n), obs[:, 0], actions[:, 0]])
+    phi = col(x, 2)
+    e = obs2[:, 0] - phi @ w0[0]
+    steps = mu * e[:, None] * phi / (1 + np.sum(phi**2, axis=1))[:, None]
+    np.testing.assert_allclose(unit.weights[0], w0[0] + steps.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(info["identifier"]["error"][:, 0], e, rtol=1e-12)
+    assert list(info["identifier"]["n_updates"]) == [n] * n
+
+
+def test_the_loop_and_the_batched_vector_identifiers_report_alike():
+    vec = lambda: gymnasium.make_vec("honu_gym/TorsionalPendulum-v0", num_envs=2)  # noqa: E731
+    batched = VectorHonuIdentifier(vec(), CNU(ny=2, nu=1), NGD(), shared=False)
+    looped = VectorHonuIdentifier(
+        vec(), CNU(ny=2, nu=1), NGD(), shared=False, novelty=LearningEntropy(window=20)
+    )
+    assert batched.batched is not None and looped.batched is None
+    for env in (batched, looped):
+        env.reset(seed=0)
+    for k in range(4):
+        a = np.full((2, 1), np.sin(k))
+        rb, rl = (env.step(a)[-1]["identifier"] for env in (batched, looped))
+        assert set(rb) == set(rl)
+        for key in rb:
+            assert rb[key].shape == rl[key].shape, key
+            np.testing.assert_allclose(rb[key], rl[key], rtol=1e-12, err_msg=key)
