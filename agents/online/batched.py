@@ -309,8 +309,8 @@ class BatchedIdentification:
         t = self.t[idx] + 1
         m = lrn.beta1 * self.m[idx] + (1 - lrn.beta1) * g
         v = lrn.beta2 * self.v[idx] + (1 - lrn.beta2) * g**2
-        m_hat = m / (1 - lrn.beta1 ** t)[:, None, None]
-        v_hat = v / (1 - lrn.beta2 ** t)[:, None, None]
+        m_hat = m / (1 - lrn.beta1**t)[:, None, None]
+        v_hat = v / (1 - lrn.beta2**t)[:, None, None]
         dw = -lrn.alpha * m_hat / (np.sqrt(v_hat) + lrn.eps)
         change = np.einsum("mol,ml->mo", dw, p)
 

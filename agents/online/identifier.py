@@ -13,9 +13,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agents.core.checks import check_choice
 from agents.core.protocol import Model, check_model
 from agents.learners.online import OnlineLearner
-from agents.core.checks import check_choice
 from agents.online.batched import BatchedIdentification, can_batch
 from agents.online.engine import MODES, OnlineIdentification
 from agents.online.novelty import LearningEntropy

@@ -332,7 +332,9 @@ def test_a_shared_batched_unit_takes_the_mean_of_the_increments():
     # one step by hand: W + mean_i mu e_i phi_i / (1 + |phi_i|^2) over the sub-environments
     n, mu = 5, 0.4
     vec = gymnasium.make_vec(
-        "honu_gym/TorsionalPendulum-v0", num_envs=n, vectorization_mode="vector_entry_point",
+        "honu_gym/TorsionalPendulum-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
         initial_spread=0.5,
     )
     unit = QNU(ny=1, nu=1, n_inputs=1, n_outputs=1)
@@ -341,7 +343,7 @@ def test_a_shared_batched_unit_takes_the_mean_of_the_increments():
     wrap = VectorHonuIdentifier(vec, unit, NGD(mu=mu), shared=True)
     obs, _ = wrap.reset(seed=1)
     actions = np.linspace(-2, 2, n)[:, None]
-    obs2, *_ , info = wrap.step(actions)
+    obs2, *_, info = wrap.step(actions)
     x = np.column_stack([np.ones(n), obs[:, 0], actions[:, 0]])
     phi = col(x, 2)
     e = obs2[:, 0] - phi @ w0[0]
