@@ -34,11 +34,10 @@ import numpy as np
 
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
-from agents.core.integrators import rk4_step
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
-from agents.models import tank_fit
+from agents.models import tank_fit, tank_run
 from agents.units.polynomial import col, n_features, term_names
 from agents.units.regressors import as_2d, as_head, as_recordings, is_recording_list
 
@@ -203,6 +202,14 @@ class TankCascadeHONU:
             out[:, i] = rate
         return out
 
+    def _kernel_args(self) -> tuple:
+        """The compiled run's constants: bounds, factor tables, capacity, substep, limit."""
+        first, rest = tank_run.factor_tables(self.n_inputs, self.order)
+        capacity = -1.0 if self.capacity is None else float(self.capacity)
+        bounds = np.asarray(self.bounds, dtype=np.int64)
+        h = self.dt / self.substeps
+        return bounds, first, rest, capacity, h, self.substeps, self.divergence_limit
+
     def _advance(self, x: np.ndarray, u: np.ndarray, params: np.ndarray) -> np.ndarray:
         """One sample period: RK4 with the input held, then each substep's overflow.
 
@@ -211,34 +218,28 @@ class TankCascadeHONU:
         so a spill may overflow the next one too). Removing the excess after the step,
         rather than switching the rate at the brim, keeps the run continuous in the
         parameters (a kink, not a jump, where a tank starts to overflow), which the
-        finite-difference Jacobian of the fit needs.
+        finite-difference Jacobian of the fit needs. Levels (B, n), inputs (B, m),
+        parameter rows (B, .); a level beyond :attr:`divergence_limit` makes the row NaN.
+        Compiled (:mod:`agents.models.tank_run`).
         """
-        h = self.dt / self.substeps
-        spill = params[:, self.bounds[-1] :]
-        for _ in range(self.substeps):
-            x = np.maximum(rk4_step(lambda s: self.rates(s, u, params), x, h), 0.0)
-            if self.capacity is not None:
-                for i in range(self.n_tanks):
-                    excess = np.maximum(x[:, i] - self.capacity, 0.0)
-                    x[:, i] -= excess
-                    if i < self.n_tanks - 1:
-                        x[:, i + 1] += spill[:, i] * excess
-        return x
+        out = np.array(x, dtype=float, order="C")
+        u = np.ascontiguousarray(np.broadcast_to(u, (out.shape[0], self.n_inputs)), dtype=float)
+        params = np.ascontiguousarray(np.broadcast_to(params, (out.shape[0], params.shape[-1])))
+        tank_run.advance(out, u, params, *self._kernel_args())
+        return out
 
     def run(self, u: np.ndarray, levels: np.ndarray, params: np.ndarray, full=False):
-        """Outputs (P, N) from initial levels (P, n) for parameter rows (P, ...)."""
-        top = np.inf if self.capacity is None else self.capacity
-        x = np.clip(levels, 0.0, top)
-        out = np.empty((x.shape[0], u.shape[0]))
-        states = np.empty((x.shape[0], u.shape[0], self.n_tanks)) if full else None
-        limit = self.divergence_limit
-        with np.errstate(all="ignore"):
-            for k in range(u.shape[0]):
-                out[:, k] = x[:, -1]
-                if full:
-                    states[:, k] = x
-                x = self._advance(x, np.broadcast_to(u[k], (x.shape[0], u.shape[1])), params)
-                x = np.where(np.abs(x) < limit, x, np.nan)
+        """Outputs (P, N) from initial levels (P, n) for parameter rows (P, ...).
+
+        ``full``: also the levels (P, N, n) at every sample. Compiled
+        (:mod:`agents.models.tank_run`): a fit's loss runs take milliseconds.
+        """
+        levels = np.ascontiguousarray(levels, dtype=float)
+        params = np.ascontiguousarray(np.broadcast_to(params, (levels.shape[0], params.shape[-1])))
+        shape = (levels.shape[0], u.shape[0], self.n_tanks) if full else (0, 0, 0)
+        states = np.empty(shape)
+        u = np.ascontiguousarray(u, dtype=float)
+        out = tank_run.run(u, levels, params, *self._kernel_args(), states)
         return (out, states) if full else out
 
     # -- fitting (agents.models.tank_fit) -----------------------------------------------

@@ -123,3 +123,48 @@ def test_an_order_2_rate_is_col2_of_the_tank_signals():
     rates = unit.rates(x, u, unit.params())[0]
     assert rates[0] == pytest.approx(G * 2.0 - K1 * 2.0)
     assert rates[1] == pytest.approx(K1_IN * 2.0 - K2 * 3.0 + 0.01 * 81.0)
+
+
+def _numpy_run(unit, u, levels, params):
+    """The free run in numpy from the unit's ``rates`` (the reference for the compiled one)."""
+    from agents.core.integrators import rk4_step
+
+    h, top = unit.dt / unit.substeps, unit.capacity
+    x = np.clip(levels, 0.0, np.inf if top is None else top)
+    spill = params[:, unit.bounds[-1] :]
+    out = np.empty((x.shape[0], u.shape[0]))
+    for k in range(u.shape[0]):
+        out[:, k] = x[:, -1]
+        uk = np.broadcast_to(u[k], (x.shape[0], u.shape[1]))
+        for _ in range(unit.substeps):
+            x = np.maximum(rk4_step(lambda s: unit.rates(s, uk, params), x, h), 0.0)
+            if top is not None:
+                for i in range(unit.n_tanks):
+                    excess = np.maximum(x[:, i] - top, 0.0)
+                    x[:, i] -= excess
+                    if i < unit.n_tanks - 1:
+                        x[:, i + 1] += spill[:, i] * excess
+    return out
+
+
+@pytest.mark.parametrize("order, n_tanks, capacity", [(1, 2, 5.0), (2, 3, 6.0), (1, 3, None)])
+def test_the_compiled_run_equals_the_numpy_equations(order, n_tanks, capacity):
+    rng = np.random.default_rng(order + n_tanks)
+    unit = TankCascadeHONU(dt=2.0, n_tanks=n_tanks, order=order, capacity=capacity)
+    sizes = unit._sizes(2)
+    weights = [rng.normal(0, 0.02, size) for size in sizes]
+    # a draining cascade fed by two inputs, perturbed in every term (the first terms of
+    # col^r are the linear ones: x_0 = 1)
+    bases = [[0.0, G, G, -K1, 0.0]] + [WEIGHTS[1]] * (n_tanks - 1)
+    for w, base in zip(weights, bases, strict=True):
+        w[: len(base)] += base
+    unit.set_weights(weights, rng.uniform(0.2, 0.8, n_tanks - 1))
+    u = rng.uniform(0.5, 3.5, (120, 2))
+    params = unit.params() * (1 + 0.01 * rng.normal(size=(4, unit.params().shape[1])))
+    levels = rng.uniform(0.5, 5.0, (4, n_tanks))
+    np.testing.assert_allclose(
+        unit.run(u, levels, params), _numpy_run(unit, u, levels, params), rtol=1e-12, atol=1e-12
+    )
+    if capacity is not None:  # the runs reach the brim: the overflow is exercised
+        full = unit.run(u, levels, params, full=True)[1]
+        assert np.isclose(full, capacity).any()
