@@ -24,9 +24,12 @@ def factor_tables(n_inputs: int, order: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True)
-def _rates(x, u, w, bounds, first, rest, z, out):  # pragma: no cover - compiled
-    """``dx_i/dt = w_i . col^r(z_i)``: z_1 = [1, u, sqrt x_1, x_1], z_i = [1, sqrt x_(i-1),
-    sqrt x_i, x_i] (levels below zero read as zero under the root)."""
+def _rates(x, u, w, bounds, first, rest, z, out):  
+    """``dx_i/dt = w_i . col^r(z_i)`` of every tank into ``out``.
+
+    ``z_1 = [1, u, sqrt x_1, x_1]``, ``z_i = [1, sqrt x_(i-1), sqrt x_i, x_i]`` (a level
+    below zero reads as zero under the root).
+    """
     n = x.shape[0]
     for i in range(n):
         z[0] = 1.0
@@ -52,7 +55,7 @@ def _rates(x, u, w, bounds, first, rest, z, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _advance_one(x, u, w, bounds, first, rest, capacity, h, substeps, work):  # pragma: no cover
+def _advance_one(x, u, w, bounds, first, rest, capacity, h, substeps, work):
     """One sample period of one parameter row: RK4 substeps, each then its overflow."""
     n = x.shape[0]
     z = work[0]  # the HONU input, up to 3 + m entries
@@ -80,7 +83,7 @@ def _advance_one(x, u, w, bounds, first, rest, capacity, h, substeps, work):  # 
 
 
 @numba.njit(cache=True)
-def advance(x, u, params, bounds, first, rest, capacity, h, substeps, limit):  # pragma: no cover
+def advance(x, u, params, bounds, first, rest, capacity, h, substeps, limit):
     """One sample period of every row: levels (P, n) in place, inputs (P, m), params (P, .)."""
     work = np.empty((6, max(x.shape[1], 3 + u.shape[1]) + 1))
     for r in range(x.shape[0]):
@@ -95,7 +98,7 @@ def advance(x, u, params, bounds, first, rest, capacity, h, substeps, limit):  #
 
 
 @numba.njit(cache=True)
-def run(u, levels, params, bounds, first, rest, capacity, h, substeps, limit, states):  # pragma: no cover
+def run(u, levels, params, bounds, first, rest, capacity, h, substeps, limit, states):  # noqa: E501
     """Outputs (P, N) of free runs from levels (P, n); ``states`` (P, N, n) or (0, 0, 0)."""
     n_rows, n_samples, n = levels.shape[0], u.shape[0], levels.shape[1]
     out = np.empty((n_rows, n_samples))

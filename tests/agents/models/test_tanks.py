@@ -137,7 +137,7 @@ def _numpy_run(unit, u, levels, params):
         out[:, k] = x[:, -1]
         uk = np.broadcast_to(u[k], (x.shape[0], u.shape[1]))
         for _ in range(unit.substeps):
-            x = np.maximum(rk4_step(lambda s: unit.rates(s, uk, params), x, h), 0.0)
+            x = np.maximum(rk4_step(lambda s, uk=uk: unit.rates(s, uk, params), x, h), 0.0)
             if top is not None:
                 for i in range(unit.n_tanks):
                     excess = np.maximum(x[:, i] - top, 0.0)
