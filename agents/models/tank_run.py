@@ -24,7 +24,7 @@ def factor_tables(n_inputs: int, order: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True)
-def _rates(x, u, w, bounds, first, rest, z, out):  
+def _rates(x, u, w, bounds, first, rest, z, out):
     """``dx_i/dt = w_i . col^r(z_i)`` of every tank into ``out``.
 
     ``z_1 = [1, u, sqrt x_1, x_1]``, ``z_i = [1, sqrt x_(i-1), sqrt x_i, x_i]`` (a level
