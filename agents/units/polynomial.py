@@ -101,7 +101,7 @@ def col(x: np.ndarray, order: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=128)
-def _factor_rows(n: int, order: int) -> np.ndarray:
+def factor_rows(n: int, order: int) -> np.ndarray:
     """``index_table(n, order).T`` contiguous: row p holds every term's p-th factor."""
     rows = np.ascontiguousarray(index_table(n, order).T)
     rows.setflags(write=False)
@@ -110,7 +110,7 @@ def _factor_rows(n: int, order: int) -> np.ndarray:
 
 def col_one(x: np.ndarray, order: int) -> np.ndarray:
     """``col^r(x)`` of one regressor (n,) by a cached gather: the fast path per sample."""
-    factors = x[_factor_rows(x.shape[0], order)]  # (r, l)
+    factors = x[factor_rows(x.shape[0], order)]  # (r, l)
     out = factors[0]
     for p in range(1, order):
         out = out * factors[p]

@@ -19,6 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agents.units.free_run_kernel import poly_free_run
+from agents.units.output_maps import PolynomialBasis
+from agents.units.polynomial import factor_rows
 from agents.units.regressors import Lags
 
 
@@ -80,6 +83,21 @@ def free_run(
     y[:m] = y_init[:m]
     jac = np.zeros((n_samples, n_out, n_out * n_p), dtype=dtype) if jacobian else None
     x = np.empty(lags.n, dtype=dtype)
+    if type(basis) is PolynomialBasis:  # a HONU: the compiled loop (free_run_kernel)
+        at = poly_free_run(
+            np.ascontiguousarray(P, dtype=dtype),
+            factor_rows(lags.n, basis.order),
+            lags.ny,
+            lags.nu,
+            np.ascontiguousarray(u, dtype=dtype),
+            y,
+            np.zeros((0, 0, 0), dtype=dtype) if jac is None else jac,
+            float(limit),
+            x,
+            np.empty(n_p, dtype=dtype),
+            np.zeros((n_out, lags.n), dtype=dtype),
+        )
+        return FreeRun(y=y, jacobian=jac, diverged_at=None if at < 0 else int(at))
     diverged = None
     with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected below
         for k in range(m - 1, n_samples - 1):

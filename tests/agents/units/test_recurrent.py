@@ -133,3 +133,29 @@ def test_multiple_shooting_fit_recovers_a_known_unit_and_checks_its_horizon():
         unit.fit(u, y, horizon=50)
     with pytest.raises(ValueError, match="horizon must be a positive integer"):
         unit.fit(u, y, mode="dynamic", horizon=0)
+
+
+class _NumpyPolynomial(PolynomialBasis):
+    """The same map; not the class itself, so free_run takes its numpy loop (the reference)."""
+
+
+@pytest.mark.parametrize("dtype", [float, complex])
+@pytest.mark.parametrize("order, ny, nu, n_out", [(3, 2, 2, 1), (2, 3, 1, 2), (2, 0, 3, 1)])
+def test_the_compiled_free_run_equals_the_numpy_loop(dtype, order, ny, nu, n_out):
+    rng = np.random.default_rng(order + ny)
+    lags = Lags(ny, nu, n_out, 1)
+    w = stable_weights(rng, order, lags).astype(dtype)
+    if dtype is complex:
+        w = w + 0.01j * rng.normal(size=w.shape)
+    u = rng.uniform(-1, 1, (150, 1)).astype(dtype)
+    y0 = rng.uniform(-0.2, 0.2, (lags.max_lag, n_out)).astype(dtype)
+    fast = free_run(PolynomialBasis(order, lags.n), w, lags, u, y0, jacobian=True)
+    slow = free_run(_NumpyPolynomial(order, lags.n), w, lags, u, y0, jacobian=True)
+    np.testing.assert_allclose(fast.y, slow.y, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(fast.jacobian, slow.jacobian, rtol=1e-10, atol=1e-13)
+    assert fast.diverged_at == slow.diverged_at is None
+    big = free_run(PolynomialBasis(order, lags.n), w * 40, lags, u, y0, limit=1e6)
+    ref = free_run(_NumpyPolynomial(order, lags.n), w * 40, lags, u, y0, limit=1e6)
+    assert big.diverged_at == ref.diverged_at
+    assert (big.diverged_at is not None) == (ny > 0)  # only a fed-back output diverges
+    np.testing.assert_array_equal(np.isnan(big.y), np.isnan(ref.y))
