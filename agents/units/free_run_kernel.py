@@ -21,10 +21,10 @@ import numpy as np
 
 @numba.njit(cache=True)
 def poly_free_run(P, rows, ny, nu, u, y, jac, limit, x, c, g):  # noqa: N803
-    """Run ``y`` (N, n_out) on from its first ``max(ny, nu, 1)`` rows; return the first
-    diverged sample or -1.
+    """Run ``y`` (N, n_out) on from its first rows; return the diverged sample or -1.
 
-    ``P`` (n_out, l) weights, ``rows`` (r, l) the factor indices of every ``col^r`` term,
+    The first ``max(ny, nu, 1)`` rows of ``y`` are the initial values. ``P`` (n_out, l)
+    weights, ``rows`` (r, l) the factor indices of every ``col^r`` term,
     ``u`` (N, n_in); ``jac`` (N, n_out, n_out l) zeros to fill, or (0, 0, 0) for none;
     ``x`` (n,), ``c`` (l,), ``g`` (n_out, n) work arrays of the result's dtype.
     """
