@@ -290,6 +290,65 @@ def bench_vector_reset(num_envs: int = 65_536) -> list[Row]:
     ]
 
 
+def bench_ecv(n_samples: int = 4000) -> list[Row]:
+    """Table 1's static ECV-HONU r = 1: variable projection against scipy's least_squares.
+
+    Both from the same start (``[W_ls(omega0) | omega0]``); scipy's ``method="lm"`` on
+    every weight with the analytic Jacobian (real and imaginary parts as real unknowns).
+    Ours is timed to scipy's final mean squared error ``sum |e|^2 / N``.
+    """
+    from scipy.optimize import least_squares
+
+    from agents import ECVHONU, VariableProjection
+    from benchmarks.plants import record
+    from benchmarks.thesis import steps
+
+    u = steps(4, n_samples, -2.0, 2.0, (20, 60))
+    y = record("honu_gym/TorsionalPendulum-v0", u)
+    unit = ECVHONU(1, 6, 4)
+    unit.fit(u, y, learner=VariableProjection(max_epochs=1))  # sets the channels
+    recs = [unit._inward(ui, yi) for ui, yi in unit._recordings(u, y)[0]]
+    x, t = unit.lags.stacked(recs)
+    start = unit._static_least_squares(recs).ravel()
+    basis, p = unit.basis, start.size
+
+    def residual(theta):
+        e = t[:, 0] - basis.outputs(x, (theta[:p] + 1j * theta[p:])[None])[:, 0]
+        return np.concatenate([e.real, e.imag])
+
+    def jacobian(theta):
+        jc = basis.jacobian(x, (theta[:p] + 1j * theta[p:])[None])[:, 0, :]  # dy/dtheta
+        return -np.block([[jc.real, -jc.imag], [jc.imag, jc.real]])
+
+    x0 = np.concatenate([start.real, start.imag])
+    t0 = time.perf_counter()
+    fit = least_squares(residual, x0, jac=jacobian, method="lm")
+    scipy_s = time.perf_counter() - t0
+    target = 2 * float(np.mean(fit.fun**2))  # sum |e|^2 / N
+
+    def ours(omega0=0.1, epochs=50):
+        unit = ECVHONU(1, 6, 4, omega0=omega0)
+        return unit.fit(u, y, learner=VariableProjection(max_epochs=epochs))
+
+    seconds = best_time(ours, 3)
+    mse = ours().loss[-1]
+    # from a real start the exponents stay real (real data): a saddle of the complex cost;
+    # scipy leaves it by rounding. A start with an imaginary part reaches scipy's loss:
+    complex_start = ours(0.1 + 0.01j, 300).loss
+    epochs = next((k for k, v in enumerate(complex_start) if v <= target), None)
+    timed = best_time(lambda: ours(0.1 + 0.01j, epochs), 3) if epochs else float("nan")
+    return [
+        _row(
+            f"ECV-HONU r=1 VarPro, 50 epochs to MSE {mse:.3g} (s) / scipy lm to MSE {target:.3g}",
+            seconds, scipy_s, "<= 0.05 s to scipy's MSE",
+        ),
+        _row(
+            f"  VarPro from omega0 = 0.1+0.01j to scipy's MSE ({epochs} epochs, s) / scipy lm",
+            timed, scipy_s, "<= 0.05 s",
+        ),
+    ]
+
+
 BENCHES = (
     bench_plant_step,
     bench_identifier,
@@ -297,6 +356,7 @@ BENCHES = (
     bench_free_run,
     bench_vector_identifier,
     bench_vector_reset,
+    bench_ecv,
 )
 
 

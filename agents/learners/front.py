@@ -9,10 +9,17 @@ import numpy as np
 from agents.core.results import FitResult
 from agents.learners.batch import ConjugateGradient, LevenbergMarquardt, Problem
 from agents.learners.sparse import ForwardSelection, SequentialThreshold
+from agents.learners.varpro import VariableProjection
 
 BATCH_LEARNERS = {
     cls.__name__: cls
-    for cls in (LevenbergMarquardt, ConjugateGradient, SequentialThreshold, ForwardSelection)
+    for cls in (
+        LevenbergMarquardt,
+        ConjugateGradient,
+        SequentialThreshold,
+        ForwardSelection,
+        VariableProjection,
+    )
 }
 
 

@@ -287,6 +287,24 @@ class NonlinearStaticProblem:
     def _p(self, theta: np.ndarray) -> np.ndarray:
         return theta.reshape(self.n_out, -1)
 
+    def separable(self):
+        """``(Phi, targets, shift, n_poly)`` for :class:`agents.VariableProjection`.
+
+        ``shift(omega, o) -> (s, ds)``: output o's ``s = sum_i (exp(omega_i x_i) - 1)``
+        (N,) and ``ds/domega`` (N, n - 1), for an output map linear in its first
+        ``n_poly`` parameters (the ECV-HONU); None for another map.
+        """
+        n_poly = getattr(self.basis, "n_poly", None)
+        if n_poly is None:
+            return None
+        xs = self.x[:, 1:]
+
+        def shift(omega: np.ndarray, o: int):
+            expo = np.exp(xs * omega)
+            return np.sum(expo - 1.0, axis=1), xs * expo
+
+        return self.phi, self.targets, shift, n_poly
+
     def loss(self, theta: np.ndarray) -> float:
         """Half the sum of squared one-step errors (inf on overflow)."""
         with np.errstate(over="ignore", invalid="ignore"):

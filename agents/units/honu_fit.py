@@ -15,6 +15,7 @@ from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt, StaticProblem
 from agents.learners.front import BATCH_LEARNERS, fit_batch
 from agents.learners.online import OnlineLearner
+from agents.learners.varpro import VariableProjection
 from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
 from agents.units.regressors import as_recordings
 from agents.units.sizes import check_fit_size
@@ -106,6 +107,11 @@ def fit_batch_unit(unit: Any, recs: list, learners: list, mode: str) -> FitResul
     if mode == "static":
         problem = static_problem(unit, recs)
     else:
+        if any(isinstance(item, VariableProjection) for item in learners):
+            raise ValueError(
+                "VariableProjection fits the static (one-step) problem; in dynamic mode "
+                "use LevenbergMarquardt"
+            )
         if any(getattr(item, "requires_linear", False) for item in learners):
             linear_only = [
                 n for n, c in BATCH_LEARNERS.items() if getattr(c, "requires_linear", False)

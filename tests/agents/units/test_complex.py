@@ -1,7 +1,18 @@
 import numpy as np
 import pytest
 
-from agents import CVHONU, ECVHONU, GD, HONU, NGD, RLS, Adam, ConjugateGradient, as_complex
+from agents import (
+    CVHONU,
+    ECVHONU,
+    GD,
+    HONU,
+    NGD,
+    RLS,
+    Adam,
+    ConjugateGradient,
+    VariableProjection,
+    as_complex,
+)
 from agents.units.output_maps import ExponentialBasis
 from agents.units.polynomial import col
 from agents.units.recurrent import free_run
@@ -185,3 +196,31 @@ def test_ecv_adapts_online_with_wirtinger_ngd():
     e = np.abs(result.errors[:, 0])
     assert np.mean(e[-200:]) < 0.2 * np.mean(np.abs(np.diff(y)))  # 5x better than "no change"
     assert result.n_refused == 0 and unit.weights.dtype == np.complex128
+
+
+def test_variable_projection_recovers_an_ecv_unit_exactly():
+    # data of a known ECV-HONU (complex W and omega): VarPro finds its parameters (omega
+    # and -omega give the same quadratic term: the start lies on the side of the truth)
+    rng = np.random.default_rng(8)
+    n = 600
+    u = 0.5 * (rng.normal(size=n) + 1j * rng.normal(size=n))
+    truth = ECVHONU(order=1, ny=1, nu=1, n_inputs=1, n_outputs=1)
+    truth.weights = np.array([[0.05, 0.4 + 0.2j, 0.3 - 0.1j, 0.3 + 0.2j, 0.25 + 0.3j]])
+    y = np.zeros(n, complex)
+    x = np.empty(3, complex)
+    for k in range(n - 1):
+        x[:] = 1.0, y[k], u[k]
+        y[k + 1] = truth.basis.step(x, truth.weights)[0][0]
+    assert np.all(np.abs(y) < 10)  # a stable recursion
+    unit = ECVHONU(order=1, ny=1, nu=1, omega0=0.2 + 0.1j)
+    result = unit.fit(u, y, learner=VariableProjection(max_epochs=60))
+    np.testing.assert_allclose(unit.weights, truth.weights, atol=1e-8)
+    assert result.loss[-1] < 1e-16 and result.learners[-1].startswith("VariableProjection")
+
+
+def test_variable_projection_needs_a_separable_static_fit():
+    u, y = complex_recursion(200)
+    with pytest.raises(TypeError, match="VariableProjection needs a model linear in part"):
+        CVHONU(order=1, ny=2, nu=2).fit(u, y, learner=VariableProjection())
+    with pytest.raises(ValueError, match="VariableProjection fits the static"):
+        ECVHONU(order=1, ny=2, nu=2).fit(u, y, learner=VariableProjection(), mode="dynamic")
