@@ -24,10 +24,10 @@ from agents.core.version import __version__ as __version__
 from agents.data.saved import load_model
 from agents.data.selection import Selection, select
 from agents.learners.batch import ConjugateGradient, LevenbergMarquardt
-from agents.learners.varpro import VariableProjection
 from agents.learners.front import fit_batch
 from agents.learners.online import GD, NGD, RLS, Adam, OnlineLearner
 from agents.learners.sparse import ForwardSelection, SequentialThreshold
+from agents.learners.varpro import VariableProjection
 from agents.models.mechanism import MechanismHONU
 from agents.models.tanks import TankCascadeHONU
 from agents.online.identifier import HonuIdentifier, VectorHonuIdentifier

@@ -340,11 +340,15 @@ def bench_ecv(n_samples: int = 4000) -> list[Row]:
     return [
         _row(
             f"ECV-HONU r=1 VarPro, 50 epochs to MSE {mse:.3g} (s) / scipy lm to MSE {target:.3g}",
-            seconds, scipy_s, "<= 0.05 s to scipy's MSE",
+            seconds,
+            scipy_s,
+            "<= 0.05 s to scipy's MSE",
         ),
         _row(
             f"  VarPro from omega0 = 0.1+0.01j to scipy's MSE ({epochs} epochs, s) / scipy lm",
-            timed, scipy_s, "<= 0.05 s",
+            timed,
+            scipy_s,
+            "<= 0.05 s",
         ),
     ]
 

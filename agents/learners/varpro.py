@@ -88,7 +88,8 @@ class VariableProjection:
         loss = float(np.vdot(res, res).real)
         lam, grow = None, 2.0
         epochs = 0
-        result.status, result.message = "max_epochs", f"VarPro: reached max_epochs={self.max_epochs}"
+        result.status = "max_epochs"
+        result.message = f"VarPro: reached max_epochs={self.max_epochs}"
         while epochs < self.max_epochs:
             jac = -(ds - q @ (q.conj().T @ ds))  # Kaufman: dr/domega
             a, b = jac.conj().T @ jac, -(jac.conj().T @ res)
