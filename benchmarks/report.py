@@ -108,7 +108,25 @@ def markdown(records: list[dict]) -> str:
                         f"{_fmt(r['metrics']['fit_seconds'])} |"
                     )
             lines.append("")
-        other = [r for r in rows if r not in units and r not in verdicts and r not in data]
+        tables = [r for r in rows if "rows" in r["metrics"]]
+        for r in tables:
+            lines += [
+                f"**{r['name']}** (cost ratio = ours / reference; below 1 is faster)",
+                "",
+                "| path | ours | reference | ratio | goal |",
+                "|---|---|---|---|---|",
+            ]
+            for row in r["metrics"]["rows"]:
+                lines.append(
+                    f"| {row['path']} | {_fmt(row['ours'])} | {_fmt(row['reference'])} | "
+                    f"{_fmt(row['ratio'])} | {row['goal']} |"
+                )
+            lines.append("")
+        other = [
+            r
+            for r in rows
+            if r not in units and r not in verdicts and r not in data and r not in tables
+        ]
         for r in other:
             body = json.dumps(r["metrics"], default=_default)
             lines.append(f"- **{r['name']}** ({r['status']}): `{body[:600]}`")
@@ -138,6 +156,12 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         "fit time vs order": ("n_weights", ["seconds"]),
         "update cost vs weights": ("n_weights", ["NGD_us", "RLS_us"]),
         "free run vs horizon": ("horizons", ["seconds"]),
+        "vector identifier cost vs N": ("num_envs", ["identifier_us", "numpy_nlms_us", "bare_us"]),
+    }
+    labels = {  # what a reader sees on the axes and in the legend
+        "identifier_us": "VectorHonuIdentifier CNU(2,2)+NGD",
+        "numpy_nlms_us": "hand-written batched numpy NLMS",
+        "bare_us": "bare make_vec step",
     }
     for r in records:
         if r["suite"] != "speed" or r["name"] not in curves or r["status"] != "ok":
@@ -145,7 +169,9 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         xkey, ykeys = curves[r["name"]]
         fig, ax = plt.subplots(figsize=(5, 3.5))
         for ykey in ykeys:
-            ax.loglog(r["metrics"][xkey], r["metrics"][ykey], "o-", label=ykey)
+            ax.loglog(r["metrics"][xkey], r["metrics"][ykey], "o-", label=labels.get(ykey, ykey))
+        if r["name"] == "vector identifier cost vs N":
+            ax.set_ylabel("us per sub-env step")
         slopes = {k: v for k, v in r["metrics"].items() if "exponent" in k}
         ax.set_title(
             f"{r['name']} ({', '.join(f'{k}={v:.2f}' for k, v in slopes.items())})", fontsize=8

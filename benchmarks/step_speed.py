@@ -372,6 +372,41 @@ def table(benches=BENCHES) -> list[Row]:
     return rows
 
 
+def per_step_table() -> dict:
+    """The ``honu-bench speed`` task: every row as a dict (results.md draws the table)."""
+    keys = ("path", "ours", "reference", "ratio", "goal")
+    return {"rows": [dict(zip(keys, row, strict=True)) for row in table()]}
+
+
+def vector_cost_vs_envs(
+    sizes: tuple[int, ...] = (1, 4, 16, 64, 256, 1024, 4096, 16384, 65536),
+) -> dict:
+    """Cost per sub-env step of VectorHonuIdentifier (CNU(2, 2) + NGD) against N.
+
+    Beside it, the bare ``make_vec`` step and the user's batched numpy NLMS loop
+    (:func:`batched_nlms_loop`); ``speed_vector_identifier_cost_vs_N.png`` plots them.
+    """
+    out: dict = {"num_envs": list(sizes), "identifier_us": [], "numpy_nlms_us": [], "bare_us": []}
+    rng = np.random.default_rng(6)
+    for n in sizes:
+        n_steps = int(min(500, max(4, 100_000 // n)))
+        actions = rng.uniform(-2, 2, (n_steps, n, 1))
+        make = lambda n=n: gymnasium.make_vec(  # noqa: E731
+            "honu_gym/TorsionalPendulum-v0",
+            num_envs=n,
+            vectorization_mode="vector_entry_point",
+            max_episode_steps=None,
+        )
+        total = n_steps * n
+        wrapped = VectorHonuIdentifier(make(), CNU(2, 2), NGD(), shared=False)
+        out["identifier_us"].append(per_step(_env_loop(wrapped, actions), total, 3))
+        out["numpy_nlms_us"].append(
+            per_step(batched_nlms_loop(make(), actions, 2, 2, 0.5), total, 3)
+        )
+        out["bare_us"].append(per_step(_env_loop(make(), actions), total, 3))
+    return out
+
+
 def main() -> list[Row]:
     """Measure and print the table; return its rows."""
     rows = table()

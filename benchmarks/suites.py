@@ -211,6 +211,18 @@ def speed(size: str = "full") -> list[Task]:
         Task("speed", "update cost vs weights", "benchmarks.speed:update_cost_vs_weights", {}),
         Task("speed", "free run vs horizon", "benchmarks.speed:free_run_vs_horizon", {}),
         Task("speed", "identifier wrapper cost", "benchmarks.online:wrapper_cost", {}),
+        Task(
+            "speed",
+            "per-step paths against the user's loops",
+            "benchmarks.step_speed:per_step_table",
+            {},
+        ),
+        Task(
+            "speed",
+            "vector identifier cost vs N",
+            "benchmarks.step_speed:vector_cost_vs_envs",
+            {},
+        ),
     ]
 
 

@@ -207,6 +207,15 @@ class BatchedIdentification:
         """:class:`agents.online.engine._Score` of every stream at once (NaN if not ready)."""
         self.count[ready] += 1
         a = np.maximum(1.0 / np.maximum(self.count, 1.0), 1.0 / self.window)[:, None]
+        if ready.all() and self.count[0] > 1 and (self.count == self.count[0]).all():
+            # the common step: every stream scored before, in step (no masks)
+            m = np.abs(e)
+            delta = y - self.mean
+            self.e2 = (1 - a) * self.e2 + a * (m * m)
+            self.mean = self.mean + a * delta
+            self.var = (1 - a) * (self.var + a * (delta * delta))
+            std = np.sqrt(self.var)
+            return np.max(np.sqrt(self.e2) / np.where(std > 0, std, 1.0), axis=1)
         first = (self.count == 1)[:, None]
         m = np.abs(np.where(ready[:, None], e, 0.0))
         e2 = m * m
