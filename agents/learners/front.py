@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from agents.core.results import FitResult
+from agents.core.threads import SMALL_PROBLEM, one_blas_thread
 from agents.learners.batch import ConjugateGradient, LevenbergMarquardt, Problem
 from agents.learners.sparse import ForwardSelection, SequentialThreshold
 from agents.learners.varpro import VariableProjection
@@ -41,8 +42,11 @@ def fit_batch(problem: Problem, theta0: np.ndarray, learners: list) -> FitResult
     loss0 = problem.loss(theta0)
     result = FitResult(theta=theta0.copy(), loss=[2.0 * loss0 / problem.n_residuals])
     result.thetas.append(theta0.copy())
-    for learner in learners:
-        learner.run(problem, result.theta, result)
+    # a small problem on one BLAS thread: shared cores make threads cost (agents.core.threads)
+    small = problem.n_residuals * theta0.size < SMALL_PROBLEM
+    with one_blas_thread(small):
+        for learner in learners:
+            learner.run(problem, result.theta, result)
     if not np.isfinite(result.loss[-1]):
         result.status, result.message = "diverged", "the loss is not finite"
     result.seconds = time.perf_counter() - start

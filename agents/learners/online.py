@@ -19,6 +19,7 @@ import numpy as np
 import scipy.linalg.blas
 
 from agents.core.checks import check_positive
+from agents.core.threads import one_blas_thread
 
 
 def _conj(a: np.ndarray) -> np.ndarray:
@@ -231,6 +232,16 @@ class RLS(OnlineLearner):
         s = np.zeros((n_out, n_w, n_w), dtype=dtype)
         s[:, np.arange(n_w), np.arange(n_w)] = 1.0
         return {"unscaled_covariance": s, "scale": np.full(n_out, 1.0 / self.delta)}
+
+    def update(self, W: np.ndarray, C: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: N803
+        """:meth:`OnlineLearner.update` with BLAS on one thread (a small problem).
+
+        Two BLAS threads on a rank-one update of a few hundred weights wait on each other
+        when the cores are shared (286 weights: 36 us idle, 75 us beside a busy core,
+        42 us on one thread); above 1000 weights the threads stay.
+        """
+        with one_blas_thread(C.shape[-1] <= 1000, which="scipy"):
+            return super().update(W, C, e)
 
     def covariance(self) -> np.ndarray:
         """The full Hermitian ``R`` of every output, shape (n_out, l, l)."""

@@ -12,6 +12,7 @@ import numpy as np
 
 from agents.core.progress import Progress
 from agents.core.results import FitResult
+from agents.core.threads import one_blas_thread
 from agents.learners.batch import LevenbergMarquardt
 from agents.learners.front import fit_batch
 from agents.learners.online import OnlineLearner
@@ -177,47 +178,52 @@ def fit_online(
     diverged: list[tuple[int, int]] = []
     passes = np.errstate(over="ignore", invalid="ignore")  # overflows are judged below
     passes.__enter__()
+    threads = one_blas_thread()  # per-sample updates are small problems (agents.core.threads)
+    threads.__enter__()
     per_pass = sum(max(0, len(y) - m) for _, y in recordings)
     bar = Progress(epochs * per_pass, desc=f"{type(learner).__name__} online", delay=2.0)
-    for _ in range(epochs):
-        errors = []
-        if mode == "static":
-            for xs, targets in prepared:
-                for x, target in zip(xs, targets, strict=True):
-                    if basis.linear:  # x holds the features: dy_o/dP_o = phi for every output
-                        y_hat, direct = P @ x, shared_direct(x, P)
-                    else:
-                        y_hat, direct = basis.step(x, P)
-                    e = target - y_hat
-                    P, _ = learner.update(P, direct, e)  # noqa: N806
-                    errors.append(e)
-        else:
-            for i, (u, y) in enumerate(recordings):
-                yhat = np.array(y, dtype=np.result_type(P, y))
-                yhat[m:] = np.nan
-                x = np.empty(lags.n, dtype=yhat.dtype)
-                jac = np.zeros((len(y), n_out, n_out * n_p), dtype=yhat.dtype)
-                limit = 1e3 * (1.0 + float(np.max(np.abs(y))))
-                for k in range(m - 1, len(y) - 1):
-                    fill_regressor(x, lags, yhat, u, k)
-                    with np.errstate(over="ignore", invalid="ignore"):
-                        yhat[k + 1], direct = basis.step(x, P)
-                    if not (np.abs(yhat[k + 1]) < limit).all():
-                        diverged.append((i, k + 1))  # the free run left the data's range
-                        break
-                    e = y[k + 1] - yhat[k + 1]
-                    if jacobian == "exact":
-                        sensitivity_step(jac, k, direct, x, P, basis, lags)
-                        direct = np.stack(
-                            [jac[k + 1, o, o * n_p : (o + 1) * n_p] for o in range(n_out)]
-                        )
-                    P, _ = learner.update(P, direct, e)  # noqa: N806
-                    errors.append(e)
-        bar.advance(per_pass)  # one redraw per pass: nothing added to the per-sample loop
-        result.thetas.append(P.ravel().copy())
-        err = np.array(errors)
-        result.loss.append(float(np.mean(np.abs(err) ** 2)) if err.size else np.nan)
-    passes.__exit__(None, None, None)
+    try:
+        for _ in range(epochs):
+            errors = []
+            if mode == "static":
+                for xs, targets in prepared:
+                    for x, target in zip(xs, targets, strict=True):
+                        if basis.linear:  # x holds the features: dy_o/dP_o = phi for every output
+                            y_hat, direct = P @ x, shared_direct(x, P)
+                        else:
+                            y_hat, direct = basis.step(x, P)
+                        e = target - y_hat
+                        P, _ = learner.update(P, direct, e)  # noqa: N806
+                        errors.append(e)
+            else:
+                for i, (u, y) in enumerate(recordings):
+                    yhat = np.array(y, dtype=np.result_type(P, y))
+                    yhat[m:] = np.nan
+                    x = np.empty(lags.n, dtype=yhat.dtype)
+                    jac = np.zeros((len(y), n_out, n_out * n_p), dtype=yhat.dtype)
+                    limit = 1e3 * (1.0 + float(np.max(np.abs(y))))
+                    for k in range(m - 1, len(y) - 1):
+                        fill_regressor(x, lags, yhat, u, k)
+                        with np.errstate(over="ignore", invalid="ignore"):
+                            yhat[k + 1], direct = basis.step(x, P)
+                        if not (np.abs(yhat[k + 1]) < limit).all():
+                            diverged.append((i, k + 1))  # the free run left the data's range
+                            break
+                        e = y[k + 1] - yhat[k + 1]
+                        if jacobian == "exact":
+                            sensitivity_step(jac, k, direct, x, P, basis, lags)
+                            direct = np.stack(
+                                [jac[k + 1, o, o * n_p : (o + 1) * n_p] for o in range(n_out)]
+                            )
+                        P, _ = learner.update(P, direct, e)  # noqa: N806
+                        errors.append(e)
+            bar.advance(per_pass)  # one redraw per pass: nothing added to the per-sample loop
+            result.thetas.append(P.ravel().copy())
+            err = np.array(errors)
+            result.loss.append(float(np.mean(np.abs(err) ** 2)) if err.size else np.nan)
+    finally:  # the floating-point state and the threads as they were, whatever happens
+        threads.__exit__(None, None, None)
+        passes.__exit__(None, None, None)
     bar.close()
     result.theta = P.ravel().copy()
     result.n_epochs = epochs
