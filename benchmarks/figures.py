@@ -1,8 +1,12 @@
 """Multi-panel PNG figures for the experiments (the thesis's figure types).
 
 A figure is a list of panels; a panel is ``(title, curves, options)`` with curves
-``(x, y, label)``. Diverged samples (NaN, inf) are left out of a curve. Needs matplotlib
-(the ``plot`` extra); without it nothing is drawn and None is returned.
+``(x, y, label)``. Diverged samples (NaN, inf) are left out of a curve. A curve whose
+label starts with ``"plant"`` or ``"measured"`` is the reference, drawn solid black under
+the others; every other curve is dashed in its own colour, so a model lying on the plant
+stays visible. Options: ``ylabel`` and ``xlabel`` (with units), ``log``, ``ylim``,
+``note`` (a line of text in the corner). Needs matplotlib (the ``plot`` extra); without it
+nothing is drawn and None is returned.
 """
 
 from __future__ import annotations
@@ -15,9 +19,21 @@ import numpy as np
 Curve = tuple[Any, Any, str]
 Panel = tuple[str, Sequence[Curve], dict]
 
+REFERENCE = ("plant", "measured")
+STYLES = ("--", "-.", ":", (0, (5, 1, 1, 1)))
 
-def draw(path: str | Path, title: str, panels: Sequence[Panel]) -> Path | None:
-    """Draw ``panels`` stacked vertically into ``path``; return it (None without matplotlib)."""
+
+def _is_reference(label: str) -> bool:
+    return label.lower().startswith(REFERENCE)
+
+
+def draw(
+    path: str | Path, title: str, panels: Sequence[Panel], columns: int = 1
+) -> Path | None:
+    """Draw ``panels`` row by row, ``columns`` per row, into ``path``; return it.
+
+    None without matplotlib.
+    """
     try:
         import matplotlib
 
@@ -27,36 +43,69 @@ def draw(path: str | Path, title: str, panels: Sequence[Panel]) -> Path | None:
         return None
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.2 * len(panels)), squeeze=False)
-    for ax, (panel_title, curves, options) in zip(axes[:, 0], panels, strict=True):
-        for x, y, label in curves:
-            y = np.real(np.asarray(y)).astype(float)
-            x = np.arange(y.shape[0]) if x is None else np.asarray(x)
-            y = np.where(np.isfinite(y), y, np.nan)
-            if options.get("log"):
-                y = np.abs(y)
-            ax.plot(x, y, label=label, lw=1)
-        if options.get("log"):
-            ax.set_yscale("log")
-        ax.set_title(panel_title, fontsize=8)
-        ax.set_xlabel(options.get("xlabel", "sample"), fontsize=7)
-        ax.tick_params(labelsize=7)
-        if any(label for *_, label in curves):
-            ax.legend(fontsize=6, loc="upper right")
-        if "ylim" in options:
-            ax.set_ylim(*options["ylim"])
-    fig.suptitle(title, fontsize=9)
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(
+        rows, columns, figsize=(8.5 if columns == 1 else 6.0 * columns, 2.9 * rows), squeeze=False
+    )
+    flat = list(axes.ravel())
+    for ax, (panel_title, curves, options) in zip(flat, panels, strict=False):
+        _panel(ax, panel_title, curves, options)
+    for ax in flat[len(panels) :]:
+        ax.set_visible(False)
+    fig.suptitle(title, fontsize=12)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
 
-def weights_panel(result, n_out: int = 1, title: str = "weights per epoch") -> Panel:
-    """The thesis's weight plots: every weight against the epoch (first output)."""
-    history = np.real(result.weights_history(n_out)[:, 0, :])
-    curves = [(None, history[:, i], "") for i in range(history.shape[1])]
-    return (title, curves, {"xlabel": "epoch"})
+def _panel(ax, title: str, curves: Sequence[Curve], options: dict) -> None:
+    models = 0
+    for x, y, label in curves:
+        y = np.real(np.asarray(y)).astype(float)
+        x = np.arange(y.shape[0]) if x is None else np.asarray(x)
+        y = np.where(np.isfinite(y), y, np.nan)
+        if options.get("log"):
+            y = np.abs(y)
+        if label and _is_reference(label):
+            ax.plot(x, y, label=label, color="black", lw=1.8, zorder=1)
+        else:
+            style = STYLES[models % len(STYLES)] if label else "-"
+            ax.plot(x, y, label=label or None, ls=style, lw=1.3, zorder=2)
+            models += 1 if label else 0
+    if options.get("log"):
+        ax.set_yscale("log")
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(options.get("xlabel", "sample k"), fontsize=9)
+    if "ylabel" in options:
+        ax.set_ylabel(options["ylabel"], fontsize=9)
+    ax.tick_params(labelsize=8)
+    ax.grid(alpha=0.3)
+    if any(label for *_, label in curves):
+        ax.legend(fontsize=8, loc=options.get("legend", "best"), framealpha=0.85)
+    if "ylim" in options:
+        ax.set_ylim(*options["ylim"])
+    if "note" in options:
+        ax.text(
+            0.01, 0.97, options["note"], transform=ax.transAxes, fontsize=8, va="top",
+            bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
+        )
+
+
+def weights_panel(
+    result, n_out: int = 1, title: str = "weights per epoch", output: int = 0, top: int = 12
+) -> Panel:
+    """The thesis's weight plots: the ``top`` weights that moved most, against the epoch.
+
+    Every weight of a CNU (286) would be a grey band; the ones that moved most show
+    the learning (the note says how many are drawn and how far all of them moved).
+    """
+    history = np.real(result.weights_history(n_out)[:, output, :])
+    moved = np.abs(history[-1] - history[0])
+    order = np.argsort(moved)[::-1][:top]
+    curves = [(None, history[:, i], "") for i in order]
+    note = f"{len(order)} of {history.shape[1]} weights drawn; largest change {moved.max():.3g}"
+    return (title, curves, {"xlabel": "epoch", "ylabel": "weight", "note": note})
 
 
 def loss_panel(results: dict[str, Any], title: str = "convergence") -> Panel:
@@ -64,12 +113,12 @@ def loss_panel(results: dict[str, Any], title: str = "convergence") -> Panel:
     return (
         title,
         [(None, r.loss, name) for name, r in results.items()],
-        {"log": True, "xlabel": "epoch"},
+        {"log": True, "xlabel": "epoch", "ylabel": "mean squared error"},
     )
 
 
 def ylim_of(y: np.ndarray, margin: float = 0.5) -> tuple[float, float]:
     """Limits around a measured signal, so a diverging model stays readable."""
-    lo, hi = float(np.min(y)), float(np.max(y))
+    lo, hi = float(np.nanmin(y)), float(np.nanmax(y))
     pad = margin * (hi - lo + 1e-12)
     return lo - pad, hi + pad
