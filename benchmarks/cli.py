@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from benchmarks import report
+from benchmarks import report, thesis_report
 from benchmarks.runner import BACKENDS, run_tasks
 from benchmarks.suites import SUITES, build
 
@@ -113,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     command = ["honu-bench", *(argv if argv is not None else sys.argv[1:])]
     path = report.write_json(args.out, records, command)
     (args.out / "results.md").write_text(report.markdown(records))
+    verdicts = [r["metrics"] for r in records if r["suite"] == "thesis" and r["status"] == "ok"]
+    if verdicts:  # the one-page comparison with the thesis, figures embedded
+        thesis_report.write(verdicts, args.out)
     report.figures(records, args.out / "figures")
     figs = sorted((args.out / "figures").glob("*.png"))
     partial.unlink()

@@ -5,8 +5,8 @@ A figure is a list of panels; a panel is ``(title, curves, options)`` with curve
 label starts with ``"plant"`` or ``"measured"`` is the reference, drawn solid black under
 the others; every other curve is dashed in its own colour, so a model lying on the plant
 stays visible. Options: ``ylabel`` and ``xlabel`` (with units), ``log``, ``ylim``,
-``note`` (a line of text in the corner). Needs matplotlib (the ``plot`` extra); without it
-nothing is drawn and None is returned.
+``logx`` (with markers), ``note`` (a line of text in the corner). Needs matplotlib (the
+``plot`` extra); without it nothing is drawn and None is returned.
 """
 
 from __future__ import annotations
@@ -27,9 +27,7 @@ def _is_reference(label: str) -> bool:
     return label.lower().startswith(REFERENCE)
 
 
-def draw(
-    path: str | Path, title: str, panels: Sequence[Panel], columns: int = 1
-) -> Path | None:
+def draw(path: str | Path, title: str, panels: Sequence[Panel], columns: int = 1) -> Path | None:
     """Draw ``panels`` row by row, ``columns`` per row, into ``path``; return it.
 
     None without matplotlib.
@@ -53,28 +51,34 @@ def draw(
     for ax in flat[len(panels) :]:
         ax.set_visible(False)
     fig.suptitle(title, fontsize=12)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / (2.9 * rows)))  # room for the title
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
 
 def _panel(ax, title: str, curves: Sequence[Curve], options: dict) -> None:
-    models = 0
+    models = references = 0
     for x, y, label in curves:
         y = np.real(np.asarray(y)).astype(float)
         x = np.arange(y.shape[0]) if x is None else np.asarray(x)
         y = np.where(np.isfinite(y), y, np.nan)
         if options.get("log"):
             y = np.abs(y)
-        if label and _is_reference(label):
-            ax.plot(x, y, label=label, color="black", lw=1.8, zorder=1)
+        if label and _is_reference(label):  # black, then grey: two measured signals apart
+            colour = ("black", "0.6", "0.35")[references % 3]
+            ax.plot(x, y, label=label, color=colour, lw=1.8, zorder=1)
+            references += 1
         else:
             style = STYLES[models % len(STYLES)] if label else "-"
             ax.plot(x, y, label=label or None, ls=style, lw=1.3, zorder=2)
             models += 1 if label else 0
     if options.get("log"):
         ax.set_yscale("log")
+    if options.get("logx"):
+        ax.set_xscale("log")
+        for line in ax.get_lines():
+            line.set_marker("o")
     ax.set_title(title, fontsize=10)
     ax.set_xlabel(options.get("xlabel", "sample k"), fontsize=9)
     if "ylabel" in options:
@@ -87,7 +91,12 @@ def _panel(ax, title: str, curves: Sequence[Curve], options: dict) -> None:
         ax.set_ylim(*options["ylim"])
     if "note" in options:
         ax.text(
-            0.01, 0.97, options["note"], transform=ax.transAxes, fontsize=8, va="top",
+            0.01,
+            0.97,
+            options["note"],
+            transform=ax.transAxes,
+            fontsize=8,
+            va="top",
             bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
         )
 

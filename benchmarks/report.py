@@ -16,6 +16,7 @@ import numpy as np
 
 from agents.core.archive import usual_permissions
 from benchmarks.schema import SCHEMA_VERSION, validate
+from benchmarks.thesis_report import fmt, metrics_table
 
 
 def _default(obj: Any) -> Any:
@@ -87,13 +88,18 @@ def markdown(records: list[dict]) -> str:
             lines.append("")
         verdicts = [r for r in rows if "holds" in r["metrics"]]
         if verdicts:
-            lines += ["| thesis | claim | measured | verdict |", "|---|---|---|---|"]
+            lines += ["| thesis | claim | verdict |", "|---|---|---|"]
             for r in verdicts:
                 m = r["metrics"]
-                measured = json.dumps(m["measured"], default=_default)[:300]
                 verdict = "holds" if m["holds"] else "does not hold"
-                lines.append(f"| {m['thesis']} | {m['claim']} | `{measured}` | {verdict} |")
+                lines.append(f"| {m['thesis']} | {m['claim']} | {verdict} |")
             lines.append("")
+            for r in verdicts:  # every number, 3 significant digits (thesis.md: with figures)
+                m = r["metrics"]
+                lines += [f"**{m['thesis']}, {m['experiment']}**", ""]
+                lines += ["| clause | holds |", "|---|---|"]
+                lines += [f"| {c['clause']} | {fmt(c['holds'])} |" for c in m.get("clauses", [])]
+                lines += [""] + metrics_table(m["measured"]) + [""]
         data = [r for r in rows if "scores" in r["metrics"]]
         if data:
             lines += [
@@ -127,11 +133,10 @@ def markdown(records: list[dict]) -> str:
             for r in rows
             if r not in units and r not in verdicts and r not in data and r not in tables
         ]
-        for r in other:
-            body = json.dumps(r["metrics"], default=_default)
-            lines.append(f"- **{r['name']}** ({r['status']}): `{body[:600]}`")
-        if other:
-            lines.append("")
+        for r in other:  # every number, one row per metric (no JSON, nothing cut off)
+            lines += [f"**{r['name']}** ({r['status']})", ""]
+            if r["metrics"]:
+                lines += metrics_table(r["metrics"]) + [""]
         errors = [r for r in rows if r["status"] == "error"]
         for r in errors:
             lines.append(f"- error in **{r['name']}**: {r['error'].splitlines()[0]}")
@@ -192,22 +197,47 @@ def figures(records: list[dict], out: Path) -> list[Path]:
             paths.append(made)
     scored = [r for r in records if r["status"] == "ok" and "free_run_nrmse" in r["metrics"]]
     if scored:
-        fig, ax = plt.subplots(figsize=(7, max(3, 0.25 * len(scored))))
-        values = [
-            max(r["metrics"]["free_run_nrmse"]) if r["metrics"]["free_run_nrmse"] else np.nan
-            for r in scored
-        ]
-        ax.barh(
-            range(len(scored)),
-            np.nan_to_num(values, nan=0.0),
-            color=["C3" if np.isnan(v) else "C0" for v in values],
-        )
-        ax.set_xscale("log")
-        ax.set_yticks(range(len(scored)), [r["name"][:50] for r in scored], fontsize=6)
-        ax.set_xlabel("free-run NRMSE (red: diverged)")
-        fig.tight_layout()
-        path = out / "free_run_nrmse.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(free_run_bars(scored, out / "free_run_nrmse.png", plt))
     return paths
+
+
+def free_run_bars(scored: list[dict], path: Path, plt) -> Path:
+    """Free-run NRMSE per run on a log axis, the value written on each bar.
+
+    A diverged run is a red hatched bar to the axis' end with the sample where it
+    diverged written on it.
+    """
+    values = [
+        max(r["metrics"]["free_run_nrmse"]) if r["metrics"]["free_run_nrmse"] else None
+        for r in scored
+    ]
+    finite = [v for v in values if v is not None and v > 0]
+    low = min(finite) / 3 if finite else 1e-6
+    high = max(1.0, *(3 * v for v in finite)) if finite else 10.0
+    fig, ax = plt.subplots(figsize=(9, max(3.0, 0.32 * len(scored) + 1.2)))
+    for i, (r, v) in enumerate(zip(scored, values, strict=True)):
+        if v is None:
+            ax.barh(i, high - low, left=low, color="#d62728", alpha=0.35, hatch="//")
+            at = r["metrics"].get("diverged_at")
+            ax.text(
+                low * 1.3,
+                i,
+                f"diverged at sample {at}",
+                va="center",
+                fontsize=8,
+                bbox={"facecolor": "white", "alpha": 0.9, "edgecolor": "none"},
+            )
+        else:
+            ax.barh(i, v - low, left=low, color="#1f77b4")
+            ax.text(v * 1.1, i, f"{v:.3g}", va="center", fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlim(low, high)
+    ax.set_yticks(range(len(scored)), [r["name"][:60] for r in scored], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("free-run NRMSE (log; red hatched: diverged)", fontsize=9)
+    ax.set_title("free run on the test record, every run", fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -30,19 +30,131 @@ def test_settle_sample():
     assert thesis.settle_sample(np.ones(300), threshold=0.1) is None
 
 
-def test_verdicts_come_from_the_measured_numbers():
-    good = {"test": {"free_run_nrmse": [0.01], "diverged_at": None}, "seconds": 1.0, "epochs": 3}
-    assert thesis.verdict("p_controlled_pendulum", good)["holds"] is True
-    bad = {"test": {"free_run_nrmse": [0.5], "diverged_at": None}, "seconds": 1.0, "epochs": 3}
-    assert thesis.verdict("p_controlled_pendulum", bad)["holds"] is False
-    diverged = {"test": {"free_run_nrmse": None, "diverged_at": 40}}
-    assert thesis.verdict("p_controlled_pendulum", diverged)["holds"] is False
-    slow_adam = {
-        name: {"settle_sample": s, "test": {"free_run_nrmse": [0.01], "diverged_at": None}}
-        for name, s in (("NGD", 200), ("Adam", 3000))
-    }
-    record_ = thesis.verdict("second_order_online", slow_adam)
-    assert record_["holds"] is False and record_["thesis"] == "fig 9-12"
+def _ok(nrmse=0.01):
+    return {"free_run_nrmse": [nrmse], "diverged_at": None}
+
+
+DIVERGED = {"free_run_nrmse": None, "diverged_at": 40}
+TRAINED = {"loss_start": 1.0, "loss_end": 1e-6, "loss_ratio": 1e-6}
+UNTRAINED = {"loss_start": 1.0, "loss_end": 0.5, "loss_ratio": 0.5}
+LEARNERS = ["LevenbergMarquardt(2 epochs)", "ConjugateGradient(100 epochs)"]
+
+# per experiment: numbers for which the claim holds, and for each clause numbers that
+# break it (a verdict that can fail in every way its claim can)
+CASES = {
+    "second_order_online": (
+        {
+            "NGD": {"settle_sample": 400, "test": _ok()},
+            "Adam": {"settle_sample": 200, "test": _ok()},
+        },
+        {
+            "both learners settle": {"NGD": {"settle_sample": None, "test": _ok()}},
+            "Adam settles within": {"Adam": {"settle_sample": 390, "test": _ok()}},
+            "the frozen units follow": {"Adam": {"settle_sample": 200, "test": DIVERGED}},
+        },
+    ),
+    "p_controlled_pendulum": (
+        {"test": _ok(), "training": TRAINED},
+        {
+            "trained": {"training": UNTRAINED},
+            "follows new steps": {"test": _ok(0.5)},
+        },
+    ),
+    "torsional_pendulum": (
+        {
+            "dynamic_training": TRAINED,
+            "dynamic_free_run_small": _ok(),
+            "dynamic_free_run": DIVERGED,
+            "static_one_step_nrmse": 0.005,
+        },
+        {
+            "the dynamic CNU trained": {"dynamic_training": UNTRAINED},
+            "follows small steps": {"dynamic_free_run_small": _ok(0.3)},
+            "fails at large steps": {"dynamic_free_run": _ok(0.05)},
+            "the static CNU predicts": {"static_one_step_nrmse": 0.02},
+        },
+    ),
+    "manipulator": (
+        {
+            "learners": [LEARNERS, LEARNERS],
+            "static_training": [TRAINED, TRAINED],
+            "static_small_one_step_nrmse": [0.005, 0.005],
+            "static_large_one_step_nrmse": [0.008, 0.009],
+            "static_small_free_run": [_ok(0.5), _ok()],
+            "dynamic_small_free_run": [_ok(), _ok(0.05)],
+            "static_large_free_run": [DIVERGED, _ok()],
+            "dynamic_large_free_run": [_ok(), _ok(0.4)],
+        },
+        {
+            "trained (loss fell 100x), CG ran": {
+                "learners": [["LevenbergMarquardt(2 epochs)", "ConjugateGradient(0 epochs)"]] * 2
+            },
+            "one step ahead on small and large": {"static_large_one_step_nrmse": [0.008, 0.03]},
+            "free run on small steps": {"dynamic_small_free_run": [_ok(), DIVERGED]},
+            "free run fails on large steps": {"dynamic_large_free_run": [_ok(), _ok()]},
+        },
+    ),
+    "impedance": (
+        {
+            "L-M dynamic": {
+                "free_run_nrmse_real": 1e-6,
+                "free_run_nrmse_imag": 1e-6,
+                "training": TRAINED,
+            },
+            "RLS online": {"free_run_nrmse_real": 0.01, "free_run_nrmse_imag": 0.02},
+        },
+        {
+            "L-M trained": {
+                "L-M dynamic": {
+                    "free_run_nrmse_real": 1e-6,
+                    "free_run_nrmse_imag": 1e-6,
+                    "training": UNTRAINED,
+                }
+            },
+            "Re and Im follow": {
+                "RLS online": {"free_run_nrmse_real": 0.01, "free_run_nrmse_imag": 0.2}
+            },
+        },
+    ),
+    "table1": (
+        {
+            "persistence_mean_abs_error": 0.05,
+            "HONU r=1": {"mean_abs_error": 0.001, "seconds": 0.01},
+            "ECV-HONU r=1": {"mean_abs_error": 0.03, "seconds": 0.5},
+        },
+        {
+            "the ECV-HONU trained": {"ECV-HONU r=1": {"mean_abs_error": 1.11, "seconds": 0.5}},
+            "less accurate": {"ECV-HONU r=1": {"mean_abs_error": 0.0005, "seconds": 0.5}},
+            "far slower": {"ECV-HONU r=1": {"mean_abs_error": 0.03, "seconds": 0.05}},
+        },
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_every_clause_of_every_verdict_can_fail(name):
+    good, breaks = CASES[name]
+    record_ = thesis.verdict(name, good)
+    assert record_["holds"] is True, record_["clauses"]
+    clauses = [c["clause"] for c in record_["clauses"]]
+    assert len(breaks) == len(clauses)  # a failing case for every clause
+    for words, change in breaks.items():
+        bad = thesis.verdict(name, {**good, **change})
+        failed = [c["clause"] for c in bad["clauses"] if not c["holds"]]
+        assert bad["holds"] is False and any(words in f for f in failed), (words, failed)
+    missing = thesis.verdict(name, {})  # a diverged run leaves numbers out: nothing holds
+    assert missing["holds"] is False and not any(c["holds"] for c in missing["clauses"])
+
+
+def test_the_thesis_report_has_every_number_and_no_json(tmp_path):
+    from benchmarks import thesis_report
+
+    records = [thesis.verdict(name, CASES[name][0]) for name in sorted(CASES)]
+    text = thesis_report.write(records, tmp_path).read_text()
+    assert "6 of 6 claims hold" in text and "{" not in text
+    assert "| static_large_one_step_nrmse | 0.008 / 0.009 |" in text
+    assert "| dynamic_free_run | diverged at 40 |" in text
+    assert text.count("![") == 6
 
 
 @pytest.mark.parametrize("name", ["impedance", "table1"])
