@@ -18,23 +18,17 @@ import numpy as np
 import honu_gym  # noqa: F401 - registers the ids
 from agents import CNU, NGD, RLS, HonuIdentifier, VectorHonuIdentifier
 from agents.units.polynomial import index_table
+from benchmarks.unit_speed import best_of
 
 Row = tuple[str, float, float, float, str]
 
 
-def best_time(fn: Callable[[], object], repeat: int = 5) -> float:
-    """Best wall time of ``repeat`` calls (s): the machines are shared and noisy."""
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
-
-
 def per_step(run: Callable[[], object], n_steps: int, repeat: int = 5) -> float:
-    """Best microseconds per step of ``run`` (which does ``n_steps`` steps)."""
-    return best_time(run, repeat) / n_steps * 1e6
+    """Best microseconds per step of ``run`` (which does ``n_steps`` steps).
+
+    The best of ``repeat``: the machines are shared and noisy.
+    """
+    return best_of(run, repeat) / n_steps * 1e6
 
 
 def _row(path: str, ours: float, ref: float, goal: str) -> Row:
@@ -197,8 +191,8 @@ def bench_free_run(n_steps: int = 4000) -> list[Row]:
             y[k + 1] = wv @ (f[0] * f[1] * f[2])
         return y
 
-    ours = best_time(lambda: unit.simulate(u, y0)) / n_steps * 1e6
-    ref = best_time(numpy_loop) / n_steps * 1e6
+    ours = best_of(lambda: unit.simulate(u, y0)) / n_steps * 1e6
+    ref = best_of(numpy_loop) / n_steps * 1e6
     return [
         _row("free run, dynamic CNU(6,4), 4000 steps (us/step) / numpy loop", ours, ref, "<= 1.2")
     ]
@@ -275,15 +269,15 @@ def bench_vector_reset(num_envs: int = 65_536) -> list[Row]:
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
     theirs = CartPoleVectorEnv(num_envs=num_envs)
-    us = best_time(lambda: ours.reset(seed=0), 3) * 1e3
-    ref = best_time(lambda: theirs.reset(seed=0), 3) * 1e3
+    us = best_of(lambda: ours.reset(seed=0), 3) * 1e3
+    ref = best_of(lambda: theirs.reset(seed=0), 3) * 1e3
     drawn = gymnasium.make_vec(
         "honu_gym/TorsionalPendulum-v0",
         num_envs=num_envs,
         vectorization_mode="vector_entry_point",
         initial_spread=0.1,
     )
-    random = best_time(lambda: drawn.reset(seed=0), 1) * 1e3
+    random = best_of(lambda: drawn.reset(seed=0), 1) * 1e3
     return [
         _row(f"make_vec x{num_envs} reset (ms) / CartPoleVectorEnv reset", us, ref, ""),
         _row("  the same with random starts (a generator per plant) / CartPole", random, ref, ""),
@@ -330,13 +324,13 @@ def bench_ecv(n_samples: int = 4000) -> list[Row]:
         unit = ECVHONU(1, 6, 4, omega0=omega0)
         return unit.fit(u, y, learner=VariableProjection(max_epochs=epochs))
 
-    seconds = best_time(ours, 3)
+    seconds = best_of(ours, 3)
     mse = ours().loss[-1]
     # from a real start the exponents stay real (real data): a saddle of the complex cost;
     # scipy leaves it by rounding. A start with an imaginary part reaches scipy's loss:
     complex_start = ours(0.1 + 0.01j, 300).loss
     epochs = next((k for k, v in enumerate(complex_start) if v <= target), None)
-    timed = best_time(lambda: ours(0.1 + 0.01j, epochs), 3) if epochs else float("nan")
+    timed = best_of(lambda: ours(0.1 + 0.01j, epochs), 3) if epochs else float("nan")
     return [
         _row(
             f"ECV-HONU r=1 VarPro, 50 epochs to MSE {mse:.3g} (s) / scipy lm to MSE {target:.3g}",
