@@ -16,7 +16,7 @@ import numpy as np
 
 from agents.core.archive import usual_permissions
 from benchmarks.schema import SCHEMA_VERSION, validate
-from benchmarks.thesis_report import fmt, metrics_table
+from benchmarks.thesis_report import cell, fmt, metrics_table
 
 
 def _default(obj: Any) -> Any:
@@ -92,13 +92,15 @@ def markdown(records: list[dict]) -> str:
             for r in verdicts:
                 m = r["metrics"]
                 verdict = "holds" if m["holds"] else "does not hold"
-                lines.append(f"| {m['thesis']} | {m['claim']} | {verdict} |")
+                lines.append(f"| {m['thesis']} | {cell(m['claim'])} | {verdict} |")
             lines.append("")
             for r in verdicts:  # every number, 3 significant digits (thesis.md: with figures)
                 m = r["metrics"]
                 lines += [f"**{m['thesis']}, {m['experiment']}**", ""]
                 lines += ["| clause | holds |", "|---|---|"]
-                lines += [f"| {c['clause']} | {fmt(c['holds'])} |" for c in m.get("clauses", [])]
+                lines += [
+                    f"| {cell(c['clause'])} | {fmt(c['holds'])} |" for c in m.get("clauses", [])
+                ]
                 lines += [""] + metrics_table(m["measured"]) + [""]
         data = [r for r in rows if "scores" in r["metrics"]]
         if data:

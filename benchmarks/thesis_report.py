@@ -98,6 +98,11 @@ def fmt(value: Any) -> str:
     return str(value)
 
 
+def cell(text: Any) -> str:
+    """Text for a markdown table cell (a ``|`` inside, as in ``|e|``, would end the cell)."""
+    return str(text).replace("|", "\\|")
+
+
 def flatten(measured: Any, prefix: str = "") -> list[tuple[str, Any]]:
     """``(metric path, value)`` rows of a nested record (dicts joined by ' · ').
 
@@ -124,7 +129,7 @@ def flatten(measured: Any, prefix: str = "") -> list[tuple[str, Any]]:
 def metrics_table(measured: dict[str, Any]) -> list[str]:
     """The measured numbers as a markdown table, one row per metric."""
     lines = ["| metric | value |", "|---|---|"]
-    lines += [f"| {name} | {fmt(value)} |" for name, value in flatten(measured)]
+    lines += [f"| {cell(name)} | {cell(fmt(value))} |" for name, value in flatten(measured)]
     return lines
 
 
@@ -143,7 +148,7 @@ def markdown(records: list[dict[str, Any]], figures: str = "figures") -> str:
     ]
     for r in records:
         verdict = "holds" if r["holds"] else "does not hold"
-        lines.append(f"| {r['thesis']} | {r['claim']} | {verdict} |")
+        lines.append(f"| {r['thesis']} | {cell(r['claim'])} | {verdict} |")
     lines.append("")
     for r in records:
         caption, png = THESIS_FIGURES.get(r["experiment"], ("", ""))
@@ -153,7 +158,7 @@ def markdown(records: list[dict[str, Any]], figures: str = "figures") -> str:
         if png:
             lines += [f"![{r['thesis']}, this run]({figures}/{png})", ""]
         lines += ["| clause | holds |", "|---|---|"]
-        lines += [f"| {c['clause']} | {fmt(c['holds'])} |" for c in r.get("clauses", [])]
+        lines += [f"| {cell(c['clause'])} | {fmt(c['holds'])} |" for c in r.get("clauses", [])]
         lines += [""] + metrics_table(r["measured"]) + [""]
         if r["experiment"] in CHOICES:
             lines += [f"**Choices.** {CHOICES[r['experiment']]}", ""]

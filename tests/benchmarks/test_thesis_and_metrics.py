@@ -155,6 +155,14 @@ def test_the_thesis_report_has_every_number_and_no_json(tmp_path):
     assert "| static_large_one_step_nrmse | 0.008 / 0.009 |" in text
     assert "| dynamic_free_run | diverged at 40 |" in text
     assert text.count("![") == 6
+    assert "one-step mean \\|e\\| below" in text  # a pipe inside a cell is escaped
+    lines = text.splitlines()
+    width = None
+    for i, line in enumerate(lines):  # every table row has as many cells as its header
+        if i + 1 < len(lines) and lines[i + 1].startswith("|---"):
+            width = line.count(" | ")
+        elif line.startswith("| "):
+            assert line.replace("\\|", "").count(" | ") == width, line
 
 
 @pytest.mark.parametrize("name", ["impedance", "table1"])
