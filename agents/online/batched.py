@@ -145,6 +145,12 @@ class BatchedIdentification:
         self.ready[mask] = False
 
     def _push_y(self, mask: np.ndarray, z: np.ndarray) -> None:
+        if mask.all():  # the common step: shift in place, no gathered copy
+            if self.lags.ny:
+                self.y_buf[:, 1:] = self.y_buf[:, :-1]
+                self.y_buf[:, 0] = z
+            self.n_y += 1
+            return
         if self.lags.ny:
             rows = self.y_buf[mask]
             rows[:, 1:] = rows[:, :-1]
@@ -181,14 +187,16 @@ class BatchedIdentification:
         if self.learning and self.learner is not None and ready.any():
             refused = self._adapt(z - self.yhat, ready)
         prediction = model._outward(self.yhat) if model.scaling else self.yhat
-        prediction = np.where(ready[:, None], prediction, np.nan)
+        every = bool(ready.all())
+        if not every:
+            prediction = np.where(ready[:, None], prediction, np.nan)
         error = y - prediction
         nrmse = self._score(error, y, ready)
         # static: the measurement enters the history; dynamic: the prediction, once ready
         if self.mode == "static":
             self._push_y(active, z)
         else:
-            self._push_y(active, np.where(ready[:, None], self.yhat, z))
+            self._push_y(active, self.yhat if every else np.where(ready[:, None], self.yhat, z))
         finite = np.isfinite(prediction).all(axis=1)
         counts = self.n_updates if not self.shared else np.repeat(self.n_updates, self.n)
         return {
