@@ -320,29 +320,25 @@ def bench_ecv(n_samples: int = 4000) -> list[Row]:
     scipy_s = time.perf_counter() - t0
     target = 2 * float(np.mean(fit.fun**2))  # sum |e|^2 / N
 
-    def ours(omega0=0.1, epochs=50):
-        unit = ECVHONU(1, 6, 4, omega0=omega0)
-        return unit.fit(u, y, learner=VariableProjection(max_epochs=epochs))
+    def ours(epochs):
+        return ECVHONU(1, 6, 4).fit(u, y, learner=VariableProjection(max_epochs=epochs))
 
-    seconds = best_of(ours, 3)
-    mse = ours().loss[-1]
-    # from a real start the exponents stay real (real data): a saddle of the complex cost;
-    # scipy leaves it by rounding. A start with an imaginary part reaches scipy's loss:
-    complex_start = ours(0.1 + 0.01j, 300).loss
-    epochs = next((k for k, v in enumerate(complex_start) if v <= target), None)
-    timed = best_of(lambda: ours(0.1 + 0.01j, epochs), 3) if epochs else float("nan")
+    full = ours(300).loss  # to convergence
+    epochs = next((k for k, v in enumerate(full) if v <= target), None)
+    seconds = best_of(lambda: ours(epochs), 3) if epochs else float("nan")
     return [
         _row(
-            f"ECV-HONU r=1 VarPro, 50 epochs to MSE {mse:.3g} (s) / scipy lm to MSE {target:.3g}",
+            f"ECV-HONU r=1 VarPro to scipy's MSE {target:.3g} ({epochs} epochs; it converges "
+            f"at {full[-1]:.3g}) (s) / scipy lm",
             seconds,
             scipy_s,
-            "<= 0.05 s to scipy's MSE",
+            "<= 0.05 s",
         ),
         _row(
-            f"  VarPro from omega0 = 0.1+0.01j to scipy's MSE ({epochs} epochs, s) / scipy lm",
-            timed,
+            "  VarPro, its default 50 epochs (s) / scipy lm",
+            best_of(lambda: ours(50), 3),
             scipy_s,
-            "<= 0.05 s",
+            "",
         ),
     ]
 

@@ -42,11 +42,20 @@ class VariableProjection:
         Initial L-M damping, relative to the largest diagonal entry of ``J^H J``.
     max_tries : int
         Rejected trial steps per epoch before it stops.
+    escape_real : bool
+        On real data, start real exponents with an imaginary part of a tenth of their
+        magnitude (see the source: the real subspace holds a saddle).
     """
 
     def __init__(
-        self, max_epochs: int = 50, tol: float = 1e-10, damping: float = 1e-3, max_tries: int = 12
+        self,
+        max_epochs: int = 50,
+        tol: float = 1e-10,
+        damping: float = 1e-3,
+        max_tries: int = 12,
+        escape_real: bool = True,
     ) -> None:
+        self.escape_real = bool(escape_real)
         self.max_epochs = check_int("max_epochs", max_epochs)
         self.tol = float(tol)
         self.damping = check_positive("damping", damping)
@@ -54,7 +63,8 @@ class VariableProjection:
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor arguments."""
-        return {k: getattr(self, k) for k in ("max_epochs", "tol", "damping", "max_tries")}
+        keys = ("max_epochs", "tol", "damping", "max_tries", "escape_real")
+        return {k: getattr(self, k) for k in keys}
 
     def run(self, problem: Any, theta: np.ndarray, result: FitResult) -> None:
         """Run epochs from ``theta`` (``[W | omega]`` per output), appending to ``result``."""
@@ -84,6 +94,12 @@ class VariableProjection:
             return z - q @ (q.conj().T @ z), z, ds
 
         omega = p[o, n_poly:].copy()
+        real_data = not np.any(np.imag(t)) and not np.any(np.imag(q))
+        if self.escape_real and real_data and not np.any(np.imag(omega)):
+            # Gauss-Newton never leaves the real subspace on real data, and the real
+            # optimum is a saddle of the complex cost (the Table 1 pendulum: MSE 7.9e-10
+            # on it, 4.0e-10 off it): a small imaginary part lets the fit leave it
+            omega = omega + 0.1j * np.maximum(np.abs(omega), 1e-3)
         res, z, ds = projected(omega)
         loss = float(np.vdot(res, res).real)
         lam, grow = None, 2.0

@@ -224,3 +224,19 @@ def test_variable_projection_needs_a_separable_static_fit():
         CVHONU(order=1, ny=2, nu=2).fit(u, y, learner=VariableProjection())
     with pytest.raises(ValueError, match="VariableProjection fits the static"):
         ECVHONU(order=1, ny=2, nu=2).fit(u, y, learner=VariableProjection(), mode="dynamic")
+
+
+def test_variable_projection_leaves_the_real_saddle_on_real_data():
+    # the pendulum's one-step ECV problem on real data: real exponents stay real under
+    # Gauss-Newton and stop at a saddle of the complex cost; the escape goes below it
+    from benchmarks.plants import record, steps
+
+    u = steps(4, 2000, -2.0, 2.0, (20, 60))
+    y = record("honu_gym/TorsionalPendulum-v0", u)
+    losses = {}
+    for escape in (False, True):
+        unit = ECVHONU(1, 6, 4)
+        result = unit.fit(u, y, learner=VariableProjection(max_epochs=300, escape_real=escape))
+        losses[escape] = result.loss[-1]
+        assert np.any(np.imag(unit.omega)) == escape
+    assert losses[True] < 0.5 * losses[False]
