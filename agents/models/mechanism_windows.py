@@ -70,6 +70,22 @@ class WindowedFreeRun(BatchedDifferences):
                 out[:, s] = q
         return out.reshape(n_sets, n_win, *self.targets.shape[1:])
 
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared errors; inf if the run is not finite.
+
+        With many weights the batch's cost grows with its parameter sets (the arm: 105
+        sets of 3 windows, the arithmetic of 315 rows), so an L-M trial runs the base
+        weights alone and the Jacobian is computed only where a trial is accepted. With
+        few (below 100 rows) a batch costs per step, and the trial keeps its Jacobian.
+        """
+        weights, starts = self.split(theta)
+        if (1 + weights.size + 2 * self.n) * self.n_windows < 100:
+            return super().loss(theta)
+        if self._last is not None and np.array_equal(self._last[0], theta):
+            return self._last[1][0]
+        e = (self.targets - self._runs(weights[None], starts[None])[0]).ravel()
+        return 0.5 * float(e @ e) if np.all(np.isfinite(e)) else np.inf
+
     def _normal_equations_at(self, theta: np.ndarray):
         """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch.
 
