@@ -526,9 +526,9 @@ class MechanismHONU:
         into windows of ``horizon`` samples, each started inside a held input, and
         simulated in one batch (multiple shooting). Each window's starting angle and
         velocity are fitted too, from the smoothed values (the fit's Savitzky-Golay
-        stencil). :class:`LevenbergMarquardt` runs on the windows' errors with a
-        forward-difference Jacobian, every perturbed parameter set simulated in the same
-        batch.
+        stencil). :class:`LevenbergMarquardt` runs on the windows' errors with their exact
+        Jacobian: each window runs once, compiled, carrying its sensitivity through the
+        RK4 stages (:mod:`agents.models.mechanism_tangent`).
 
         Parameters
         ----------

@@ -1,8 +1,8 @@
 """The mechanism unit's output-error refinement: free runs of windows, fitted by L-M.
 
 The records are cut into windows; every window is simulated from its own fitted start
-(multiple shooting: the smoothed angle and velocity are only the first guess), all
-windows and all perturbed weight sets in one batch.
+(multiple shooting: the smoothed angle and velocity are only the first guess), with its
+exact Jacobian (:mod:`agents.models.mechanism_tangent`).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numpy as np
 from agents.core.results import FitResult
 from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
 from agents.learners.front import fit_batch
+from agents.models import mechanism_tangent as tangent
 
 
 def held_inputs(u: np.ndarray, half: int) -> np.ndarray:
@@ -44,6 +45,16 @@ class WindowedFreeRun(BatchedDifferences):
         self.n_residuals = targets.size
         self.target_energy = 0.5 * float(np.sum(targets**2))
         self.limit = 1e3 * (1.0 + float(np.max(np.abs(targets))))
+        angles = 1 + 2 * self.n
+        self.tables = (
+            tangent.rows_of(angles, unit.mass_degree),
+            tangent.rows_of(angles, unit.gravity_degree),
+            tangent.rows_of(angles, unit.velocity_trig_degree),
+            tangent.rows_of(1 + self.n, unit.velocity_degree),
+        )
+        scale = 0.0 if unit.coulomb is False else float(unit.coulomb_scale or 1.0)
+        self.options = (unit.spring, scale)
+        self.cols = tangent.column_map(unit._free())
 
     def split(self, theta: np.ndarray):
         """Weights (p,) and window starts (W, 2n) of a parameter vector."""
@@ -70,27 +81,69 @@ class WindowedFreeRun(BatchedDifferences):
                 out[:, s] = q
         return out.reshape(n_sets, n_win, *self.targets.shape[1:])
 
-    def loss(self, theta: np.ndarray) -> float:
-        """Half the sum of squared errors; inf if the run is not finite.
+    def run(self, theta: np.ndarray, jacobian: bool):
+        """The windows' angles (W, H, n) and, with ``jacobian``, their derivatives.
 
-        With many weights the batch's cost grows with its parameter sets (the arm: 105
-        sets of 3 windows, the arithmetic of 315 rows), so an L-M trial runs the base
-        weights alone and the Jacobian is computed only where a trial is accepted. With
-        few (below 100 rows) a batch costs per step, and the trial keeps its Jacobian.
+        The derivatives (W, H, n, p + 2n): in the weights and in each window's start
+        (compiled, exact to rounding: :mod:`agents.models.mechanism_tangent`).
         """
         weights, starts = self.split(theta)
-        if (1 + weights.size + 2 * self.n) * self.n_windows < 100:
-            return super().loss(theta)
+        mass, bias, gain = (a[0] for a in self.unit.unpack_weights(weights[None]))
+        trajectory = np.empty(self.targets.shape)
+        shape = (*self.targets.shape, self.cols.shape[1] + 2 * self.n) if jacobian else (0,) * 4
+        sensitivity = np.empty(shape)
+        tangent.run(
+            np.ascontiguousarray(starts[:, : self.n]),
+            np.ascontiguousarray(starts[:, self.n :]),
+            np.ascontiguousarray(self.inputs, dtype=float),
+            np.ascontiguousarray(mass),
+            np.ascontiguousarray(bias),
+            np.ascontiguousarray(gain),
+            self.tables,
+            self.options,
+            self.cols,
+            self.unit.dt / self.unit.substeps,
+            self.unit.substeps,
+            self.limit,
+            trajectory,
+            sensitivity,
+        )
+        return trajectory, sensitivity
+
+    def loss(self, theta: np.ndarray) -> float:
+        """Half the sum of squared errors (inf if a run is not finite): one run, no Jacobian.
+
+        An L-M trial needs the loss alone; the Jacobian is computed where one is accepted.
+        """
         if self._last is not None and np.array_equal(self._last[0], theta):
             return self._last[1][0]
-        e = (self.targets - self._runs(weights[None], starts[None])[0]).ravel()
+        e = (self.targets - self.run(theta, jacobian=False)[0]).ravel()
         return 0.5 * float(e @ e) if np.all(np.isfinite(e)) else np.inf
 
     def _normal_equations_at(self, theta: np.ndarray):
-        """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch.
+        """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``).
 
-        A start coordinate moves only its own window, so one perturbed run per
-        coordinate serves every window at once.
+        ``J`` from the runs' tangent (:mod:`agents.models.mechanism_tangent`): a start
+        coordinate moves only its own window.
+        """
+        trajectory, sensitivity = self.run(theta, jacobian=True)
+        e = (self.targets - trajectory).ravel()
+        if not np.all(np.isfinite(e)):
+            return np.inf, None, None
+        n_win, n_c, p = self.n_windows, 2 * self.n, self.cols.shape[1]
+        per_window = trajectory[0].size
+        jac_w = sensitivity[..., :p].reshape(-1, p).T  # (p, n_res)
+        jac_s = np.zeros((n_win * n_c, n_win * per_window))
+        for w in range(n_win):
+            block = sensitivity[w, ..., p:].reshape(per_window, n_c).T
+            jac_s[w * n_c : (w + 1) * n_c, w * per_window : (w + 1) * per_window] = block
+        jac = np.vstack([jac_w, jac_s])
+        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
+
+    def finite_difference_normal_equations(self, theta: np.ndarray):
+        """``(loss, J^T J, J^T e)`` with J by forward differences of numpy runs.
+
+        The reference the tests check the tangent against (p + 1 + 2n runs).
         """
         weights, starts = self.split(theta)
         p, n_win, n_c = weights.size, self.n_windows, 2 * self.n
@@ -102,8 +155,6 @@ class WindowedFreeRun(BatchedDifferences):
             s_sets[1 + p + c, :, c] += h_s[:, c]
         runs = self._runs(w_sets, s_sets)  # (P, W, H, n)
         e = (self.targets - runs[0]).ravel()
-        if not np.all(np.isfinite(e)):
-            return np.inf, None, None
         base = runs[0].reshape(1, -1)
         jac_w = (runs[1 : 1 + p].reshape(p, -1) - base) / h_w[:, None]  # (p, n_res)
         per_window = runs[0].reshape(n_win, -1).shape[1]
@@ -113,7 +164,6 @@ class WindowedFreeRun(BatchedDifferences):
             for w in range(n_win):
                 jac_s[w * n_c + c, w * per_window : (w + 1) * per_window] = d[w]
         jac = np.vstack([jac_w, jac_s])
-        jac = np.where(np.isfinite(jac), jac, 0.0)  # a perturbation that diverges: no slope
         return 0.5 * float(e @ e), jac @ jac.T, jac @ e
 
 

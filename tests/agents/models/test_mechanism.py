@@ -161,3 +161,47 @@ def test_save_and_load_round_trip(arm, tmp_path):
     other = LNU(2, 2, n_inputs=1, n_outputs=1).save(tmp_path / "lnu.honu")
     with pytest.raises(ValueError, match="not a MechanismHONU"):
         MechanismHONU.load(other)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"coulomb": 0.3, "spring": True},
+        {
+            "mass_degree": 0,
+            "gravity_degree": 1,
+            "velocity_trig_degree": 0,
+            "velocity_degree": 3,
+            "substeps": 2,
+        },
+    ],
+)
+@pytest.mark.parametrize("plant", ["pendulum", "manipulator"])
+def test_the_refinement_s_tangent_jacobian_equals_forward_differences(plant, options):
+    # the compiled run's exact Jacobian against forward differences of numpy runs. (Not
+    # mass or trig degree 2: sin^2 + cos^2 = 1 makes those fits degenerate, a mass matrix
+    # near zero, where any two summation orders part.)
+    from agents.models.mechanism_windows import WindowedFreeRun
+    from benchmarks.scoring import plant_data
+
+    (u, y), _ = plant_data(plant, 0, 700, 100)
+    unit = MechanismHONU(0.05, stencil=21, stencil_order=6, **options)
+    y2, u2 = y.reshape(len(y), -1), u.reshape(len(u), -1)
+    unit.fit(u2, y2)
+    q, v, torque = unit.smooth(y2, 0), unit.smooth(y2, 1), unit.torques(u2)
+    starts, horizon = [10, 250, 490], 60
+    problem = WindowedFreeRun(
+        unit,
+        q[starts],
+        v[starts],
+        np.array([torque[k : k + horizon] for k in starts]),
+        np.array([y2[k + 1 : k + horizon + 1] for k in starts]),
+    )
+    theta = np.concatenate([unit.pack_weights(), problem.starts0])
+    loss, a, b = problem._normal_equations_at(theta)
+    loss_fd, a_fd, b_fd = problem.finite_difference_normal_equations(theta)
+    assert loss == pytest.approx(loss_fd, rel=1e-9)
+    assert problem.loss(theta) == pytest.approx(loss, rel=1e-12)
+    np.testing.assert_allclose(a, a_fd, rtol=0, atol=2e-3 * np.max(np.abs(a_fd)))
+    np.testing.assert_allclose(b, b_fd, rtol=0, atol=2e-3 * np.max(np.abs(b_fd)))

@@ -1,0 +1,452 @@
+"""The refinement's windows run compiled, with their exact Jacobian (the RK4 tangent).
+
+The output-error refinement of :class:`agents.models.mechanism.MechanismHONU` needs, for
+every window, the free run of the angles and its derivative with respect to the fitted
+weights and the window's start. Forward differences ran p + 1 + 2n weight sets (the arm:
+105 sets, 128 s a refinement); here each window runs once and carries the sensitivity
+``S = ds/dtheta`` of its state ``s = [q, q']`` through the same RK4 stages (the tangent
+of the integrator, so the Jacobian is that of the discrete run, exact to rounding)::
+
+    k_i = f(s_i),            dk_i = J(s_i) S_i + B(s_i),    S_i = S + c_i h dk_(i-1)
+    s  <- s + h/6 (k_1 + 2 k_2 + 2 k_3 + k_4),  S <- S + h/6 (dk_1 + 2 dk_2 + 2 dk_3 + dk_4)
+
+with ``f = [q', a]``, ``a = M(q)^-1 (B u - h(q, q'))`` and its derivatives::
+
+    da/dq_k = M^-1 (dr/dq_k - dM/dq_k a),  da/dq'_k = M^-1 dr/dq'_k   (r = B u - h)
+    da/dmass_ijt = -M^-1 e_i col_t a_j,  da/dbias_il = -M^-1 e_i hf_l,  da/dgain_ik = M^-1 e_i u_k
+
+The features and their derivatives come term by term from the ``col^r`` factor tables
+(a term's derivative is the product of its other factors), chained through
+``d sin q / dq = cos q`` and ``d cos q / dq = -sin q``. Compiled with numba (cached).
+The forward-difference Jacobian of :class:`agents.models.mechanism_windows.WindowedFreeRun`
+is the tests' reference.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from agents.units.polynomial import factor_rows
+
+
+def rows_of(length: int, degree: int) -> np.ndarray:
+    """Factor indices (degree, l) of ``col^degree`` of a vector whose entry 0 is 1.
+
+    Degree 0 is the constant alone (one factor, entry 0).
+    """
+    if degree == 0:
+        return np.zeros((1, 1), dtype=np.int64)
+    return np.ascontiguousarray(factor_rows(length, degree), dtype=np.int64)
+
+
+def column_map(masks) -> np.ndarray:
+    """For every fitted weight (the packed order of ``pack_weights``): kind, i, a, b.
+
+    Kind 0: ``mass[i, a, b]``; 1: ``bias[i, a]``; 2: ``gain[i, a]``.
+    """
+    parts = []
+    for kind, mask in enumerate(masks):
+        idx = np.nonzero(mask)  # C order: the order of a[mask]
+        cols = np.zeros((4, idx[0].size), dtype=np.int64)
+        cols[0] = kind
+        for d, values in enumerate(idx):
+            cols[1 + d] = values
+        parts.append(cols)
+    return np.concatenate(parts, axis=1)
+
+
+@numba.njit(cache=True)
+def _col(z, dz, rows, out, dout):
+    """``col`` terms of ``z`` into ``out`` and their derivatives ``dz``-chained into ``dout``.
+
+    ``dz`` (m, v): d z_m / d var_k; ``dout`` (l, v).
+    """
+    order = rows.shape[0]
+    n_var = dz.shape[1]
+    for t in range(rows.shape[1]):
+        prod = 1.0
+        for p in range(order):
+            prod *= z[rows[p, t]]
+        out[t] = prod
+        for k in range(n_var):
+            dout[t, k] = 0.0
+        for p in range(order):
+            other = 1.0
+            for p2 in range(order):
+                if p2 != p:
+                    other *= z[rows[p2, t]]
+            m = rows[p, t]
+            for k in range(n_var):
+                dout[t, k] += other * dz[m, k]
+
+
+@numba.njit(cache=True)
+def _inverse(m, inv, work):
+    """``inv = m^-1`` by Gauss-Jordan with partial pivoting; False if singular."""
+    n = m.shape[0]
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = m[i, j]
+            inv[i, j] = 1.0 if i == j else 0.0
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(work[r, c]) > abs(work[p, c]):
+                p = r
+        if work[p, c] == 0.0:
+            return False
+        for k in range(n):
+            work[c, k], work[p, k] = work[p, k], work[c, k]
+            inv[c, k], inv[p, k] = inv[p, k], inv[c, k]
+        d = work[c, c]
+        for k in range(n):
+            work[c, k] /= d
+            inv[c, k] /= d
+        for r in range(n):
+            if r != c:
+                f = work[r, c]
+                for k in range(n):
+                    work[r, k] -= f * work[c, k]
+                    inv[r, k] -= f * inv[c, k]
+    return True
+
+
+@numba.njit(cache=True)
+def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq, da_dv, da_dw):
+    """Accelerations ``a`` of one state and (``jac``) their derivatives; False if singular."""
+    mass_rows, grav_rows, trig_rows, vel_rows = tables
+    spring, scale = options
+    n = q.shape[0]
+    (
+        base,
+        dbase,
+        vz,
+        dvz,
+        mv,
+        dmv,
+        grav,
+        dgrav,
+        trig,
+        dtrig,
+        vel,
+        dvel,
+        hf,
+        dhf_q,
+        dhf_v,
+        m,
+        minv,
+        mwork,
+        r,
+        dr,
+    ) = buf
+    base[0] = 1.0
+    dbase[:, :] = 0.0
+    for k in range(n):
+        base[1 + k] = np.sin(q[k])
+        base[1 + n + k] = np.cos(q[k])
+        dbase[1 + k, k] = np.cos(q[k])
+        dbase[1 + n + k, k] = -np.sin(q[k])
+    vz[0] = 1.0
+    dvz[:, :] = 0.0
+    for k in range(n):
+        vz[1 + k] = v[k]
+        dvz[1 + k, k] = 1.0
+    _col(base, dbase, mass_rows, mv, dmv)
+    _col(base, dbase, grav_rows, grav, dgrav)
+    _col(base, dbase, trig_rows, trig, dtrig)
+    _col(vz, dvz, vel_rows, vel, dvel)
+    n_h = 0  # h's features and their derivatives in q and q'
+    for t in range(grav_rows.shape[1]):
+        hf[n_h] = grav[t]
+        for k in range(n):
+            dhf_q[n_h, k] = dgrav[t, k]
+            dhf_v[n_h, k] = 0.0
+        n_h += 1
+    for t in range(trig_rows.shape[1]):
+        for j in range(1, vel_rows.shape[1]):
+            hf[n_h] = trig[t] * vel[j]
+            for k in range(n):
+                dhf_q[n_h, k] = dtrig[t, k] * vel[j]
+                dhf_v[n_h, k] = trig[t] * dvel[j, k]
+            n_h += 1
+    if spring:
+        for i in range(n):
+            hf[n_h] = q[i]
+            for k in range(n):
+                dhf_q[n_h, k] = 1.0 if k == i else 0.0
+                dhf_v[n_h, k] = 0.0
+            n_h += 1
+    if scale > 0.0:
+        for i in range(n):
+            th = np.tanh(v[i] / scale)
+            hf[n_h] = th
+            for k in range(n):
+                dhf_q[n_h, k] = 0.0
+                dhf_v[n_h, k] = (1.0 - th * th) / scale if k == i else 0.0
+            n_h += 1
+    for i in range(n):
+        acc = 0.0
+        for k in range(u.shape[0]):
+            acc += gain[i, k] * u[k]
+        for l in range(n_h):  # noqa: E741
+            acc -= bias[i, l] * hf[l]
+        r[i] = acc
+        for j in range(n):
+            s = 0.0
+            for t in range(mass_rows.shape[1]):
+                s += mass[i, j, t] * mv[t]
+            m[i, j] = s
+    if not _inverse(m, minv, mwork):
+        return False
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += minv[i, j] * r[j]
+        a[i] = s
+    if not jac:
+        return True
+    # da/dq_k = M^-1 (dr/dq_k - dM/dq_k a),  da/dv_k = M^-1 dr/dv_k
+    for k in range(n):
+        for i in range(n):
+            s = 0.0
+            for l in range(n_h):  # noqa: E741
+                s -= bias[i, l] * dhf_q[l, k]
+            for j in range(n):
+                dm = 0.0
+                for t in range(mass_rows.shape[1]):
+                    dm += mass[i, j, t] * dmv[t, k]
+                s -= dm * a[j]
+            dr[i] = s
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += minv[i, j] * dr[j]
+            da_dq[i, k] = s
+        for i in range(n):
+            s = 0.0
+            for l in range(n_h):  # noqa: E741
+                s -= bias[i, l] * dhf_v[l, k]
+            dr[i] = s
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += minv[i, j] * dr[j]
+            da_dv[i, k] = s
+    for c in range(cols.shape[1]):
+        kind, i, p1, p2 = cols[0, c], cols[1, c], cols[2, c], cols[3, c]
+        if kind == 0:
+            f = -mv[p2] * a[p1]
+        elif kind == 1:
+            f = -hf[p1]
+        else:
+            f = u[p1]
+        for row in range(n):
+            da_dw[row, c] = minv[row, i] * f
+    return True
+
+
+@numba.njit(cache=True)
+def _rates(
+    q, v, u, mass, bias, gain, tables, options, cols, jac, buf, S, a, da_dq, da_dv, da_dw, dk
+):
+    """The stage's ``a`` and, with ``jac``, ``dk = J S + B`` (2n, P); False if singular."""
+    n = q.shape[0]
+    if not _stage(
+        q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq, da_dv, da_dw
+    ):
+        return False
+    if jac:
+        n_w = cols.shape[1]
+        for c in range(S.shape[1]):
+            for i in range(n):
+                dk[i, c] = S[n + i, c]  # d q'/dtheta = d v/dtheta
+                s = da_dw[i, c] if c < n_w else 0.0
+                for k in range(n):
+                    s += da_dq[i, k] * S[k, c] + da_dv[i, k] * S[n + k, c]
+                dk[n + i, c] = s
+    return True
+
+
+@numba.njit(cache=True)
+def run(
+    q0,
+    v0,
+    inputs,
+    mass,
+    bias,
+    gain,
+    tables,
+    options,
+    cols,
+    h,
+    substeps,
+    limit,
+    trajectory,
+    sensitivity,
+):
+    """Free runs of windows ``q0, v0`` (W, n) under ``inputs`` (W, H, n_in), one weight set.
+
+    Angles after every sample into ``trajectory`` (W, H, n); with ``sensitivity``
+    (W, H, n, p + 2n) of nonzero size also their derivative in the packed weights
+    (``cols``) and the window's start ``[q0, v0]``. A window that leaves ``limit`` (or
+    meets a singular mass matrix) is NaN from there on.
+    """
+    n_win, n = q0.shape
+    n_steps = inputs.shape[1]
+    jac = sensitivity.shape[0] > 0
+    n_w = cols.shape[1]
+    n_par = n_w + 2 * n
+    mass_rows, grav_rows, trig_rows, vel_rows = tables
+    width = max(1 + 2 * n, mass_rows.shape[1], grav_rows.shape[1], trig_rows.shape[1])
+    width = max(width, vel_rows.shape[1], bias.shape[1] + 1)
+    buf = (
+        np.empty(1 + 2 * n),
+        np.empty((1 + 2 * n, n)),
+        np.empty(1 + n),
+        np.empty((1 + n, n)),
+        np.empty(width),
+        np.empty((width, n)),
+        np.empty(width),
+        np.empty((width, n)),
+        np.empty(width),
+        np.empty((width, n)),
+        np.empty(width),
+        np.empty((width, n)),
+        np.empty(width),
+        np.empty((width, n)),
+        np.empty((width, n)),
+        np.empty((n, n)),
+        np.empty((n, n)),
+        np.empty((n, n)),
+        np.empty(n),
+        np.empty(n),
+    )
+    da_dq, da_dv = np.empty((n, n)), np.empty((n, n))
+    da_dw = np.empty((n, max(n_w, 1)))
+    a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    qs, vs = np.empty(n), np.empty(n)
+    q2, v2, q3, v3 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    shape = (2 * n, n_par) if jac else (0, 0)
+    S, Ss = np.zeros(shape), np.zeros(shape)
+    dk1, dk2, dk3, dk4 = np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    for w in range(n_win):
+        q, v = q0[w].copy(), v0[w].copy()
+        if jac:
+            S[:, :] = 0.0
+            for i in range(2 * n):
+                S[i, n_w + i] = 1.0  # d s / d start
+        alive = True
+        for k in range(n_steps):
+            uk = inputs[w, k]
+            if alive:
+                for _ in range(substeps):
+                    ok = _rates(
+                        q,
+                        v,
+                        uk,
+                        mass,
+                        bias,
+                        gain,
+                        tables,
+                        options,
+                        cols,
+                        jac,
+                        buf,
+                        S,
+                        a1,
+                        da_dq,
+                        da_dv,
+                        da_dw,
+                        dk1,
+                    )
+                    for i in range(n):
+                        qs[i] = q[i] + 0.5 * h * v[i]
+                        vs[i] = v[i] + 0.5 * h * a1[i]
+                    if jac:
+                        Ss[:, :] = S + 0.5 * h * dk1
+                    ok &= _rates(
+                        qs,
+                        vs,
+                        uk,
+                        mass,
+                        bias,
+                        gain,
+                        tables,
+                        options,
+                        cols,
+                        jac,
+                        buf,
+                        Ss,
+                        a2,
+                        da_dq,
+                        da_dv,
+                        da_dw,
+                        dk2,
+                    )
+                    for i in range(n):
+                        q2[i] = q[i] + 0.5 * h * vs[i]
+                        v2[i] = v[i] + 0.5 * h * a2[i]
+                    if jac:
+                        Ss[:, :] = S + 0.5 * h * dk2
+                    ok &= _rates(
+                        q2,
+                        v2,
+                        uk,
+                        mass,
+                        bias,
+                        gain,
+                        tables,
+                        options,
+                        cols,
+                        jac,
+                        buf,
+                        Ss,
+                        a3,
+                        da_dq,
+                        da_dv,
+                        da_dw,
+                        dk3,
+                    )
+                    for i in range(n):
+                        q3[i] = q[i] + h * v2[i]
+                        v3[i] = v[i] + h * a3[i]
+                    if jac:
+                        Ss[:, :] = S + h * dk3
+                    ok &= _rates(
+                        q3,
+                        v3,
+                        uk,
+                        mass,
+                        bias,
+                        gain,
+                        tables,
+                        options,
+                        cols,
+                        jac,
+                        buf,
+                        Ss,
+                        a4,
+                        da_dq,
+                        da_dv,
+                        da_dw,
+                        dk4,
+                    )
+                    for i in range(n):
+                        q[i] = q[i] + h / 6 * (v[i] + 2 * vs[i] + 2 * v2[i] + v3[i])
+                        v[i] = v[i] + h / 6 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
+                    if jac:
+                        S[:, :] = S + h / 6 * (dk1 + 2 * dk2 + 2 * dk3 + dk4)
+                    if not ok:
+                        alive = False
+                for i in range(n):
+                    if not abs(q[i]) < limit:
+                        alive = False
+            if not alive:
+                trajectory[w, k, :] = np.nan
+                if jac:
+                    sensitivity[w, k] = np.nan
+                continue
+            trajectory[w, k, :] = q
+            if jac:
+                sensitivity[w, k] = S[:n]
