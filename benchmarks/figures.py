@@ -4,8 +4,8 @@ A figure is a list of panels; a panel is ``(title, curves, options)`` with curve
 ``(x, y, label)``. Diverged samples (NaN, inf) are left out of a curve. A curve whose
 label starts with ``"plant"`` or ``"measured"`` is the reference, drawn solid black under
 the others; every other curve is dashed in its own colour, so a model lying on the plant
-stays visible. Options: ``ylabel`` and ``xlabel`` (with units), ``log``, ``ylim``,
-``logx`` (with markers), ``note`` (a line of text in the corner). Needs matplotlib (the
+stays visible. Options: ``ylabel`` and ``xlabel`` (with units), ``log``, ``ylim``, ``xlim``,
+``logx`` (with markers), ``note`` (a second title line). Needs matplotlib (the
 ``plot`` extra); without it nothing is drawn and None is returned.
 """
 
@@ -79,7 +79,9 @@ def _panel(ax, title: str, curves: Sequence[Curve], options: dict) -> None:
         ax.set_xscale("log")
         for line in ax.get_lines():
             line.set_marker("o")
-    ax.set_title(title, fontsize=10)
+    # a note (a divergence, what is drawn) is the title's second line: it never covers data
+    note = options.get("note")
+    ax.set_title(title + (f"\n{note}" if note else ""), fontsize=10)
     ax.set_xlabel(options.get("xlabel", "sample k"), fontsize=9)
     if "ylabel" in options:
         ax.set_ylabel(options["ylabel"], fontsize=9)
@@ -89,16 +91,8 @@ def _panel(ax, title: str, curves: Sequence[Curve], options: dict) -> None:
         ax.legend(fontsize=8, loc=options.get("legend", "best"), framealpha=0.85)
     if "ylim" in options:
         ax.set_ylim(*options["ylim"])
-    if "note" in options:
-        ax.text(
-            0.01,
-            0.97,
-            options["note"],
-            transform=ax.transAxes,
-            fontsize=8,
-            va="top",
-            bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
-        )
+    if "xlim" in options:
+        ax.set_xlim(*options["xlim"])
 
 
 def weights_panel(

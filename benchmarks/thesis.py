@@ -137,8 +137,8 @@ def _test_panels(title, y, runs, start, ylabel):
             finite.append(np.max(np.abs(np.real(shown - y)[start:])))
         curves.append((None, shown, name))
         errors.append((None, shown - y, f"{name} - plant"))
-    note = "; ".join(notes) if notes else f"samples 0-{start - 1}: the measured head"
-    error_options = {"ylabel": ylabel, "note": note}
+    note = "; ".join(notes)
+    error_options = {"ylabel": ylabel, "note": note, "xlim": (0, len(y))}
     if finite:
         bound = 1.2 * max(finite) + 1e-300
         error_options["ylim"] = (-bound, bound)
@@ -470,7 +470,7 @@ def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any
                                 cut, ("L-M+CG unit", "dynamic-trained"), strict=True
                             )
                         ],
-                        {"ylim": ylim_of(measured), "ylabel": "rad", "note": notes or " "},
+                        {"ylim": ylim_of(measured), "ylabel": "rad", "note": notes},
                     )
                 )
         for j in (0, 1):
