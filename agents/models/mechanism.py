@@ -38,12 +38,16 @@ from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import mechanism_stream as stream
+from agents.models import mechanism_tangent as tangent
 from agents.models.mechanism_fit import inverse_dynamics_least_squares
 from agents.models.mechanism_stream import MechanismState
 from agents.models.mechanism_weak import weak_least_squares
 from agents.models.mechanism_windows import refine_on_windows
 from agents.units.polynomial import col, term_names
 from agents.units.regressors import as_recordings, is_recording_list
+
+_NO_COLUMNS = np.zeros((4, 0), dtype=np.int64)  # the compiled run without a Jacobian
+_NO_SENSITIVITY = np.empty((0, 0, 0, 0))
 
 
 class MechanismHONU:
@@ -472,8 +476,45 @@ class MechanismHONU:
     def advance(self, q, v, u, weights=None):
         """Angles and velocities (B, n) one sample period later, the input held (RK4).
 
-        ``weights`` as :meth:`accelerations`; ``substeps`` RK4 steps per sample.
+        ``substeps`` RK4 steps per sample, compiled (:mod:`agents.models.mechanism_tangent`):
+        a step of one state costs microseconds. ``weights``: ``(mass, bias, gain)`` with a
+        leading axis of one weight set per state, stepped in numpy on :meth:`accelerations`
+        (the forward-difference reference of the refinement's tests). A singular mass
+        matrix gives NaN.
         """
+        if weights is not None:
+            return self._advance_sets(q, v, u, weights)
+        shape = np.shape(q)
+        q2 = np.array(q, dtype=float, ndmin=2)
+        v2 = np.array(np.broadcast_to(np.reshape(v, q2.shape), q2.shape), dtype=float)
+        u = np.asarray(u, dtype=float)
+        u2 = np.ascontiguousarray(
+            np.broadcast_to(u.reshape(-1, u.shape[-1]), (q2.shape[0], u.shape[-1]))
+        )
+        tables, options = self.kernel_settings(q2.shape[1])
+        q_end, v_end = np.empty_like(q2), np.empty_like(q2)
+        tangent.run(
+            q2,
+            v2,
+            u2[:, None, :],
+            np.ascontiguousarray(self.mass),
+            np.ascontiguousarray(self.bias),
+            np.ascontiguousarray(self.gain),
+            tables,
+            options,
+            _NO_COLUMNS,
+            self.dt / self.substeps,
+            self.substeps,
+            np.inf,
+            np.empty((q2.shape[0], 1, q2.shape[1])),
+            _NO_SENSITIVITY,
+            q_end,
+            v_end,
+        )
+        return q_end.reshape(shape), v_end.reshape(shape)
+
+    def _advance_sets(self, q, v, u, weights):
+        """:meth:`advance` with one weight set per state, in numpy (the reference)."""
         h, n = self.dt / self.substeps, q.shape[-1]
 
         def rates(s: np.ndarray) -> np.ndarray:  # [q', q''] of the state s = [q, q']
@@ -484,6 +525,32 @@ class MechanismHONU:
         for _ in range(self.substeps):
             s = rk4_step(rates, s, h)
         return s[..., :n], s[..., n:]
+
+    def kernel_settings(self, n: int) -> tuple[tuple, tuple]:
+        """The compiled run's factor tables (mass, gravity, trig, velocity) and options."""
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        key = (
+            n,
+            self.mass_degree,
+            self.gravity_degree,
+            self.velocity_trig_degree,
+            self.velocity_degree,
+        )
+        cached = getattr(self, "_kernel_tables", None)
+        if cached is None or cached[0] != key:
+            angles = 1 + 2 * n
+            cached = self._kernel_tables = (
+                key,
+                (
+                    tangent.rows_of(angles, self.mass_degree),
+                    tangent.rows_of(angles, self.gravity_degree),
+                    tangent.rows_of(angles, self.velocity_trig_degree),
+                    tangent.rows_of(1 + n, self.velocity_degree),
+                ),
+            )
+        scale = 0.0 if self.coulomb is False else float(self.coulomb_scale or 1.0)
+        return cached[1], (self.spring, scale)
 
     # -- output-error refinement -------------------------------------------------------
     def _free(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -284,13 +284,16 @@ def run(
     limit,
     trajectory,
     sensitivity,
+    q_end,
+    v_end,
 ):
     """Free runs of windows ``q0, v0`` (W, n) under ``inputs`` (W, H, n_in), one weight set.
 
-    Angles after every sample into ``trajectory`` (W, H, n); with ``sensitivity``
-    (W, H, n, p + 2n) of nonzero size also their derivative in the packed weights
-    (``cols``) and the window's start ``[q0, v0]``. A window that leaves ``limit`` (or
-    meets a singular mass matrix) is NaN from there on.
+    Angles after every sample into ``trajectory`` (W, H, n), the last state into
+    ``q_end, v_end`` (W, n); with ``sensitivity`` (W, H, n, p + 2n) of nonzero size also
+    the angles' derivative in the packed weights (``cols``) and the window's start
+    ``[q0, v0]``. A window that leaves ``limit`` (or meets a singular mass matrix) is NaN
+    from there on.
     """
     n_win, n = q0.shape
     n_steps = inputs.shape[1]
@@ -450,3 +453,6 @@ def run(
             trajectory[w, k, :] = q
             if jac:
                 sensitivity[w, k] = S[:n]
+        for i in range(n):
+            q_end[w, i] = q[i] if alive else np.nan
+            v_end[w, i] = v[i] if alive else np.nan

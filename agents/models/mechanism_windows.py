@@ -45,15 +45,7 @@ class WindowedFreeRun(BatchedDifferences):
         self.n_residuals = targets.size
         self.target_energy = 0.5 * float(np.sum(targets**2))
         self.limit = 1e3 * (1.0 + float(np.max(np.abs(targets))))
-        angles = 1 + 2 * self.n
-        self.tables = (
-            tangent.rows_of(angles, unit.mass_degree),
-            tangent.rows_of(angles, unit.gravity_degree),
-            tangent.rows_of(angles, unit.velocity_trig_degree),
-            tangent.rows_of(1 + self.n, unit.velocity_degree),
-        )
-        scale = 0.0 if unit.coulomb is False else float(unit.coulomb_scale or 1.0)
-        self.options = (unit.spring, scale)
+        self.tables, self.options = unit.kernel_settings(self.n)
         self.cols = tangent.column_map(unit._free())
 
     def split(self, theta: np.ndarray):
@@ -107,6 +99,8 @@ class WindowedFreeRun(BatchedDifferences):
             self.limit,
             trajectory,
             sensitivity,
+            np.empty((self.n_windows, self.n)),
+            np.empty((self.n_windows, self.n)),
         )
         return trajectory, sensitivity
 
