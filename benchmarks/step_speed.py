@@ -380,6 +380,32 @@ def bench_refine_jacobian(n_samples: int = 4000, horizon: int = 1000) -> list[Ro
     ]
 
 
+def bench_mechanism_step(n_steps: int = 2000) -> list[Row]:
+    """One step of a fitted pendulum ``MechanismHONU`` against one step of its plant.
+
+    The model's step is a model environment's per-step path.
+    """
+    from agents import MechanismHONU
+    from benchmarks.scoring import plant_data
+
+    (u, y), _ = plant_data("pendulum", 0, 2000, 100)
+    unit = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    unit.fit(u, y)
+    state = unit.start(y[:10], u[:9, None])
+    torques = [np.array([a]) for a in np.random.default_rng(7).uniform(-2, 2, n_steps)]
+
+    def model() -> None:
+        for a in torques:
+            unit.step(state, a)
+
+    plant = gymnasium.make("honu_gym/TorsionalPendulum-v0", max_episode_steps=None)
+    us = per_step(model, n_steps)
+    ref = per_step(_env_loop(plant, torques), n_steps)
+    return [
+        _row("MechanismHONU step, pendulum model (us) / TorsionalPendulum-v0 step", us, ref, "")
+    ]
+
+
 BENCHES = (
     bench_plant_step,
     bench_identifier,
@@ -389,6 +415,7 @@ BENCHES = (
     bench_vector_reset,
     bench_ecv,
     bench_refine_jacobian,
+    bench_mechanism_step,
 )
 
 
