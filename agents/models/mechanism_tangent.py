@@ -247,10 +247,12 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
 
 
 @numba.njit(cache=True)
-def _rates(
-    q, v, u, mass, bias, gain, tables, options, cols, jac, buf, S, a, da_dq, da_dv, da_dw, dk
-):
-    """The stage's ``a`` and, with ``jac``, ``dk = J S + B`` (2n, P); False if singular."""
+def _rates(q, v, u, model, S, a, dk):  # noqa: N803
+    """The stage's ``a`` and, with ``jac``, ``dk = J S + B`` (2n, P); False if singular.
+
+    ``model``: the run's constants and work arrays (see :func:`run`).
+    """
+    mass, bias, gain, tables, options, cols, jac, buf, da_dq, da_dv, da_dw = model
     n = q.shape[0]
     if not _stage(
         q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq, da_dv, da_dw
@@ -333,6 +335,7 @@ def run(
     shape = (2 * n, n_par) if jac else (0, 0)
     S, Ss = np.zeros(shape), np.zeros(shape)
     dk1, dk2, dk3, dk4 = np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    model = (mass, bias, gain, tables, options, cols, jac, buf, da_dq, da_dv, da_dw)
     for w in range(n_win):
         q, v = q0[w].copy(), v0[w].copy()
         if jac:
@@ -344,97 +347,25 @@ def run(
             uk = inputs[w, k]
             if alive:
                 for _ in range(substeps):
-                    ok = _rates(
-                        q,
-                        v,
-                        uk,
-                        mass,
-                        bias,
-                        gain,
-                        tables,
-                        options,
-                        cols,
-                        jac,
-                        buf,
-                        S,
-                        a1,
-                        da_dq,
-                        da_dv,
-                        da_dw,
-                        dk1,
-                    )
+                    ok = _rates(q, v, uk, model, S, a1, dk1)
                     for i in range(n):
                         qs[i] = q[i] + 0.5 * h * v[i]
                         vs[i] = v[i] + 0.5 * h * a1[i]
                     if jac:
                         Ss[:, :] = S + 0.5 * h * dk1
-                    ok &= _rates(
-                        qs,
-                        vs,
-                        uk,
-                        mass,
-                        bias,
-                        gain,
-                        tables,
-                        options,
-                        cols,
-                        jac,
-                        buf,
-                        Ss,
-                        a2,
-                        da_dq,
-                        da_dv,
-                        da_dw,
-                        dk2,
-                    )
+                    ok &= _rates(qs, vs, uk, model, Ss, a2, dk2)
                     for i in range(n):
                         q2[i] = q[i] + 0.5 * h * vs[i]
                         v2[i] = v[i] + 0.5 * h * a2[i]
                     if jac:
                         Ss[:, :] = S + 0.5 * h * dk2
-                    ok &= _rates(
-                        q2,
-                        v2,
-                        uk,
-                        mass,
-                        bias,
-                        gain,
-                        tables,
-                        options,
-                        cols,
-                        jac,
-                        buf,
-                        Ss,
-                        a3,
-                        da_dq,
-                        da_dv,
-                        da_dw,
-                        dk3,
-                    )
+                    ok &= _rates(q2, v2, uk, model, Ss, a3, dk3)
                     for i in range(n):
                         q3[i] = q[i] + h * v2[i]
                         v3[i] = v[i] + h * a3[i]
                     if jac:
                         Ss[:, :] = S + h * dk3
-                    ok &= _rates(
-                        q3,
-                        v3,
-                        uk,
-                        mass,
-                        bias,
-                        gain,
-                        tables,
-                        options,
-                        cols,
-                        jac,
-                        buf,
-                        Ss,
-                        a4,
-                        da_dq,
-                        da_dv,
-                        da_dw,
-                        dk4,
-                    )
+                    ok &= _rates(q3, v3, uk, model, Ss, a4, dk4)
                     for i in range(n):
                         q[i] = q[i] + h / 6 * (v[i] + 2 * vs[i] + 2 * v2[i] + v3[i])
                         v[i] = v[i] + h / 6 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
