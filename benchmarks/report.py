@@ -165,6 +165,12 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         "free run vs horizon": ("horizons", ["seconds"]),
         "vector identifier cost vs N": ("num_envs", ["identifier_us", "numpy_nlms_us", "bare_us"]),
     }
+    axis_names = {
+        "num_envs": "sub-environments N",
+        "n_samples": "samples",
+        "n_weights": "weights",
+        "horizons": "free-run horizon (samples)",
+    }
     labels = {  # what a reader sees on the axes and in the legend
         "identifier_us": "VectorHonuIdentifier CNU(2,2)+NGD",
         "numpy_nlms_us": "hand-written batched numpy NLMS",
@@ -174,17 +180,18 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         if r["suite"] != "speed" or r["name"] not in curves or r["status"] != "ok":
             continue
         xkey, ykeys = curves[r["name"]]
-        fig, ax = plt.subplots(figsize=(5, 3.5))
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
         for ykey in ykeys:
             ax.loglog(r["metrics"][xkey], r["metrics"][ykey], "o-", label=labels.get(ykey, ykey))
         if r["name"] == "vector identifier cost vs N":
-            ax.set_ylabel("us per sub-env step")
+            ax.set_ylabel("microseconds per sub-env step", fontsize=9)
         slopes = {k: v for k, v in r["metrics"].items() if "exponent" in k}
-        ax.set_title(
-            f"{r['name']} ({', '.join(f'{k}={v:.2f}' for k, v in slopes.items())})", fontsize=8
-        )
-        ax.set_xlabel(xkey)
-        ax.legend(fontsize=7)
+        fitted = f" (log-log slope: {', '.join(f'{k}={v:.2f}' for k, v in slopes.items())})"
+        ax.set_title(r["name"] + (fitted if slopes else ""), fontsize=10)
+        ax.set_xlabel(axis_names.get(xkey, xkey), fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
         path = out / f"speed_{r['name'].replace(' ', '_')}.png"
         fig.tight_layout()
         fig.savefig(path, dpi=100)
