@@ -23,7 +23,7 @@ def snippets():
 def test_every_readme_snippet_runs(tmp_path, monkeypatch):
     blocks = snippets()
     assert len(blocks) >= 8
-    assert sum(skipped for _, skipped in blocks) <= 1  # only the minutes-long tank fit
+    assert sum(skipped for _, skipped in blocks) <= 1  # only the tank fit on the measured data
     monkeypatch.chdir(tmp_path)  # snippets write files (pendulum.honu, episodes/)
     os.environ.setdefault("MPLBACKEND", "Agg")
     namespace: dict = {}
