@@ -369,3 +369,62 @@ def test_the_loop_and_the_batched_vector_identifiers_report_alike():
         for key in rb:
             assert rb[key].shape == rl[key].shape, key
             np.testing.assert_allclose(rb[key], rl[key], rtol=1e-12, err_msg=key)
+
+
+def test_batched_identifiers_of_a_normalized_unit_equal_single_identifiers():
+    # a unit fitted offline with normalize=True: the batched engine scales as the loop does
+    import copy
+
+    from benchmarks.plants import record, steps
+
+    u = steps(3, 600, -2.0, 2.0, (20, 60))
+    fitted = CNU(ny=2, nu=2, normalize=True)
+    fitted.fit(u, record("honu_gym/TorsionalPendulum-v0", u))
+    env_id = "honu_gym/TorsionalPendulum-v0"
+    vec = gymnasium.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    vwrap = VectorHonuIdentifier(vec, copy.deepcopy(fitted), NGD(mu=0.2), shared=False)
+    singles = [
+        HonuIdentifier(gymnasium.make(env_id), copy.deepcopy(fitted), NGD(mu=0.2)) for _ in range(2)
+    ]
+    assert vwrap.batched is not None and fitted.scaling is not None
+    vwrap.reset(seed=4)
+    for i, s in enumerate(singles):
+        s.reset(seed=4 + i)
+    rng = np.random.default_rng(6)
+    for _ in range(80):
+        actions = rng.uniform(-2, 2, (2, 1))
+        rec = vwrap.step(actions)[-1]["identifier"]
+        for i, s in enumerate(singles):
+            info = s.step(actions[i])[-1]["identifier"]
+            if info["ready"]:
+                np.testing.assert_allclose(rec["prediction"][i], info["prediction"], rtol=1e-10)
+    for i, s in enumerate(singles):
+        np.testing.assert_allclose(vwrap.units[i].weights, s.unit.weights, rtol=1e-10, atol=1e-13)
+
+
+def test_batched_identifiers_with_observation_inputs_equal_single_identifiers():
+    # q1 predicted from the torque and q2 (an observation entry fed as an input, eq 66)
+    env_id, kwargs = "honu_gym/PlanarManipulator-v0", {"drive": "joint1", "initial_spread": 0.2}
+    vec = gymnasium.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+    channels = {"outputs": [0], "obs_inputs": [1]}
+    vwrap = VectorHonuIdentifier(vec, QNU(ny=2, nu=2), NGD(mu=0.3), shared=False, **channels)
+    singles = [
+        HonuIdentifier(gymnasium.make(env_id, **kwargs), QNU(ny=2, nu=2), NGD(mu=0.3), **channels)
+        for _ in range(2)
+    ]
+    assert vwrap.batched is not None
+    vwrap.reset(seed=8)
+    for i, s in enumerate(singles):
+        s.reset(seed=8 + i)
+    rng = np.random.default_rng(9)
+    for _ in range(60):
+        actions = rng.uniform(-3, 3, (2, 1))
+        rec = vwrap.step(actions)[-1]["identifier"]
+        for i, s in enumerate(singles):
+            info = s.step(actions[i])[-1]["identifier"]
+            assert rec["ready"][i] == info["ready"]
+            if info["ready"]:
+                np.testing.assert_allclose(rec["prediction"][i], info["prediction"], rtol=1e-10)
+    for i, s in enumerate(singles):
+        np.testing.assert_allclose(vwrap.units[i].weights, s.unit.weights, rtol=1e-10, atol=1e-13)
+        assert np.any(s.unit.weights)
