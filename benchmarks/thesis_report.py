@@ -123,6 +123,12 @@ def flatten(measured: Any, prefix: str = "") -> list[tuple[str, Any]]:
         for i, value in enumerate(measured, start=1):
             rows += flatten(value, f"{prefix} [{i}]")
         return rows
+    if isinstance(measured, list) and measured and isinstance(measured[0], (list, tuple)):
+        # a table of rows (the speed anchors): one row each, its empty cells left out
+        return [
+            (f"{prefix} [{i}]", " · ".join(fmt(v) for v in row if v not in ("", None)))
+            for i, row in enumerate(measured, start=1)
+        ]
     return [(prefix, measured)]
 
 
