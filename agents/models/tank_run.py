@@ -4,8 +4,9 @@ A free run steps a few levels through ``N x substeps x 4`` rate evaluations; in 
 is a dozen calls on arrays of a few numbers (2.65 M calls of ``rates`` in one fit start),
 so the call overhead was all the cost. Compiled with numba (cached on disk, so the
 compilation, about 4 s, happens once per install) a fit start runs 22x faster (23.7 ->
-1.06 s on the Cascaded Tanks data). The equations are :meth:`agents.models.tanks.TankCascadeHONU.rates` (the numpy
-form, kept as the reference the tests compare against) and ``_advance``'s overflow.
+1.06 s on the Cascaded Tanks data). The equations are
+:meth:`agents.models.tanks.TankCascadeHONU.rates` (the numpy form, kept as the reference
+the tests compare against) and ``_advance``'s overflow.
 """
 
 from __future__ import annotations
