@@ -350,28 +350,19 @@ def bench_refine_jacobian(n_samples: int = 4000, horizon: int = 1000) -> list[Ro
     used before).
     """
     from agents import MechanismHONU
-    from agents.models.mechanism_windows import WindowedFreeRun
+    from agents.models.mechanism_windows import window_problem
     from benchmarks.scoring import plant_data
 
     (u, y), _ = plant_data("manipulator", 0, n_samples, 100)
     unit = MechanismHONU(0.05, stencil=21, stencil_order=6)
     unit.fit(u, y)
-    u2 = u.reshape(len(u), -1)
-    q, v, torque = unit.smooth(y, 0), unit.smooth(y, 1), unit.torques(u2)
-    starts = list(range(unit.stencil // 2, n_samples - horizon, horizon))
-    problem = WindowedFreeRun(
-        unit,
-        q[starts],
-        v[starts],
-        np.array([torque[k : k + horizon] for k in starts]),
-        np.array([y[k + 1 : k + horizon + 1] for k in starts]),
-    )
+    problem = window_problem(unit, [(u.reshape(len(u), -1), y)], horizon)
     theta = np.concatenate([unit.pack_weights(), problem.starts0])
     ours = best_of(lambda: problem._normal_equations_at(theta), 3)
     ref = best_of(lambda: problem.finite_difference_normal_equations(theta), 1)
     return [
         _row(
-            f"arm refine: one Jacobian, {len(starts)} windows of {horizon} (s) / "
+            f"arm refine: one Jacobian, {problem.n_windows} windows of {horizon} (s) / "
             "forward differences of numpy runs",
             ours,
             ref,

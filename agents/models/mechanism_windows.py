@@ -161,13 +161,11 @@ class WindowedFreeRun(BatchedDifferences):
         return 0.5 * float(e @ e), jac @ jac.T, jac @ e
 
 
-def refine_on_windows(
-    unit: Any, recordings: list, horizon: int, learner: LevenbergMarquardt
-) -> FitResult:
-    """Fit ``unit``'s weights on the free-run error of windows of ``horizon`` samples.
+def window_problem(unit: Any, recordings: list, horizon: int) -> WindowedFreeRun:
+    """The refinement's problem: every recording cut into windows of ``horizon`` samples.
 
-    ``recordings``: (u (N, m), q (N, n)) pairs. The unit keeps the fitted weights (its
-    own if the first run already diverges: status ``"diverged"``).
+    ``recordings``: (u (N, m), q (N, n)) pairs; each window starts at the smoothed angle
+    and velocity (the unit's Savitzky-Golay stencil), the first one stencil // 2 in.
     """
     starts_q, starts_v, inputs, targets = [], [], [], []
     for ui, yi in recordings:
@@ -181,9 +179,20 @@ def refine_on_windows(
             targets.append(yi[k + 1 : k + horizon + 1])
     if not starts_q:
         raise ValueError(f"no recording holds a window of {horizon} samples: use a shorter horizon")
-    problem = WindowedFreeRun(
+    return WindowedFreeRun(
         unit, np.array(starts_q), np.array(starts_v), np.array(inputs), np.array(targets)
     )
+
+
+def refine_on_windows(
+    unit: Any, recordings: list, horizon: int, learner: LevenbergMarquardt
+) -> FitResult:
+    """Fit ``unit``'s weights on the free-run error of windows of ``horizon`` samples.
+
+    ``recordings``: (u (N, m), q (N, n)) pairs. The unit keeps the fitted weights (its
+    own if the first run already diverges: status ``"diverged"``).
+    """
+    problem = window_problem(unit, recordings, horizon)
     start = np.concatenate([unit.pack_weights(), problem.starts0])
     try:
         result = fit_batch(problem, start, [learner])

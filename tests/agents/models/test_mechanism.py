@@ -182,22 +182,14 @@ def test_the_refinement_s_tangent_jacobian_equals_forward_differences(plant, opt
     # the compiled run's exact Jacobian against forward differences of numpy runs. (Not
     # mass or trig degree 2: sin^2 + cos^2 = 1 makes those fits degenerate, a mass matrix
     # near zero, where any two summation orders part.)
-    from agents.models.mechanism_windows import WindowedFreeRun
+    from agents.models.mechanism_windows import window_problem
     from benchmarks.scoring import plant_data
 
     (u, y), _ = plant_data(plant, 0, 700, 100)
     unit = MechanismHONU(0.05, stencil=21, stencil_order=6, **options)
     y2, u2 = y.reshape(len(y), -1), u.reshape(len(u), -1)
     unit.fit(u2, y2)
-    q, v, torque = unit.smooth(y2, 0), unit.smooth(y2, 1), unit.torques(u2)
-    starts, horizon = [10, 250, 490], 60
-    problem = WindowedFreeRun(
-        unit,
-        q[starts],
-        v[starts],
-        np.array([torque[k : k + horizon] for k in starts]),
-        np.array([y2[k + 1 : k + horizon + 1] for k in starts]),
-    )
+    problem = window_problem(unit, [(u2, y2)], horizon=200)  # 3 windows
     theta = np.concatenate([unit.pack_weights(), problem.starts0])
     loss, a, b = problem._normal_equations_at(theta)
     loss_fd, a_fd, b_fd = problem.finite_difference_normal_equations(theta)

@@ -387,19 +387,7 @@ def test_batched_identifiers_of_a_normalized_unit_equal_single_identifiers():
         HonuIdentifier(gymnasium.make(env_id), copy.deepcopy(fitted), NGD(mu=0.2)) for _ in range(2)
     ]
     assert vwrap.batched is not None and fitted.scaling is not None
-    vwrap.reset(seed=4)
-    for i, s in enumerate(singles):
-        s.reset(seed=4 + i)
-    rng = np.random.default_rng(6)
-    for _ in range(80):
-        actions = rng.uniform(-2, 2, (2, 1))
-        rec = vwrap.step(actions)[-1]["identifier"]
-        for i, s in enumerate(singles):
-            info = s.step(actions[i])[-1]["identifier"]
-            if info["ready"]:
-                np.testing.assert_allclose(rec["prediction"][i], info["prediction"], rtol=1e-10)
-    for i, s in enumerate(singles):
-        np.testing.assert_allclose(vwrap.units[i].weights, s.unit.weights, rtol=1e-10, atol=1e-13)
+    _step_alike(vwrap, singles, seed=4, steps=80, low=-2, high=2)
 
 
 def test_batched_identifiers_with_observation_inputs_equal_single_identifiers():
@@ -413,12 +401,17 @@ def test_batched_identifiers_with_observation_inputs_equal_single_identifiers():
         for _ in range(2)
     ]
     assert vwrap.batched is not None
-    vwrap.reset(seed=8)
+    _step_alike(vwrap, singles, seed=8, steps=60, low=-3, high=3)
+
+
+def _step_alike(vwrap, singles, seed, steps, low, high):
+    """Step the vector and the single identifiers alike; compare every prediction."""
+    vwrap.reset(seed=seed)
     for i, s in enumerate(singles):
-        s.reset(seed=8 + i)
-    rng = np.random.default_rng(9)
-    for _ in range(60):
-        actions = rng.uniform(-3, 3, (2, 1))
+        s.reset(seed=seed + i)
+    rng = np.random.default_rng(seed + 1)
+    for _ in range(steps):
+        actions = rng.uniform(low, high, (len(singles), 1))
         rec = vwrap.step(actions)[-1]["identifier"]
         for i, s in enumerate(singles):
             info = s.step(actions[i])[-1]["identifier"]
