@@ -175,6 +175,13 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         "identifier_us": "VectorHonuIdentifier CNU(2,2)+NGD",
         "numpy_nlms_us": "hand-written batched numpy NLMS",
         "bare_us": "bare make_vec step",
+        "NGD_us": "NGD update",
+        "RLS_us": "RLS update",
+        "seconds": "wall time",
+    }
+    ylabels = {
+        "vector identifier cost vs N": "microseconds per sub-env step",
+        "update cost vs weights": "microseconds per update",
     }
     for r in records:
         if r["suite"] != "speed" or r["name"] not in curves or r["status"] != "ok":
@@ -183,8 +190,7 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(6.5, 4.2))
         for ykey in ykeys:
             ax.loglog(r["metrics"][xkey], r["metrics"][ykey], "o-", label=labels.get(ykey, ykey))
-        if r["name"] == "vector identifier cost vs N":
-            ax.set_ylabel("microseconds per sub-env step", fontsize=9)
+        ax.set_ylabel(ylabels.get(r["name"], "seconds"), fontsize=9)
         slopes = {k: v for k, v in r["metrics"].items() if "exponent" in k}
         fitted = f" (log-log slope: {', '.join(f'{k}={v:.2f}' for k, v in slopes.items())})"
         ax.set_title(r["name"] + (fitted if slopes else ""), fontsize=10)

@@ -113,6 +113,16 @@ def _inverse(m, inv, work):
 
 
 @numba.njit(cache=True)
+def _solved(minv, r, out):
+    """``out = minv r`` (the solution of ``M x = r``, ``minv = M^-1``)."""
+    for i in range(r.shape[0]):
+        s = 0.0
+        for j in range(r.shape[0]):
+            s += minv[i, j] * r[j]
+        out[i] = s
+
+
+@numba.njit(cache=True)
 def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq, da_dv, da_dw):
     """Accelerations ``a`` of one state and (``jac``) their derivatives; False if singular."""
     mass_rows, grav_rows, trig_rows, vel_rows = tables
@@ -199,11 +209,7 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
             m[i, j] = s
     if not _inverse(m, minv, mwork):
         return False
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s += minv[i, j] * r[j]
-        a[i] = s
+    _solved(minv, r, a)
     if not jac:
         return True
     # da/dq_k = M^-1 (dr/dq_k - dM/dq_k a),  da/dv_k = M^-1 dr/dv_k
@@ -218,21 +224,13 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
                     dm += mass[i, j, t] * dmv[t, k]
                 s -= dm * a[j]
             dr[i] = s
-        for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += minv[i, j] * dr[j]
-            da_dq[i, k] = s
+        _solved(minv, dr, da_dq[:, k])
         for i in range(n):
             s = 0.0
             for l in range(n_h):  # noqa: E741
                 s -= bias[i, l] * dhf_v[l, k]
             dr[i] = s
-        for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += minv[i, j] * dr[j]
-            da_dv[i, k] = s
+        _solved(minv, dr, da_dv[:, k])
     for c in range(cols.shape[1]):
         kind, i, p1, p2 = cols[0, c], cols[1, c], cols[2, c], cols[3, c]
         if kind == 0:
@@ -329,12 +327,13 @@ def run(
     )
     da_dq, da_dv = np.empty((n, n)), np.empty((n, n))
     da_dw = np.empty((n, max(n_w, 1)))
-    a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    qs, vs = np.empty(n), np.empty(n)
-    q2, v2, q3, v3 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    # the RK4 stages: states (4, n), accelerations (4, n), their tangents (4, 2n, P)
+    qs, vs, acc = np.empty((4, n)), np.empty((4, n)), np.empty((4, n))
     shape = (2 * n, n_par) if jac else (0, 0)
     S, Ss = np.zeros(shape), np.zeros(shape)
-    dk1, dk2, dk3, dk4 = np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    dk = np.zeros((4, *shape))
+    c = (0.0, 0.5, 0.5, 1.0)  # stage i starts at s + c_i h k_(i-1)
+    b = (1.0, 2.0, 2.0, 1.0)  # s <- s + h/6 sum_i b_i k_i
     model = (mass, bias, gain, tables, options, cols, jac, buf, da_dq, da_dv, da_dw)
     for w in range(n_win):
         q, v = q0[w].copy(), v0[w].copy()
@@ -347,30 +346,29 @@ def run(
             uk = inputs[w, k]
             if alive:
                 for _ in range(substeps):
-                    ok = _rates(q, v, uk, model, S, a1, dk1)
+                    vs[0] = v  # stage 1 is the state itself
+                    ok = _rates(q, v, uk, model, S, acc[0], dk[0])
+                    for st in range(1, 4):  # k_i = [v_i, a_i], dk_i = J_i S_i + B_i
+                        for i in range(n):
+                            qs[st, i] = q[i] + c[st] * h * vs[st - 1, i]
+                            vs[st, i] = v[i] + c[st] * h * acc[st - 1, i]
+                        if jac:
+                            Ss[:, :] = S + c[st] * h * dk[st - 1]
+                        ok &= _rates(qs[st], vs[st], uk, model, Ss, acc[st], dk[st])
                     for i in range(n):
-                        qs[i] = q[i] + 0.5 * h * v[i]
-                        vs[i] = v[i] + 0.5 * h * a1[i]
+                        q[i] = q[i] + h / 6 * (
+                            b[0] * vs[0, i] + b[1] * vs[1, i] + b[2] * vs[2, i] + b[3] * vs[3, i]
+                        )
+                        v[i] = v[i] + h / 6 * (
+                            b[0] * acc[0, i]
+                            + b[1] * acc[1, i]
+                            + b[2] * acc[2, i]
+                            + b[3] * acc[3, i]
+                        )
                     if jac:
-                        Ss[:, :] = S + 0.5 * h * dk1
-                    ok &= _rates(qs, vs, uk, model, Ss, a2, dk2)
-                    for i in range(n):
-                        q2[i] = q[i] + 0.5 * h * vs[i]
-                        v2[i] = v[i] + 0.5 * h * a2[i]
-                    if jac:
-                        Ss[:, :] = S + 0.5 * h * dk2
-                    ok &= _rates(q2, v2, uk, model, Ss, a3, dk3)
-                    for i in range(n):
-                        q3[i] = q[i] + h * v2[i]
-                        v3[i] = v[i] + h * a3[i]
-                    if jac:
-                        Ss[:, :] = S + h * dk3
-                    ok &= _rates(q3, v3, uk, model, Ss, a4, dk4)
-                    for i in range(n):
-                        q[i] = q[i] + h / 6 * (v[i] + 2 * vs[i] + 2 * v2[i] + v3[i])
-                        v[i] = v[i] + h / 6 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
-                    if jac:
-                        S[:, :] = S + h / 6 * (dk1 + 2 * dk2 + 2 * dk3 + dk4)
+                        S[:, :] = S + h / 6 * (
+                            b[0] * dk[0] + b[1] * dk[1] + b[2] * dk[2] + b[3] * dk[3]
+                        )
                     if not ok:
                         alive = False
                 for i in range(n):
