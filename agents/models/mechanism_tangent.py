@@ -57,7 +57,7 @@ def column_map(masks) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _col(z, dz, rows, out, dout):
+def col_terms(z, dz, rows, out, dout):
     """``col`` terms of ``z`` into ``out`` and their derivatives ``dz``-chained into ``dout``.
 
     ``dz`` (m, v): d z_m / d var_k; ``dout`` (l, v).
@@ -162,10 +162,10 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
     for k in range(n):
         vz[1 + k] = v[k]
         dvz[1 + k, k] = 1.0
-    _col(base, dbase, mass_rows, mv, dmv)
-    _col(base, dbase, grav_rows, grav, dgrav)
-    _col(base, dbase, trig_rows, trig, dtrig)
-    _col(vz, dvz, vel_rows, vel, dvel)
+    col_terms(base, dbase, mass_rows, mv, dmv)
+    col_terms(base, dbase, grav_rows, grav, dgrav)
+    col_terms(base, dbase, trig_rows, trig, dtrig)
+    col_terms(vz, dvz, vel_rows, vel, dvel)
     n_h = 0  # h's features and their derivatives in q and q'
     for t in range(grav_rows.shape[1]):
         hf[n_h] = grav[t]

@@ -1,0 +1,1 @@
+"""State estimation below the models: Kalman filters and smoothers for any hidden state."""

@@ -1,0 +1,287 @@
+"""Kalman filtering and Rauch-Tung-Striebel smoothing for any model with a hidden state.
+
+The filter knows no mechanics: a model supplies its discrete step ``x_{k+1} = f(x_k, u_k)``
+and that step's Jacobian ``F_k = df/dx``; the measurement is linear, ``z_k = H x_k + r_k``
+(a model's measured part of its state). With ``w_k ~ N(0, Q)`` and ``r_k ~ N(0, R)``:
+
+- predict: ``x^- = f(x, u)``, ``P^- = F P F^T + Q``;
+- update: ``S = H P^- H^T + R``, ``K = P^- H^T S^-1``, ``x = x^- + K (z - H x^-)``,
+  ``P = (I - K H) P^- (I - K H)^T + K R K^T`` (Joseph form: symmetric, positive);
+- smooth (RTS, backward): ``C_k = P_k F_k^T (P^-_{k+1})^-1``,
+  ``xs_k = x_k + C_k (xs_{k+1} - x^-_{k+1})``, ``Ps_k = P_k + C_k (Ps_{k+1} - P^-_{k+1}) C_k^T``.
+
+With a linear ``f`` this is the Kalman filter itself. The numbered functions are compiled
+(numba, cached) so that a model's own compiled filter pass can call them sample by sample;
+:class:`ExtendedKalmanFilter` wraps them for a step-by-step stream (filterpy's names: ``x``,
+``P``, ``Q``, ``R``; ``predict`` then ``update``). :func:`kinematic_smoother` estimates
+velocities and accelerations of noisy signals with no model at all (a white-jerk prior).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from agents.core.checks import check_positive
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+@numba.njit(cache=True)
+def predict_covariance(P, F, Q, out):  # noqa: N803
+    """``out = F P F^T + Q`` (symmetrized)."""
+    fp = F @ P
+    full = fp @ F.T + Q
+    n = full.shape[0]
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (full[i, j] + full[j, i])
+
+
+@numba.njit(cache=True)
+def update(x, P, z, H, R, x_out, P_out, innovation):  # noqa: N803
+    """The measurement update of ``(x, P)`` with ``z``; returns ``(nis, log det S)``.
+
+    ``innovation`` receives ``z - H x``; ``nis = innovation^T S^-1 innovation`` (the
+    normalized innovation squared). A coordinate of ``z`` that is NaN is not used (its
+    row of H is skipped): the update with the rest is exact.
+    """
+    n_z, n_x = H.shape
+    use = np.empty(n_z, dtype=np.bool_)
+    m = 0
+    for i in range(n_z):
+        use[i] = z[i] == z[i]
+        if use[i]:
+            m += 1
+    if m == 0:
+        x_out[:] = x
+        P_out[:, :] = P
+        innovation[:] = np.nan
+        return 0.0, 0.0
+    h = np.empty((m, n_x))
+    r = np.empty((m, m))
+    nu = np.empty(m)
+    hx = H @ x
+    a = 0
+    for i in range(n_z):
+        innovation[i] = z[i] - hx[i] if use[i] else np.nan
+        if not use[i]:
+            continue
+        h[a] = H[i]
+        nu[a] = z[i] - hx[i]
+        b = 0
+        for j in range(n_z):
+            if use[j]:
+                r[a, b] = R[i, j]
+                b += 1
+        a += 1
+    ph = P @ h.T
+    s = h @ ph + r
+    s = 0.5 * (s + s.T)
+    chol = np.linalg.cholesky(s)
+    k = np.linalg.solve(s, ph.T).T  # K = P H^T S^-1 (S symmetric)
+    x_out[:] = x + k @ nu
+    ikh = np.eye(n_x) - k @ h
+    joseph = ikh @ P @ ikh.T + k @ r @ k.T
+    for i in range(n_x):
+        for j in range(n_x):
+            P_out[i, j] = 0.5 * (joseph[i, j] + joseph[j, i])
+    w = np.linalg.solve(s, nu)
+    nis = 0.0
+    logdet = 0.0
+    for i in range(m):
+        nis += nu[i] * w[i]
+        logdet += 2.0 * math.log(chol[i, i])
+    return nis, logdet
+
+
+@numba.njit(cache=True)
+def rts_smooth(x_post, P_post, x_prior, P_prior, F):  # noqa: N803
+    """Rauch-Tung-Striebel smoothing of a filter pass (all arrays over samples k).
+
+    ``x_post, P_post`` (N, n), (N, n, n): the filtered estimates; ``x_prior[k], P_prior[k]``
+    the predictions of sample k made at k - 1 (index 0 unused); ``F[k]`` the Jacobian of
+    the step from k to k + 1. Returns the smoothed ``xs, Ps``.
+    """
+    n_s = x_post.shape[0]
+    xs = x_post.copy()
+    ps = P_post.copy()
+    for k in range(n_s - 2, -1, -1):
+        # C_k = P_k F_k^T (P^-_{k+1})^-1
+        c = np.linalg.solve(P_prior[k + 1], F[k] @ P_post[k]).T
+        xs[k] = x_post[k] + c @ (xs[k + 1] - x_prior[k + 1])
+        full = P_post[k] + c @ (ps[k + 1] - P_prior[k + 1]) @ c.T
+        ps[k] = 0.5 * (full + full.T)
+    return xs, ps
+
+
+@numba.njit(cache=True)
+def linear_pass(z, F, Q, H, R, x0, P0):  # noqa: N803
+    """A Kalman filter pass of the time-invariant model ``x' = F x``; smoothed by RTS.
+
+    Returns the smoothed states (N, n), their covariances and the innovations'
+    log-likelihood ``-1/2 sum (nis + log det S + m log 2 pi)`` over the samples.
+    """
+    n_s, n_x = z.shape[0], F.shape[0]
+    x_post = np.empty((n_s, n_x))
+    p_post = np.empty((n_s, n_x, n_x))
+    x_prior = np.empty((n_s, n_x))
+    p_prior = np.empty((n_s, n_x, n_x))
+    fs = np.empty((n_s, n_x, n_x))
+    innovation = np.empty(H.shape[0])
+    x, p = x0.copy(), P0.copy()
+    loglik = 0.0
+    for k in range(n_s):
+        if k > 0:
+            x = F @ x_post[k - 1]
+            predict_covariance(p_post[k - 1], F, Q, p)
+        x_prior[k], p_prior[k] = x, p
+        nis, logdet = update(x, p, z[k], H, R, x_post[k], p_post[k], innovation)
+        if k > 0:
+            loglik -= 0.5 * (nis + logdet + z.shape[1] * LOG_2PI)
+        fs[k] = F
+    xs, ps = rts_smooth(x_post, p_post, x_prior, p_prior, fs)
+    return xs, ps, loglik
+
+
+class ExtendedKalmanFilter:
+    """An extended Kalman filter for a stream: ``predict(x_next, F)``, then ``update(z)``.
+
+    Parameters
+    ----------
+    x : array (n,)
+        Initial state estimate.
+    P : array (n, n)
+        Its covariance.
+    Q : array (n, n)
+        Process noise covariance (per step).
+    R : array (m, m)
+        Measurement noise covariance.
+    H : array (m, n)
+        The measurement matrix: ``z = H x + r``.
+
+    Attributes
+    ----------
+    x, P, Q, R, H : ndarray
+        As the parameters; ``x`` and ``P`` hold the latest estimate.
+    nis : float
+        The normalized innovation squared of the latest update (NaN before one).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> F = np.array([[1.0, 0.1], [0.0, 1.0]])
+    >>> kf = ExtendedKalmanFilter(np.zeros(2), np.eye(2), 1e-4 * np.eye(2), np.eye(1) * 0.01,
+    ...                           np.array([[1.0, 0.0]]))
+    >>> kf.predict(F @ kf.x, F)
+    >>> kf.update(np.array([0.5]))
+    >>> bool(0 < kf.x[0] < 0.5)
+    True
+    """
+
+    def __init__(self, x, P, Q, R, H) -> None:  # noqa: N803
+        self.x = np.array(x, dtype=float)
+        n = self.x.size
+        self.P = _square("P", P, n)
+        self.Q = _square("Q", Q, n)
+        self.H = np.array(H, dtype=float, ndmin=2)
+        if self.H.shape[1] != n:
+            raise ValueError(f"H must have {n} columns (the state's size), got {self.H.shape}")
+        self.R = _square("R", R, self.H.shape[0])
+        self.nis = math.nan
+        self._innovation = np.empty(self.H.shape[0])
+
+    def predict(self, x_next: np.ndarray, F: np.ndarray) -> None:  # noqa: N803
+        """Take the model's prediction ``x_next = f(x, u)`` and its Jacobian ``F``."""
+        p = np.empty_like(self.P)
+        predict_covariance(self.P, np.asarray(F, dtype=float), self.Q, p)
+        self.x, self.P = np.asarray(x_next, dtype=float).copy(), p
+
+    def update(self, z: np.ndarray) -> np.ndarray:
+        """Correct the estimate with measurement ``z`` (NaN entries unused); the innovation."""
+        x, p = np.empty_like(self.x), np.empty_like(self.P)
+        z = np.asarray(z, dtype=float).reshape(-1)
+        self.nis, _ = update(self.x, self.P, z, self.H, self.R, x, p, self._innovation)
+        self.x, self.P = x, p
+        return self._innovation.copy()
+
+
+def _square(name: str, a, n: int) -> np.ndarray:
+    out = np.array(a, dtype=float, ndmin=2)
+    if out.shape != (n, n) or not np.all(np.isfinite(out)):
+        raise ValueError(f"{name} must be a finite ({n}, {n}) matrix, got shape {out.shape}")
+    return out
+
+
+def noise_floor(y: np.ndarray, order: int = 4) -> np.ndarray:
+    """Measurement noise standard deviation of each column of ``y`` (N, c), from its roughness.
+
+    White noise of deviation ``sigma`` gives ``order``-th differences of variance
+    ``C(2 order, order) sigma^2``; a smooth signal's are far smaller. The median absolute
+    deviation makes the estimate robust to the few samples where the signal bends
+    sharply (``1.4826 MAD`` estimates a normal deviation).
+    """
+    y = np.asarray(y, dtype=float)
+    y = y[:, None] if y.ndim == 1 else y
+    d = np.diff(y, n=order, axis=0)
+    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+    return 1.4826 * mad / math.sqrt(math.comb(2 * order, order))
+
+
+def white_jerk(dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``F`` and unit ``Q`` of position, velocity and acceleration driven by white jerk.
+
+    ``Q = q [[dt^5/20, dt^4/8, dt^3/6], [dt^4/8, dt^3/3, dt^2/2], [dt^3/6, dt^2/2, dt]]``
+    for jerk of spectral density q (here 1).
+    """
+    F = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])  # noqa: N806
+    Q = np.array(  # noqa: N806
+        [
+            [dt**5 / 20, dt**4 / 8, dt**3 / 6],
+            [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+            [dt**3 / 6, dt**2 / 2, dt],
+        ]
+    )
+    return F, Q
+
+
+def kinematic_smoother(
+    y: np.ndarray, dt: float, noise_std: np.ndarray | None = None, jerk: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed values, velocities and accelerations of signals ``y`` (N, c), no model needed.
+
+    Each column is filtered and RTS-smoothed as position, velocity and acceleration driven
+    by white jerk (:func:`white_jerk`). ``noise_std`` (c,): the measurement noise (default
+    :func:`noise_floor`, at least 1e-9 of the signal's spread). ``jerk`` (c,): the jerk's
+    spectral density; default the maximum of the innovations' likelihood on a grid of
+    decades (estimated from the data, not set by hand).
+    """
+    dt = check_positive("dt", dt)
+    y = np.asarray(y, dtype=float)
+    y = y[:, None] if y.ndim == 1 else y
+    sigma = noise_floor(y) if noise_std is None else np.broadcast_to(noise_std, y.shape[1])
+    spread = np.maximum(np.std(y, axis=0), 1e-300)
+    sigma = np.maximum(sigma, 1e-9 * spread)
+    F, Q1 = white_jerk(dt)  # noqa: N806
+    H = np.array([[1.0, 0.0, 0.0]])  # noqa: N806
+    out = np.empty((3, *y.shape))
+    for c in range(y.shape[1]):
+        z = np.ascontiguousarray(y[:, c : c + 1])
+        R = np.array([[sigma[c] ** 2]])  # noqa: N806
+        x0 = np.array([y[0, c], 0.0, 0.0])
+        p0 = np.diag([sigma[c] ** 2, (spread[c] / dt) ** 2, (spread[c] / dt**2) ** 2])
+        if jerk is None:
+            # the jerk that makes one sample's innovation about the noise: the grid's centre
+            centre = math.log10(sigma[c] ** 2 / dt**5)
+            grid = 10.0 ** (centre + np.arange(-4.0, 8.5, 1.0))
+        else:
+            grid = np.atleast_1d(np.broadcast_to(jerk, y.shape[1])[c])
+        best = None
+        for q in grid:
+            xs, _, loglik = linear_pass(z, F, q * Q1, H, R, x0, p0)
+            if best is None or loglik > best[0]:
+                best = (loglik, xs)
+        out[:, :, c] = best[1].T
+    return out[0], out[1], out[2]

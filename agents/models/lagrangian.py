@@ -1,0 +1,653 @@
+"""A physically consistent mechanism HONU with a state observer (Lagrangian structure).
+
+:class:`LagrangianHONU` models a torque-driven mechanism by its kinetic energy, potential
+and friction (:mod:`agents.models.lagrangian_terms`): the mass matrix is a sum of squares
+of trigonometric-HONU velocity features, ``M(q) = Phi(q)^T P Phi(q)`` with ``P`` positive
+definite, the Coriolis and centrifugal terms come from M through the Euler-Lagrange
+equation, gravity and springs from a potential, and friction is non-negative. Whatever
+the weights, the unforced energy ``T + V`` never increases, so the model cannot create
+energy, and under a bounded input its velocities stay bounded.
+
+It speaks the one model protocol (:mod:`agents.core.protocol`). Its hidden velocity is
+estimated by an extended Kalman filter on its own RK4 step
+(:mod:`agents.models.lagrangian_observer`): ``start``/``observe`` are filter updates,
+``simulate`` starts from the state filtered over the head, ``predict(k)`` is one filter
+pass and k steps from every origin. Online learners adapt it through the momentum
+balance over one sample (:meth:`LagrangianHONU.adaptation`), built from the filter's
+estimates, on any input.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from agents.core.archive import load_archive, save_archive
+from agents.core.checks import check_choice, check_count, check_int, check_positive
+from agents.core.protocol import check_channels
+from agents.core.results import FitResult
+from agents.estimation.kalman import kinematic_smoother, noise_floor
+from agents.models import lagrangian_fit as fitting
+from agents.models import lagrangian_observer as observer
+from agents.models.lagrangian_terms import LagrangianTerms
+from agents.units.regressors import as_head, as_recordings, is_recording_list
+
+
+class LagrangianHONU:
+    r"""Consistent mechanism: ``d/dt dT/dq' - dT/dq + dV/dq + d q' + f tanh(q'/s) = B x + tau0``.
+
+    ``T = 1/2 q'^T M(q) q'``, ``M(q) = Phi(q)^T P Phi(q)`` (``P`` positive definite, so M
+    is at every q), ``V`` a trigonometric potential plus springs ``k >= 0``, viscous
+    ``d >= 0`` and Coulomb ``f >= 0`` friction; ``x`` the inputs, or with an actuator lag
+    ``tau x' = u - x`` its torques. See :mod:`agents.models.lagrangian_terms`.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period (s).
+    mass_joints : "serial", "all" or sequence of int
+        The joints whose angles the mass matrix depends on: ``"serial"`` (default) every
+        joint but the first (a serial chain's inertia does not depend on the angle of
+        its base joint; one joint: a constant inertia).
+    mass_degree : int
+        Degree of the trigonometric HONU of the velocity features (1: ``[1, sin q, cos q]``,
+        which covers a planar arm's ``M11 = a + 2 b cos q2``).
+    gravity_degree : int or None
+        Waves ``k`` with ``|k|_1 <= degree`` in the potential (``cos(k . q)``, ``sin(k . q)``);
+        None: 1 for one joint, 2 for several (``cos(q1 + q2)``).
+    substeps : int
+        RK4 steps per sample.
+    outputs : {"angles", "state"}
+        What the data and every prediction hold: the angles ``q`` (n columns) or the state
+        ``[q, q']`` (2n columns).
+    spring : bool
+        Springs ``k_j q_j^2 / 2`` in V (a P controller closing the loop on the angle).
+    coulomb : bool or float
+        Smooth Coulomb friction ``f tanh(q'/s)``; True fits ``s`` on a grid, a float fixes it.
+    actuator_lag : None, "fit" or float
+        The lag ``tau`` of ``tau x' = u - x`` between the input and the torque (a voltage
+        driving a motor's current); "fit" chooses it on a grid, a float fixes it (s).
+    offset : bool
+        A constant offset torque ``tau0`` per joint.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> dt, n = 0.05, 1500
+    >>> u = np.repeat(np.random.default_rng(0).uniform(-2, 2, n // 30 + 1), 30)[:n, None]
+    >>> def f(s, tau):  # a pendulum: 0.2 q'' + 0.5 q' + 2 sin q = tau
+    ...     return np.array([s[1], (tau - 2.0 * np.sin(s[0]) - 0.5 * s[1]) / 0.2])
+    >>> s, y, h = np.zeros(2), np.zeros(n), dt / 10
+    >>> for k in range(n - 1):  # RK4, the torque held over each sample
+    ...     for _ in range(10):
+    ...         k1 = f(s, u[k, 0]); k2 = f(s + h / 2 * k1, u[k, 0])
+    ...         k3 = f(s + h / 2 * k2, u[k, 0]); k4 = f(s + h * k3, u[k, 0])
+    ...         s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    ...     y[k + 1] = s[0]
+    >>> unit = LagrangianHONU(dt, substeps=4)
+    >>> _ = unit.fit(u, y)
+    >>> print(unit.equation(3))  # doctest: +NORMALIZE_WHITESPACE
+    T = 1/2 (0.2 q1'^2)
+    V = -2 cos(q1)
+    friction: 0.5 q1'
+    input: 1 u1
+    >>> float(np.max(np.abs(unit.simulate(u, y[:10]) - y))) < 1e-3
+    True
+    """
+
+    max_lag = 2  # two samples fix the angle and the velocity
+
+    _SETTINGS = (
+        "dt",
+        "mass_joints",
+        "mass_degree",
+        "gravity_degree",
+        "substeps",
+        "outputs",
+        "spring",
+        "coulomb",
+        "actuator_lag",
+        "offset",
+    )
+
+    def __init__(
+        self,
+        dt: float,
+        mass_joints: Any = "serial",
+        mass_degree: int = 1,
+        gravity_degree: int | None = None,
+        substeps: int = 1,
+        outputs: str = "angles",
+        spring: bool = False,
+        coulomb: bool | float = False,
+        actuator_lag: str | float | None = None,
+        offset: bool = False,
+    ) -> None:
+        self.dt = check_positive("dt", dt)
+        if isinstance(mass_joints, str):
+            check_choice("mass_joints", mass_joints, ("serial", "all"))
+            self.mass_joints = mass_joints
+        else:
+            self.mass_joints = [check_int("mass_joints entry", j, 0) for j in mass_joints]
+        self.mass_degree = check_int("mass_degree", mass_degree, 0)
+        self.gravity_degree = (
+            None if gravity_degree is None else check_int("gravity_degree", gravity_degree, 0)
+        )
+        self.substeps = check_int("substeps", substeps, 1)
+        self.outputs = check_choice("outputs", outputs, ("angles", "state"))
+        self.spring, self.offset = bool(spring), bool(offset)
+        self.coulomb = _option("coulomb", coulomb, (False, True))
+        self.actuator_lag = _option("actuator_lag", actuator_lag, (None, "fit"))
+        self.coulomb_scale = None if isinstance(self.coulomb, bool) else float(self.coulomb)
+        self.lag = None if self.actuator_lag in (None, "fit") else float(self.actuator_lag)
+        self.terms: LagrangianTerms | None = None
+        self.theta: np.ndarray | None = None
+        self.fixed = 0  # the index of theta held at +-1 (the torque unit)
+        self.noise_std: np.ndarray | None = None  # measurement noise per output
+        self.process_noise: np.ndarray | None = None  # random acceleration per joint
+        self.angle_scale: np.ndarray | None = None  # the spread of the training data
+        self.velocity_scale: np.ndarray | None = None
+        self.result: FitResult | None = None
+        self.learner: Any = None
+        self._model_cache: tuple | None = None
+
+    # -- sizes -------------------------------------------------------------------
+    def _require(self) -> None:
+        if self.theta is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+
+    @property
+    def n_joints(self) -> int:
+        """Joints (angles)."""
+        self._require()
+        return self.terms.n
+
+    @property
+    def n_inputs(self) -> int:
+        """Inputs."""
+        self._require()
+        return self.terms.m
+
+    @property
+    def n_outputs(self) -> int:
+        """Measured outputs: n (angles) or 2n (state)."""
+        return self.n_joints * (2 if self.outputs == "state" else 1)
+
+    @property
+    def n_states(self) -> int:
+        """Filter state size: ``[q, q']`` plus one actuator torque per input with a lag."""
+        return 2 * self.n_joints + (self.n_inputs if self.lag else 0)
+
+    @property
+    def n_parameters(self) -> int:
+        """Fitted parameters (the fixed gain excluded)."""
+        self._require()
+        return self.terms.n_parameters - 1
+
+    def _terms_for(self, n: int, m: int) -> LagrangianTerms:
+        joints = (
+            range(1, n)
+            if self.mass_joints == "serial"
+            else range(n)
+            if self.mass_joints == "all"
+            else self.mass_joints
+        )
+        degree = min(n, 2) if self.gravity_degree is None else self.gravity_degree
+        return LagrangianTerms(
+            n,
+            m,
+            mass_joints=tuple(joints),
+            mass_degree=self.mass_degree,
+            gravity_degree=degree,
+            spring=self.spring,
+            coulomb=self.coulomb is not False,
+            offset=self.offset,
+        )
+
+    # -- parameters ----------------------------------------------------------------
+    def set_theta(self, theta: np.ndarray) -> None:
+        """Set the full parameter vector, projected onto the consistent set first."""
+        theta = fitting.project(self.terms, np.asarray(theta, dtype=float))
+        theta[self.fixed] = np.sign(theta[self.fixed]) or 1.0
+        self.theta = theta
+        self._model_cache = None
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The parameters an online learner adapts (1, p): theta without the fixed gain."""
+        self._require()
+        return np.delete(self.theta, self.fixed)[None, :]
+
+    @parameters.setter
+    def parameters(self, value: np.ndarray) -> None:
+        w = np.asarray(value, dtype=float)
+        if w.shape != (1, self.n_parameters) or not np.all(np.isfinite(w)):
+            raise ValueError(
+                f"parameters must be finite with shape {(1, self.n_parameters)}, got {w.shape}"
+            )
+        self.set_theta(np.insert(w[0], self.fixed, self.theta[self.fixed]))
+
+    def kernel_model(self) -> tuple:
+        """The compiled kernel's model tuple of the current parameters (cached)."""
+        self._require()
+        if self._model_cache is None:
+            t, th = self.terms, self.theta
+            self._model_cache = (
+                t.inertia(th),
+                t.block(th, "potential").copy(),
+                t.block(th, "spring").copy(),
+                t.block(th, "viscous").copy(),
+                t.block(th, "coulomb").copy(),
+                np.ascontiguousarray(t.block(th, "gain")),
+                t.block(th, "offset").copy(),
+                t.mass_joints,
+                np.ascontiguousarray(t.mass_rows, dtype=np.int64),
+                np.ascontiguousarray(t.waves, dtype=np.int64),
+                np.array([self.coulomb_scale or 1.0, self.lag or 0.0]),
+            )
+        return self._model_cache
+
+    @property
+    def process_matrix(self) -> np.ndarray:
+        """The filter's ``Q``."""
+        return observer.process_covariance(self)
+
+    @property
+    def noise_matrix(self) -> np.ndarray:
+        """The filter's ``R``."""
+        return observer.noise_matrix(self)
+
+    @property
+    def measurement_matrix(self) -> np.ndarray:
+        """The filter's ``H``."""
+        return observer.measurement(self)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """``M(q)`` (N, n, n) at angles ``q`` (N, n)."""
+        self._require()
+        return self.terms.mass(self.theta, np.atleast_2d(q))
+
+    def energy(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``T + V`` (N,) at angles and velocities (N, n), in the model's torque unit."""
+        self._require()
+        return self.terms.energy(self.theta, np.atleast_2d(q), np.atleast_2d(v))
+
+    # -- fitting -------------------------------------------------------------------
+    def _recordings(self, u: Any, y: Any) -> list:
+        recs = as_recordings(u, y)
+        n_out = recs[0][1].shape[1]
+        if self.outputs == "state" and n_out % 2:
+            raise ValueError(f'outputs="state" needs [q, q\'] (2n columns), got {n_out} columns')
+        return recs
+
+    def fit(
+        self,
+        u: Any,
+        y: Any,
+        learner: Any = None,
+        mode: str = "static",
+        init: str = "auto",
+        width: int | None = None,
+        iterations: int = 2,
+        sparsity: float = 0.0,
+    ) -> FitResult:
+        """Fit on one record or a list of records: weak-form least squares, smoother, repeat.
+
+        Parameters
+        ----------
+        u : array (N,) or (N, m), or a list of them
+            Inputs, held over each sample period (``y[k+1]`` follows ``u[k]``).
+        y : array (N, n) or (N, 2n), or a list of them
+            Angles (rad), or the state with ``outputs="state"``.
+        learner : None
+            Not used (the fit is closed form); accepted for the protocol.
+        mode : {"static", "dynamic"}
+            Both fit the weak form (there is no one-step regression of a hidden state).
+        init : {"auto", "current"}
+            ``"current"``: start the smoother alternation from the current parameters.
+        width : int, optional
+            Samples per test function (default 41).
+        iterations : int
+            Alternations of the model's own RTS smoother and the least squares after the
+            first (model-free) pass.
+        sparsity : float
+            Drop terms contributing less than this fraction of the input's column.
+
+        Returns
+        -------
+        FitResult
+            ``loss`` the weak residual per pass (relative to the input's column),
+            ``status`` ``"diverged"`` if the model's free run diverges on a training
+            record (the message says which), else ``"converged"``.
+        """
+        check_choice("mode", mode, ("static", "dynamic"))
+        check_choice("init", init, ("auto", "current"))
+        iterations = check_int("iterations", iterations, 0)
+        width = 41 if width is None else check_int("width", width, 5)
+        if not (isinstance(sparsity, (int, float)) and 0 <= sparsity < np.inf):
+            raise ValueError(f"sparsity must be a number >= 0, got {sparsity!r}")
+        start = time.perf_counter()
+        recs = self._recordings(u, y)
+        for _, yi in recs:
+            if yi.shape[0] < width + 2:
+                raise ValueError(f"a recording needs at least {width + 2} samples, got {len(yi)}")
+        n = recs[0][1].shape[1] // (2 if self.outputs == "state" else 1)
+        m = recs[0][0].shape[1]
+        warm = init == "current" and self.theta is not None
+        if not warm:
+            self.terms = self._terms_for(n, m)
+        self.noise_std = np.max([noise_floor(yi) for _, yi in recs], axis=0)
+        smoothed = [self._kinematic(yi) for _, yi in recs]
+        angles = np.vstack([s[0] for s in smoothed])
+        velocities = np.vstack([s[1] for s in smoothed])
+        self.angle_scale = np.std(angles, axis=0) + np.ptp(angles, axis=0)
+        self.velocity_scale = 2.0 * np.std(velocities, axis=0) + 1e-9
+        accel_scale = np.sqrt(np.mean(np.vstack([s[2] for s in smoothed]) ** 2, axis=0)) + 1e-9
+        losses = []
+        if warm:
+            smoothed = self._model_smoothed(recs, accel_scale) or smoothed
+        for it in range(iterations + 1):
+            loss = self._solve(recs, smoothed, width, sparsity, choose=(it == 0 and not warm))
+            losses.append(loss)
+            self.process_noise = observer.estimate_process_noise(self, recs, accel_scale)
+            if it == iterations:
+                break
+            again = self._model_smoothed(recs, accel_scale)
+            if again is None:
+                break
+            smoothed = again
+        status, message = self._diagnose(recs)
+        self.result = FitResult(
+            theta=self.theta.copy(),
+            loss=losses,
+            thetas=[self.theta.copy()],
+            status=status,
+            message=message,
+            n_epochs=len(losses),
+            seconds=time.perf_counter() - start,
+            learners=[f"weak-form least squares, {len(losses)} smoother passes"],
+            mode=mode,
+        )
+        return self.result
+
+    def _kinematic(self, yi: np.ndarray):
+        """Model-free smoothed angles, velocities, accelerations of one record."""
+        q_meas = yi[:, : yi.shape[1] // 2] if self.outputs == "state" else yi
+        q, v, a = kinematic_smoother(q_meas, self.dt)
+        if self.outputs == "state":  # the velocity is measured: smooth it as a signal
+            v, a, _ = kinematic_smoother(yi[:, q_meas.shape[1] :], self.dt)
+        return q, v, a
+
+    def _model_smoothed(self, recs, accel_scale):
+        """The model's RTS-smoothed angles and velocities per record (None if a pass fails)."""
+        out = []
+        for ui, yi in recs:
+            xs = observer.smooth_record(self, ui, yi)
+            if xs is None:
+                return None
+            n = self.n_joints
+            out.append((xs[:, :n], xs[:, n : 2 * n], None))
+        return out
+
+    def _solve(self, recs, smoothed, width, sparsity, choose: bool) -> float:
+        """One bounded least-squares solve of the weak form (lag and Coulomb grids first)."""
+        terms = self.terms
+        v_rms = float(np.sqrt(np.mean(np.vstack([s[1] for s in smoothed]) ** 2)))
+        scales = [self.coulomb_scale]
+        if self.coulomb is True and choose:
+            scales = list(v_rms * np.array([0.003, 0.01, 0.03, 0.1, 0.3]) + 1e-12)
+        lags = [self.lag]
+        if self.actuator_lag == "fit" and choose:
+            lags = list(self.dt * np.array([0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0]))
+        best = None
+        for scale in scales:
+            for lag in lags:
+                rows = np.vstack(
+                    [
+                        fitting.weak_rows(
+                            terms,
+                            yi[:, : terms.n],
+                            sq,
+                            sv,
+                            fitting.period_means(ui, lag, self.dt)[0],
+                            self.dt,
+                            width,
+                            scale or 1.0,
+                        )
+                        for (ui, yi), (sq, sv, _) in zip(recs, smoothed, strict=True)
+                    ]
+                )
+                if choose:
+                    fixed, sign = fitting.fixed_gain(terms, rows)
+                else:
+                    fixed, sign = self.fixed, float(np.sign(self.theta[self.fixed]))
+                theta, loss = fitting.solve(terms, rows, fixed, sign, sparsity)
+                if best is None or loss < best[0]:
+                    best = (loss, theta, fixed, scale, lag)
+        loss, theta, self.fixed, self.coulomb_scale, self.lag = best
+        self.set_theta(theta)
+        return loss
+
+    def _diagnose(self, recs) -> tuple[str, str]:
+        """``"diverged"`` with the record and sample if a free run leaves 1000x its range."""
+        for i, (ui, yi) in enumerate(recs):
+            run = self.simulate(ui, yi[: self.max_lag + 4])
+            bad = ~np.all(np.isfinite(run), axis=1)
+            if bad.any():
+                k = int(np.argmax(bad))
+                return "diverged", (
+                    f"the free run diverges on training record {i} at sample {k}: the "
+                    "weights are consistent, so this is an input the model amplifies"
+                    " (try a longer record, or coulomb/actuator_lag options)"
+                )
+        return "converged", (
+            f"weak form, {self.terms.n_parameters - 1} parameters; process noise "
+            + ", ".join(f"{s:.3g}" for s in self.process_noise)
+            + f"; measurement noise {', '.join(f'{s:.3g}' for s in self.noise_std)}"
+        )
+
+    # -- prediction ------------------------------------------------------------------
+    def _pairs(self, u: Any, y: Any):
+        many = is_recording_list(u)
+        us, ys = (list(u), list(y)) if many else ([u], [y])
+        pairs = []
+        for ui, yi in zip(us, ys, strict=True):
+            ua = np.asarray(ui, dtype=float)
+            ua = ua[:, None] if ua.ndim == 1 else ua
+            ya = np.asarray(yi, dtype=float)
+            pairs.append((ua, ya[:, None] if ya.ndim == 1 else ya, ya.ndim == 1))
+        return many, pairs
+
+    def simulate(self, u: Any, y_head: Any) -> Any:
+        """The free run over ``u`` from the state filtered over ``y_head`` (NaN after a divergence)."""
+        self._require()
+        many, pairs = self._pairs(u, y_head)
+        outs = []
+        for ua, ya, one_d in pairs:
+            if ya.shape[0] < 1:
+                raise ValueError("the unit needs at least one measured sample of y")
+            out = observer.simulate(self, ua, ya)
+            outs.append(out[:, 0] if one_d else out)
+        return outs if many else outs[0]
+
+    def predict(self, u: Any, y: Any, steps_ahead: int = 1) -> Any:
+        """``out[t]`` predicted from outputs up to ``t - steps_ahead`` (filtered), inputs to ``t - 1``."""
+        self._require()
+        if steps_ahead is None:
+            return self.simulate(u, y)
+        steps = check_count("steps_ahead", steps_ahead)
+        many, pairs = self._pairs(u, y)
+        outs = []
+        for ua, ya, one_d in pairs:
+            if ya.shape[0] < ua.shape[0]:
+                raise ValueError(
+                    f"predict needs y for every sample of u: u has {ua.shape[0]}, y {ya.shape[0]}"
+                )
+            out = observer.predict(self, ua, ya[: ua.shape[0]], steps)
+            outs.append(out[:, 0] if one_d else out)
+        return outs if many else outs[0]
+
+    # -- the step API ----------------------------------------------------------------
+    def prepare_stream(self, n_inputs: int, n_outputs: int, source: str = "the stream") -> None:
+        """Check that the unit is fitted for a stream of these channel counts."""
+        self._require()
+        check_channels(self.n_inputs, self.n_outputs, n_inputs, n_outputs, source)
+
+    def start(self, y_head: Any, u_head: Any = None) -> observer.ObserverState:
+        """A filter state from measured outputs ``y_head`` (h, n_out) and inputs ``u_head``."""
+        self._require()
+        y2, u2 = as_head(y_head, u_head, self.n_inputs, self.n_outputs)
+        return observer.stream_start(self, y2, u2)
+
+    def step(self, state: observer.ObserverState, u: Any) -> np.ndarray:
+        """The filter's prediction of the next output under input ``u`` (held)."""
+        return observer.stream_step(self, state, np.asarray(u, dtype=float).reshape(-1))
+
+    def observe(self, state: observer.ObserverState, y: Any) -> None:
+        """The measured output corrects the state (the filter's update)."""
+        observer.stream_observe(self, state, np.asarray(y, dtype=float).reshape(-1))
+
+    def adaptation(self, state: observer.ObserverState, y: Any):
+        """``(C, e)`` of the momentum balance over the last sample, from the filter's states.
+
+        ``int_(t_k)^(t_k+1) (dp/dt - dT/dq + dV/dq + k q + d q' + f tanh - B x - tau0) dt = 0``
+        with the momentum difference exact and the other terms by the trapezoid rule, at
+        the posteriors of samples k and k + 1 (the update with ``y``, kept for
+        :meth:`observe`). ``C`` (n, p): every joint's row on the one parameter row;
+        ``e`` (n,) its residual. None before a prediction.
+        """
+        if not state.pending or state.x_prev is None:
+            return None
+        y = np.asarray(y, dtype=float).reshape(-1)
+        x_new, _ = observer.posterior(self, state, y)
+        rows = self.balance_rows(state.x_prev, x_new, state.u_last)
+        target = -rows[:, self.fixed] * self.theta[self.fixed]
+        c = np.delete(rows, self.fixed, axis=1)
+        e = target - c @ self.parameters[0]
+        return c, e
+
+    def balance_rows(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Rows (n, p) of the momentum balance between states ``s0`` and ``s1`` under ``u``."""
+        t, n = self.terms, self.n_joints
+        q = np.stack([s0[:n], s1[:n]])
+        v = np.stack([s0[n : 2 * n], s1[n : 2 * n]])
+        x = np.stack([s0[2 * n :], s1[2 * n :]]) if self.lag else np.stack([u, u])
+        ends = t.rows(q, v, np.zeros_like(q), x, self.coulomb_scale or 1.0)
+        rows = 0.5 * self.dt * (ends[0] + ends[1])  # the trapezoid of every term but dp/dt
+        p, grad = t.momentum(q, v), t.kinetic_gradient(q, v)
+        rows[:, t.slices["inertia"]] = p[1] - p[0] - 0.5 * self.dt * (grad[0] + grad[1])
+        return rows
+
+    # -- printing and files ------------------------------------------------------------
+    def equation(self, precision: int = 4) -> str:
+        """The fitted energies, friction and input, one line each."""
+        self._require()
+        t, th = self.terms, self.theta
+        psi, chi = t.feature_names()
+
+        def fmt(c: float, name: str, first: bool) -> str:
+            sign = "-" if c < 0 else ("" if first else "+")
+            value = f"{abs(c):.{precision}g}"
+            return f"{sign}{value}" + ("" if name == "1" else f" {name}")
+
+        p = t.inertia(th)
+        kinetic = []
+        for a, b in zip(t.pair_a, t.pair_b, strict=True):
+            c = p[a, b] * (1 if a == b else 2)
+            if abs(c) < 0.5 * 10.0**-precision * max(1.0, np.abs(p).max()):
+                continue
+            fa = "" if psi[t.feature_of[a]] == "1" else psi[t.feature_of[a]] + " "
+            fb = "" if psi[t.feature_of[b]] == "1" else psi[t.feature_of[b]] + " "
+            ja, jb = t.joint_of[a] + 1, t.joint_of[b] + 1
+            vel = f"q{ja}'^2" if (ja == jb and fa == fb) else f"q{ja}' q{jb}'"
+            factor = (fa + fb).strip()
+            kinetic.append(fmt(c, f"{factor} {vel}".strip(), not kinetic))
+        lines = [f"T = 1/2 ({' '.join(kinetic) or '0'})"]
+        pot = t.block(th, "potential")
+        terms = [fmt(c, nm, i == 0) for i, (c, nm) in enumerate(zip(pot, chi, strict=True))]
+        kept = [s for s, c in zip(terms, pot, strict=True) if abs(c) >= 0.5 * 10.0**-precision]
+        springs = t.block(th, "spring")
+        kept += [f"+{k:.{precision}g}/2 q{j + 1}^2" for j, k in enumerate(springs) if k > 0]
+        lines.append("V = " + (" ".join(kept).lstrip("+") or "0"))
+        friction = [f"{d:.{precision}g} q{j + 1}'" for j, d in enumerate(t.block(th, "viscous"))]
+        for j, f in enumerate(t.block(th, "coulomb")):
+            friction.append(f"{f:.{precision}g} tanh(q{j + 1}'/{self.coulomb_scale:.3g})")
+        lines.append("friction: " + " + ".join(friction))
+        gain = t.block(th, "gain")
+        inputs = [
+            f"{gain[i, k]:.{precision}g} u{k + 1}" + ("" if t.n == 1 else f" -> q{i + 1}")
+            for i in range(t.n)
+            for k in range(t.m)
+            if abs(gain[i, k]) >= 0.5 * 10.0**-precision
+        ]
+        lag = f" (lag {self.lag:.3g} s)" if self.lag else ""
+        offset = t.block(th, "offset")
+        extra = [f"offset {o:+.{precision}g} -> q{j + 1}" for j, o in enumerate(offset)]
+        lines.append("input: " + " + ".join(inputs + extra) + lag)
+        return "\n".join(lines)
+
+    def save(self, path: Any):
+        """Save to one file (JSON settings, npz arrays, no pickle); return its Path."""
+        self._require()
+        meta = {"class": type(self).__name__}
+        for k in self._SETTINGS:
+            meta[k] = getattr(self, k)
+        meta.update(
+            n_joints=self.n_joints,
+            n_inputs=self.n_inputs,
+            fixed=self.fixed,
+            coulomb_scale=self.coulomb_scale,
+            lag=self.lag,
+        )
+        arrays = {
+            "theta": self.theta,
+            "noise_std": self.noise_std,
+            "process_noise": self.process_noise,
+            "angle_scale": self.angle_scale,
+            "velocity_scale": self.velocity_scale,
+        }
+        return save_archive(path, meta, arrays)
+
+    @classmethod
+    def load(cls, path: Any) -> LagrangianHONU:
+        """Load a unit saved by :meth:`save`; a damaged file raises ``ValueError``."""
+        meta, arrays = load_archive(path, of_class=cls.__name__)
+        try:
+            unit = cls(**{k: meta[k] for k in cls._SETTINGS})
+            unit.terms = unit._terms_for(int(meta["n_joints"]), int(meta["n_inputs"]))
+            unit.fixed = int(meta["fixed"])
+            unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]
+            theta = np.asarray(arrays["theta"], dtype=float)
+            if theta.shape != (unit.terms.n_parameters,) or not np.all(np.isfinite(theta)):
+                raise ValueError(
+                    f"theta must be finite with shape ({unit.terms.n_parameters},), "
+                    f"got {theta.shape}"
+                )
+            if not fitting.is_consistent(unit.terms, theta):
+                raise ValueError("its inertia is not positive definite or a friction is negative")
+            unit.theta = theta
+            n_meas = unit.n_outputs
+            for name, size in (
+                ("noise_std", n_meas),
+                ("process_noise", unit.n_joints),
+                ("angle_scale", unit.n_joints),
+                ("velocity_scale", unit.n_joints),
+            ):
+                a = np.asarray(arrays[name], dtype=float)
+                if a.shape != (size,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+                    raise ValueError(f"{name} must be ({size},) finite and >= 0, got {a.shape}")
+                setattr(unit, name, a)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return unit
+
+
+def _option(name: str, value: Any, words: tuple) -> Any:
+    """``value`` if it is one of ``words`` (by identity), else a positive finite float."""
+    if any(value is w or (isinstance(w, str) and value == w) for w in words):
+        return value
+    if isinstance(value, (bool, str)) or value is None:
+        raise ValueError(f"{name} must be one of {words} or a positive number, got {value!r}")
+    return check_positive(name, value)

@@ -1,0 +1,252 @@
+"""The consistent mechanism's fit: the weak-form equation error, solved under its constraints.
+
+Every joint's Euler-Lagrange equation is multiplied by smooth test functions ``phi``
+(:func:`agents.models.mechanism_weak.test_functions`) and integrated by parts::
+
+    int phi dp_i/dt dt = -int phi' p_i dt          (the momentum p = dT/dq', linear in P)
+    int phi d_i q_i' dt = -int phi' d_i q_i dt     (viscous friction: exact in the angles)
+
+so no acceleration is formed, and where ``p`` has constant coefficients
+``-int phi' q'_j dt = int phi'' q_j dt`` needs no velocity either. The other terms
+(``dT/dq``, gravity, Coulomb) are evaluated on smoothed angles and velocities: the
+white-jerk RTS smoother first (no model), then, alternating with the fit (EM-like), the
+extended Kalman smoother of the model itself. All joints share one parameter vector,
+because M, the Coriolis terms and V are shared. The equation is homogeneous, so one
+input gain is fixed (the largest, at +-1: the model's torque unit). The least squares
+respect ``k, d, f >= 0`` (bounded least squares) and then the inertia ``P`` is projected
+onto the positive definite matrices (its eigenvalues floored), so every fitted model is
+consistent.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from agents.models.mechanism_weak import integrate, test_functions
+
+if TYPE_CHECKING:
+    from agents.models.lagrangian_terms import LagrangianTerms
+
+EIGEN_FLOOR = 1e-6  # P's smallest eigenvalue, relative to its largest
+
+
+def period_means(u: np.ndarray, lag: float | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The actuator's torques: their mean over every sample period and their sample values.
+
+    ``tau x' = u - x`` from ``x = u[0]`` with ``u`` held over each period; the mean over
+    period k is ``u[k] + (x[k] - u[k]) (tau / dt) (1 - exp(-dt / tau))``. Without a lag
+    both are ``u``.
+    """
+    if not lag:
+        return u, u
+    a = np.exp(-dt / lag)
+    mean_factor = lag / dt * (1.0 - a)
+    x = np.empty_like(u, dtype=float)
+    x[0] = u[0]
+    for k in range(u.shape[0] - 1):
+        x[k + 1] = a * x[k] + (1.0 - a) * u[k]
+    return u + (x - u) * mean_factor, x
+
+
+def weak_rows(
+    terms: LagrangianTerms,
+    q_raw: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    torque: np.ndarray,
+    dt: float,
+    width: int,
+    scale: float,
+) -> np.ndarray:
+    """Weak-form rows (K n, p) of one recording: ``rows . theta = 0`` per test function and joint.
+
+    ``q_raw`` the measured angles (for the exact by-parts terms), ``q, v`` the smoothed
+    angles and velocities, ``torque`` (N, m) the period means of the inputs (or of the
+    actuator's torques), ``scale`` the Coulomb velocity scale.
+    """
+    n_s, n = q.shape
+    centres, (phi, d1, d2, interval) = test_functions(n_s, width, dt)
+    starts = centres - (width - 1) // 2
+
+    def weigh(kernel: np.ndarray, f: np.ndarray) -> np.ndarray:
+        flat = f.reshape(n_s, -1)
+        return integrate(kernel, flat, starts).reshape(starts.size, *f.shape[1:])
+
+    out = np.zeros((starts.size, n, terms.n_parameters))
+    inertia = -weigh(d1, terms.momentum(q, v)) - weigh(phi, terms.kinetic_gradient(q, v))
+    const = (terms.feature_of[terms.pair_a] == 0) & (terms.feature_of[terms.pair_b] == 0)
+    if const.any():  # constant coefficients: -int phi' q' = int phi'' q, exact in the angles
+        exact = terms.momentum(q, q_raw)  # psi_0 = 1: these pairs' entries are the angles
+        inertia[:, :, const] = weigh(d2, exact[:, :, const])
+    out[:, :, terms.slices["inertia"]] = inertia
+    out[:, :, terms.slices["potential"]] = weigh(phi, terms.potential_gradient(q))
+    eye = np.eye(n)
+    if terms.spring:
+        out[:, :, terms.slices["spring"]] = weigh(phi, q_raw)[:, :, None] * eye
+    out[:, :, terms.slices["viscous"]] = -weigh(d1, q_raw)[:, :, None] * eye
+    if terms.coulomb:
+        out[:, :, terms.slices["coulomb"]] = weigh(phi, np.tanh(v / scale))[:, :, None] * eye
+    held = integrate(interval, torque[:-1], starts)  # u[k] held over [t_k, t_k+1]
+    gain = -held[:, None, None, :] * eye[None, :, :, None]
+    out[:, :, terms.slices["gain"]] = gain.reshape(starts.size, n, n * terms.m)
+    if terms.offset:
+        out[:, :, terms.slices["offset"]] = -float(np.sum(phi)) * eye
+    return out.reshape(-1, terms.n_parameters)
+
+
+def _floored(p: np.ndarray) -> np.ndarray:
+    """``p`` with its eigenvalues floored at ``EIGEN_FLOOR`` times the largest."""
+    values, vectors = np.linalg.eigh(p)
+    top = max(float(values[-1]), 1e-300)
+    return (vectors * np.maximum(values, EIGEN_FLOOR * top)) @ vectors.T
+
+
+def project(terms: LagrangianTerms, theta: np.ndarray, sweeps: int = 200) -> np.ndarray:
+    """Consistent parameters with the same mass matrix where one exists: ``P > 0``, ``k, d, f >= 0``.
+
+    Many P give one mass matrix (:meth:`LagrangianTerms.inertia_bases`): alternating
+    projections between the positive semidefinite matrices and the P of theta's mass
+    matrix (its null-space moves) look for a positive one among them; where the mass
+    matrix itself is not positive at some angle, they end near it. The eigenvalues are
+    then floored.
+    """
+    out = theta.copy()
+    block = terms.slices["inertia"]
+    _, null = terms.inertia_bases()
+    target = theta[block]
+    p = terms.inertia(theta)
+    if np.linalg.eigvalsh(p)[0] < 0 and null.shape[1]:
+        v = target.copy()
+        for _ in range(sweeps):
+            values, vectors = np.linalg.eigh(terms.inertia(_with(terms, out, v)))
+            if values[0] >= 0:
+                break
+            psd = terms.vech((vectors * np.maximum(values, 0.0)) @ vectors.T)
+            v = target + null @ (null.T @ (psd - target))  # back onto the same mass matrix
+        p = terms.inertia(_with(terms, out, v))
+    out[block] = terms.vech(_floored(p))
+    nonneg = terms.nonnegative()
+    out[nonneg] = np.maximum(out[nonneg], 0.0)
+    return out
+
+
+def _with(terms: LagrangianTerms, theta: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    out = theta.copy()
+    out[terms.slices["inertia"]] = inertia
+    return out
+
+
+def is_consistent(terms: LagrangianTerms, theta: np.ndarray) -> bool:
+    """Whether ``P`` is positive definite and ``k, d, f >= 0``."""
+    values = np.linalg.eigvalsh(terms.inertia(theta))
+    return bool(values[0] > 0 and np.all(theta[terms.nonnegative()] >= 0))
+
+
+def solve(
+    terms: LagrangianTerms,
+    rows: np.ndarray,
+    fixed: int,
+    sign: float = 1.0,
+    sparsity: float = 0.0,
+) -> tuple[np.ndarray, float]:
+    """``theta`` minimizing ``|rows theta|`` with ``theta[fixed] = sign`` and ``k, d, f >= 0``.
+
+    The inertia columns are taken on vech(P)'s identifiable basis (:func:`identifiable`),
+    the columns scaled to unit RMS (bounded least squares, scipy's ``lsq_linear``); with
+    ``sparsity > 0`` the terms whose contribution ``|theta_j| rms(column_j)`` falls below
+    ``sparsity`` times the fixed column's are dropped and the rest solved again, until
+    the support settles (sequential thresholding; inertia terms are never dropped).
+    Returns theta (vech(P) of least norm for that mass matrix) and the residual's RMS
+    relative to the fixed column's.
+    """
+    reduced = identifiable(terms, rows)
+    shift = terms.size("inertia") - (reduced.shape[1] - (terms.n_parameters - terms.size("inertia")))
+    block = terms.slices["inertia"]
+
+    def at(index: int) -> int:  # a full-layout index past the inertia block, in the reduced
+        return index - shift if index >= block.stop else index
+
+    p = reduced.shape[1]
+    col = at(fixed)
+    target = -sign * reduced[:, col]
+    free = np.ones(p, dtype=bool)
+    free[col] = False
+    scale = np.sqrt(np.mean(reduced**2, axis=0))
+    free &= scale > 0
+    ref = max(float(np.sqrt(np.mean(target**2))), 1e-300)
+    nonneg = np.zeros(p, dtype=bool)
+    nonneg[[at(i) for i in np.flatnonzero(terms.nonnegative())]] = True
+    keep_always = np.zeros(p, dtype=bool)
+    keep_always[block.start : block.stop - shift] = True
+    theta = np.zeros(p)
+    for _ in range(p):
+        cols = np.flatnonzero(free)
+        a = reduced[:, cols] / scale[cols]
+        lower = np.where(nonneg[cols], 0.0, -np.inf)
+        if np.isfinite(lower).any():
+            z = lsq_linear(a, target, bounds=(lower, np.inf), method="bvls").x
+        else:
+            z = np.linalg.lstsq(a, target, rcond=None)[0]
+        theta = np.zeros(p)
+        theta[cols] = z / scale[cols]
+        theta[col] = sign
+        if sparsity <= 0:
+            break
+        small = free & ~keep_always & (np.abs(theta) * scale < sparsity * ref)
+        if not small.any():
+            break
+        free &= ~small
+    resid = reduced @ theta
+    return full(terms, theta), float(np.sqrt(np.mean(resid**2)) / ref)
+
+
+def identifiable(terms: LagrangianTerms, rows: np.ndarray) -> np.ndarray:
+    """``rows`` with the inertia columns on vech(P)'s identifiable basis (no null space)."""
+    basis, _ = terms.inertia_bases()
+    block = terms.slices["inertia"]
+    return np.hstack([rows[:, : block.start] , rows[:, block] @ basis, rows[:, block.stop :]])
+
+
+def full(terms: LagrangianTerms, reduced: np.ndarray) -> np.ndarray:
+    """theta from parameters on :func:`identifiable`'s columns (vech(P) of least norm)."""
+    basis, _ = terms.inertia_bases()
+    block = terms.slices["inertia"]
+    r = basis.shape[1]
+    return np.concatenate(
+        [reduced[: block.start], basis @ reduced[block.start : block.start + r],
+         reduced[block.start + r :]]
+    )
+
+
+def fixed_gain(terms: LagrangianTerms, rows: np.ndarray) -> tuple[int, float]:
+    """The gain entry to fix and its sign: the entry that is largest when each is fixed in turn.
+
+    Each candidate is one unconstrained solve; its gains are normalized to unit norm, and
+    the candidate whose own entry is largest there wins (a joint the input does not drive
+    would need infinite weights to carry the scale). The sign makes the inertia positive.
+    """
+    start = terms.slices["gain"].start
+    best, best_share, best_sign = start, -1.0, 1.0
+    for c in range(terms.size("gain")):
+        fixed = start + c
+        target = -rows[:, fixed]
+        others = np.delete(np.arange(rows.shape[1]), fixed)
+        scale = np.sqrt(np.mean(rows[:, others] ** 2, axis=0))
+        scale = np.where(scale > 0, scale, 1.0)
+        z = np.linalg.lstsq(rows[:, others] / scale, target, rcond=None)[0] / scale
+        theta = np.insert(z, fixed, 1.0)
+        gains = theta[terms.slices["gain"]]
+        share = abs(gains[c]) / max(float(np.linalg.norm(gains)), 1e-300)
+        if share > best_share:
+            sign = 1.0 if mass_trace(terms, theta) >= 0 else -1.0
+            best, best_share, best_sign = fixed, share, sign
+    return best, best_sign
+
+
+def mass_trace(terms: LagrangianTerms, theta: np.ndarray) -> float:
+    """The mean trace of ``M(q)`` over a few angles (positive for a positive mass matrix)."""
+    q = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(16, terms.n))
+    return float(np.mean(np.trace(terms.mass(theta, q), axis1=1, axis2=2)))

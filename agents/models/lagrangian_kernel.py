@@ -1,0 +1,344 @@
+"""The consistent mechanism's dynamics, compiled: accelerations, RK4 steps, Jacobians, filter pass.
+
+The equations are those of :mod:`agents.models.lagrangian_terms` (the numpy reference the
+tests compare against). For a state ``s = [q, q', x]`` (``x`` the actuator's lagged
+torques, present with a lag ``tau``: ``tau x' = u - x``) the accelerations solve
+``M(q) q'' = -r(q, q', x)`` with::
+
+    r_i = sum_t psi'_t (P w)_(i,t) + sum_t psi_t (P w')_(i,t) - sum_(j,t) dpsi_t/dq_i q'_j (P w)_(j,t)
+          + dV/dq_i + d_i q'_i + f_i tanh(q'_i / s) - (B x)_i - tau0_i
+
+(``w_(j,t) = psi_t q'_j``, ``w'_(j,t) = psi'_t q'_j``, ``V = sum_k c_k cos(k.q) + s_k sin(k.q)``:
+the Euler-Lagrange equation without
+its ``M q''`` part). A sample is ``substeps`` RK4 steps with the input held. The step's
+Jacobian ``F = ds_(k+1)/ds_k`` is exact by the complex step, ``Im f(s + i h e_j) / h``
+(every function here is analytic; ``h = 1e-30`` leaves no truncation error), which is
+what the extended Kalman filter (:mod:`agents.estimation.kalman`) takes. Compiled with
+numba (cached on disk); every loop runs on small arrays, so nothing calls BLAS.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from agents.estimation.kalman import predict_covariance, update
+from agents.models.mechanism_tangent import col_terms
+
+COMPLEX_STEP = 1e-30
+
+
+@numba.njit(cache=True)
+def _trig(q, joints, z, dz):
+    """``[1, sin q_j, cos q_j]`` over ``joints`` into ``z`` and its q-derivative into ``dz``."""
+    dz[:, :] = 0.0
+    z[0] = 1.0
+    n_j = joints.size
+    for c in range(n_j):
+        j = joints[c]
+        s, co = np.sin(q[j]), np.cos(q[j])
+        z[1 + c] = s
+        z[1 + n_j + c] = co
+        dz[1 + c, j] = co
+        dz[1 + n_j + c, j] = -s
+
+
+@numba.njit(cache=True)
+def workspace(n, model, dt):
+    """Work arrays of :func:`accelerations` for ``n`` joints, of dtype ``dt`` (allocated once)."""
+    joints, mass_rows = model[7], model[8]
+    n_l = mass_rows.shape[1]
+    n_z = 1 + 2 * joints.size
+    return (
+        np.empty(n_z, dt),
+        np.empty((n_z, n), dt),
+        np.empty(n_l, dt),
+        np.empty((n_l, n), dt),
+        np.empty(n_l, dt),
+        np.empty(n * n_l, dt),
+        np.empty(n * n_l, dt),
+        np.empty(n * n_l, dt),
+        np.empty(n * n_l, dt),
+        np.empty((n, n), dt),
+        np.empty(n, dt),
+    )
+
+
+@numba.njit(cache=True)
+def accelerations(q, v, x, model, a, work):
+    """``a = -M(q)^-1 r(q, q', x)`` into ``a`` (any float or complex dtype); False if singular.
+
+    ``work``: :func:`workspace` of the same dtype.
+    """
+    inertia, potential, spring, viscous, coulomb, gain, offset, joints, mass_rows, waves, opts = (
+        model
+    )
+    z, dz, psi, dpsi, psi_dot, w, w_dot, pw, pw_dot, m, r = work
+    n = q.shape[0]
+    n_l = mass_rows.shape[1]
+    n_k = n * n_l
+    _trig(q, joints, z, dz)
+    col_terms(z, dz, mass_rows, psi, dpsi)
+    for t in range(n_l):
+        acc = 0.0 * psi[t]
+        for k in range(n):
+            acc += dpsi[t, k] * v[k]
+        psi_dot[t] = acc
+    for j in range(n):
+        for t in range(n_l):
+            w[j * n_l + t] = psi[t] * v[j]
+            w_dot[j * n_l + t] = psi_dot[t] * v[j]
+    for i in range(n_k):
+        acc = 0.0 * w[0]
+        acc_dot = 0.0 * w[0]
+        for j in range(n_k):
+            acc += inertia[i, j] * w[j]
+            acc_dot += inertia[i, j] * w_dot[j]
+        pw[i] = acc
+        pw_dot[i] = acc_dot
+    for i in range(n):
+        acc = 0.0 * w[0]
+        for t in range(n_l):
+            acc += psi_dot[t] * pw[i * n_l + t] + psi[t] * pw_dot[i * n_l + t]
+        for j in range(n):
+            for t in range(n_l):
+                acc -= dpsi[t, i] * v[j] * pw[j * n_l + t]
+        r[i] = acc
+    for k in range(waves.shape[0]):  # dV/dq = sum_k (-c_k sin(k.q) + s_k cos(k.q)) k
+        phase = 0.0 * q[0]
+        for i in range(n):
+            phase += waves[k, i] * q[i]
+        slope = -potential[2 * k] * np.sin(phase) + potential[2 * k + 1] * np.cos(phase)
+        for i in range(n):
+            r[i] += slope * waves[k, i]
+    for i in range(n):
+        if spring.size:
+            r[i] += spring[i] * q[i]
+        r[i] += viscous[i] * v[i]
+        if coulomb.size:
+            r[i] += coulomb[i] * np.tanh(v[i] / opts[0])
+        for k in range(gain.shape[1]):
+            r[i] -= gain[i, k] * x[k]
+        if offset.size:
+            r[i] -= offset[i]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0 * w[0]
+            for t in range(n_l):
+                for s in range(n_l):
+                    acc += psi[t] * inertia[i * n_l + t, j * n_l + s] * psi[s]
+            m[i, j] = acc
+    return _solve(m, r, a)
+
+
+@numba.njit(cache=True)
+def _solve(m, r, out):
+    """``out = -m^-1 r`` by Gaussian elimination with partial pivoting (m, r overwritten)."""
+    n = r.shape[0]
+    if n == 1:
+        if m[0, 0] == 0:
+            return False
+        out[0] = -r[0] / m[0, 0]
+        return True
+    for c in range(n):
+        p = c
+        for k in range(c + 1, n):
+            if abs(m[k, c]) > abs(m[p, c]):
+                p = k
+        if m[p, c] == 0:
+            return False
+        for k in range(n):
+            m[c, k], m[p, k] = m[p, k], m[c, k]
+        r[c], r[p] = r[p], r[c]
+        for k in range(c + 1, n):
+            f = m[k, c] / m[c, c]
+            for j in range(c, n):
+                m[k, j] -= f * m[c, j]
+            r[k] -= f * r[c]
+    for c in range(n - 1, -1, -1):
+        s = -r[c]
+        for j in range(c + 1, n):
+            s -= m[c, j] * out[j]
+        out[c] = s / m[c, c]
+    return True
+
+
+@numba.njit(cache=True)
+def _rates(s, u, model, n, lag, ds, work):
+    """``ds = [q', q'', x']`` of state ``s`` under input ``u`` held; False if M is singular."""
+    q, v = s[:n], s[n : 2 * n]
+    x = s[2 * n :] if lag > 0 else u
+    ok = accelerations(q, v, x, model, ds[n : 2 * n], work)
+    for i in range(n):
+        ds[i] = v[i]
+    if lag > 0:
+        for k in range(u.shape[0]):
+            ds[2 * n + k] = (u[k] - s[2 * n + k]) / lag
+    return ok
+
+
+@numba.njit(cache=True)
+def sample_step(s, u, model, n, h, substeps, work, stages):
+    """The state one sample later (``substeps`` RK4 steps of ``h``, ``u`` held); NaN if singular.
+
+    ``work``: :func:`workspace`; ``stages``: (5, ns) of the state's dtype.
+    """
+    lag = model[10][1]
+    ns = s.shape[0]
+    out = s.copy()
+    k1, k2, k3, k4, tmp = stages[0], stages[1], stages[2], stages[3], stages[4]
+    for _ in range(substeps):
+        ok = _rates(out, u, model, n, lag, k1, work)
+        for i in range(ns):
+            tmp[i] = out[i] + 0.5 * h * k1[i]
+        ok &= _rates(tmp, u, model, n, lag, k2, work)
+        for i in range(ns):
+            tmp[i] = out[i] + 0.5 * h * k2[i]
+        ok &= _rates(tmp, u, model, n, lag, k3, work)
+        for i in range(ns):
+            tmp[i] = out[i] + h * k3[i]
+        ok &= _rates(tmp, u, model, n, lag, k4, work)
+        for i in range(ns):
+            out[i] = out[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        if not ok:
+            out[:] = np.nan
+            break
+    return out
+
+
+@numba.njit(cache=True)
+def stepper(n, ns, model):
+    """The work arrays of :func:`step`: real and complex workspaces and RK4 stages."""
+    return (
+        workspace(n, model, np.float64),
+        np.empty((5, ns)),
+        workspace(n, model, np.complex128),
+        np.empty((5, ns), np.complex128),
+        np.empty(ns, np.complex128),
+    )
+
+
+@numba.njit(cache=True)
+def step(s, u, model, n, h, substeps, buffers):
+    """:func:`sample_step` with the buffers of :func:`stepper`."""
+    return sample_step(s, u, model, n, h, substeps, buffers[0], buffers[1])
+
+
+@numba.njit(cache=True)
+def step_jacobian(s, u, model, n, h, substeps, jac, buffers):
+    """The next state and ``jac = d(next)/ds`` (complex step: exact to rounding)."""
+    ns = s.shape[0]
+    work, stages, cwork, cstages, sc = buffers
+    uc = u.astype(np.complex128)
+    for j in range(ns):
+        for i in range(ns):
+            sc[i] = s[i]
+        sc[j] += 1j * COMPLEX_STEP
+        out = sample_step(sc, uc, model, n, h, substeps, cwork, cstages)
+        for i in range(ns):
+            jac[i, j] = out[i].imag / COMPLEX_STEP
+    return sample_step(s, u, model, n, h, substeps, work, stages)
+
+
+@numba.njit(cache=True)
+def linearized_step(s, u, model, n, h, substeps, jac, buffers):
+    """The next state and the Jacobian of RK4 on the rates linearized at ``s``.
+
+    ``A = d(rates)/ds`` at ``s`` (complex step: ``2n`` and the lag's evaluations), then
+    ``jac = R(h A)^substeps`` with RK4's polynomial ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``:
+    the step's exact Jacobian for a linear model, and the usual EKF linearization for a
+    nonlinear one, at a fraction of :func:`step_jacobian`'s cost.
+    """
+    ns = s.shape[0]
+    work, stages, cwork, cstages, sc = buffers
+    lag = model[10][1]
+    uc = u.astype(np.complex128)
+    rates = cstages[0]
+    a_mat = np.empty((ns, ns))
+    for j in range(ns):
+        for i in range(ns):
+            sc[i] = s[i]
+        sc[j] += 1j * COMPLEX_STEP
+        _rates(sc, uc, model, n, lag, rates, cwork)
+        for i in range(ns):
+            a_mat[i, j] = rates[i].imag / COMPLEX_STEP
+    z = h * a_mat
+    r = np.eye(ns)
+    term = np.eye(ns)
+    for order in range(1, 5):
+        term = term @ z / order
+        r += term
+    jac[:, :] = r
+    for _ in range(substeps - 1):
+        jac[:, :] = jac @ r
+    return sample_step(s, u, model, n, h, substeps, work, stages)
+
+
+@numba.njit(cache=True)
+def free_runs(s0, inputs, model, n, h, substeps, limit, out):
+    """Runs from states ``s0`` (B, ns) under ``inputs`` (B, H, m) into ``out`` (B, H, ns).
+
+    ``out[b, k]`` is the state after input ``inputs[b, k]``; a run whose angles leave
+    ``limit`` (or turn non-finite) is NaN from there on.
+    """
+    buffers = stepper(n, s0.shape[1], model)
+    for b in range(s0.shape[0]):
+        s = s0[b].copy()
+        alive = True
+        for k in range(inputs.shape[1]):
+            if alive:
+                s = step(s, inputs[b, k], model, n, h, substeps, buffers)
+                for i in range(n):
+                    if not abs(s[i]) < limit:
+                        alive = False
+            if not alive:
+                out[b, k] = np.nan
+            else:
+                out[b, k] = s
+
+
+@numba.njit(cache=True)
+def filter_pass(z, inputs, model, n, h, substeps, Q, R, H, x0, P0, limit):  # noqa: N803
+    """An extended Kalman filter pass over measurements ``z`` (N, nz) under ``inputs`` (N, m).
+
+    The prediction of sample k steps the filtered state of k - 1 under ``inputs[k - 1]``.
+    Returns the filtered states and covariances, the predictions and their covariances
+    (index 0: the prior ``x0, P0``), the step Jacobians ``F[k]`` (k -> k + 1), and the
+    normalized innovation squares and innovation log-determinants per sample. A run whose
+    angles leave ``limit`` stops: later samples are NaN.
+    """
+    n_s, ns = z.shape[0], x0.shape[0]
+    x_post = np.full((n_s, ns), np.nan)
+    p_post = np.full((n_s, ns, ns), np.nan)
+    x_prior = np.full((n_s, ns), np.nan)
+    p_prior = np.full((n_s, ns, ns), np.nan)
+    fs = np.full((n_s, ns, ns), np.nan)
+    nis = np.full(n_s, np.nan)
+    logdet = np.full(n_s, np.nan)
+    innovation = np.empty(H.shape[0])
+    jac = np.empty((ns, ns))
+    buffers = stepper(n, ns, model)
+    x, p = x0.copy(), P0.copy()
+    for k in range(n_s):
+        if k > 0:
+            x = linearized_step(x_post[k - 1], inputs[k - 1], model, n, h, substeps, jac, buffers)
+            fs[k - 1] = jac
+            predict_covariance(p_post[k - 1], jac, Q, p)
+            ok = True
+            for i in range(ns):
+                if not abs(x[i]) < limit:
+                    ok = False
+            if not ok:
+                break
+        x_prior[k], p_prior[k] = x, p
+        nis[k], logdet[k] = update(x, p, z[k], H, R, x_post[k], p_post[k], innovation)
+    fs[n_s - 1] = np.eye(ns)
+    return x_post, p_post, x_prior, p_prior, fs, nis, logdet
+
+
+@numba.njit(cache=True)
+def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out, buffers):  # noqa: N803
+    """One filter prediction of a stream: ``x_out = f(x, u)``, ``P_out = F P F^T + Q``."""
+    jac = np.empty((x.shape[0], x.shape[0]))
+    x_out[:] = linearized_step(x, u, model, n, h, substeps, jac, buffers)
+    predict_covariance(P, jac, Q, P_out)

@@ -1,0 +1,250 @@
+"""The consistent mechanism's observer: an extended Kalman filter on its own RK4 step.
+
+The state is ``s = [q, q', x]`` (``x`` the actuator's torques with a lag); the measurement
+is the angles (``outputs="angles"``) or the angles and velocities (``"state"``), with
+noise ``R = diag(noise_std^2)``. The model's error is a random acceleration per joint,
+``Q_j = sigma_j^2 [[dt^3/3, dt^2/2], [dt^2/2, dt]]`` (white noise on q'' over a sample),
+``sigma`` estimated by the innovations' likelihood (:func:`estimate_process_noise`). The
+filter's arithmetic is :mod:`agents.estimation.kalman`; the step and its Jacobian are
+:mod:`agents.models.lagrangian_kernel`'s. Here: the settings, the passes over records
+(filter, RTS smoother), the free runs and k-step predictions from filtered states, and
+the stream state of the step API.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from agents.estimation.kalman import rts_smooth, update
+from agents.models import lagrangian_kernel as kernel
+
+if TYPE_CHECKING:
+    from agents.models.lagrangian import LagrangianHONU
+
+
+def measurement(unit: LagrangianHONU) -> np.ndarray:
+    """``H`` (n_meas, ns): the measured part of the state."""
+    n_meas = unit.n_outputs
+    h = np.zeros((n_meas, unit.n_states))
+    h[:, :n_meas] = np.eye(n_meas)
+    return h
+
+
+def process_covariance(unit: LagrangianHONU, sigma: np.ndarray | None = None) -> np.ndarray:
+    """``Q`` (ns, ns): white acceleration of deviation ``sigma`` (n,) per joint over a sample."""
+    sigma = unit.process_noise if sigma is None else sigma
+    n, dt = unit.n_joints, unit.dt
+    q = np.zeros((unit.n_states, unit.n_states))
+    for j in range(n):
+        s2 = float(sigma[j]) ** 2
+        q[j, j] = s2 * dt**3 / 3
+        q[j, n + j] = q[n + j, j] = s2 * dt**2 / 2
+        q[n + j, n + j] = s2 * dt
+    for k in range(2 * n, unit.n_states):  # the actuator follows its input: a little slack
+        q[k, k] = 1e-12
+    return q
+
+
+def initial(unit: LagrangianHONU, y0: np.ndarray, u0: np.ndarray):
+    """A diffuse prior at the first sample: the measured part, zero velocity, the held input."""
+    s = np.zeros(unit.n_states)
+    s[: unit.n_outputs] = np.where(np.isfinite(y0), y0, 0.0)
+    s[2 * unit.n_joints :] = u0[: unit.n_states - 2 * unit.n_joints]
+    spread = np.concatenate(
+        [unit.angle_scale, unit.velocity_scale, np.full(unit.n_states - 2 * unit.n_joints, 1e-6)]
+    )
+    return s, np.diag(np.maximum(spread, 1e-9) ** 2)
+
+
+def noise_matrix(unit: LagrangianHONU) -> np.ndarray:
+    """``R`` (n_meas, n_meas)."""
+    return np.diag(np.maximum(unit.noise_std, 1e-12) ** 2)
+
+
+def limit_of(y: np.ndarray) -> float:
+    """The angle bound past which a run counts as diverged: 1000 times the record's range."""
+    return 1e3 * (1.0 + float(np.max(np.abs(y[np.isfinite(y)])) if np.isfinite(y).any() else 1.0))
+
+
+def filter_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, sigma=None):
+    """The filter pass over one record: posteriors, priors, Jacobians, NIS, log det S."""
+    s0, p0 = initial(unit, y[0], u[0])
+    return kernel.filter_pass(
+        np.ascontiguousarray(y, dtype=float),
+        np.ascontiguousarray(u, dtype=float),
+        unit.kernel_model(),
+        unit.n_joints,
+        unit.dt / unit.substeps,
+        unit.substeps,
+        process_covariance(unit, sigma),
+        noise_matrix(unit),
+        measurement(unit),
+        s0,
+        p0,
+        limit_of(y),
+    )
+
+
+def log_likelihood(passes) -> float:
+    """The innovations' Gaussian log-likelihood (up to a constant); -inf if a pass stopped."""
+    total = 0.0
+    for _, _, _, _, _, nis, logdet in passes:
+        if not np.all(np.isfinite(nis[1:])):
+            return -np.inf
+        total -= 0.5 * float(np.sum(nis[1:] + logdet[1:]))
+    return total
+
+
+def smooth_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray):
+    """RTS-smoothed states (N, ns) of one record, or None where the filter pass stopped."""
+    x_post, p_post, x_prior, p_prior, fs, nis, _ = filter_record(unit, u, y)
+    if not np.all(np.isfinite(x_post)):
+        return None
+    xs, _ = rts_smooth(x_post, p_post, x_prior, p_prior, fs)
+    return xs
+
+
+def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray) -> np.ndarray:
+    """``sigma`` (n,) maximizing the innovations' likelihood over the records.
+
+    A grid of decades (and their halves) times ``accel_scale`` (the recordings' typical
+    accelerations per joint); each point is one compiled filter pass per record.
+    """
+    best, best_ll = accel_scale * 1e-2, -np.inf
+    for factor in 10.0 ** np.arange(-5.0, 0.6, 0.5):
+        sigma = np.maximum(accel_scale * factor, 1e-12)
+        ll = log_likelihood([filter_record(unit, ui, yi, sigma) for ui, yi in recs])
+        if ll > best_ll:
+            best, best_ll = sigma, ll
+    return best
+
+
+def head_state(unit: LagrangianHONU, u: np.ndarray, y_head: np.ndarray):
+    """The filtered state at the head's last sample and the smoothed outputs over the head."""
+    x_post, p_post, x_prior, p_prior, fs, _, _ = filter_record(unit, u[: y_head.shape[0]], y_head)
+    if not np.all(np.isfinite(x_post[-1])):
+        return None, np.full((y_head.shape[0], unit.n_outputs), np.nan)
+    xs, _ = rts_smooth(x_post, p_post, x_prior, p_prior, fs)
+    return x_post[-1], xs[:, : unit.n_outputs]
+
+
+def runs_from(unit: LagrangianHONU, states: np.ndarray, inputs: np.ndarray, limit: float):
+    """Free runs (B, H, ns) from states (B, ns) under inputs (B, H, m) (NaN after leaving limit)."""
+    out = np.empty((*inputs.shape[:2], unit.n_states))
+    kernel.free_runs(
+        np.ascontiguousarray(states, dtype=float),
+        np.ascontiguousarray(inputs, dtype=float),
+        unit.kernel_model(),
+        unit.n_joints,
+        unit.dt / unit.substeps,
+        unit.substeps,
+        limit,
+        out,
+    )
+    return out
+
+
+def simulate(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The free run over ``u`` from the state filtered over the head ``y`` (its smoothed outputs)."""
+    n_s = u.shape[0]
+    head = min(y.shape[0], n_s)
+    out = np.full((n_s, unit.n_outputs), np.nan)
+    state, head_out = head_state(unit, u, y[:head])
+    out[:head] = head_out
+    if state is None or head == n_s:
+        return out
+    run = runs_from(unit, state[None], u[None, head - 1 : n_s - 1], limit_of(y[:head]))
+    out[head:] = run[0, :, : unit.n_outputs]
+    return out
+
+
+def predict(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
+    """``steps``-ahead predictions: one filter pass, then ``steps`` steps from every origin.
+
+    ``out[t]`` runs from the filtered state at ``t - steps`` (a filter pass stopped by a
+    divergence leaves NaN from there); before ``steps`` samples the first origin's shorter
+    runs fill in, and ``out[0]`` is the filtered first sample.
+    """
+    n_s = u.shape[0]
+    x_post = filter_record(unit, u, y)[0]
+    out = np.full((n_s, unit.n_outputs), np.nan)
+    out[0] = x_post[0, : unit.n_outputs]
+    if n_s == 1:
+        return out
+    limit = limit_of(y)
+    steps = min(steps, n_s - 1)
+    first = runs_from(unit, x_post[:1], u[None, : steps], limit)  # t = 1 .. steps from 0
+    out[1 : steps + 1] = first[0, :, : unit.n_outputs]
+    origins = np.arange(1, n_s - steps)
+    if origins.size:
+        windows = np.lib.stride_tricks.sliding_window_view(u[:-1], steps, axis=0)
+        inputs = np.moveaxis(windows[origins], -1, 1)  # (B, steps, m)
+        runs = runs_from(unit, x_post[origins], inputs, limit)
+        out[origins + steps] = runs[:, -1, : unit.n_outputs]
+    return out
+
+
+class ObserverState:
+    """The step API's state: the filter's estimate ``x, P``, and the pending prediction."""
+
+    def __init__(self, x: np.ndarray, P: np.ndarray) -> None:  # noqa: N803
+        self.x, self.P = x, P
+        self.x_prev: np.ndarray | None = None  # the posterior before the pending step
+        self.u_last: np.ndarray | None = None
+        self.pending = False  # x, P are a prediction awaiting its measurement
+        self.posterior: tuple | None = None  # (y, x, P): an update already computed for y
+        self.ready = True
+        self.buffers = None
+
+
+def stream_start(unit: LagrangianHONU, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
+    """A filter state from a head: filtered over it, ready to predict its next sample."""
+    u = np.vstack([u_head, np.zeros((1, unit.n_inputs))])  # the last input is not used
+    x_post, p_post = filter_record(unit, u[: y_head.shape[0]], y_head)[:2]
+    state = ObserverState(x_post[-1].copy(), p_post[-1].copy())
+    state.buffers = kernel.stepper(unit.n_joints, unit.n_states, unit.kernel_model())
+    return state
+
+
+def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np.ndarray:
+    """The filter's prediction under input ``u``; returns the predicted measurement."""
+    x_out, p_out = np.empty_like(state.x), np.empty_like(state.P)
+    kernel.predict_step(
+        state.x,
+        state.P,
+        u,
+        unit.kernel_model(),
+        unit.n_joints,
+        unit.dt / unit.substeps,
+        unit.substeps,
+        unit.process_matrix,
+        x_out,
+        p_out,
+        state.buffers,
+    )
+    state.x_prev, state.u_last = state.x, u
+    state.x, state.P, state.pending, state.posterior = x_out, p_out, True, None
+    return x_out[: unit.n_outputs].copy()
+
+
+def posterior(unit: LagrangianHONU, state: ObserverState, y: np.ndarray):
+    """The update of the pending prediction with ``y`` (computed once, kept for observe)."""
+    if state.posterior is not None and np.array_equal(state.posterior[0], y):
+        return state.posterior[1], state.posterior[2]
+    x_out, p_out = np.empty_like(state.x), np.empty_like(state.P)
+    innovation = np.empty(unit.n_outputs)
+    update(state.x, state.P, y, unit.measurement_matrix, unit.noise_matrix, x_out, p_out, innovation)
+    state.posterior = (y.copy(), x_out, p_out)
+    return x_out, p_out
+
+
+def stream_observe(unit: LagrangianHONU, state: ObserverState, y: np.ndarray) -> None:
+    """The measurement update (a free run without a pending prediction restarts from ``y``)."""
+    if not state.pending:  # no prediction to correct: the measurement sets the measured part
+        state.x = state.x.copy()
+        state.x[: unit.n_outputs] = y
+        return
+    state.x, state.P = posterior(unit, state, y)
+    state.pending, state.posterior = False, None

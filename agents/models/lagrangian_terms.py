@@ -1,0 +1,349 @@
+"""The terms of a physically consistent mechanism: features, names and parameter layout.
+
+A mechanism of ``n`` joints with angles ``q`` is written as a Lagrangian system::
+
+    T = 1/2 w^T P w,  w_(j,t) = psi_t(q) q'_j        (kinetic energy, P positive definite)
+    V = g . chi(q) + 1/2 sum_j k_j q_j^2               (potential: gravity, springs k >= 0)
+    d/dt dT/dq' - dT/dq + dV/dq + d q' + f tanh(q'/s) = B x + tau0
+
+with ``psi = col^rm([1, sin q_m, cos q_m])`` over the joints ``m`` the mass depends on,
+``chi = [cos(k . q), sin(k . q)]`` over the integer waves ``k`` with ``1 <= |k|_1 <= r_g``
+(the span of ``col^rg([1, sin q, cos q])`` without its redundant products, so that
+``cos(q1 + q2)`` is one term), viscous ``d >= 0`` and Coulomb
+``f >= 0`` friction per joint, the input (or actuator) ``x`` and an offset torque ``tau0``.
+The mass matrix is ``M(q) = Phi(q)^T P Phi(q)`` with ``Phi_(j,t),i = delta_ij psi_t``: a
+sum of squares of velocity features, as a rigid body's kinetic energy is a sum of squared
+linear and angular velocities. Because ``psi_0 = 1``, ``Phi^T Phi >= I`` and
+``M(q) >= lambda_min(P) I`` at every q. The Coriolis and centrifugal terms are those of the
+Euler-Lagrange equation (the Christoffel symbols of M), so ``dM/dt - 2C`` is skew and, with
+zero input, ``dE/dt = -d q'^2 - f q' tanh(q'/s) <= 0`` for ``E = T + V``.
+
+The equation is linear in ``theta = [vech(P), g, k, d, f, vec(B), tau0]``: row ``i`` of
+:meth:`LagrangianTerms.rows` times theta is joint i's residual. The momentum
+``p = dT/dq' = Phi^T P w`` is linear in theta too, so the weak form integrates
+``d/dt p`` by parts without an acceleration (:mod:`agents.models.lagrangian_fit`).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from agents.models.mechanism_tangent import rows_of
+from agents.units.polynomial import term_names
+
+BLOCKS = ("inertia", "potential", "spring", "viscous", "coulomb", "gain", "offset")
+NONNEGATIVE = ("spring", "viscous", "coulomb")
+
+
+def _products(z: np.ndarray, dz: np.ndarray, rows: np.ndarray):
+    """Terms ``prod_p z[rows[p, t]]`` (N, l) and their derivatives (N, l, n) from ``dz`` (N, m, n)."""
+    factors = z[:, rows]  # (N, r, l)
+    values = np.prod(factors, axis=1)
+    deriv = np.zeros((z.shape[0], rows.shape[1], dz.shape[2]))
+    for p in range(rows.shape[0]):
+        others = np.prod(np.delete(factors, p, axis=1), axis=1)  # (N, l)
+        deriv += others[:, :, None] * dz[:, rows[p]]
+    return values, deriv
+
+
+def potential_waves(n: int, degree: int) -> np.ndarray:
+    """The integer vectors ``k`` (W, n) with ``1 <= |k|_1 <= degree``, first nonzero entry > 0.
+
+    ``k`` and ``-k`` give the same features (up to sign), so one of each pair is kept.
+    """
+    if degree == 0:
+        return np.zeros((0, n), dtype=np.int64)
+    ranges = [range(-degree, degree + 1)] * n
+    out = []
+    for k in itertools.product(*ranges):
+        size = sum(abs(c) for c in k)
+        first = next((c for c in k if c != 0), 0)
+        if 1 <= size <= degree and first > 0:
+            out.append(k)
+    out.sort(key=lambda k: (sum(abs(c) for c in k), [-abs(c) for c in k], [-c for c in k]))
+    return np.array(out, dtype=np.int64).reshape(-1, n)
+
+
+def trig_base(q: np.ndarray, joints: np.ndarray):
+    """``[1, sin q_j, cos q_j]`` over ``joints`` (N, 1 + 2J) and its derivative in q (N, ., n)."""
+    n_s, n = q.shape
+    sq, cq = np.sin(q[:, joints]), np.cos(q[:, joints])
+    z = np.concatenate([np.ones((n_s, 1)), sq, cq], axis=1)
+    dz = np.zeros((n_s, z.shape[1], n))
+    for c, j in enumerate(joints):
+        dz[:, 1 + c, j] = cq[:, c]
+        dz[:, 1 + len(joints) + c, j] = -sq[:, c]
+    return z, dz
+
+
+class LagrangianTerms:
+    """The stateless description of a consistent mechanism (see the module docstring).
+
+    Parameters
+    ----------
+    n_joints, n_inputs : int
+        Joints (angles) and inputs.
+    mass_joints : sequence of int
+        The joints whose angles the mass matrix depends on (a serial chain's never
+        depends on the first joint's angle).
+    mass_degree : int
+        Degree r_m of ``psi``; 0: a constant mass matrix.
+    gravity_degree : int
+        Degree r_g of ``chi`` (2 covers ``cos(q1 + q2)``); 0: no potential.
+    spring, coulomb, offset : bool
+        Include the springs ``k``, the Coulomb friction ``f`` and the offset ``tau0``.
+
+    Examples
+    --------
+    >>> terms = LagrangianTerms(2, 1, mass_joints=(1,), mass_degree=1, gravity_degree=2)
+    >>> terms.l, terms.size("inertia"), terms.size("potential"), terms.n_parameters
+    (3, 21, 12, 37)
+    >>> terms.feature_names()[1][:6]
+    ['cos(q1)', 'sin(q1)', 'cos(q2)', 'sin(q2)', 'cos(2q1)', 'sin(2q1)']
+    """
+
+    def __init__(
+        self,
+        n_joints: int,
+        n_inputs: int,
+        mass_joints=(),
+        mass_degree: int = 1,
+        gravity_degree: int = 1,
+        spring: bool = False,
+        coulomb: bool = False,
+        offset: bool = False,
+    ) -> None:
+        self.n, self.m = int(n_joints), int(n_inputs)
+        self.mass_joints = np.array(sorted(set(int(j) for j in mass_joints)), dtype=np.int64)
+        if np.any((self.mass_joints < 0) | (self.mass_joints >= self.n)):
+            raise ValueError(
+                f"mass_joints must be joint indices below {self.n}, got {list(mass_joints)}"
+            )
+        self.mass_degree = int(mass_degree) if self.mass_joints.size else 0
+        self.gravity_degree = int(gravity_degree)
+        self.spring, self.coulomb, self.offset = bool(spring), bool(coulomb), bool(offset)
+        self.mass_rows = rows_of(1 + 2 * self.mass_joints.size, self.mass_degree)
+        self.l = self.mass_rows.shape[1]
+        self.k = self.n * self.l
+        self.pair_a, self.pair_b = np.triu_indices(self.k)
+        self.waves = potential_waves(self.n, self.gravity_degree)
+        self.joint_of = np.arange(self.k) // self.l  # the joint j of w_(j,t) ...
+        self.feature_of = np.arange(self.k) % self.l  # ... and its feature t
+        n = self.n
+        sizes = {
+            "inertia": self.pair_a.size,
+            "potential": 2 * self.waves.shape[0],
+            "spring": n if self.spring else 0,
+            "viscous": n,
+            "coulomb": n if self.coulomb else 0,
+            "gain": n * self.m,
+            "offset": n if self.offset else 0,
+        }
+        self.slices, pos = {}, 0
+        for name in BLOCKS:
+            self.slices[name] = slice(pos, pos + sizes[name])
+            pos += sizes[name]
+        self.n_parameters = pos
+
+    def size(self, block: str) -> int:
+        """Parameters in ``block`` (one of :data:`BLOCKS`)."""
+        s = self.slices[block]
+        return s.stop - s.start
+
+    def nonnegative(self) -> np.ndarray:
+        """Mask (p,) of the parameters that must be >= 0 (springs and friction)."""
+        mask = np.zeros(self.n_parameters, dtype=bool)
+        for name in NONNEGATIVE:
+            mask[self.slices[name]] = True
+        return mask
+
+    # -- features -------------------------------------------------------------------
+    def mass_features(self, q: np.ndarray):
+        """``psi(q)`` (N, l) and ``dpsi/dq`` (N, l, n)."""
+        z, dz = trig_base(q, self.mass_joints)
+        return _products(z, dz, self.mass_rows)
+
+    def potential_gradient(self, q: np.ndarray) -> np.ndarray:
+        """``d chi_f / d q_i`` (N, n, 2W): ``[-sin(k.q) k_i, cos(k.q) k_i]`` per wave."""
+        phase = q @ self.waves.T  # (N, W)
+        out = np.empty((q.shape[0], self.n, 2 * self.waves.shape[0]))
+        out[:, :, 0::2] = -np.sin(phase)[:, None, :] * self.waves.T[None]
+        out[:, :, 1::2] = np.cos(phase)[:, None, :] * self.waves.T[None]
+        return out
+
+    def potential_features(self, q: np.ndarray) -> np.ndarray:
+        """``chi(q)`` (N, 2W): ``[cos(k.q), sin(k.q)]`` per wave."""
+        phase = q @ self.waves.T
+        out = np.empty((q.shape[0], 2 * self.waves.shape[0]))
+        out[:, 0::2], out[:, 1::2] = np.cos(phase), np.sin(phase)
+        return out
+
+    def _kinematics(self, q: np.ndarray, v: np.ndarray):
+        """``psi, dpsi, psi'`` and the velocity features ``w`` (N, K)."""
+        psi, dpsi = self.mass_features(q)
+        psi_dot = np.einsum("ntk,nk->nt", dpsi, v)
+        w = psi[:, self.feature_of] * v[:, self.joint_of]
+        return psi, dpsi, psi_dot, w
+
+    def _selector(self, values: np.ndarray) -> np.ndarray:
+        """``A[:, i, a] = delta(i, j_a) values[:, t_a]`` (N, n, K)."""
+        out = np.zeros((values.shape[0], self.n, self.k))
+        a = np.arange(self.k)
+        out[:, self.joint_of, a] = values[:, self.feature_of]
+        return out
+
+    def _pairs(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """``left_i^a right_b + left_i^b right_a`` over the pairs a <= b (once where a = b)."""
+        a, b = self.pair_a, self.pair_b
+        out = left[:, :, a] * right[:, None, b]
+        off = a != b
+        out[:, :, off] += left[:, :, b[off]] * right[:, None, a[off]]
+        return out
+
+    def momentum(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``d p_i / d P_ab`` (N, n, pairs): the momentum ``p = dT/dq'`` is its product with vech(P)."""
+        psi, _, _, w = self._kinematics(q, v)
+        return self._pairs(self._selector(psi), w)
+
+    def kinetic_gradient(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``d (dT/dq_i) / d P_ab`` (N, n, pairs)."""
+        _, dpsi, _, w = self._kinematics(q, v)
+        g = np.zeros((q.shape[0], self.n, self.k))
+        for i in range(self.n):  # G[:, i, a] = dpsi_(t_a)/dq_i v_(j_a)
+            g[:, i] = dpsi[:, self.feature_of, i] * v[:, self.joint_of]
+        return self._pairs(g, w)
+
+    def momentum_rate(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """``d (dp_i/dt) / d P_ab`` (N, n, pairs) at accelerations ``a``."""
+        psi, _, psi_dot, w = self._kinematics(q, v)
+        w_dot = psi_dot[:, self.feature_of] * v[:, self.joint_of]
+        w_dot = w_dot + psi[:, self.feature_of] * a[:, self.joint_of]
+        return self._pairs(self._selector(psi_dot), w) + self._pairs(self._selector(psi), w_dot)
+
+    def rows(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, x: np.ndarray, scale: float = 1.0
+    ) -> np.ndarray:
+        """Regressor rows (N, n, p): ``rows[:, i] . theta`` is joint i's equation residual.
+
+        ``x`` (N, m): the inputs (or the actuator states) driving the joints; ``scale``:
+        the Coulomb velocity scale ``s``.
+        """
+        n_s, n = q.shape
+        out = np.zeros((n_s, n, self.n_parameters))
+        eye = np.eye(n)
+        out[:, :, self.slices["inertia"]] = self.momentum_rate(q, v, a) - self.kinetic_gradient(
+            q, v
+        )
+        out[:, :, self.slices["potential"]] = self.potential_gradient(q)
+        if self.spring:
+            out[:, :, self.slices["spring"]] = q[:, :, None] * eye
+        out[:, :, self.slices["viscous"]] = v[:, :, None] * eye
+        if self.coulomb:
+            out[:, :, self.slices["coulomb"]] = np.tanh(v / scale)[:, :, None] * eye
+        gain = -x[:, None, None, :] * eye[None, :, :, None]  # (N, n, n, m): row i, column (i, k)
+        out[:, :, self.slices["gain"]] = gain.reshape(n_s, n, n * self.m)
+        if self.offset:
+            out[:, :, self.slices["offset"]] = -eye
+        return out
+
+    # -- parameters -----------------------------------------------------------------
+    def inertia(self, theta: np.ndarray) -> np.ndarray:
+        """The symmetric ``P`` (K, K) of ``theta``."""
+        p = np.zeros((self.k, self.k))
+        values = theta[self.slices["inertia"]]
+        p[self.pair_a, self.pair_b] = values
+        p[self.pair_b, self.pair_a] = values
+        return p
+
+    def vech(self, p: np.ndarray) -> np.ndarray:
+        """The upper triangle of a symmetric ``P`` in the order of theta's inertia block."""
+        return p[self.pair_a, self.pair_b]
+
+    def block(self, theta: np.ndarray, name: str) -> np.ndarray:
+        """Block ``name`` of theta (``gain`` as (n, m))."""
+        values = theta[self.slices[name]]
+        return values.reshape(self.n, self.m) if name == "gain" else values
+
+    def mass(self, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``M(q) = Phi^T P Phi`` (N, n, n)."""
+        psi, _ = self.mass_features(q)
+        sel = self._selector(psi)
+        return np.einsum("nia,ab,njb->nij", sel, self.inertia(theta), sel)
+
+    def energy(self, theta: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``T + V`` (N,) at states ``q, v`` (N, n)."""
+        _, _, _, w = self._kinematics(q, v)
+        kinetic = 0.5 * np.einsum("na,ab,nb->n", w, self.inertia(theta), w)
+        potential = self.potential_features(q) @ theta[self.slices["potential"]]
+        if self.spring:
+            potential = potential + 0.5 * (q**2) @ theta[self.slices["spring"]]
+        return kinetic + potential
+
+    def inertia_bases(self) -> tuple[np.ndarray, np.ndarray]:
+        """Orthonormal bases of vech(P)'s identifiable part (pairs, r) and its null space.
+
+        The velocity features' products hold harmonics up to ``2 r_m`` in each mass
+        joint's angle, but a rigid chain's mass matrix has at most ``r_m`` (``M11 = a +
+        2 b cos q2``: the second harmonics are the noise's to fill); P is therefore kept
+        in the subspace whose mass matrix has harmonics ``|k_j| <= r_m`` only (a positive
+        one exists there: the matrix Fejer-Riesz theorem in one angle). Within it several
+        P still give one mass matrix (``sin^2 + cos^2 = 1``): the map ``vech(P) -> M``,
+        evaluated at random angles, is split by its SVD into the identifiable part and
+        the null space. Cached.
+        """
+        if getattr(self, "_bases", None) is None:
+            rng = np.random.default_rng(0)
+            q = rng.uniform(-np.pi, np.pi, size=(12 * self.pair_a.size + 16, self.n))
+            psi, _ = self.mass_features(q)
+            sel = self._selector(psi)  # (N, n, K)
+            a, b = self.pair_a, self.pair_b
+            maps = sel[:, :, None, a] * sel[:, None, :, b]  # d M_ij / d P_ab (a <= b) ...
+            off = a != b
+            maps[..., off] += sel[:, :, None, b[off]] * sel[:, None, :, a[off]]  # ... + P_ba
+            allowed = self._harmonics(q)  # (N, f): the mass entries' allowed functions
+            basis_f, _ = np.linalg.qr(allowed)
+            flat = maps.reshape(q.shape[0], -1, a.size)  # (N, n*n, pairs)
+            outside = flat - np.einsum("nf,mf,mep->nep", basis_f, basis_f, flat)
+            _, sv, vt = np.linalg.svd(outside.reshape(-1, a.size))
+            size = np.linalg.norm(maps.reshape(-1, a.size), 2)
+            keep = vt[np.sum(sv > 1e-9 * size) :].T  # the P whose M has allowed harmonics
+            _, sv, vt = np.linalg.svd(maps.reshape(-1, a.size) @ keep, full_matrices=True)
+            rank = int(np.sum(sv > 1e-9 * sv[0]))
+            self._bases = (keep @ vt[:rank].T, keep @ vt[rank:].T)
+        return self._bases
+
+    def _harmonics(self, q: np.ndarray) -> np.ndarray:
+        """``1, cos(k . q_m), sin(k . q_m)`` for ``|k_j| <= r_m`` over the mass joints (N, f)."""
+        joints, r = self.mass_joints, self.mass_degree
+        cols = [np.ones(q.shape[0])]
+        for k in itertools.product(range(-r, r + 1), repeat=joints.size):
+            first = next((c for c in k if c != 0), 0)
+            if first > 0:
+                phase = q[:, joints] @ np.array(k, dtype=float)
+                cols += [np.cos(phase), np.sin(phase)]
+        return np.column_stack(cols)
+
+    # -- names ----------------------------------------------------------------------
+    def feature_names(self) -> tuple[list[str], list[str]]:
+        """Names of ``psi``'s and ``chi``'s terms."""
+
+        def base(joints) -> list[str]:
+            return [
+                "1",
+                *[f"sin(q{j + 1})" for j in joints],
+                *[f"cos(q{j + 1})" for j in joints],
+            ]
+
+        psi = ["1"] if self.mass_degree == 0 else term_names(self.mass_degree, base(self.mass_joints))
+        chi = []
+        for k in self.waves:
+            phase = "".join(
+                ("+" if c > 0 and i > 0 else "-" if c < 0 else "")
+                + ("" if abs(c) == 1 else str(abs(c)))
+                + f"q{j + 1}"
+                for i, (j, c) in enumerate((j, c) for j, c in enumerate(k) if c != 0)
+            )
+            chi += [f"cos({phase})", f"sin({phase})"]
+        return psi, chi
