@@ -28,6 +28,7 @@ from agents.learners.front import fit_batch
 from agents.learners.online import GD, NGD, RLS, Adam, OnlineLearner
 from agents.learners.sparse import ForwardSelection, SequentialThreshold
 from agents.learners.varpro import VariableProjection
+from agents.models.lagrangian import LagrangianHONU
 from agents.models.mechanism import MechanismHONU
 from agents.models.tanks import TankCascadeHONU
 from agents.online.identifier import HonuIdentifier, VectorHonuIdentifier
@@ -59,6 +60,7 @@ __all__ = [
     "SequentialThreshold",
     "SinusoidalHONU",
     "MechanismHONU",
+    "LagrangianHONU",
     "TankCascadeHONU",
     "RLS",
     "Adam",

@@ -5,6 +5,7 @@ Importing the package registers the environment ids::
     honu_gym/TorsionalPendulum-v0     honu_gym/PControlledPendulum-v0
     honu_gym/PlanarManipulator-v0     honu_gym/Impedance-v0
     honu_gym/SecondOrder-v0           honu_gym/FirstOrder-v0
+    honu_gym/MotorPendulum-v0
 
 Each has a native vectorized version: ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")``. Without importing the package, gymnasium
@@ -39,6 +40,12 @@ from honu_gym.manipulator import (
     manipulator_dynamics,
     manipulator_energy,
 )
+from honu_gym.motor import (
+    MotorPendulum,
+    MotorPendulumEnv,
+    MotorPendulumParams,
+    motor_pendulum_dynamics,
+)
 from honu_gym.pendulum import (
     PControlledPendulum,
     PControlledPendulumEnv,
@@ -64,6 +71,7 @@ ENVIRONMENTS = {
     "Impedance-v0": ("linear:ImpedanceEnv", "impedance_vector", 1800),
     "SecondOrder-v0": ("linear:SecondOrderEnv", "second_order_vector", 400),
     "FirstOrder-v0": ("linear:FirstOrderEnv", "first_order_vector", 200),
+    "MotorPendulum-v0": ("motor:MotorPendulumEnv", "motor_pendulum_vector", 400),
 }
 ENV_IDS = tuple(f"honu_gym/{name}" for name in ENVIRONMENTS)
 
@@ -88,6 +96,9 @@ __all__ = [
     "ImpedanceEnv",
     "ImpedanceParams",
     "ManipulatorParams",
+    "MotorPendulum",
+    "MotorPendulumEnv",
+    "MotorPendulumParams",
     "PControlledPendulum",
     "PControlledPendulumEnv",
     "PayloadSchedule",
@@ -107,6 +118,7 @@ __all__ = [
     "integrate",
     "manipulator_dynamics",
     "manipulator_energy",
+    "motor_pendulum_dynamics",
     "multisine",
     "pendulum_dynamics",
     "pendulum_energy",

@@ -8,6 +8,7 @@ from typing import Any
 import agents.units.complex  # noqa: F401  (its units are HONU subclasses the file may name)
 import agents.units.sinusoidal  # noqa: F401
 from agents.core.archive import load_archive
+from agents.models.lagrangian import LagrangianHONU
 from agents.models.mechanism import MechanismHONU
 from agents.models.tanks import TankCascadeHONU
 from agents.units.honu import HONU, unit_classes
@@ -19,6 +20,7 @@ def loaders() -> dict[str, Any]:
     return {
         **{c.__name__: HONU for c in unit_classes()},
         MechanismHONU.__name__: MechanismHONU,
+        LagrangianHONU.__name__: LagrangianHONU,
         TankCascadeHONU.__name__: TankCascadeHONU,
     }
 

@@ -29,10 +29,14 @@ from agents.core.checks import check_choice, check_count, check_int, check_posit
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.estimation.kalman import kinematic_smoother, noise_floor
+from agents.learners.batch import LevenbergMarquardt
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_observer as observer
+from agents.models.lagrangian_refine import refine
 from agents.models.lagrangian_terms import LagrangianTerms
 from agents.units.regressors import as_head, as_recordings, is_recording_list
+
+WIDTHS = (41, 81, 161)  # the test functions' widths a fit chooses among (samples)
 
 
 class LagrangianHONU:
@@ -144,7 +148,7 @@ class LagrangianHONU:
         self.lag = None if self.actuator_lag in (None, "fit") else float(self.actuator_lag)
         self.terms: LagrangianTerms | None = None
         self.theta: np.ndarray | None = None
-        self.fixed = 0  # the index of theta held at +-1 (the torque unit)
+        self.fixed: int | None = None  # the index of theta held at +-1 (the torque unit)
         self.noise_std: np.ndarray | None = None  # measurement noise per output
         self.process_noise: np.ndarray | None = None  # random acceleration per joint
         self.angle_scale: np.ndarray | None = None  # the spread of the training data
@@ -209,6 +213,8 @@ class LagrangianHONU:
     # -- parameters ----------------------------------------------------------------
     def set_theta(self, theta: np.ndarray) -> None:
         """Set the full parameter vector, projected onto the consistent set first."""
+        if self.terms is None or self.fixed is None:
+            raise RuntimeError("the unit has no terms yet: fit it (or load one) first")
         theta = fitting.project(self.terms, np.asarray(theta, dtype=float))
         theta[self.fixed] = np.sign(theta[self.fixed]) or 1.0
         self.theta = theta
@@ -229,12 +235,12 @@ class LagrangianHONU:
             )
         self.set_theta(np.insert(w[0], self.fixed, self.theta[self.fixed]))
 
-    def kernel_model(self) -> tuple:
-        """The compiled kernel's model tuple of the current parameters (cached)."""
+    def kernel_model(self, theta: np.ndarray | None = None) -> tuple:
+        """The compiled kernel's model tuple of ``theta`` (default: the unit's, cached)."""
         self._require()
-        if self._model_cache is None:
-            t, th = self.terms, self.theta
-            self._model_cache = (
+        if theta is not None or self._model_cache is None:
+            t, th = self.terms, (self.theta if theta is None else theta)
+            model = (
                 t.inertia(th),
                 t.block(th, "potential").copy(),
                 t.block(th, "spring").copy(),
@@ -247,6 +253,9 @@ class LagrangianHONU:
                 np.ascontiguousarray(t.waves, dtype=np.int64),
                 np.array([self.coulomb_scale or 1.0, self.lag or 0.0]),
             )
+            if theta is not None:
+                return model
+            self._model_cache = model
         return self._model_cache
 
     @property
@@ -292,6 +301,7 @@ class LagrangianHONU:
         width: int | None = None,
         iterations: int = 2,
         sparsity: float = 0.0,
+        horizon: int = 100,
     ) -> FitResult:
         """Fit on one record or a list of records: weak-form least squares, smoother, repeat.
 
@@ -301,19 +311,25 @@ class LagrangianHONU:
             Inputs, held over each sample period (``y[k+1]`` follows ``u[k]``).
         y : array (N, n) or (N, 2n), or a list of them
             Angles (rad), or the state with ``outputs="state"``.
-        learner : None
-            Not used (the fit is closed form); accepted for the protocol.
+        learner : LevenbergMarquardt, optional
+            The refinement's learner (dynamic mode; default 20 epochs, ``tol=1e-6``).
         mode : {"static", "dynamic"}
-            Both fit the weak form (there is no one-step regression of a hidden state).
+            Static: the weak form alternating with the smoother. Dynamic: that, then the
+            free-run error of windows of ``horizon`` samples, refined by L-M
+            (:mod:`agents.models.lagrangian_refine`), which removes the bias noise leaves.
         init : {"auto", "current"}
             ``"current"``: start the smoother alternation from the current parameters.
         width : int, optional
-            Samples per test function (default 41).
+            Samples per test function; default: the one of 41, 81 and 161 (at most a
+            third of the shortest record) whose first fit predicts best (the filter's
+            innovation likelihood).
         iterations : int
             Alternations of the model's own RTS smoother and the least squares after the
             first (model-free) pass.
         sparsity : float
             Drop terms contributing less than this fraction of the input's column.
+        horizon : int
+            Dynamic: samples per window of the refinement.
 
         Returns
         -------
@@ -324,15 +340,19 @@ class LagrangianHONU:
         """
         check_choice("mode", mode, ("static", "dynamic"))
         check_choice("init", init, ("auto", "current"))
+        horizon = check_int("horizon", horizon, 2)
+        if learner is not None and not isinstance(learner, LevenbergMarquardt):
+            raise TypeError(f"learner must be a LevenbergMarquardt, got {type(learner).__name__}")
         iterations = check_int("iterations", iterations, 0)
-        width = 41 if width is None else check_int("width", width, 5)
+        widths = WIDTHS if width is None else (check_int("width", width, 5),)
         if not (isinstance(sparsity, (int, float)) and 0 <= sparsity < np.inf):
             raise ValueError(f"sparsity must be a number >= 0, got {sparsity!r}")
         start = time.perf_counter()
         recs = self._recordings(u, y)
-        for _, yi in recs:
-            if yi.shape[0] < width + 2:
-                raise ValueError(f"a recording needs at least {width + 2} samples, got {len(yi)}")
+        shortest = min(yi.shape[0] for _, yi in recs)
+        if shortest < widths[0] + 2:
+            raise ValueError(f"a recording needs at least {widths[0] + 2} samples, got {shortest}")
+        widths = [w for w in widths if w == widths[0] or 3 * w <= shortest]
         n = recs[0][1].shape[1] // (2 if self.outputs == "state" else 1)
         m = recs[0][0].shape[1]
         warm = init == "current" and self.theta is not None
@@ -348,16 +368,31 @@ class LagrangianHONU:
         losses = []
         if warm:
             smoothed = self._model_smoothed(recs, accel_scale) or smoothed
-        for it in range(iterations + 1):
-            loss = self._solve(recs, smoothed, width, sparsity, choose=(it == 0 and not warm))
+        if warm:
+            width = widths[0]
+        else:
+            width, loss = self._choose_width(recs, smoothed, widths, sparsity, accel_scale)
             losses.append(loss)
-            self.process_noise = observer.estimate_process_noise(self, recs, accel_scale)
+        for it in range(iterations + 1):
+            if it or warm:
+                losses.append(self._solve(recs, smoothed, width, sparsity, choose=False))
+                self.process_noise, _ = observer.estimate_process_noise(self, recs, accel_scale)
             if it == iterations:
                 break
             again = self._model_smoothed(recs, accel_scale)
             if again is None:
                 break
             smoothed = again
+        learners = [
+            f"weak-form least squares (test functions of {width} samples), "
+            f"{len(losses)} smoother passes"
+        ]
+        if mode == "dynamic":
+            lm = LevenbergMarquardt(max_epochs=20, tol=1e-6) if learner is None else learner
+            refined = refine(self, recs, horizon, lm)
+            losses += refined.loss
+            learners += refined.learners
+            self.process_noise, _ = observer.estimate_process_noise(self, recs, accel_scale)
         status, message = self._diagnose(recs)
         self.result = FitResult(
             theta=self.theta.copy(),
@@ -367,10 +402,29 @@ class LagrangianHONU:
             message=message,
             n_epochs=len(losses),
             seconds=time.perf_counter() - start,
-            learners=[f"weak-form least squares, {len(losses)} smoother passes"],
+            learners=learners,
             mode=mode,
         )
         return self.result
+
+    def _choose_width(self, recs, smoothed, widths, sparsity, accel_scale) -> tuple[int, float]:
+        """The test functions' width whose first fit the innovations' likelihood prefers.
+
+        Each width is one least-squares solve on the model-free smoothed states and a
+        search of the process noise; the model that predicts the records best (largest
+        likelihood of its filter's innovations) keeps its parameters.
+        """
+        best = None
+        for width in widths:
+            loss = self._solve(recs, smoothed, width, sparsity, choose=True)
+            sigma, ll = observer.estimate_process_noise(self, recs, accel_scale)
+            if best is None or ll > best[0]:
+                kept = (self.theta, self.fixed, self.coulomb_scale, self.lag)
+                best = (ll, width, loss, sigma, kept)
+        _, width, loss, self.process_noise, kept = best
+        self.theta, self.fixed, self.coulomb_scale, self.lag = kept
+        self._model_cache = None
+        return width, loss
 
     def _kinematic(self, yi: np.ndarray):
         """Model-free smoothed angles, velocities, accelerations of one record."""
@@ -461,7 +515,7 @@ class LagrangianHONU:
         return many, pairs
 
     def simulate(self, u: Any, y_head: Any) -> Any:
-        """The free run over ``u`` from the state filtered over ``y_head`` (NaN after a divergence)."""
+        """The free run over ``u`` from the state filtered over ``y_head`` (NaN once diverged)."""
         self._require()
         many, pairs = self._pairs(u, y_head)
         outs = []
@@ -473,7 +527,7 @@ class LagrangianHONU:
         return outs if many else outs[0]
 
     def predict(self, u: Any, y: Any, steps_ahead: int = 1) -> Any:
-        """``out[t]`` predicted from outputs up to ``t - steps_ahead`` (filtered), inputs to ``t - 1``."""
+        """``out[t]`` predicted from outputs up to ``t - steps_ahead``, inputs up to ``t - 1``."""
         self._require()
         if steps_ahead is None:
             return self.simulate(u, y)

@@ -105,7 +105,7 @@ def _floored(p: np.ndarray) -> np.ndarray:
 
 
 def project(terms: LagrangianTerms, theta: np.ndarray, sweeps: int = 200) -> np.ndarray:
-    """Consistent parameters with the same mass matrix where one exists: ``P > 0``, ``k, d, f >= 0``.
+    """Consistent parameters of the same mass matrix where there are: ``P > 0``, ``k, d, f >= 0``.
 
     Many P give one mass matrix (:meth:`LagrangianTerms.inertia_bases`): alternating
     projections between the positive semidefinite matrices and the P of theta's mass
@@ -139,6 +139,28 @@ def _with(terms: LagrangianTerms, theta: np.ndarray, inertia: np.ndarray) -> np.
     return out
 
 
+def mass_gap(terms: LagrangianTerms, a: np.ndarray, b: np.ndarray) -> float:
+    """How far apart two parameter vectors' mass matrices are (relative, identifiable part)."""
+    basis, _ = terms.inertia_bases()
+    block = terms.slices["inertia"]
+    za, zb = basis.T @ a[block], basis.T @ b[block]
+    return float(np.linalg.norm(za - zb) / max(float(np.linalg.norm(zb)), 1e-300))
+
+
+def reduce(terms: LagrangianTerms, theta: np.ndarray) -> np.ndarray:
+    """Theta on :func:`identifiable`'s columns (the inverse of :func:`full`)."""
+    basis, _ = terms.inertia_bases()
+    block = terms.slices["inertia"]
+    return np.concatenate([theta[: block.start], basis.T @ theta[block], theta[block.stop :]])
+
+
+def reduced_index(terms: LagrangianTerms, index: int) -> int:
+    """Where a full-layout index lands in the reduced layout (not inside the inertia block)."""
+    block = terms.slices["inertia"]
+    shift = terms.size("inertia") - terms.inertia_bases()[0].shape[1]
+    return index - shift if index >= block.stop else index
+
+
 def is_consistent(terms: LagrangianTerms, theta: np.ndarray) -> bool:
     """Whether ``P`` is positive definite and ``k, d, f >= 0``."""
     values = np.linalg.eigvalsh(terms.inertia(theta))
@@ -163,11 +185,11 @@ def solve(
     relative to the fixed column's.
     """
     reduced = identifiable(terms, rows)
-    shift = terms.size("inertia") - (reduced.shape[1] - (terms.n_parameters - terms.size("inertia")))
     block = terms.slices["inertia"]
+    shift = terms.size("inertia") - terms.inertia_bases()[0].shape[1]
 
-    def at(index: int) -> int:  # a full-layout index past the inertia block, in the reduced
-        return index - shift if index >= block.stop else index
+    def at(index: int) -> int:
+        return reduced_index(terms, index)
 
     p = reduced.shape[1]
     col = at(fixed)
@@ -207,43 +229,52 @@ def identifiable(terms: LagrangianTerms, rows: np.ndarray) -> np.ndarray:
     """``rows`` with the inertia columns on vech(P)'s identifiable basis (no null space)."""
     basis, _ = terms.inertia_bases()
     block = terms.slices["inertia"]
-    return np.hstack([rows[:, : block.start] , rows[:, block] @ basis, rows[:, block.stop :]])
+    return np.hstack([rows[:, : block.start], rows[:, block] @ basis, rows[:, block.stop :]])
 
 
 def full(terms: LagrangianTerms, reduced: np.ndarray) -> np.ndarray:
-    """theta from parameters on :func:`identifiable`'s columns (vech(P) of least norm)."""
+    """Theta from parameters on :func:`identifiable`'s columns (vech(P) of least norm)."""
     basis, _ = terms.inertia_bases()
     block = terms.slices["inertia"]
     r = basis.shape[1]
     return np.concatenate(
-        [reduced[: block.start], basis @ reduced[block.start : block.start + r],
-         reduced[block.start + r :]]
+        [
+            reduced[: block.start],
+            basis @ reduced[block.start : block.start + r],
+            reduced[block.start + r :],
+        ]
     )
 
 
 def fixed_gain(terms: LagrangianTerms, rows: np.ndarray) -> tuple[int, float]:
-    """The gain entry to fix and its sign: the entry that is largest when each is fixed in turn.
+    """The gain entry to fix and its sign, from the homogeneous least squares.
 
-    Each candidate is one unconstrained solve; its gains are normalized to unit norm, and
-    the candidate whose own entry is largest there wins (a joint the input does not drive
-    would need infinite weights to carry the scale). The sign makes the inertia positive.
+    ``min |rows theta|`` over theta with unit gain norm ``|B| = 1``: the other
+    parameters are eliminated by least squares, ``theta_rest = -Y_r^+ Y_B b``, which
+    leaves ``|(I - Y_r Y_r^+) Y_B b|``, least at the smallest right singular vector of
+    ``(I - Y_r Y_r^+) Y_B``. Its largest entry is fixed (a joint the input does not
+    drive gets a gain near 0, never the scale), with the sign that makes M positive.
     """
-    start = terms.slices["gain"].start
-    best, best_share, best_sign = start, -1.0, 1.0
-    for c in range(terms.size("gain")):
-        fixed = start + c
-        target = -rows[:, fixed]
-        others = np.delete(np.arange(rows.shape[1]), fixed)
-        scale = np.sqrt(np.mean(rows[:, others] ** 2, axis=0))
-        scale = np.where(scale > 0, scale, 1.0)
-        z = np.linalg.lstsq(rows[:, others] / scale, target, rcond=None)[0] / scale
-        theta = np.insert(z, fixed, 1.0)
-        gains = theta[terms.slices["gain"]]
-        share = abs(gains[c]) / max(float(np.linalg.norm(gains)), 1e-300)
-        if share > best_share:
-            sign = 1.0 if mass_trace(terms, theta) >= 0 else -1.0
-            best, best_share, best_sign = fixed, share, sign
-    return best, best_sign
+    reduced = identifiable(terms, rows)
+    start = reduced_index(terms, terms.slices["gain"].start)
+    n_gain = terms.size("gain")
+    gains = np.arange(start, start + n_gain)
+    rest = np.setdiff1d(np.arange(reduced.shape[1]), gains)
+    y_r, y_b = reduced[:, rest], reduced[:, gains]
+    scale = np.sqrt(np.mean(y_r**2, axis=0))
+    y_r = y_r[:, scale > 0] / scale[scale > 0]
+    basis, sv, _ = np.linalg.svd(y_r, full_matrices=False)
+    basis = basis[:, sv > 1e-12 * sv[0]]
+    outside = y_b - basis @ (basis.T @ y_b)
+    b = np.linalg.svd(outside, full_matrices=False)[2][-1]
+    c = int(np.argmax(np.abs(b)))
+    fixed = terms.slices["gain"].start + c
+    theta = np.zeros(reduced.shape[1])
+    theta[gains] = b / b[c]
+    z = np.linalg.lstsq(reduced[:, rest], -reduced[:, gains] @ theta[gains], rcond=None)[0]
+    theta[rest] = z
+    sign = 1.0 if mass_trace(terms, full(terms, theta)) >= 0 else -1.0
+    return fixed, sign
 
 
 def mass_trace(terms: LagrangianTerms, theta: np.ndarray) -> float:

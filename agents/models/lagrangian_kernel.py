@@ -5,7 +5,8 @@ tests compare against). For a state ``s = [q, q', x]`` (``x`` the actuator's lag
 torques, present with a lag ``tau``: ``tau x' = u - x``) the accelerations solve
 ``M(q) q'' = -r(q, q', x)`` with::
 
-    r_i = sum_t psi'_t (P w)_(i,t) + sum_t psi_t (P w')_(i,t) - sum_(j,t) dpsi_t/dq_i q'_j (P w)_(j,t)
+    r_i = sum_t psi'_t (P w)_(i,t) + sum_t psi_t (P w')_(i,t)
+          - sum_(j,t) dpsi_t/dq_i q'_j (P w)_(j,t)
           + dV/dq_i + d_i q'_i + f_i tanh(q'_i / s) - (B x)_i - tau0_i
 
 (``w_(j,t) = psi_t q'_j``, ``w'_(j,t) = psi'_t q'_j``, ``V = sum_k c_k cos(k.q) + s_k sin(k.q)``:

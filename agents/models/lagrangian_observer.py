@@ -106,8 +106,8 @@ def smooth_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray):
     return xs
 
 
-def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray) -> np.ndarray:
-    """``sigma`` (n,) maximizing the innovations' likelihood over the records.
+def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray):
+    """``sigma`` (n,) maximizing the innovations' likelihood over the records, and that maximum.
 
     A grid of decades (and their halves) times ``accel_scale`` (the recordings' typical
     accelerations per joint); each point is one compiled filter pass per record.
@@ -118,7 +118,7 @@ def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray) 
         ll = log_likelihood([filter_record(unit, ui, yi, sigma) for ui, yi in recs])
         if ll > best_ll:
             best, best_ll = sigma, ll
-    return best
+    return best, best_ll
 
 
 def head_state(unit: LagrangianHONU, u: np.ndarray, y_head: np.ndarray):
@@ -130,13 +130,18 @@ def head_state(unit: LagrangianHONU, u: np.ndarray, y_head: np.ndarray):
     return x_post[-1], xs[:, : unit.n_outputs]
 
 
-def runs_from(unit: LagrangianHONU, states: np.ndarray, inputs: np.ndarray, limit: float):
-    """Free runs (B, H, ns) from states (B, ns) under inputs (B, H, m) (NaN after leaving limit)."""
+def runs_from(
+    unit: LagrangianHONU, states: np.ndarray, inputs: np.ndarray, limit: float, model=None
+):
+    """Free runs (B, H, ns) from states (B, ns) under inputs (B, H, m) (NaN after leaving limit).
+
+    ``model``: a kernel model tuple (default the unit's own parameters).
+    """
     out = np.empty((*inputs.shape[:2], unit.n_states))
     kernel.free_runs(
         np.ascontiguousarray(states, dtype=float),
         np.ascontiguousarray(inputs, dtype=float),
-        unit.kernel_model(),
+        unit.kernel_model() if model is None else model,
         unit.n_joints,
         unit.dt / unit.substeps,
         unit.substeps,
@@ -147,7 +152,7 @@ def runs_from(unit: LagrangianHONU, states: np.ndarray, inputs: np.ndarray, limi
 
 
 def simulate(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The free run over ``u`` from the state filtered over the head ``y`` (its smoothed outputs)."""
+    """The free run over ``u`` from the state filtered over the head ``y`` (smoothed there)."""
     n_s = u.shape[0]
     head = min(y.shape[0], n_s)
     out = np.full((n_s, unit.n_outputs), np.nan)
@@ -175,7 +180,7 @@ def predict(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, steps: int) -> n
         return out
     limit = limit_of(y)
     steps = min(steps, n_s - 1)
-    first = runs_from(unit, x_post[:1], u[None, : steps], limit)  # t = 1 .. steps from 0
+    first = runs_from(unit, x_post[:1], u[None, :steps], limit)  # t = 1 .. steps from 0
     out[1 : steps + 1] = first[0, :, : unit.n_outputs]
     origins = np.arange(1, n_s - steps)
     if origins.size:
@@ -235,7 +240,8 @@ def posterior(unit: LagrangianHONU, state: ObserverState, y: np.ndarray):
         return state.posterior[1], state.posterior[2]
     x_out, p_out = np.empty_like(state.x), np.empty_like(state.P)
     innovation = np.empty(unit.n_outputs)
-    update(state.x, state.P, y, unit.measurement_matrix, unit.noise_matrix, x_out, p_out, innovation)
+    h, r = unit.measurement_matrix, unit.noise_matrix
+    update(state.x, state.P, y, h, r, x_out, p_out, innovation)
     state.posterior = (y.copy(), x_out, p_out)
     return x_out, p_out
 

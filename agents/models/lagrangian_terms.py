@@ -38,7 +38,7 @@ NONNEGATIVE = ("spring", "viscous", "coulomb")
 
 
 def _products(z: np.ndarray, dz: np.ndarray, rows: np.ndarray):
-    """Terms ``prod_p z[rows[p, t]]`` (N, l) and their derivatives (N, l, n) from ``dz`` (N, m, n)."""
+    """Terms ``prod_p z[rows[p, t]]`` (N, l), their derivatives (N, l, n) from ``dz`` (N, m, n)."""
     factors = z[:, rows]  # (N, r, l)
     values = np.prod(factors, axis=1)
     deriv = np.zeros((z.shape[0], rows.shape[1], dz.shape[2]))
@@ -203,7 +203,7 @@ class LagrangianTerms:
         return out
 
     def momentum(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``d p_i / d P_ab`` (N, n, pairs): the momentum ``p = dT/dq'`` is its product with vech(P)."""
+        """``d p_i / d P_ab`` (N, n, pairs): the momentum ``p = dT/dq'`` is this times vech(P)."""
         psi, _, _, w = self._kinematics(q, v)
         return self._pairs(self._selector(psi), w)
 
@@ -336,7 +336,9 @@ class LagrangianTerms:
                 *[f"cos(q{j + 1})" for j in joints],
             ]
 
-        psi = ["1"] if self.mass_degree == 0 else term_names(self.mass_degree, base(self.mass_joints))
+        psi = ["1"]
+        if self.mass_degree:
+            psi = term_names(self.mass_degree, base(self.mass_joints))
         chi = []
         for k in self.waves:
             phase = "".join(

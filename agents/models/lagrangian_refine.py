@@ -1,0 +1,166 @@
+"""The consistent mechanism's output-error refinement: free runs of windows, fitted by L-M.
+
+The weak form's equation error is biased when the angles are noisy (the smoothed
+velocities carry errors into the nonlinear terms); the simulation error is not. Each
+record is cut into windows of ``horizon`` samples, each run from the model's smoothed
+state at its start (multiple shooting: every start is a parameter too), and
+:class:`agents.learners.batch.LevenbergMarquardt` fits the parameters on the windows'
+errors. The parameters are the identifiable ones of the weak fit
+(:func:`agents.models.lagrangian_fit.reduce`, the fixed gain and a sparse fit's zeros
+held), and a trial is accepted only where the model stays consistent: its mass matrix
+has a positive definite certificate P and every friction is >= 0 (else its loss is
+infinite, which L-M answers with a shorter step), so the constraints hold throughout.
+The Jacobian is by forward differences of compiled runs: one run per parameter, and one
+per state coordinate for all windows' starts at once (a start moves only its window).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from agents.core.results import FitResult
+from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
+from agents.learners.front import fit_batch
+from agents.models import lagrangian_fit as fitting
+from agents.models import lagrangian_observer as observer
+
+if TYPE_CHECKING:
+    from agents.models.lagrangian import LagrangianHONU
+
+GAP = 1e-3  # the largest change of the mass matrix a certificate may make (relative)
+
+
+class WindowedRuns(BatchedDifferences):
+    """Least squares on windowed free runs of a :class:`LagrangianHONU` (for L-M).
+
+    ``phi = [free reduced parameters (p), window starts (W, ns)]``.
+    """
+
+    diverged_message = "the free run of a window diverges at the current parameters"
+
+    def __init__(self, unit: LagrangianHONU, starts, inputs, targets, free) -> None:
+        self.unit, self.terms = unit, unit.terms
+        self.inputs, self.targets = inputs, targets  # (W, H, m), (W, H, n_meas)
+        self.n_windows, self.ns = starts.shape
+        self.reduced0 = fitting.reduce(self.terms, unit.theta)
+        self.free = free  # indices into the reduced layout
+        self.starts0 = starts.ravel()
+        self.n_residuals = targets.size
+        self.target_energy = 0.5 * float(np.sum(targets**2))
+        self.limit = observer.limit_of(targets)
+        self.nonneg = np.zeros(self.reduced0.size, dtype=bool)
+        for i in np.flatnonzero(self.terms.nonnegative()):
+            self.nonneg[fitting.reduced_index(self.terms, i)] = True
+
+    def split(self, phi: np.ndarray):
+        """The full theta and the window starts (W, ns) of a parameter vector."""
+        reduced = self.reduced0.copy()
+        reduced[self.free] = phi[: self.free.size]
+        starts = phi[self.free.size :].reshape(self.n_windows, self.ns)
+        return fitting.full(self.terms, reduced), starts
+
+    def start_vector(self) -> np.ndarray:
+        """The refinement's start: the unit's parameters and the smoothed window starts."""
+        return np.concatenate([self.reduced0[self.free], self.starts0])
+
+    def _run(self, theta: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        runs = observer.runs_from(
+            self.unit, starts, self.inputs, self.limit, self.unit.kernel_model(theta)
+        )
+        return runs[..., : self.targets.shape[2]]
+
+    def consistent(self, theta: np.ndarray) -> bool:
+        """Whether a positive definite P gives theta's mass matrix and every friction is >= 0."""
+        reduced = fitting.reduce(self.terms, theta)
+        if np.any(reduced[self.nonneg] < 0):
+            return False
+        certified = fitting.project(self.terms, theta)
+        return fitting.mass_gap(self.terms, certified, theta) < GAP
+
+    def _normal_equations_at(self, phi: np.ndarray):
+        theta, starts = self.split(phi)
+        if not self.consistent(theta):
+            return np.inf, None, None
+        base = self._run(theta, starts)
+        e = (self.targets - base).ravel()
+        if not np.all(np.isfinite(e)):
+            return np.inf, None, None
+        p, n_win, ns = self.free.size, self.n_windows, self.ns
+        per_window = base[0].size
+        jac_w = np.empty((p, e.size))
+        for j in range(p):
+            h = 1e-6 * max(1.0, abs(phi[j]))
+            moved = phi.copy()
+            moved[j] += h
+            jac_w[j] = ((self._run(*self.split(moved)) - base) / h).ravel()
+        jac_s = np.zeros((n_win * ns, e.size))
+        for c in range(ns):  # one coordinate of every window's start at once
+            h = 1e-6 * np.maximum(1.0, np.abs(starts[:, c]))
+            moved = starts.copy()
+            moved[:, c] += h
+            d = (self._run(theta, moved) - base).reshape(n_win, per_window) / h[:, None]
+            for w in range(n_win):
+                jac_s[w * ns + c, w * per_window : (w + 1) * per_window] = d[w]
+        jac = np.vstack([jac_w, jac_s])
+        if not np.all(np.isfinite(jac)):
+            return np.inf, None, None
+        return 0.5 * float(e @ e), jac @ jac.T, jac @ e
+
+    def loss(self, phi: np.ndarray) -> float:
+        """Half the sum of squared errors (inf if inconsistent or not finite): no Jacobian."""
+        if self._last is not None and np.array_equal(self._last[0], phi):
+            return self._last[1][0]
+        theta, starts = self.split(phi)
+        if not self.consistent(theta):
+            return np.inf
+        e = (self.targets - self._run(theta, starts)).ravel()
+        return 0.5 * float(e @ e) if np.all(np.isfinite(e)) else np.inf
+
+
+def window_problem(unit: LagrangianHONU, recs: list, horizon: int) -> WindowedRuns:
+    """Every record cut into windows of ``horizon`` samples, started from the smoothed state."""
+    starts, inputs, targets = [], [], []
+    for ui, yi in recs:
+        xs = observer.smooth_record(unit, ui, yi)
+        if xs is None:
+            continue
+        for k in range(0, yi.shape[0] - horizon - 1, horizon):
+            starts.append(xs[k])
+            inputs.append(ui[k : k + horizon])
+            targets.append(yi[k + 1 : k + horizon + 1])
+    if not starts:
+        raise ValueError(f"no record holds a window of {horizon} samples: use a shorter horizon")
+    terms = unit.terms
+    reduced = fitting.reduce(terms, unit.theta)
+    free = np.flatnonzero(reduced != 0)
+    free = free[free != fitting.reduced_index(terms, unit.fixed)]
+    return WindowedRuns(unit, np.array(starts), np.array(inputs), np.array(targets), free)
+
+
+def refine(
+    unit: LagrangianHONU, recs: list, horizon: int, learner: LevenbergMarquardt
+) -> FitResult:
+    """Fit the unit's parameters on the free-run error of windows; the unit keeps the result.
+
+    A start whose windows already diverge returns ``status="diverged"`` with the weights
+    unchanged.
+    """
+    problem = window_problem(unit, recs, horizon)
+    start = problem.start_vector()
+    try:
+        result = fit_batch(problem, start, [learner])
+    except FloatingPointError:
+        result = FitResult(theta=start, status="diverged", loss=[np.inf])
+        result.message = (
+            f"the free run of the current weights diverges on a window of {horizon} samples: "
+            "weights unchanged (try a shorter horizon)"
+        )
+    theta, _ = problem.split(result.theta)
+    unit.set_theta(theta)
+    result.theta = unit.theta.copy()
+    result.thetas = [problem.split(t)[0] for t in result.thetas]
+    result.mode = "dynamic"
+    result.learners.append(f"L-M on the free-run error, {problem.n_windows} windows of {horizon}")
+    return result
