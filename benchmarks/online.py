@@ -13,6 +13,7 @@ from agents import (
     NGD,
     RLS,
     HonuIdentifier,
+    LagrangianHONU,
     LearningEntropy,
     MechanismHONU,
     VectorHonuIdentifier,
@@ -76,7 +77,9 @@ def payload_novelty(
     detector. ``model="CNU"``: a CNU (ny = 2 lags of both joints, nu = 2 of tau1), L-M,
     then NGD (mu = 0.1). ``model="MECH"``: the mechanism unit (inverse dynamics), least
     squares, then RLS (lam = 0.999) on the inverse-dynamics rows of the delayed
-    Savitzky-Golay derivatives (inside held torques). Reports the first alarm after the
+    Savitzky-Golay derivatives (inside held torques). ``model="LAG"``: the consistent
+    mechanism (weak form, sparse), then RLS (lam = 0.999) on its momentum balance over each
+    sample from the filter's states (any input). Reports the first alarm after the
     switch (delay) and the alarm rate before it, counted once the detector has its full
     window.
     """
@@ -90,9 +93,12 @@ def payload_novelty(
         unit, learner = CNU(ny=2, nu=2), NGD(mu=0.1)
     elif model == "MECH":
         unit, learner = MechanismHONU(plant.unwrapped.plant.dt), RLS(lam=0.999)
+    elif model == "LAG":
+        unit, learner = LagrangianHONU(plant.unwrapped.plant.dt), RLS(lam=0.999)
     else:
-        raise ValueError(f"model must be 'CNU' or 'MECH', got {model!r}")
-    unit.fit(u_pre, record(env_id, u_pre, drive="joint1"))
+        raise ValueError(f"model must be 'CNU', 'MECH' or 'LAG', got {model!r}")
+    options = {"sparsity": 0.01} if model == "LAG" else {}
+    unit.fit(u_pre, record(env_id, u_pre, drive="joint1"), **options)
     detector = LearningEntropy(window=window, threshold=threshold, alphas=alphas)
     env = HonuIdentifier(plant, unit, learner, novelty=detector)
     u = honu_gym.random_steps(np.random.default_rng(seed), n_steps, -3.0, 3.0, 20, 60)

@@ -7,7 +7,10 @@ returns the weight increment and the learner's next state without changing anyth
 Shapes: a unit has ``n_out`` outputs, each with ``l`` weights, ``W`` (n_out, l). Each
 update takes ``C`` (n_out, l), the direction ``dy_o / dw_o`` of each output (``col^r(x_k)``
 for a static unit, the same row for every output), and the errors ``e`` (n_out,),
-``e = y_r - y``. Complex weights follow Wirtinger calculus: the descent direction of
+``e = y_r - y``. A model with one shared parameter row (``W`` (1, l)) may give several
+equations at once, ``C`` (n_eq, l) and ``e`` (n_eq,) (the joints of a mechanism share its
+inertia): GD, NGD and Adam then take the summed gradient ``sum_i e_i c_i``, and RLS the
+equations one after the other (the vector-measurement RLS, forgetting once a step). Complex weights follow Wirtinger calculus: the descent direction of
 ``|e|^2`` along ``conj(w)`` is ``e conj(c)``; for real arrays ``conj`` changes nothing.
 """
 
@@ -76,6 +79,15 @@ class OnlineLearner:
         """Return ``(dw, next_state)``; ``next_state`` a dict or a zero-argument commit."""
         raise NotImplementedError
 
+    def _shared_increment(self, C: np.ndarray, e: np.ndarray):  # noqa: N803
+        """``_increment`` of several equations on one row: the summed gradient's direction.
+
+        ``sum_i e_i conj(c_i)`` is the gradient of ``1/2 sum_i |e_i|^2``; a learner whose
+        update is not a gradient step (RLS) overrides this.
+        """
+        g = (e[:, None] * _conj(C)).sum(axis=0)  # sum_i e_i conj(c_i)
+        return self._increment(_conj(g)[None, :], np.ones(1))  # one equation, e c = g
+
     def update(self, W: np.ndarray, C: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: N803
         """Return the adapted weights and whether the update was accepted.
 
@@ -83,9 +95,13 @@ class OnlineLearner:
         """
         # no np.errstate here (1 us of a 10 us update): the fits run their passes inside
         # one; an overflow gives inf or NaN, which the checks below refuse
-        dw, next_state = self._increment(C, e)
+        shared = W.shape[0] == 1 and C.shape[0] > 1  # one row, several equations
+        dw, next_state = self._shared_increment(C, e) if shared else self._increment(C, e)
         w_new = W + dw
-        if len(e) == 1:  # the common single-output unit: Python scalars are cheaper
+        if shared:  # the equations' norm: RLS lowers it, not each equation's error
+            size = float(np.linalg.norm(e))
+            e_post = float(np.linalg.norm(e - C @ dw[0]))
+        elif len(e) == 1:  # the common single-output unit: Python scalars are cheaper
             e0 = e.item()
             size = abs(e0)
             # vdot flattens (one row) and conjugates dw: dw . c for real, conj(dw) . c else
@@ -159,6 +175,11 @@ class NGD(GD):
 
     def __init__(self, mu: float = 0.5, explode: float = 10.0) -> None:
         super().__init__(mu, explode)
+
+    def _shared_increment(self, C, e):  # noqa: N803
+        # dw = mu / (1 + sum_i ||c_i||^2) sum_i e_i conj(c_i)
+        g = (e[:, None] * _conj(C)).sum(axis=0)
+        return (self.mu / (1.0 + float(np.sum(np.abs(C) ** 2))) * g)[None, :], self.state
 
     def _increment(self, C, e):  # noqa: N803
         # dw = mu / (1 + ||c||^2) e conj(c)
@@ -278,6 +299,32 @@ class RLS(OnlineLearner):
                 scale[o] = 1.0
 
         return dw, commit
+
+    def _shared_increment(self, C, e):  # noqa: N803
+        """Several equations on one row: rank-one updates one after the other, lam once.
+
+        Equation i sees the a-priori error left by the ones before it; the covariance is
+        updated on a copy, which the commit puts in place.
+        """
+        S = self.state["unscaled_covariance"][0]  # noqa: N806
+        r = (np.triu(S) + np.conj(np.triu(S, 1)).T) * float(self.state["scale"][0])
+        if self.lam < 1.0:  # forget first: R / lam, its trace kept <= the bound (no wind-up)
+            bound = r.shape[0] / self.delta if self.max_trace is None else self.max_trace
+            r = r * max(1.0, min(1.0 / self.lam, bound / max(float(np.trace(r).real), 1e-300)))
+        dw = np.zeros(C.shape[1], dtype=np.result_type(r, C))
+        for i in range(C.shape[0]):
+            c = C[i]
+            rc = r @ _conj(c)  # R c*
+            denom = 1.0 + (c @ rc).real  # (R/lam) c* / (1 + c^T (R/lam) c*) = R c* / (lam + ...)
+            dw = dw + rc * ((e[i] - c @ dw) / denom)
+            r = r - np.outer(rc, _conj(rc)) / denom
+        r = 0.5 * (r + np.conj(r).T)
+
+        def commit() -> None:
+            self.state["unscaled_covariance"][0] = r
+            self.state["scale"][0] = 1.0
+
+        return dw[None, :], commit
 
 
 class Adam(OnlineLearner):

@@ -33,7 +33,8 @@ from agents.learners.batch import LevenbergMarquardt
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_observer as observer
 from agents.models.lagrangian_refine import refine
-from agents.models.lagrangian_terms import LagrangianTerms
+from agents.models import lagrangian_kernel as kernel
+from agents.models.lagrangian_terms import BLOCKS, LagrangianTerms
 from agents.units.regressors import as_head, as_recordings, is_recording_list
 
 WIDTHS = (41, 81, 161)  # the test functions' widths a fit chooses among (samples)
@@ -156,6 +157,8 @@ class LagrangianHONU:
         self.result: FitResult | None = None
         self.learner: Any = None
         self._model_cache: tuple | None = None
+        self._layout: tuple | None = None  # the compiled balance rows' index tables
+        self._free_index: np.ndarray | None = None
 
     # -- sizes -------------------------------------------------------------------
     def _require(self) -> None:
@@ -216,24 +219,34 @@ class LagrangianHONU:
         if self.terms is None or self.fixed is None:
             raise RuntimeError("the unit has no terms yet: fit it (or load one) first")
         theta = fitting.project(self.terms, np.asarray(theta, dtype=float))
-        theta[self.fixed] = np.sign(theta[self.fixed]) or 1.0
+        theta[self.fixed] = 1.0 if theta[self.fixed] >= 0 else -1.0
         self.theta = theta
         self._model_cache = None
+
+    @property
+    def _free(self) -> np.ndarray:
+        """Indices of theta an online learner adapts: all but the fixed gain."""
+        if self._free_index is None or self._free_index.size != self.terms.n_parameters - 1:
+            index = np.arange(self.terms.n_parameters)
+            self._free_index = index[index != self.fixed]
+        return self._free_index
 
     @property
     def parameters(self) -> np.ndarray:
         """The parameters an online learner adapts (1, p): theta without the fixed gain."""
         self._require()
-        return np.delete(self.theta, self.fixed)[None, :]
+        return self.theta[self._free][None, :]
 
     @parameters.setter
     def parameters(self, value: np.ndarray) -> None:
         w = np.asarray(value, dtype=float)
-        if w.shape != (1, self.n_parameters) or not np.all(np.isfinite(w)):
+        if w.shape != (1, self.n_parameters) or not np.isfinite(w.sum()):
             raise ValueError(
                 f"parameters must be finite with shape {(1, self.n_parameters)}, got {w.shape}"
             )
-        self.set_theta(np.insert(w[0], self.fixed, self.theta[self.fixed]))
+        theta = self.theta.copy()
+        theta[self._free] = w[0]
+        self.set_theta(theta)
 
     def kernel_model(self, theta: np.ndarray | None = None) -> tuple:
         """The compiled kernel's model tuple of ``theta`` (default: the unit's, cached)."""
@@ -577,13 +590,28 @@ class LagrangianHONU:
         y = np.asarray(y, dtype=float).reshape(-1)
         x_new, _ = observer.posterior(self, state, y)
         rows = self.balance_rows(state.x_prev, x_new, state.u_last)
-        target = -rows[:, self.fixed] * self.theta[self.fixed]
-        c = np.delete(rows, self.fixed, axis=1)
-        e = target - c @ self.parameters[0]
-        return c, e
+        c = rows[:, self._free]
+        return c, -rows @ self.theta  # the residual: target - C w with the fixed gain moved
 
     def balance_rows(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Rows (n, p) of the momentum balance between states ``s0`` and ``s1`` under ``u``."""
+        """Rows (n, p) of the momentum balance between states ``s0`` and ``s1`` under ``u``.
+
+        Compiled (:func:`agents.models.lagrangian_kernel.balance_rows`);
+        :meth:`balance_rows_reference` is the numpy reference of the tests.
+        """
+        t = self.terms
+        if self._layout is None:
+            offsets = [t.slices[b].start for b in BLOCKS] + [t.n_parameters]
+            self._layout = (t.pair_a.astype(np.int64), t.pair_b.astype(np.int64),
+                            np.array(offsets, dtype=np.int64))
+        return kernel.balance_rows(
+            np.ascontiguousarray(s0, dtype=float), np.ascontiguousarray(s1, dtype=float),
+            np.ascontiguousarray(u, dtype=float), self.kernel_model(), t.n, self.dt,
+            *self._layout,
+        )
+
+    def balance_rows_reference(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray):
+        """:meth:`balance_rows` in numpy, from :class:`LagrangianTerms` (the reference)."""
         t, n = self.terms, self.n_joints
         q = np.stack([s0[:n], s1[:n]])
         v = np.stack([s0[n : 2 * n], s1[n : 2 * n]])

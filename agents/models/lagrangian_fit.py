@@ -114,11 +114,18 @@ def project(terms: LagrangianTerms, theta: np.ndarray, sweeps: int = 200) -> np.
     then floored.
     """
     out = theta.copy()
+    nonneg = terms.nonnegative()
+    out[nonneg] = np.maximum(out[nonneg], 0.0)
     block = terms.slices["inertia"]
+    p = terms.inertia(theta)
+    if p.shape == (1, 1) and p[0, 0] > 0:  # one constant inertia: positive is consistent
+        return out
+    values = np.linalg.eigvalsh(p)
+    if values[0] >= EIGEN_FLOOR * max(float(values[-1]), 1e-300):
+        return out  # consistent already (the online learners' usual step)
     _, null = terms.inertia_bases()
     target = theta[block]
-    p = terms.inertia(theta)
-    if np.linalg.eigvalsh(p)[0] < 0 and null.shape[1]:
+    if values[0] < 0 and null.shape[1]:
         v = target.copy()
         for _ in range(sweeps):
             values, vectors = np.linalg.eigh(terms.inertia(_with(terms, out, v)))
@@ -128,8 +135,6 @@ def project(terms: LagrangianTerms, theta: np.ndarray, sweeps: int = 200) -> np.
             v = target + null @ (null.T @ (psd - target))  # back onto the same mass matrix
         p = terms.inertia(_with(terms, out, v))
     out[block] = terms.vech(_floored(p))
-    nonneg = terms.nonnegative()
-    out[nonneg] = np.maximum(out[nonneg], 0.0)
     return out
 
 

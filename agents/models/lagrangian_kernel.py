@@ -343,3 +343,85 @@ def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out, buffers):  # n
     jac = np.empty((x.shape[0], x.shape[0]))
     x_out[:] = linearized_step(x, u, model, n, h, substeps, jac, buffers)
     predict_covariance(P, jac, Q, P_out)
+
+
+@numba.njit(cache=True)
+def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
+    """One sample's momentum features ``pi`` (n, pairs), ``dT/dq`` features ``gamma`` (n, pairs)
+    and the other blocks' columns ``rest`` (n, p) (as ``LagrangianTerms.rows``, inertia left 0).
+
+    ``offsets``: where each block starts in theta: inertia, potential, spring, viscous,
+    coulomb, gain, offset, and the end.
+    """
+    inertia, potential, spring, viscous, coulomb, gain, offset, joints, mass_rows, waves, opts = (
+        model
+    )
+    n = q.shape[0]
+    n_l = mass_rows.shape[1]
+    z = np.empty(1 + 2 * joints.size)
+    dz = np.empty((z.size, n))
+    _trig(q, joints, z, dz)
+    psi = np.empty(n_l)
+    dpsi = np.empty((n_l, n))
+    col_terms(z, dz, mass_rows, psi, dpsi)
+    n_k = n * n_l
+    w = np.empty(n_k)
+    for j in range(n):
+        for t in range(n_l):
+            w[j * n_l + t] = psi[t] * v[j]
+    for c in range(pair_a.size):
+        a, b = pair_a[c], pair_b[c]
+        ja, ta, jb, tb = a // n_l, a % n_l, b // n_l, b % n_l
+        for i in range(n):
+            # pi_i = A_i^a w_b + A_i^b w_a,  gamma_i = G_i^a w_b + G_i^b w_a  (once if a = b)
+            p_val = (psi[ta] * w[b] if i == ja else 0.0)
+            g_val = dpsi[ta, i] * v[ja] * w[b]
+            if a != b:
+                p_val += psi[tb] * w[a] if i == jb else 0.0
+                g_val += dpsi[tb, i] * v[jb] * w[a]
+            pi[i, c] = p_val
+            gamma[i, c] = g_val
+    rest[:, :] = 0.0
+    for k in range(waves.shape[0]):
+        phase = 0.0
+        for i in range(n):
+            phase += waves[k, i] * q[i]
+        s, co = np.sin(phase), np.cos(phase)
+        for i in range(n):
+            rest[i, offsets[1] + 2 * k] = -s * waves[k, i]
+            rest[i, offsets[1] + 2 * k + 1] = co * waves[k, i]
+    m = gain.shape[1]
+    for i in range(n):
+        if spring.size:
+            rest[i, offsets[2] + i] = q[i]
+        rest[i, offsets[3] + i] = v[i]
+        if coulomb.size:
+            rest[i, offsets[4] + i] = np.tanh(v[i] / opts[0])
+        for k in range(m):
+            rest[i, offsets[5] + i * m + k] = -x[k]
+        if offset.size:
+            rest[i, offsets[6] + i] = -1.0
+
+
+@numba.njit(cache=True)
+def balance_rows(s0, s1, u, model, n, dt, pair_a, pair_b, offsets):
+    """Rows (n, p) of the momentum balance over one sample between states ``s0`` and ``s1``.
+
+    ``p(t1) - p(t0) + dt/2 [(-dT/dq + dV/dq + k q + d q' + f tanh - B x - tau0)(t0) + (t1)]``
+    for every parameter (the trapezoid rule; ``x`` the lag states, or ``u`` held).
+    """
+    lag = model[10][1]
+    n_p = offsets[7]
+    n_pairs = pair_a.size
+    pi0, pi1 = np.empty((n, n_pairs)), np.empty((n, n_pairs))
+    g0, g1 = np.empty((n, n_pairs)), np.empty((n, n_pairs))
+    r0, r1 = np.empty((n, n_p)), np.empty((n, n_p))
+    x0 = s0[2 * n :] if lag > 0 else u
+    x1 = s1[2 * n :] if lag > 0 else u
+    _sample_terms(s0[:n], s0[n : 2 * n], x0, model, pair_a, pair_b, offsets, pi0, g0, r0)
+    _sample_terms(s1[:n], s1[n : 2 * n], x1, model, pair_a, pair_b, offsets, pi1, g1, r1)
+    rows = 0.5 * dt * (r0 + r1)
+    for i in range(n):
+        for c in range(n_pairs):
+            rows[i, offsets[0] + c] = pi1[i, c] - pi0[i, c] - 0.5 * dt * (g0[i, c] + g1[i, c])
+    return rows

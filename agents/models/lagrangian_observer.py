@@ -169,20 +169,21 @@ def predict(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, steps: int) -> n
     """``steps``-ahead predictions: one filter pass, then ``steps`` steps from every origin.
 
     ``out[t]`` runs from the filtered state at ``t - steps`` (a filter pass stopped by a
-    divergence leaves NaN from there); before ``steps`` samples the first origin's shorter
-    runs fill in, and ``out[0]`` is the filtered first sample.
+    divergence leaves NaN from there). The first ``max_lag`` samples are the head of
+    :func:`simulate` (smoothed) and until ``steps`` samples after it the head's run
+    fills in, so a prediction longer than the record is the free run from the head.
     """
-    n_s = u.shape[0]
+    n_s, head = u.shape[0], min(unit.max_lag, u.shape[0])
     x_post = filter_record(unit, u, y)[0]
     out = np.full((n_s, unit.n_outputs), np.nan)
-    out[0] = x_post[0, : unit.n_outputs]
-    if n_s == 1:
+    out[:head] = head_state(unit, u, y[:head])[1]
+    if n_s == head:
         return out
     limit = limit_of(y)
-    steps = min(steps, n_s - 1)
-    first = runs_from(unit, x_post[:1], u[None, :steps], limit)  # t = 1 .. steps from 0
-    out[1 : steps + 1] = first[0, :, : unit.n_outputs]
-    origins = np.arange(1, n_s - steps)
+    first = min(steps, n_s - head)  # t = head .. head - 1 + first from the head's end
+    run = runs_from(unit, x_post[head - 1 : head], u[None, head - 1 : head - 1 + first], limit)
+    out[head : head + first] = run[0, :, : unit.n_outputs]
+    origins = np.arange(head, n_s - steps)
     if origins.size:
         windows = np.lib.stride_tricks.sliding_window_view(u[:-1], steps, axis=0)
         inputs = np.moveaxis(windows[origins], -1, 1)  # (B, steps, m)
@@ -192,10 +193,11 @@ def predict(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, steps: int) -> n
 
 
 class ObserverState:
-    """The step API's state: the filter's estimate ``x, P``, and the pending prediction."""
+    """The step API's state: the filter's estimate ``x, P``, its ``Q, R, H``, the pending prediction."""
 
-    def __init__(self, x: np.ndarray, P: np.ndarray) -> None:  # noqa: N803
+    def __init__(self, x: np.ndarray, P: np.ndarray, unit: LagrangianHONU) -> None:  # noqa: N803
         self.x, self.P = x, P
+        self.Q, self.R, self.H = process_covariance(unit), noise_matrix(unit), measurement(unit)
         self.x_prev: np.ndarray | None = None  # the posterior before the pending step
         self.u_last: np.ndarray | None = None
         self.pending = False  # x, P are a prediction awaiting its measurement
@@ -208,7 +210,7 @@ def stream_start(unit: LagrangianHONU, y_head: np.ndarray, u_head: np.ndarray) -
     """A filter state from a head: filtered over it, ready to predict its next sample."""
     u = np.vstack([u_head, np.zeros((1, unit.n_inputs))])  # the last input is not used
     x_post, p_post = filter_record(unit, u[: y_head.shape[0]], y_head)[:2]
-    state = ObserverState(x_post[-1].copy(), p_post[-1].copy())
+    state = ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
     state.buffers = kernel.stepper(unit.n_joints, unit.n_states, unit.kernel_model())
     return state
 
@@ -224,7 +226,7 @@ def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np
         unit.n_joints,
         unit.dt / unit.substeps,
         unit.substeps,
-        unit.process_matrix,
+        state.Q,
         x_out,
         p_out,
         state.buffers,
@@ -240,8 +242,7 @@ def posterior(unit: LagrangianHONU, state: ObserverState, y: np.ndarray):
         return state.posterior[1], state.posterior[2]
     x_out, p_out = np.empty_like(state.x), np.empty_like(state.P)
     innovation = np.empty(unit.n_outputs)
-    h, r = unit.measurement_matrix, unit.noise_matrix
-    update(state.x, state.P, y, h, r, x_out, p_out, innovation)
+    update(state.x, state.P, y, state.H, state.R, x_out, p_out, innovation)
     state.posterior = (y.copy(), x_out, p_out)
     return x_out, p_out
 

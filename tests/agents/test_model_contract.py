@@ -20,6 +20,7 @@ from agents import (
     RLS,
     FitResult,
     HonuIdentifier,
+    LagrangianHONU,
     MechanismHONU,
     SinusoidalHONU,
     TankCascadeHONU,
@@ -78,6 +79,7 @@ CASES = {
         1e-4,
         True,
     ),
+    "LagrangianHONU": (lambda: LagrangianHONU(0.05, substeps=4), pendulum, 1e-4, True),
     "TankCascadeHONU": (
         lambda: TankCascadeHONU(dt=2.0, n_tanks=2, capacity=8.0, starts=(0.4,)),
         tanks,

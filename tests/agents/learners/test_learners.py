@@ -168,3 +168,27 @@ def test_bad_hyperparameters_are_named():
         fit_batch(StaticProblem(*random_problem()), np.zeros(15), [GD()])
     with pytest.raises(ValueError, match="theta0 must be a finite vector"):
         fit_batch(StaticProblem(*random_problem()), np.full(15, np.nan), [LevenbergMarquardt()])
+
+
+def test_several_equations_on_one_row_rls_equals_least_squares_and_descent_lowers_them():
+    """RLS (lam 1) of equations taken two at a time equals lstsq of all of them."""
+    from agents import GD, NGD, RLS, Adam
+
+    rng = np.random.default_rng(5)
+    w_true = rng.normal(size=4)
+    rows = rng.normal(size=(300, 2, 4))  # 300 steps of two equations each
+    targets = rows @ w_true + 0.01 * rng.normal(size=(300, 2))
+    rls = RLS(lam=1.0, delta=1e-8, explode=1e9)
+    rls.reset((1, 4))
+    w = np.zeros((1, 4))
+    for c, y in zip(rows, targets, strict=True):
+        w, ok = rls.update(w, c, y - c @ w[0])
+        assert ok
+    ref = np.linalg.lstsq(rows.reshape(-1, 4), targets.ravel(), rcond=None)[0]
+    np.testing.assert_allclose(w[0], ref, rtol=1e-6, atol=1e-8)
+    for learner in (GD(mu=0.01), NGD(mu=0.5), Adam(alpha=0.01)):
+        learner.reset((1, 4))
+        w = np.zeros((1, 4))
+        for c, y in zip(rows, targets, strict=True):
+            w, _ = learner.update(w, c, y - c @ w[0])
+        assert np.linalg.norm(w[0] - w_true) < 0.3 * np.linalg.norm(w_true), type(learner)

@@ -180,6 +180,15 @@ def test_adaptation_row_is_the_momentum_balance_and_rls_adapts(arm_record):
         [unit.balance_rows(rec.state[k], rec.state[k + 1], rec.u[k]) for k in range(100, 200)]
     )
     assert np.max(np.abs(rows @ unit.theta)) < 1e-2 * np.max(np.abs(rows[..., unit.fixed]))
+    arm = arm_unit(coulomb=0.3, spring=True, offset=True)
+    arm.terms = arm._terms_for(2, 1)
+    arm.set_theta(random_consistent(arm.terms, np.random.default_rng(4)))
+    s0, s1 = np.array([0.3, -1.0, 2.0, 0.5]), np.array([0.32, -0.99, 1.9, 0.6])
+    np.testing.assert_allclose(
+        arm.balance_rows(s0, s1, np.array([0.7])),
+        arm.balance_rows_reference(s0, s1, np.array([0.7])),
+        rtol=1e-12, atol=1e-14,
+    )
 
 
 def test_bad_settings_and_files_raise(tmp_path):
