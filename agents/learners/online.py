@@ -10,7 +10,8 @@ for a static unit, the same row for every output), and the errors ``e`` (n_out,)
 ``e = y_r - y``. A model with one shared parameter row (``W`` (1, l)) may give several
 equations at once, ``C`` (n_eq, l) and ``e`` (n_eq,) (the joints of a mechanism share its
 inertia): GD, NGD and Adam then take the summed gradient ``sum_i e_i c_i``, and RLS the
-equations one after the other (the vector-measurement RLS, forgetting once a step). Complex weights follow Wirtinger calculus: the descent direction of
+equations one after the other (the vector-measurement RLS, forgetting once a step).
+Complex weights follow Wirtinger calculus: the descent direction of
 ``|e|^2`` along ``conj(w)`` is ``e conj(c)``; for real arrays ``conj`` changes nothing.
 """
 

@@ -31,9 +31,9 @@ from agents.core.results import FitResult
 from agents.estimation.kalman import kinematic_smoother, noise_floor
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import lagrangian_fit as fitting
+from agents.models import lagrangian_kernel as kernel
 from agents.models import lagrangian_observer as observer
 from agents.models.lagrangian_refine import refine
-from agents.models import lagrangian_kernel as kernel
 from agents.models.lagrangian_terms import BLOCKS, LagrangianTerms
 from agents.units.regressors import as_head, as_recordings, is_recording_list
 
@@ -602,11 +602,18 @@ class LagrangianHONU:
         t = self.terms
         if self._layout is None:
             offsets = [t.slices[b].start for b in BLOCKS] + [t.n_parameters]
-            self._layout = (t.pair_a.astype(np.int64), t.pair_b.astype(np.int64),
-                            np.array(offsets, dtype=np.int64))
+            self._layout = (
+                t.pair_a.astype(np.int64),
+                t.pair_b.astype(np.int64),
+                np.array(offsets, dtype=np.int64),
+            )
         return kernel.balance_rows(
-            np.ascontiguousarray(s0, dtype=float), np.ascontiguousarray(s1, dtype=float),
-            np.ascontiguousarray(u, dtype=float), self.kernel_model(), t.n, self.dt,
+            np.ascontiguousarray(s0, dtype=float),
+            np.ascontiguousarray(s1, dtype=float),
+            np.ascontiguousarray(u, dtype=float),
+            self.kernel_model(),
+            t.n,
+            self.dt,
             *self._layout,
         )
 

@@ -347,8 +347,10 @@ def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out, buffers):  # n
 
 @numba.njit(cache=True)
 def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
-    """One sample's momentum features ``pi`` (n, pairs), ``dT/dq`` features ``gamma`` (n, pairs)
-    and the other blocks' columns ``rest`` (n, p) (as ``LagrangianTerms.rows``, inertia left 0).
+    """One sample's momentum, ``dT/dq`` and other features (``LagrangianTerms.rows``'s parts).
+
+    ``pi`` (n, pairs) the momentum features, ``gamma`` (n, pairs) those of ``dT/dq``, ``rest``
+    (n, p) the other blocks' columns (the inertia block left 0).
 
     ``offsets``: where each block starts in theta: inertia, potential, spring, viscous,
     coulomb, gain, offset, and the end.
@@ -374,7 +376,7 @@ def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
         ja, ta, jb, tb = a // n_l, a % n_l, b // n_l, b % n_l
         for i in range(n):
             # pi_i = A_i^a w_b + A_i^b w_a,  gamma_i = G_i^a w_b + G_i^b w_a  (once if a = b)
-            p_val = (psi[ta] * w[b] if i == ja else 0.0)
+            p_val = psi[ta] * w[b] if i == ja else 0.0
             g_val = dpsi[ta, i] * v[ja] * w[b]
             if a != b:
                 p_val += psi[tb] * w[a] if i == jb else 0.0

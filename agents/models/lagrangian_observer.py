@@ -193,7 +193,7 @@ def predict(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, steps: int) -> n
 
 
 class ObserverState:
-    """The step API's state: the filter's estimate ``x, P``, its ``Q, R, H``, the pending prediction."""
+    """The step API's state: the filter's ``x, P`` and ``Q, R, H``, and the pending prediction."""
 
     def __init__(self, x: np.ndarray, P: np.ndarray, unit: LagrangianHONU) -> None:  # noqa: N803
         self.x, self.P = x, P

@@ -187,7 +187,8 @@ def test_adaptation_row_is_the_momentum_balance_and_rls_adapts(arm_record):
     np.testing.assert_allclose(
         arm.balance_rows(s0, s1, np.array([0.7])),
         arm.balance_rows_reference(s0, s1, np.array([0.7])),
-        rtol=1e-12, atol=1e-14,
+        rtol=1e-12,
+        atol=1e-14,
     )
 
 
