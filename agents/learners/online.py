@@ -191,6 +191,9 @@ class NGD(GD):
         return (self.mu / (1.0 + norm2) * e)[:, None] * cc, self.state
 
 
+SMALL_RLS = 32  # RLS of at most this many weights (one real output) runs in plain numpy
+
+
 class RLS(OnlineLearner):
     """Recursive least squares with forgetting, thesis eq 46-48 (``lam`` per the erratum).
 
@@ -262,6 +265,8 @@ class RLS(OnlineLearner):
         when the cores are shared (286 weights: 36 us idle, 75 us beside a busy core,
         42 us on one thread); above 1000 weights the threads stay.
         """
+        if C.shape[-1] <= SMALL_RLS:  # a few numbers: no BLAS call, nothing to pin
+            return super().update(W, C, e)
         with one_blas_thread(C.shape[-1] <= 1000, which="scipy"):
             return super().update(W, C, e)
 
@@ -273,6 +278,8 @@ class RLS(OnlineLearner):
 
     def _increment(self, C, e):  # noqa: N803
         S, scale = self.state["unscaled_covariance"], self.state["scale"]  # noqa: N806
+        if C.shape[-1] <= SMALL_RLS and len(e) == 1 and not np.iscomplexobj(S):
+            return self._small_increment(C[0], e.item(), S[0], scale)
         if np.iscomplexobj(S):
             hemv, her = scipy.linalg.blas.zhemv, scipy.linalg.blas.zher
         else:
@@ -300,6 +307,29 @@ class RLS(OnlineLearner):
                 scale[o] = 1.0
 
         return dw, commit
+
+    def _small_increment(self, c, e, s, scale):
+        """One real output of a few weights: the same update on the whole of S, in numpy.
+
+        Both triangles of S are kept (the upper one is what :meth:`covariance` reads), so
+        no BLAS call is needed: 5 array operations against the BLAS path's pinned calls.
+        """
+        sc = s @ c  # S c (R = scale S)
+        denom = self.lam + scale[0] * float(c @ sc)  # lam + c^T R c
+        dw = (scale[0] * e / denom) * sc  # R c e / denom
+
+        def commit() -> None:
+            # R <- (R - (R c)(R c)^T / denom) / lam, as S -= scale (S c)(S c)^T / denom
+            s[...] -= (scale[0] / denom) * np.outer(sc, sc)
+            if self.lam < 1.0:  # forget, but keep trace(R) <= the bound (no wind-up)
+                bound = s.shape[0] / self.delta if self.max_trace is None else self.max_trace
+                trace = scale[0] * float(np.trace(s))
+                scale[0] *= max(min(1.0 / self.lam, bound / max(trace, 1e-300)), 1.0)
+            if scale[0] > 1e100:  # fold the scale back before overflow
+                s[...] *= scale[0]
+                scale[0] = 1.0
+
+        return dw[None, :], commit
 
     def _shared_increment(self, C, e):  # noqa: N803
         """Several equations on one row: rank-one updates one after the other, lam once.

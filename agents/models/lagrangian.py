@@ -159,6 +159,7 @@ class LagrangianHONU:
         self._model_cache: tuple | None = None
         self._layout: tuple | None = None  # the compiled balance rows' index tables
         self._free_index: np.ndarray | None = None
+        self._constants: tuple | None = None  # the kernel's index tables (fixed by the terms)
 
     # -- sizes -------------------------------------------------------------------
     def _require(self) -> None:
@@ -213,6 +214,11 @@ class LagrangianHONU:
             offset=self.offset,
         )
 
+    def _use_terms(self, terms: LagrangianTerms) -> None:
+        """Take new terms: every table derived from the old ones is dropped."""
+        self.terms = terms
+        self._model_cache = self._constants = self._layout = None
+
     # -- parameters ----------------------------------------------------------------
     def set_theta(self, theta: np.ndarray) -> None:
         """Set the full parameter vector, projected onto the consistent set first."""
@@ -226,10 +232,10 @@ class LagrangianHONU:
     @property
     def _free(self) -> np.ndarray:
         """Indices of theta an online learner adapts: all but the fixed gain."""
-        if self._free_index is None or self._free_index.size != self.terms.n_parameters - 1:
+        if self._free_index is None or self._free_index[0] != (self.fixed, self.terms):
             index = np.arange(self.terms.n_parameters)
-            self._free_index = index[index != self.fixed]
-        return self._free_index
+            self._free_index = ((self.fixed, self.terms), index[index != self.fixed])
+        return self._free_index[1]
 
     @property
     def parameters(self) -> np.ndarray:
@@ -249,27 +255,35 @@ class LagrangianHONU:
         self.set_theta(theta)
 
     def kernel_model(self, theta: np.ndarray | None = None) -> tuple:
-        """The compiled kernel's model tuple of ``theta`` (default: the unit's, cached)."""
+        """The compiled kernel's model tuple of ``theta`` (default: the unit's, cached).
+
+        The blocks are views of theta (contiguous slices); only P is assembled, so an
+        online step that changes the parameters rebuilds it in a few microseconds.
+        """
         self._require()
-        if theta is not None or self._model_cache is None:
-            t, th = self.terms, (self.theta if theta is None else theta)
-            model = (
-                t.inertia(th),
-                t.block(th, "potential").copy(),
-                t.block(th, "spring").copy(),
-                t.block(th, "viscous").copy(),
-                t.block(th, "coulomb").copy(),
-                np.ascontiguousarray(t.block(th, "gain")),
-                t.block(th, "offset").copy(),
+        if theta is None and self._model_cache is not None:
+            return self._model_cache
+        t, th = self.terms, np.ascontiguousarray(self.theta if theta is None else theta)
+        if self._constants is None:
+            self._constants = (
                 t.mass_joints,
                 np.ascontiguousarray(t.mass_rows, dtype=np.int64),
                 np.ascontiguousarray(t.waves, dtype=np.int64),
-                np.array([self.coulomb_scale or 1.0, self.lag or 0.0]),
             )
-            if theta is not None:
-                return model
+        model = (
+            t.inertia(th),
+            th[t.slices["potential"]],
+            th[t.slices["spring"]],
+            th[t.slices["viscous"]],
+            th[t.slices["coulomb"]],
+            th[t.slices["gain"]].reshape(t.n, t.m),
+            th[t.slices["offset"]],
+            *self._constants,
+            np.array([self.coulomb_scale or 1.0, self.lag or 0.0]),
+        )
+        if theta is None:
             self._model_cache = model
-        return self._model_cache
+        return model
 
     @property
     def process_matrix(self) -> np.ndarray:
@@ -370,7 +384,7 @@ class LagrangianHONU:
         m = recs[0][0].shape[1]
         warm = init == "current" and self.theta is not None
         if not warm:
-            self.terms = self._terms_for(n, m)
+            self._use_terms(self._terms_for(n, m))
         self.noise_std = np.max([noise_floor(yi) for _, yi in recs], axis=0)
         smoothed = [self._kinematic(yi) for _, yi in recs]
         angles = np.vstack([s[0] for s in smoothed])
@@ -705,7 +719,7 @@ class LagrangianHONU:
         meta, arrays = load_archive(path, of_class=cls.__name__)
         try:
             unit = cls(**{k: meta[k] for k in cls._SETTINGS})
-            unit.terms = unit._terms_for(int(meta["n_joints"]), int(meta["n_inputs"]))
+            unit._use_terms(unit._terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
             unit.fixed = int(meta["fixed"])
             unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]
             theta = np.asarray(arrays["theta"], dtype=float)

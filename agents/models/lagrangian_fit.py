@@ -117,9 +117,9 @@ def project(terms: LagrangianTerms, theta: np.ndarray, sweeps: int = 200) -> np.
     nonneg = terms.nonnegative()
     out[nonneg] = np.maximum(out[nonneg], 0.0)
     block = terms.slices["inertia"]
-    p = terms.inertia(theta)
-    if p.shape == (1, 1) and p[0, 0] > 0:  # one constant inertia: positive is consistent
+    if terms.k == 1 and theta[block.start] > 0:  # one constant inertia: positive is consistent
         return out
+    p = terms.inertia(theta)
     values = np.linalg.eigvalsh(p)
     if values[0] >= EIGEN_FLOOR * max(float(values[-1]), 1e-300):
         return out  # consistent already (the online learners' usual step)

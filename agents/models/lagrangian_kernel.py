@@ -338,9 +338,13 @@ def filter_pass(z, inputs, model, n, h, substeps, Q, R, H, x0, P0, limit):  # no
 
 
 @numba.njit(cache=True)
-def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out, buffers):  # noqa: N803
-    """One filter prediction of a stream: ``x_out = f(x, u)``, ``P_out = F P F^T + Q``."""
+def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out):  # noqa: N803
+    """One filter prediction of a stream: ``x_out = f(x, u)``, ``P_out = F P F^T + Q``.
+
+    The work arrays are made here: allocating them costs less than passing them in.
+    """
     jac = np.empty((x.shape[0], x.shape[0]))
+    buffers = stepper(n, x.shape[0], model)
     x_out[:] = linearized_step(x, u, model, n, h, substeps, jac, buffers)
     predict_covariance(P, jac, Q, P_out)
 

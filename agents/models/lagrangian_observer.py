@@ -203,16 +203,13 @@ class ObserverState:
         self.pending = False  # x, P are a prediction awaiting its measurement
         self.posterior: tuple | None = None  # (y, x, P): an update already computed for y
         self.ready = True
-        self.buffers = None
 
 
 def stream_start(unit: LagrangianHONU, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
     """A filter state from a head: filtered over it, ready to predict its next sample."""
     u = np.vstack([u_head, np.zeros((1, unit.n_inputs))])  # the last input is not used
     x_post, p_post = filter_record(unit, u[: y_head.shape[0]], y_head)[:2]
-    state = ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
-    state.buffers = kernel.stepper(unit.n_joints, unit.n_states, unit.kernel_model())
-    return state
+    return ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
 
 
 def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np.ndarray:
@@ -229,7 +226,6 @@ def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np
         state.Q,
         x_out,
         p_out,
-        state.buffers,
     )
     state.x_prev, state.u_last = state.x, u
     state.x, state.P, state.pending, state.posterior = x_out, p_out, True, None

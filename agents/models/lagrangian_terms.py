@@ -153,11 +153,14 @@ class LagrangianTerms:
         return s.stop - s.start
 
     def nonnegative(self) -> np.ndarray:
-        """Mask (p,) of the parameters that must be >= 0 (springs and friction)."""
-        mask = np.zeros(self.n_parameters, dtype=bool)
-        for name in NONNEGATIVE:
-            mask[self.slices[name]] = True
-        return mask
+        """Mask (p,) of the parameters that must be >= 0 (springs and friction); read-only."""
+        if getattr(self, "_nonnegative", None) is None:
+            mask = np.zeros(self.n_parameters, dtype=bool)
+            for name in NONNEGATIVE:
+                mask[self.slices[name]] = True
+            mask.setflags(write=False)
+            self._nonnegative = mask
+        return self._nonnegative
 
     # -- features -------------------------------------------------------------------
     def mass_features(self, q: np.ndarray):

@@ -15,7 +15,7 @@ from honu_gym.manipulator import manipulator_dynamics
 def arm_unit(**options):
     """A 2-joint unit with its terms built for one input (no fit)."""
     unit = LagrangianHONU(0.01, **options)
-    unit.terms = unit._terms_for(2, 1)
+    unit._use_terms(unit._terms_for(2, 1))
     unit.fixed = unit.terms.slices["gain"].start
     unit.noise_std, unit.process_noise = np.full(2, 1e-3), np.full(2, 1e-2)
     unit.angle_scale, unit.velocity_scale = np.ones(2), np.ones(2)
@@ -181,7 +181,6 @@ def test_adaptation_row_is_the_momentum_balance_and_rls_adapts(arm_record):
     )
     assert np.max(np.abs(rows @ unit.theta)) < 1e-2 * np.max(np.abs(rows[..., unit.fixed]))
     arm = arm_unit(coulomb=0.3, spring=True, offset=True)
-    arm.terms = arm._terms_for(2, 1)
     arm.set_theta(random_consistent(arm.terms, np.random.default_rng(4)))
     s0, s1 = np.array([0.3, -1.0, 2.0, 0.5]), np.array([0.32, -0.99, 1.9, 0.6])
     np.testing.assert_allclose(
