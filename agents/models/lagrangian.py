@@ -63,7 +63,7 @@ class LagrangianHONU:
         Waves ``k`` with ``|k|_1 <= degree`` in the potential (``cos(k . q)``, ``sin(k . q)``);
         None: 1 for one joint, 2 for several (``cos(q1 + q2)``).
     substeps : int
-        RK4 steps per sample.
+        RK4 steps per sample at least; more where the model is stiff (:attr:`steps`).
     outputs : {"angles", "state"}
         What the data and every prediction hold: the angles ``q`` (n columns) or the state
         ``[q, q']`` (2n columns).
@@ -160,6 +160,7 @@ class LagrangianHONU:
         self._layout: tuple | None = None  # the compiled balance rows' index tables
         self._free_index: np.ndarray | None = None
         self._constants: tuple | None = None  # the kernel's index tables (fixed by the terms)
+        self._steps: int | None = None
 
     # -- sizes -------------------------------------------------------------------
     def _require(self) -> None:
@@ -227,7 +228,7 @@ class LagrangianHONU:
         theta = fitting.project(self.terms, np.asarray(theta, dtype=float))
         theta[self.fixed] = 1.0 if theta[self.fixed] >= 0 else -1.0
         self.theta = theta
-        self._model_cache = None
+        self._model_cache = self._steps = None
 
     @property
     def _free(self) -> np.ndarray:
@@ -254,14 +255,17 @@ class LagrangianHONU:
         theta[self._free] = w[0]
         self.set_theta(theta)
 
-    def kernel_model(self, theta: np.ndarray | None = None) -> tuple:
+    def kernel_model(self, theta: np.ndarray | None = None, scale=None, lag=None) -> tuple:
         """The compiled kernel's model tuple of ``theta`` (default: the unit's, cached).
 
-        The blocks are views of theta (contiguous slices); only P is assembled, so an
-        online step that changes the parameters rebuilds it in a few microseconds.
+        ``scale``, ``lag``: a Coulomb scale and actuator lag other than the unit's (the
+        refinement's trials). The blocks are views of theta (contiguous slices); only P
+        is assembled, so an online step that changes the parameters rebuilds it in a few
+        microseconds.
         """
         self._require()
-        if theta is None and self._model_cache is not None:
+        own = theta is None and scale is None and lag is None
+        if own and self._model_cache is not None:
             return self._model_cache
         t, th = self.terms, np.ascontiguousarray(self.theta if theta is None else theta)
         if self._constants is None:
@@ -279,11 +283,42 @@ class LagrangianHONU:
             th[t.slices["gain"]].reshape(t.n, t.m),
             th[t.slices["offset"]],
             *self._constants,
-            np.array([self.coulomb_scale or 1.0, self.lag or 0.0]),
+            np.array(
+                [
+                    (self.coulomb_scale if scale is None else scale) or 1.0,
+                    (self.lag if lag is None else lag) or 0.0,
+                ]
+            ),
         )
-        if theta is None:
+        if own:
             self._model_cache = model
         return model
+
+    @property
+    def steps(self) -> int:
+        """RK4 steps per sample: ``substeps``, or more where the model is stiff.
+
+        RK4 is stable for ``h lambda`` up to 2.8 but accurate only well below: each step
+        is kept at or below a fifth of the time ``s m / f`` in which the Coulomb slope
+        ``f / s`` stops a joint of the smallest inertia ``m`` (measured on the motor rig:
+        free-run error 0.0225 rad at ``h lambda`` 0.5, 0.0031 at 0.17, no better below). The
+        actuator's lag is integrated exactly.
+        """
+        self._require()
+        if self._steps is None:
+            self._steps = self.steps_for(self.theta, self.coulomb_scale, self.lag)
+        return self._steps
+
+    def steps_for(self, theta: np.ndarray, scale: float | None, lag: float | None) -> int:
+        """:attr:`steps` of other parameters (the refinement's trials)."""
+        fastest = 0.0
+        friction = self.terms.block(theta, "coulomb")
+        if friction.size and scale:
+            smallest = float(
+                np.linalg.eigvalsh(self.terms.mass(theta, np.zeros((1, self.terms.n)))[0])[0]
+            )
+            fastest = max(fastest, float(friction.max()) / scale / max(smallest, 1e-300))
+        return max(self.substeps, int(np.ceil(5.0 * self.dt * fastest)))
 
     @property
     def process_matrix(self) -> np.ndarray:
@@ -401,10 +436,13 @@ class LagrangianHONU:
             width, loss = self._choose_width(recs, smoothed, widths, sparsity, accel_scale)
             losses.append(loss)
         for it in range(iterations + 1):
-            if it or warm:
+            if it or warm:  # the smoother keeps the last noise estimate until the end
                 losses.append(self._solve(recs, smoothed, width, sparsity, choose=False))
-                self.process_noise, _ = observer.estimate_process_noise(self, recs, accel_scale)
             if it == iterations:
+                if it or warm:
+                    self.process_noise, _ = observer.estimate_process_noise(
+                        self, recs, accel_scale
+                    )
                 break
             again = self._model_smoothed(recs, accel_scale)
             if again is None:
@@ -450,7 +488,7 @@ class LagrangianHONU:
                 best = (ll, width, loss, sigma, kept)
         _, width, loss, self.process_noise, kept = best
         self.theta, self.fixed, self.coulomb_scale, self.lag = kept
-        self._model_cache = None
+        self._model_cache = self._steps = None
         return width, loss
 
     def _kinematic(self, yi: np.ndarray):
@@ -478,10 +516,12 @@ class LagrangianHONU:
         v_rms = float(np.sqrt(np.mean(np.vstack([s[1] for s in smoothed]) ** 2)))
         scales = [self.coulomb_scale]
         if self.coulomb is True and choose:
-            scales = list(v_rms * np.array([0.003, 0.01, 0.03, 0.1, 0.3]) + 1e-12)
+            scales = list(
+                v_rms * np.array([0.003, 0.006, 0.01, 0.02, 0.03, 0.06, 0.1, 0.3]) + 1e-12
+            )
         lags = [self.lag]
         if self.actuator_lag == "fit" and choose:
-            lags = list(self.dt * np.array([0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0]))
+            lags = list(self.dt * 2.0 ** np.arange(-4.0, 4.5))
         best = None
         for scale in scales:
             for lag in lags:

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import lsq_linear
+from scipy.signal import lfilter
 
 from agents.models.mechanism_weak import integrate, test_functions
 
@@ -44,10 +45,11 @@ def period_means(u: np.ndarray, lag: float | None, dt: float) -> tuple[np.ndarra
         return u, u
     a = np.exp(-dt / lag)
     mean_factor = lag / dt * (1.0 - a)
+    # x[k+1] = a x[k] + (1 - a) u[k], x[0] = u[0]: a first-order filter
+    zi = (a * u[0])[None, :]  # the filter's state that starts x at u[0]
     x = np.empty_like(u, dtype=float)
     x[0] = u[0]
-    for k in range(u.shape[0] - 1):
-        x[k + 1] = a * x[k] + (1.0 - a) * u[k]
+    x[1:] = lfilter([1.0 - a], [1.0, -a], u[:-1], axis=0, zi=zi)[0]
     return u + (x - u) * mean_factor, x
 
 

@@ -165,16 +165,12 @@ def _solve(m, r, out):
 
 
 @numba.njit(cache=True)
-def _rates(s, u, model, n, lag, ds, work):
-    """``ds = [q', q'', x']`` of state ``s`` under input ``u`` held; False if M is singular."""
+def _rates(s, x, model, n, ds, work):
+    """``ds[:2n] = [q', q'']`` of state ``s`` with the torque inputs ``x``; False if M is singular."""
     q, v = s[:n], s[n : 2 * n]
-    x = s[2 * n :] if lag > 0 else u
     ok = accelerations(q, v, x, model, ds[n : 2 * n], work)
     for i in range(n):
         ds[i] = v[i]
-    if lag > 0:
-        for k in range(u.shape[0]):
-            ds[2 * n + k] = (u[k] - s[2 * n + k]) / lag
     return ok
 
 
@@ -182,25 +178,41 @@ def _rates(s, u, model, n, lag, ds, work):
 def sample_step(s, u, model, n, h, substeps, work, stages):
     """The state one sample later (``substeps`` RK4 steps of ``h``, ``u`` held); NaN if singular.
 
-    ``work``: :func:`workspace`; ``stages``: (5, ns) of the state's dtype.
+    The actuator's lag ``tau x' = u - x`` is linear: it is integrated exactly,
+    ``x(t) = u + (x_0 - u) exp(-t / tau)``, and the RK4 stages see ``x`` at their times
+    (0, h/2, h/2, h), so a fast actuator makes the step no stiffer. ``work``:
+    :func:`workspace`; ``stages``: (5, ns) of the state's dtype.
     """
     lag = model[10][1]
-    ns = s.shape[0]
+    ns, m = s.shape[0], u.shape[0]
     out = s.copy()
     k1, k2, k3, k4, tmp = stages[0], stages[1], stages[2], stages[3], stages[4]
+    xs = np.empty((3, m), s.dtype)  # the torques at a step's start, middle and end
+    e_half = np.exp(-0.5 * h / lag) if lag > 0 else 0.0
+    e_full = e_half * e_half
     for _ in range(substeps):
-        ok = _rates(out, u, model, n, lag, k1, work)
-        for i in range(ns):
+        for k in range(m):
+            if lag > 0:
+                x0 = out[2 * n + k]
+                xs[0, k] = x0
+                xs[1, k] = u[k] + (x0 - u[k]) * e_half
+                xs[2, k] = u[k] + (x0 - u[k]) * e_full
+            else:
+                xs[0, k] = xs[1, k] = xs[2, k] = u[k]
+        ok = _rates(out, xs[0], model, n, k1, work)
+        for i in range(2 * n):
             tmp[i] = out[i] + 0.5 * h * k1[i]
-        ok &= _rates(tmp, u, model, n, lag, k2, work)
-        for i in range(ns):
+        ok &= _rates(tmp, xs[1], model, n, k2, work)
+        for i in range(2 * n):
             tmp[i] = out[i] + 0.5 * h * k2[i]
-        ok &= _rates(tmp, u, model, n, lag, k3, work)
-        for i in range(ns):
+        ok &= _rates(tmp, xs[1], model, n, k3, work)
+        for i in range(2 * n):
             tmp[i] = out[i] + h * k3[i]
-        ok &= _rates(tmp, u, model, n, lag, k4, work)
-        for i in range(ns):
+        ok &= _rates(tmp, xs[2], model, n, k4, work)
+        for i in range(2 * n):
             out[i] = out[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        for k in range(ns - 2 * n):
+            out[2 * n + k] = xs[2, k]
         if not ok:
             out[:] = np.nan
             break
@@ -248,20 +260,26 @@ def linearized_step(s, u, model, n, h, substeps, jac, buffers):
     ``A = d(rates)/ds`` at ``s`` (complex step: ``2n`` and the lag's evaluations), then
     ``jac = R(h A)^substeps`` with RK4's polynomial ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``:
     the step's exact Jacobian for a linear model, and the usual EKF linearization for a
-    nonlinear one, at a fraction of :func:`step_jacobian`'s cost.
+    nonlinear one, at a fraction of :func:`step_jacobian`'s cost. With an actuator lag
+    (integrated exactly, not by RK4) it is :func:`step_jacobian`.
     """
     ns = s.shape[0]
     work, stages, cwork, cstages, sc = buffers
     lag = model[10][1]
-    uc = u.astype(np.complex128)
+    if lag > 0:  # the actuator is integrated exactly: so is its part of the Jacobian
+        return step_jacobian(s, u, model, n, h, substeps, jac, buffers)
+    m = u.shape[0]
     rates = cstages[0]
-    a_mat = np.empty((ns, ns))
+    xc = np.empty(m, np.complex128)
+    a_mat = np.zeros((ns, ns))
     for j in range(ns):
         for i in range(ns):
             sc[i] = s[i]
         sc[j] += 1j * COMPLEX_STEP
-        _rates(sc, uc, model, n, lag, rates, cwork)
-        for i in range(ns):
+        for k in range(m):
+            xc[k] = sc[2 * n + k] if lag > 0 else u[k]
+        _rates(sc, xc, model, n, rates, cwork)
+        for i in range(2 * n):
             a_mat[i, j] = rates[i].imag / COMPLEX_STEP
     z = h * a_mat
     r = np.eye(ns)
@@ -325,7 +343,7 @@ def filter_pass(z, inputs, model, n, h, substeps, Q, R, H, x0, P0, limit):  # no
             x = linearized_step(x_post[k - 1], inputs[k - 1], model, n, h, substeps, jac, buffers)
             fs[k - 1] = jac
             predict_covariance(p_post[k - 1], jac, Q, p)
-            ok = True
+            ok = np.isfinite(p).all()  # a stiff or diverging step leaves no usable estimate
             for i in range(ns):
                 if not abs(x[i]) < limit:
                     ok = False

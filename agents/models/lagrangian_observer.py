@@ -76,8 +76,8 @@ def filter_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, sigma=None
         np.ascontiguousarray(u, dtype=float),
         unit.kernel_model(),
         unit.n_joints,
-        unit.dt / unit.substeps,
-        unit.substeps,
+        unit.dt / unit.steps,
+        unit.steps,
         process_covariance(unit, sigma),
         noise_matrix(unit),
         measurement(unit),
@@ -109,16 +109,21 @@ def smooth_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray):
 def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray):
     """``sigma`` (n,) maximizing the innovations' likelihood over the records, and that maximum.
 
-    A grid of decades (and their halves) times ``accel_scale`` (the recordings' typical
-    accelerations per joint); each point is one compiled filter pass per record.
+    ``accel_scale`` (the recordings' typical accelerations per joint) times a factor: the
+    decades 1e-5 .. 1 first, then the half decades beside the best (8 points, each one
+    compiled filter pass per record).
     """
-    best, best_ll = accel_scale * 1e-2, -np.inf
-    for factor in 10.0 ** np.arange(-5.0, 0.6, 0.5):
-        sigma = np.maximum(accel_scale * factor, 1e-12)
-        ll = log_likelihood([filter_record(unit, ui, yi, sigma) for ui, yi in recs])
-        if ll > best_ll:
-            best, best_ll = sigma, ll
-    return best, best_ll
+
+    def likelihood(exponent: float) -> float:
+        sigma = np.maximum(accel_scale * 10.0**exponent, 1e-12)
+        return log_likelihood([filter_record(unit, ui, yi, sigma) for ui, yi in recs])
+
+    tried = {e: likelihood(e) for e in np.arange(-5.0, 0.5, 1.0)}
+    best = max(tried, key=tried.get)
+    for e in (best - 0.5, best + 0.5):
+        tried[e] = likelihood(e)
+    best = max(tried, key=tried.get)
+    return np.maximum(accel_scale * 10.0**best, 1e-12), tried[best]
 
 
 def head_state(unit: LagrangianHONU, u: np.ndarray, y_head: np.ndarray):
@@ -131,20 +136,27 @@ def head_state(unit: LagrangianHONU, u: np.ndarray, y_head: np.ndarray):
 
 
 def runs_from(
-    unit: LagrangianHONU, states: np.ndarray, inputs: np.ndarray, limit: float, model=None
+    unit: LagrangianHONU,
+    states: np.ndarray,
+    inputs: np.ndarray,
+    limit: float,
+    model=None,
+    steps: int | None = None,
 ):
     """Free runs (B, H, ns) from states (B, ns) under inputs (B, H, m) (NaN after leaving limit).
 
-    ``model``: a kernel model tuple (default the unit's own parameters).
+    ``model``, ``steps``: a kernel model tuple and its RK4 steps per sample (default the
+    unit's own).
     """
+    steps = unit.steps if steps is None else steps
     out = np.empty((*inputs.shape[:2], unit.n_states))
     kernel.free_runs(
         np.ascontiguousarray(states, dtype=float),
         np.ascontiguousarray(inputs, dtype=float),
         unit.kernel_model() if model is None else model,
         unit.n_joints,
-        unit.dt / unit.substeps,
-        unit.substeps,
+        unit.dt / steps,
+        steps,
         limit,
         out,
     )
@@ -221,8 +233,8 @@ def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np
         u,
         unit.kernel_model(),
         unit.n_joints,
-        unit.dt / unit.substeps,
-        unit.substeps,
+        unit.dt / unit.steps,
+        unit.steps,
         state.Q,
         x_out,
         p_out,

@@ -35,7 +35,8 @@ GAP = 1e-3  # the largest change of the mass matrix a certificate may make (rela
 class WindowedRuns(BatchedDifferences):
     """Least squares on windowed free runs of a :class:`LagrangianHONU` (for L-M).
 
-    ``phi = [free reduced parameters (p), window starts (W, ns)]``.
+    ``phi = [free reduced parameters (p), log Coulomb scale, log lag, window starts (W, ns)]``
+    (the logs where the unit fits them: ``coulomb=True``, ``actuator_lag="fit"``).
     """
 
     diverged_message = "the free run of a window diverges at the current parameters"
@@ -53,22 +54,34 @@ class WindowedRuns(BatchedDifferences):
         self.nonneg = np.zeros(self.reduced0.size, dtype=bool)
         for i in np.flatnonzero(self.terms.nonnegative()):
             self.nonneg[fitting.reduced_index(self.terms, i)] = True
+        self.shape0 = []  # the fitted shape parameters: log Coulomb scale, log lag
+        self.fits_scale = unit.coulomb is True and bool(unit.coulomb_scale)
+        self.fits_lag = unit.actuator_lag == "fit" and bool(unit.lag)
+        if self.fits_scale:
+            self.shape0.append(np.log(unit.coulomb_scale))
+        if self.fits_lag:
+            self.shape0.append(np.log(unit.lag))
+        self.n_free = self.free.size + len(self.shape0)
 
     def split(self, phi: np.ndarray):
-        """The full theta and the window starts (W, ns) of a parameter vector."""
+        """theta, ``(scale, lag)`` and the window starts (W, ns) of a parameter vector."""
         reduced = self.reduced0.copy()
         reduced[self.free] = phi[: self.free.size]
-        starts = phi[self.free.size :].reshape(self.n_windows, self.ns)
-        return fitting.full(self.terms, reduced), starts
+        shape = iter(np.exp(phi[self.free.size : self.n_free]))
+        scale = next(shape) if self.fits_scale else self.unit.coulomb_scale
+        lag = next(shape) if self.fits_lag else self.unit.lag
+        starts = phi[self.n_free :].reshape(self.n_windows, self.ns)
+        return fitting.full(self.terms, reduced), (scale, lag), starts
 
     def start_vector(self) -> np.ndarray:
         """The refinement's start: the unit's parameters and the smoothed window starts."""
-        return np.concatenate([self.reduced0[self.free], self.starts0])
+        return np.concatenate([self.reduced0[self.free], self.shape0, self.starts0])
 
-    def _run(self, theta: np.ndarray, starts: np.ndarray) -> np.ndarray:
-        runs = observer.runs_from(
-            self.unit, starts, self.inputs, self.limit, self.unit.kernel_model(theta)
-        )
+    def _run(self, theta: np.ndarray, shape: tuple, starts: np.ndarray) -> np.ndarray:
+        scale, lag = shape
+        model = self.unit.kernel_model(theta, scale, lag)
+        steps = self.unit.steps_for(theta, scale, lag)
+        runs = observer.runs_from(self.unit, starts, self.inputs, self.limit, model, steps)
         return runs[..., : self.targets.shape[2]]
 
     def consistent(self, theta: np.ndarray) -> bool:
@@ -80,14 +93,14 @@ class WindowedRuns(BatchedDifferences):
         return fitting.mass_gap(self.terms, certified, theta) < GAP
 
     def _normal_equations_at(self, phi: np.ndarray):
-        theta, starts = self.split(phi)
+        theta, shape, starts = self.split(phi)
         if not self.consistent(theta):
             return np.inf, None, None
-        base = self._run(theta, starts)
+        base = self._run(theta, shape, starts)
         e = (self.targets - base).ravel()
         if not np.all(np.isfinite(e)):
             return np.inf, None, None
-        p, n_win, ns = self.free.size, self.n_windows, self.ns
+        p, n_win, ns = self.n_free, self.n_windows, self.ns
         per_window = base[0].size
         jac_w = np.empty((p, e.size))
         for j in range(p):
@@ -100,7 +113,7 @@ class WindowedRuns(BatchedDifferences):
             h = 1e-6 * np.maximum(1.0, np.abs(starts[:, c]))
             moved = starts.copy()
             moved[:, c] += h
-            d = (self._run(theta, moved) - base).reshape(n_win, per_window) / h[:, None]
+            d = (self._run(theta, shape, moved) - base).reshape(n_win, per_window) / h[:, None]
             for w in range(n_win):
                 jac_s[w * ns + c, w * per_window : (w + 1) * per_window] = d[w]
         jac = np.vstack([jac_w, jac_s])
@@ -112,10 +125,10 @@ class WindowedRuns(BatchedDifferences):
         """Half the sum of squared errors (inf if inconsistent or not finite): no Jacobian."""
         if self._last is not None and np.array_equal(self._last[0], phi):
             return self._last[1][0]
-        theta, starts = self.split(phi)
+        theta, shape, starts = self.split(phi)
         if not self.consistent(theta):
             return np.inf
-        e = (self.targets - self._run(theta, starts)).ravel()
+        e = (self.targets - self._run(theta, shape, starts)).ravel()
         return 0.5 * float(e @ e) if np.all(np.isfinite(e)) else np.inf
 
 
@@ -157,7 +170,7 @@ def refine(
             f"the free run of the current weights diverges on a window of {horizon} samples: "
             "weights unchanged (try a shorter horizon)"
         )
-    theta, _ = problem.split(result.theta)
+    theta, (unit.coulomb_scale, unit.lag), _ = problem.split(result.theta)
     unit.set_theta(theta)
     result.theta = unit.theta.copy()
     result.thetas = [problem.split(t)[0] for t in result.thetas]
