@@ -20,6 +20,8 @@ SUITE_HELP = {
     "thesis": "every experiment of the thesis (SPEC section 6) with its verdict and figure",
     "units": "unit type x learner x mode x plant x seed; the noise recipes (worst case); "
     "payload novelty",
+    "consistent": "the consistent mechanism (LagrangianHONU): noise recipes (worst case), "
+    "the motor rig, its costs against the plants, payload novelty",
     "speed": "micro-benchmarks against their anchors; cost against size (log-log slopes)",
     "peers": "SysIdentPy FROLS, PySINDy and padasip on the same splits (the peers extra)",
     "data": "the measured benchmarks (EMPS, Cascaded Tanks, Silverbox, coupled drives); "
@@ -29,7 +31,7 @@ SUITE_HELP = {
 
 
 def _parser() -> argparse.ArgumentParser:
-    suites = "\n".join(f"  {name:7s} {text}" for name, text in SUITE_HELP.items())
+    suites = "\n".join(f"  {name:10s} {text}" for name, text in SUITE_HELP.items())
     parser = argparse.ArgumentParser(
         prog="honu-bench",
         description=__doc__.splitlines()[0],

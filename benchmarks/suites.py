@@ -11,7 +11,7 @@ from benchmarks import thesis
 from benchmarks.runner import Task
 from benchmarks.scoring import CLOSED_FORM
 
-SUITES = ("quick", "thesis", "units", "speed", "peers", "data", "rl")
+SUITES = ("quick", "thesis", "units", "consistent", "speed", "peers", "data", "rl")
 
 
 def _unit_task(
@@ -180,6 +180,52 @@ def units(size: str = "full") -> list[Task]:
     return tasks
 
 
+def consistent(size: str = "full", figures: str | None = None) -> list[Task]:
+    """The consistent mechanism: noise recipes (worst case), the motor rig, costs, novelty."""
+    full = size == "full"
+    tasks = []
+    for plant, noise in product(("pendulum", "p_pendulum", "manipulator"), (0.01, 0.05)):
+        if not full and (plant != "pendulum" or noise != 0.01):
+            continue
+        kwargs = {"plant": plant, "noise": noise, "figures": figures}
+        if not full:
+            kwargs.update(seeds=(0,), realizations=1, n_train=1200, n_test=400)
+        tasks.append(
+            Task(
+                "consistent",
+                f"LagrangianHONU noise recipe on {plant}, output noise {noise:g} (worst case)",
+                "benchmarks.consistent:noise_recipe",
+                kwargs,
+            )
+        )
+    rig = {"figures": figures}
+    if not full:
+        rig.update(seeds=(0,), realizations=1, n_train=1200, n_test=400)
+    tasks.append(
+        Task(
+            "consistent", "LagrangianHONU on the motor rig", "benchmarks.consistent:motor_rig", rig
+        )
+    )
+    tasks.append(
+        Task(
+            "consistent",
+            "LagrangianHONU costs against the plants' steps",
+            "benchmarks.consistent:costs",
+            {} if full else {"n_samples": 300, "repeats": 1},
+        )
+    )
+    for seed in (0, 1, 2) if full else ():
+        tasks.append(
+            Task(
+                "consistent",
+                f"learning entropy on the payload switch, LAG (seed {seed})",
+                "benchmarks.online:payload_novelty",
+                {"seed": seed, "model": "LAG"},
+            )
+        )
+    return tasks
+
+
 def speed(size: str = "full") -> list[Task]:
     """Micro-benchmarks with their anchors, and cost against size (log-log exponents)."""
     if size != "full":
@@ -285,6 +331,7 @@ BUILDERS = {
     "quick": quick,
     "thesis": thesis_suite,
     "units": units,
+    "consistent": consistent,
     "speed": speed,
     "peers": peers,
     "data": data,
@@ -296,6 +343,6 @@ def build(suite: str, size: str = "full", figures: str | None = None) -> list[Ta
     """The tasks of ``suite``; experiments that draw figures write them into ``figures``."""
     if suite not in BUILDERS:
         raise ValueError(f"suite must be one of {SUITES}, got {suite!r}")
-    if suite in ("quick", "thesis", "data"):
+    if suite in ("quick", "thesis", "consistent", "data"):
         return BUILDERS[suite](size, figures)
     return BUILDERS[suite](size)

@@ -166,7 +166,7 @@ def _solve(m, r, out):
 
 @numba.njit(cache=True)
 def _rates(s, x, model, n, ds, work):
-    """``ds[:2n] = [q', q'']`` of state ``s`` with the torque inputs ``x``; False if M is singular."""
+    """``ds[:2n] = [q', q'']`` of state ``s`` under torque inputs ``x``; False if M is singular."""
     q, v = s[:n], s[n : 2 * n]
     ok = accelerations(q, v, x, model, ds[n : 2 * n], work)
     for i in range(n):
