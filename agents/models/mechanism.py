@@ -349,8 +349,28 @@ class MechanismHONU:
             result = self._least_squares(u, y, estimator, width, sparsity)
         if mode == "dynamic":
             result = self.refine(u, y, horizon=horizon, learner=learner)
+        self._diagnose(u, y, result)
         result.seconds = time.perf_counter() - start
         return result
+
+    def _diagnose(self, u: Any, y: Any, result: FitResult) -> None:
+        """Mark the result ``"diverged"`` if the free run diverges on a training record.
+
+        A fit that ends cleanly can still give a model whose free run leaves 1000 times
+        the data's range at once (the equation error never sees the free run); the
+        status and the message then say so, and where.
+        """
+        for i, (ui, yi) in enumerate(as_recordings(u, y)):
+            with np.errstate(all="ignore"):
+                run = self.predict(ui, yi[: min(6, len(yi))], steps_ahead=None)
+            bad = ~np.all(np.isfinite(np.reshape(run, (len(run), -1))), axis=1)
+            if bad.any():
+                result.status = "diverged"
+                result.message += (
+                    f"; but its free run diverges on training record {i} at sample "
+                    f"{int(np.argmax(bad))} (try LagrangianHONU, which cannot create energy)"
+                )
+                return
 
     def sizes(self, n: int, n_in: int) -> tuple[int, int, int]:
         """Lengths of a mass entry's and of h's features, and the weights per joint."""

@@ -197,3 +197,19 @@ def test_the_refinement_s_tangent_jacobian_equals_forward_differences(plant, opt
     assert problem.loss(theta) == pytest.approx(loss, rel=1e-12)
     np.testing.assert_allclose(a, a_fd, rtol=0, atol=2e-3 * np.max(np.abs(a_fd)))
     np.testing.assert_allclose(b, b_fd, rtol=0, atol=2e-3 * np.max(np.abs(b_fd)))
+
+
+def test_a_fit_whose_free_run_diverges_on_its_training_data_says_so():
+    """The noisy arm (5 %): the unconstrained inverse dynamics amplifies its own data."""
+    from agents import LagrangianHONU
+
+    rec = honu_gym.record(
+        "honu_gym/PlanarManipulator-v0", "steps", 2000, seed=0, amplitude=0.3, drive="joint1"
+    )
+    noise = np.random.default_rng(0).normal(size=rec.y.shape)
+    y = rec.y + 0.05 * np.std(rec.y, axis=0) * noise
+    result = MechanismHONU(0.01, substeps=1).fit(rec.u, y)
+    assert result.status == "diverged"
+    assert "free run diverges on training record 0 at sample" in result.message
+    consistent = LagrangianHONU(0.01).fit(rec.u, y)
+    assert consistent.status == "converged"
