@@ -176,7 +176,9 @@ class MotorPendulum(Plant):
 
         RK4 runs per component, on Python floats for one plant and on columns for a batch
         (the same operations: :func:`motor_pendulum_dynamics` is the reference); Euler
-        runs through :func:`honu_gym.integrators.integrate`.
+        runs through :func:`honu_gym.integrators.integrate`. ``tanh`` is numpy's on both
+        (``math.tanh`` differs from it in the last bit on a quarter of the values;
+        ``math.sin`` and ``np.sin`` agree).
         """
         if self.integrator == "euler":
             return integrate(
@@ -193,7 +195,7 @@ class MotorPendulum(Plant):
                 self.dt,
                 self.substeps,
                 math.sin,
-                math.tanh,
+                np.tanh,  # not math.tanh: it differs from np.tanh in the last bit
             )
             return np.array([out])
         out = _rk4(

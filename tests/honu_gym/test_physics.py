@@ -98,6 +98,7 @@ DYNAMICS = {
         lambda pl: (pl.params, pl.kp),
     ),
     "honu_gym/PlanarManipulator-v0": (manipulator_dynamics, lambda pl: (pl.params, pl.payload)),
+    "honu_gym/MotorPendulum-v0": (honu_gym.motor_pendulum_dynamics, lambda pl: pl.params),
 }
 
 
@@ -107,10 +108,12 @@ DYNAMICS = {
         ("honu_gym/TorsionalPendulum-v0", [0.5, -1.0]),
         ("honu_gym/PControlledPendulum-v0", [0.5, -1.0]),
         ("honu_gym/PlanarManipulator-v0", [0.5, -1.0, 2.0, 0.0]),
+        ("honu_gym/MotorPendulum-v0", [0.5, -1.0, 0.2]),
     ],
 )
 def test_rk4_matches_solve_ivp_with_zero_order_hold(env_id, x0):
-    env = gymnasium.make(env_id, substeps=16).unwrapped  # fine steps: compare the model
+    # fine steps: compare the model (the motor's electrical lag of 2 ms needs finer ones)
+    env = gymnasium.make(env_id, substeps=128 if "Motor" in env_id else 16).unwrapped
     plant = env.plant
     dynamics, params_of = DYNAMICS[env_id]
     rng = np.random.default_rng(1)
@@ -235,3 +238,35 @@ def test_payload_drift_schedule():
         PayloadSchedule(mass=-1)
     with pytest.raises(TypeError, match="payload must be a PayloadSchedule"):
         honu_gym.PlanarManipulatorEnv(payload=0.5)
+
+
+def test_motor_rig_loses_energy_only_in_its_resistance():
+    """Unforced, no friction: d/dt (J w^2/2 + m g r (1 - cos theta) + L i^2/2) = -R i^2."""
+    p = honu_gym.MotorPendulumParams(b=0.0, Fc=0.0, offset=0.0)
+    h = 5e-5  # fine steps: the balance holds to the trapezoid's accuracy (h^2)
+    plant = honu_gym.MotorPendulum(params=p, dt=h, substeps=1)
+
+    def energy(x):
+        th, w, i = x[0]
+        return 0.5 * p.J * w**2 + p.m * p.g * p.r * (1 - np.cos(th)) + 0.5 * p.L * i**2
+
+    x = np.array([[1.0, 3.0, 0.5]])
+    e0, lost, previous = energy(x), 0.0, energy(x)
+    for _ in range(20000):  # 1 s
+        i0 = x[0, 2]
+        x = plant.transition(np.zeros(1), x, np.zeros((1, 1)))
+        lost += 0.5 * h * p.R * (i0**2 + x[0, 2] ** 2)  # the trapezoid of R i^2
+        assert energy(x) <= previous + 1e-12
+        previous = energy(x)
+    assert energy(x) < 0.9 * e0  # it did lose energy
+    assert energy(x) + lost == pytest.approx(e0, rel=2e-5)
+
+
+def test_motor_encoder_measures_whole_counts():
+    env = gymnasium.make("honu_gym/MotorPendulum-v0", counts=100)
+    obs, _ = env.reset(seed=0, options={"state": [0.123, 0.0, 0.0]})
+    assert obs[0] == pytest.approx(2 * np.pi / 100 * round(0.123 / (2 * np.pi / 100)))
+    exact = gymnasium.make("honu_gym/MotorPendulum-v0", counts=0)
+    assert exact.reset(seed=0, options={"state": [0.123, 0.0, 0.0]})[0][0] == 0.123
+    with pytest.raises(ValueError, match="counts must be an integer >= 0"):
+        gymnasium.make("honu_gym/MotorPendulum-v0", counts=-1)
