@@ -30,14 +30,79 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 
 @numba.njit(cache=True)
+def small_matmul(a, b):
+    """``a @ b`` of small matrices by loops (numba's ``@`` calls BLAS: slower below 8 x 8)."""
+    out = np.zeros((a.shape[0], b.shape[1]))
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            aik = a[i, k]
+            for j in range(b.shape[1]):
+                out[i, j] += aik * b[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def small_matvec(a, v):
+    """``a @ v`` of a small matrix and vector by loops."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            out[i] += a[i, k] * v[k]
+    return out
+
+
+@numba.njit(cache=True)
 def predict_covariance(P, F, Q, out):  # noqa: N803
     """``out = F P F^T + Q`` (symmetrized)."""
-    fp = F @ P
-    full = fp @ F.T + Q
+    fp = small_matmul(F, P)
+    full = small_matmul(fp, F.T) + Q
     n = full.shape[0]
     for i in range(n):
         for j in range(n):
             out[i, j] = 0.5 * (full[i, j] + full[j, i])
+
+
+@numba.njit(cache=True)
+def _cholesky(a):
+    """The lower Cholesky factor of a small symmetric positive definite ``a`` (loops, no LAPACK).
+
+    A few samples' covariances are 1 x 1 to 6 x 6: LAPACK's call costs more than the
+    arithmetic. A non-positive pivot is clipped to 1e-300 (the update then trusts that
+    coordinate fully rather than failing).
+    """
+    n = a.shape[0]
+    low = np.zeros_like(a)
+    for j in range(n):
+        d = a[j, j]
+        for k in range(j):
+            d -= low[j, k] * low[j, k]
+        low[j, j] = np.sqrt(max(d, 1e-300))
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for k in range(j):
+                s -= low[i, k] * low[j, k]
+            low[i, j] = s / low[j, j]
+    return low
+
+
+@numba.njit(cache=True)
+def _cho_solve(low, b):
+    """``A^-1 b`` for ``A = low low^T`` and ``b`` (n,) or (n, k), by two triangular sweeps."""
+    n = low.shape[0]
+    x = b.copy()
+    flat = x.reshape(n, -1)
+    for c in range(flat.shape[1]):
+        for i in range(n):  # low y = b
+            s = flat[i, c]
+            for k in range(i):
+                s -= low[i, k] * flat[k, c]
+            flat[i, c] = s / low[i, i]
+        for i in range(n - 1, -1, -1):  # low^T x = y
+            s = flat[i, c]
+            for k in range(i + 1, n):
+                s -= low[k, i] * flat[k, c]
+            flat[i, c] = s / low[i, i]
+    return x
 
 
 @numba.njit(cache=True)
@@ -63,7 +128,7 @@ def update(x, P, z, H, R, x_out, P_out, innovation):  # noqa: N803
     h = np.empty((m, n_x))
     r = np.empty((m, m))
     nu = np.empty(m)
-    hx = H @ x
+    hx = small_matvec(H, x)
     a = 0
     for i in range(n_z):
         innovation[i] = z[i] - hx[i] if use[i] else np.nan
@@ -77,18 +142,18 @@ def update(x, P, z, H, R, x_out, P_out, innovation):  # noqa: N803
                 r[a, b] = R[i, j]
                 b += 1
         a += 1
-    ph = P @ h.T
-    s = h @ ph + r
+    ph = small_matmul(P, h.T)
+    s = small_matmul(h, ph) + r
     s = 0.5 * (s + s.T)
-    chol = np.linalg.cholesky(s)
-    k = np.linalg.solve(s, ph.T).T  # K = P H^T S^-1 (S symmetric)
-    x_out[:] = x + k @ nu
-    ikh = np.eye(n_x) - k @ h
-    joseph = ikh @ P @ ikh.T + k @ r @ k.T
+    chol = _cholesky(s)
+    k = _cho_solve(chol, np.ascontiguousarray(ph.T)).T  # K = P H^T S^-1 (S symmetric)
+    x_out[:] = x + small_matvec(k, nu)
+    ikh = np.eye(n_x) - small_matmul(k, h)
+    joseph = small_matmul(small_matmul(ikh, P), ikh.T) + small_matmul(small_matmul(k, r), k.T)
     for i in range(n_x):
         for j in range(n_x):
             P_out[i, j] = 0.5 * (joseph[i, j] + joseph[j, i])
-    w = np.linalg.solve(s, nu)
+    w = _cho_solve(chol, nu)
     nis = 0.0
     logdet = 0.0
     for i in range(m):
@@ -110,9 +175,10 @@ def rts_smooth(x_post, P_post, x_prior, P_prior, F):  # noqa: N803
     ps = P_post.copy()
     for k in range(n_s - 2, -1, -1):
         # C_k = P_k F_k^T (P^-_{k+1})^-1
-        c = np.linalg.solve(P_prior[k + 1], F[k] @ P_post[k]).T
-        xs[k] = x_post[k] + c @ (xs[k + 1] - x_prior[k + 1])
-        full = P_post[k] + c @ (ps[k + 1] - P_prior[k + 1]) @ c.T
+        chol = _cholesky(0.5 * (P_prior[k + 1] + P_prior[k + 1].T))
+        c = _cho_solve(chol, small_matmul(F[k], P_post[k])).T
+        xs[k] = x_post[k] + small_matvec(c, xs[k + 1] - x_prior[k + 1])
+        full = P_post[k] + small_matmul(small_matmul(c, ps[k + 1] - P_prior[k + 1]), c.T)
         ps[k] = 0.5 * (full + full.T)
     return xs, ps
 
@@ -135,7 +201,7 @@ def linear_pass(z, F, Q, H, R, x0, P0):  # noqa: N803
     loglik = 0.0
     for k in range(n_s):
         if k > 0:
-            x = F @ x_post[k - 1]
+            x = small_matvec(F, x_post[k - 1])
             predict_covariance(p_post[k - 1], F, Q, p)
         x_prior[k], p_prior[k] = x, p
         nis, logdet = update(x, p, z[k], H, R, x_post[k], p_post[k], innovation)

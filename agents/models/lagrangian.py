@@ -440,9 +440,7 @@ class LagrangianHONU:
                 losses.append(self._solve(recs, smoothed, width, sparsity, choose=False))
             if it == iterations:
                 if it or warm:
-                    self.process_noise, _ = observer.estimate_process_noise(
-                        self, recs, accel_scale
-                    )
+                    self.process_noise, _ = observer.estimate_process_noise(self, recs, accel_scale)
                 break
             again = self._model_smoothed(recs, accel_scale)
             if again is None:

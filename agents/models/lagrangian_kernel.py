@@ -23,7 +23,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from agents.estimation.kalman import predict_covariance, update
+from agents.estimation.kalman import predict_covariance, small_matmul, update
 from agents.models.mechanism_tangent import col_terms
 
 COMPLEX_STEP = 1e-30
@@ -285,11 +285,11 @@ def linearized_step(s, u, model, n, h, substeps, jac, buffers):
     r = np.eye(ns)
     term = np.eye(ns)
     for order in range(1, 5):
-        term = term @ z / order
+        term = small_matmul(term, z) / order
         r += term
     jac[:, :] = r
     for _ in range(substeps - 1):
-        jac[:, :] = jac @ r
+        jac[:, :] = small_matmul(jac, r)
     return sample_step(s, u, model, n, h, substeps, work, stages)
 
 

@@ -91,7 +91,11 @@ def test_vector_rendering_gives_one_frame_per_plant():
 @pytest.mark.parametrize("integrator, substeps", [("rk4", 1), ("euler", 3)])
 @pytest.mark.parametrize(
     "env_id",
-    ["honu_gym/TorsionalPendulum-v0", "honu_gym/PControlledPendulum-v0", "honu_gym/MotorPendulum-v0"],
+    [
+        "honu_gym/TorsionalPendulum-v0",
+        "honu_gym/PControlledPendulum-v0",
+        "honu_gym/MotorPendulum-v0",
+    ],
 )
 def test_one_pendulum_on_floats_equals_the_batch_to_the_bit(env_id, integrator, substeps):
     # one plant steps on Python floats, a batch on arrays: the same bits, swings over the top
