@@ -94,7 +94,8 @@ class LagrangianHONU:
     >>> unit = LagrangianHONU(dt, substeps=4)
     >>> _ = unit.fit(u, y)
     >>> print(unit.equation(3))  # doctest: +NORMALIZE_WHITESPACE
-    T = 1/2 (0.2 q1'^2)
+    T = 1/2 q'^T M(q) q' with
+      M11 = 0.2
     V = -2 cos(q1)
     friction: 0.5 q1'
     input: 1 u1
@@ -693,19 +694,19 @@ class LagrangianHONU:
             value = f"{abs(c):.{precision}g}"
             return f"{sign}{value}" + ("" if name == "1" else f" {name}")
 
-        p = t.inertia(th)
-        kinetic = []
-        for a, b in zip(t.pair_a, t.pair_b, strict=True):
-            c = p[a, b] * (1 if a == b else 2)
-            if abs(c) < 0.5 * 10.0**-precision * max(1.0, np.abs(p).max()):
-                continue
-            fa = "" if psi[t.feature_of[a]] == "1" else psi[t.feature_of[a]] + " "
-            fb = "" if psi[t.feature_of[b]] == "1" else psi[t.feature_of[b]] + " "
-            ja, jb = t.joint_of[a] + 1, t.joint_of[b] + 1
-            vel = f"q{ja}'^2" if (ja == jb and fa == fb) else f"q{ja}' q{jb}'"
-            factor = (fa + fb).strip()
-            kinetic.append(fmt(c, f"{factor} {vel}".strip(), not kinetic))
-        lines = [f"T = 1/2 ({' '.join(kinetic) or '0'})"]
+        names, coeffs = t.mass_harmonics(th)
+        tiny = 0.5 * 10.0**-precision * max(1.0, float(np.abs(coeffs).max()))
+        lines = ["T = 1/2 q'^T M(q) q' with"]
+        for i in range(t.n):
+            for j in range(i, t.n):
+                parts = [
+                    fmt(c, name, not k)
+                    for k, (c, name) in enumerate(
+                        (c, name) for c, name in zip(coeffs[i, j], names, strict=True)
+                        if abs(c) >= tiny
+                    )
+                ]
+                lines.append(f"  M{i + 1}{j + 1} = {' '.join(parts) or '0'}")
         pot = t.block(th, "potential")
         terms = [fmt(c, nm, i == 0) for i, (c, nm) in enumerate(zip(pot, chi, strict=True))]
         kept = [s for s, c in zip(terms, pot, strict=True) if abs(c) >= 0.5 * 10.0**-precision]

@@ -317,16 +317,43 @@ class LagrangianTerms:
             self._bases = (keep @ vt[:rank].T, keep @ vt[rank:].T)
         return self._bases
 
+    def _harmonic_waves(self) -> list[tuple[int, ...]]:
+        """The waves ``k`` over the mass joints with ``|k_j| <= r_m``, first entry > 0."""
+        r, n_j = self.mass_degree, self.mass_joints.size
+        waves = []
+        for k in itertools.product(range(-r, r + 1), repeat=n_j):
+            if next((c for c in k if c != 0), 0) > 0:
+                waves.append(k)
+        return waves
+
     def _harmonics(self, q: np.ndarray) -> np.ndarray:
         """``1, cos(k . q_m), sin(k . q_m)`` for ``|k_j| <= r_m`` over the mass joints (N, f)."""
-        joints, r = self.mass_joints, self.mass_degree
         cols = [np.ones(q.shape[0])]
-        for k in itertools.product(range(-r, r + 1), repeat=joints.size):
-            first = next((c for c in k if c != 0), 0)
-            if first > 0:
-                phase = q[:, joints] @ np.array(k, dtype=float)
-                cols += [np.cos(phase), np.sin(phase)]
+        for k in self._harmonic_waves():
+            phase = q[:, self.mass_joints] @ np.array(k, dtype=float)
+            cols += [np.cos(phase), np.sin(phase)]
         return np.column_stack(cols)
+
+    def mass_harmonics(self, theta: np.ndarray) -> tuple[list[str], np.ndarray]:
+        """Names of the mass matrix's harmonics and each entry's coefficients (n, n, f).
+
+        ``M_ij(q) = sum_f coeffs[i, j, f] h_f(q)``: the readable form of P (least squares
+        of M at random angles onto the harmonics, exact for P in the rigid subspace).
+        """
+        q = np.random.default_rng(1).uniform(-np.pi, np.pi, (8 * self.pair_a.size + 16, self.n))
+        basis = self._harmonics(q)
+        values = self.mass(theta, q).reshape(q.shape[0], -1)
+        coeffs = np.linalg.lstsq(basis, values, rcond=None)[0].T.reshape(self.n, self.n, -1)
+        names = ["1"]
+        for k in self._harmonic_waves():
+            phase = "".join(
+                ("+" if c > 0 and i > 0 else "-" if c < 0 else "")
+                + ("" if abs(c) == 1 else str(abs(c)))
+                + f"q{self.mass_joints[j] + 1}"
+                for i, (j, c) in enumerate((j, c) for j, c in enumerate(k) if c != 0)
+            )
+            names += [f"cos({phase})", f"sin({phase})"]
+        return names, coeffs
 
     # -- names ----------------------------------------------------------------------
     def feature_names(self) -> tuple[list[str], list[str]]:
