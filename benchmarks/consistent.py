@@ -30,7 +30,7 @@ from honu_gym.recording import excitation_signal
 # plant: (model options, fit options): the documented recipe per plant
 RECIPES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "pendulum": ({}, {}),
-    "p_pendulum": ({"spring": True}, {}),
+    "p_pendulum": ({"reference": True}, {}),  # the input is the P loop's reference angle
     "manipulator": ({}, {"sparsity": 0.01, "mode": "dynamic"}),
 }
 MOTOR = {"coulomb": True, "actuator_lag": "fit", "offset": True}  # the motor rig's recipe

@@ -242,9 +242,9 @@ class ExtendedKalmanFilter:
     >>> kf = ExtendedKalmanFilter(np.zeros(2), np.eye(2), 1e-4 * np.eye(2), np.eye(1) * 0.01,
     ...                           np.array([[1.0, 0.0]]))
     >>> kf.predict(F @ kf.x, F)
-    >>> kf.update(np.array([0.5]))
-    >>> bool(0 < kf.x[0] < 0.5)
-    True
+    >>> innovation = kf.update(np.array([0.5]))
+    >>> bool(0 < kf.x[0] < 0.5), innovation
+    (True, array([0.5]))
     """
 
     def __init__(self, x, P, Q, R, H) -> None:  # noqa: N803

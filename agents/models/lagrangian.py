@@ -76,6 +76,9 @@ class LagrangianHONU:
         driving a motor's current); "fit" chooses it on a grid, a float fixes it (s).
     offset : bool
         A constant offset torque ``tau0`` per joint.
+    reference : bool
+        The inputs are reference angles of proportional controllers (one per joint): the
+        torque is ``B (u - q)``, the loop's spring ``B`` itself (the P-controlled pendulum).
 
     Examples
     --------
@@ -116,6 +119,7 @@ class LagrangianHONU:
         "coulomb",
         "actuator_lag",
         "offset",
+        "reference",
     )
 
     def __init__(
@@ -130,8 +134,10 @@ class LagrangianHONU:
         coulomb: bool | float = False,
         actuator_lag: str | float | None = None,
         offset: bool = False,
+        reference: bool = False,
     ) -> None:
         self.dt = check_positive("dt", dt)
+        self.reference = bool(reference)
         if isinstance(mass_joints, str):
             check_choice("mass_joints", mass_joints, ("serial", "all"))
             self.mass_joints = mass_joints
@@ -214,6 +220,7 @@ class LagrangianHONU:
             spring=self.spring,
             coulomb=self.coulomb is not False,
             offset=self.offset,
+            reference=self.reference,
         )
 
     def _use_terms(self, terms: LagrangianTerms) -> None:
@@ -288,6 +295,7 @@ class LagrangianHONU:
                 [
                     (self.coulomb_scale if scale is None else scale) or 1.0,
                     (self.lag if lag is None else lag) or 0.0,
+                    1.0 if self.reference else 0.0,
                 ]
             ),
         )
@@ -702,7 +710,8 @@ class LagrangianHONU:
                 parts = [
                     fmt(c, name, not k)
                     for k, (c, name) in enumerate(
-                        (c, name) for c, name in zip(coeffs[i, j], names, strict=True)
+                        (c, name)
+                        for c, name in zip(coeffs[i, j], names, strict=True)
                         if abs(c) >= tiny
                     )
                 ]
@@ -718,8 +727,11 @@ class LagrangianHONU:
             friction.append(f"{f:.{precision}g} tanh(q{j + 1}'/{self.coulomb_scale:.3g})")
         lines.append("friction: " + " + ".join(friction))
         gain = t.block(th, "gain")
+        drive = "(u{k} - q{k})" if self.reference else "u{k}"
         inputs = [
-            f"{gain[i, k]:.{precision}g} u{k + 1}" + ("" if t.n == 1 else f" -> q{i + 1}")
+            f"{gain[i, k]:.{precision}g} "
+            + drive.format(k=k + 1)
+            + ("" if t.n == 1 else f" -> q{i + 1}")
             for i in range(t.n)
             for k in range(t.m)
             if abs(gain[i, k]) >= 0.5 * 10.0**-precision
@@ -757,7 +769,7 @@ class LagrangianHONU:
         """Load a unit saved by :meth:`save`; a damaged file raises ``ValueError``."""
         meta, arrays = load_archive(path, of_class=cls.__name__)
         try:
-            unit = cls(**{k: meta[k] for k in cls._SETTINGS})
+            unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
             unit._use_terms(unit._terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
             unit.fixed = int(meta["fixed"])
             unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]

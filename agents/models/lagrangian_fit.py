@@ -92,6 +92,8 @@ def weak_rows(
     if terms.coulomb:
         out[:, :, terms.slices["coulomb"]] = weigh(phi, np.tanh(v / scale))[:, :, None] * eye
     held = integrate(interval, torque[:-1], starts)  # u[k] held over [t_k, t_k+1]
+    if terms.reference:  # the P loop's torque B (u - q): its angle part exact in the angles
+        held = held - weigh(phi, q_raw)
     gain = -held[:, None, None, :] * eye[None, :, :, None]
     out[:, :, terms.slices["gain"]] = gain.reshape(starts.size, n, n * terms.m)
     if terms.offset:

@@ -119,7 +119,10 @@ def accelerations(q, v, x, model, a, work):
         if coulomb.size:
             r[i] += coulomb[i] * np.tanh(v[i] / opts[0])
         for k in range(gain.shape[1]):
-            r[i] -= gain[i, k] * x[k]
+            if opts[2] > 0:  # reference inputs: the torque B (u - q) of a P loop
+                r[i] -= gain[i, k] * (x[k] - q[k])
+            else:
+                r[i] -= gain[i, k] * x[k]
         if offset.size:
             r[i] -= offset[i]
     for i in range(n):
@@ -422,7 +425,7 @@ def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
         if coulomb.size:
             rest[i, offsets[4] + i] = np.tanh(v[i] / opts[0])
         for k in range(m):
-            rest[i, offsets[5] + i * m + k] = -x[k]
+            rest[i, offsets[5] + i * m + k] = -(x[k] - q[k]) if opts[2] > 0 else -x[k]
         if offset.size:
             rest[i, offsets[6] + i] = -1.0
 

@@ -94,6 +94,10 @@ class LagrangianTerms:
         Degree r_g of ``chi`` (2 covers ``cos(q1 + q2)``); 0: no potential.
     spring, coulomb, offset : bool
         Include the springs ``k``, the Coulomb friction ``f`` and the offset ``tau0``.
+    reference : bool
+        The inputs are reference angles of proportional controllers, one per joint: the
+        torques are ``B (u - q)`` (a P loop closed on the angle; its spring is ``B``
+        itself, not a second parameter that noise could split from gravity).
 
     Examples
     --------
@@ -114,6 +118,7 @@ class LagrangianTerms:
         spring: bool = False,
         coulomb: bool = False,
         offset: bool = False,
+        reference: bool = False,
     ) -> None:
         self.n, self.m = int(n_joints), int(n_inputs)
         self.mass_joints = np.array(sorted(set(int(j) for j in mass_joints)), dtype=np.int64)
@@ -124,6 +129,11 @@ class LagrangianTerms:
         self.mass_degree = int(mass_degree) if self.mass_joints.size else 0
         self.gravity_degree = int(gravity_degree)
         self.spring, self.coulomb, self.offset = bool(spring), bool(coulomb), bool(offset)
+        self.reference = bool(reference)
+        if self.reference and self.m != self.n:
+            raise ValueError(
+                f"reference inputs are one angle per joint: {self.n} joints, {self.m} inputs"
+            )
         self.mass_rows = rows_of(1 + 2 * self.mass_joints.size, self.mass_degree)
         self.l = self.mass_rows.shape[1]
         self.k = self.n * self.l
@@ -245,7 +255,8 @@ class LagrangianTerms:
         out[:, :, self.slices["viscous"]] = v[:, :, None] * eye
         if self.coulomb:
             out[:, :, self.slices["coulomb"]] = np.tanh(v / scale)[:, :, None] * eye
-        gain = -x[:, None, None, :] * eye[None, :, :, None]  # (N, n, n, m): row i, column (i, k)
+        drive = x - q if self.reference else x  # B (u - q) or B x
+        gain = -drive[:, None, None, :] * eye[None, :, :, None]  # (N, n, n, m): row i, col (i, k)
         out[:, :, self.slices["gain"]] = gain.reshape(n_s, n, n * self.m)
         if self.offset:
             out[:, :, self.slices["offset"]] = -eye
@@ -282,6 +293,8 @@ class LagrangianTerms:
         potential = self.potential_features(q) @ theta[self.slices["potential"]]
         if self.spring:
             potential = potential + 0.5 * (q**2) @ theta[self.slices["spring"]]
+        if self.reference:  # the controllers' springs 1/2 q^T B q
+            potential = potential + 0.5 * np.einsum("ni,ij,nj->n", q, self.block(theta, "gain"), q)
         return kinetic + potential
 
     def inertia_bases(self) -> tuple[np.ndarray, np.ndarray]:

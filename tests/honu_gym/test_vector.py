@@ -100,6 +100,8 @@ def test_vector_rendering_gives_one_frame_per_plant():
 def test_one_pendulum_on_floats_equals_the_batch_to_the_bit(env_id, integrator, substeps):
     # one plant steps on Python floats, a batch on arrays: the same bits, swings over the top
     kwargs = {"integrator": integrator, "substeps": substeps, "initial_spread": 3.0}
+    if "Motor" in env_id:  # its 2 ms electrical lag needs steps of a few ms to stay stable
+        kwargs["substeps"] = 10 * substeps
     vec = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
     singles = [gymnasium.make(env_id, **kwargs) for _ in range(3)]
     vec.reset(seed=3)

@@ -217,3 +217,58 @@ def test_bad_settings_and_files_raise(tmp_path):
     )
     with pytest.raises(ValueError, match="damaged unit file.*friction is negative"):
         LagrangianHONU.load(tmp_path / "bad.honu")
+
+
+def test_reference_inputs_are_a_p_loop_whose_spring_is_its_gain():
+    """The P-controlled pendulum (kp 2): J/kp, m g l/kp and fd/kp, with no spring to split."""
+    rec = honu_gym.record("honu_gym/PControlledPendulum-v0", "steps", 3000, seed=0, amplitude=0.3)
+    unit = LagrangianHONU(0.05, reference=True, substeps=4)
+    unit.fit(rec.u, rec.y)
+    t, p = unit.terms, honu_gym.PendulumParams()
+    assert t.block(unit.theta, "spring").size == 0
+    assert t.block(unit.theta, "inertia")[0] == pytest.approx(p.J / 2.0, rel=1e-3)
+    assert t.block(unit.theta, "potential")[0] == pytest.approx(-p.mgl / 2.0, rel=1e-3)
+    assert t.block(unit.theta, "viscous")[0] == pytest.approx(p.fd / 2.0, rel=1e-3)
+    assert "1 (u1 - q1)" in unit.equation()
+    with pytest.raises(ValueError, match="one angle per joint: 2 joints, 1 inputs"):
+        LagrangianTerms(2, 1, reference=True)
+
+
+def test_the_observer_is_the_kalman_filter_on_a_mass_spring_damper():
+    """A linear model (constant mass, spring, damper): the EKF is the textbook Kalman filter."""
+    unit = LagrangianHONU(0.05, gravity_degree=0, spring=True, substeps=4)
+    unit._use_terms(unit._terms_for(1, 1))
+    unit.fixed = unit.terms.slices["gain"].start
+    theta = np.zeros(unit.terms.n_parameters)
+    t = unit.terms
+    theta[t.slices["inertia"]], theta[t.slices["spring"]] = 0.5, 4.0
+    theta[t.slices["viscous"]], theta[t.slices["gain"]] = 0.3, 1.0
+    unit.set_theta(theta)
+    unit.noise_std, unit.process_noise = np.array([0.01]), np.array([0.5])
+    unit.angle_scale, unit.velocity_scale = np.array([1.0]), np.array([2.0])
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-1, 1, (300, 1))
+    z = np.cumsum(rng.normal(size=(300, 1)), axis=0) * 0.01
+    x_post = observer.filter_record(unit, u, z)[0]
+    # the discrete model measured from the step itself: x+ = F x + G u (it is linear)
+    buffers = kernel.stepper(1, 2, unit.kernel_model())
+
+    def step(s, v):
+        return kernel.step(
+            np.array(s, float), np.array([v]), unit.kernel_model(), 1, 0.0125, 4, buffers
+        )
+
+    g = step([0.0, 0.0], 1.0)
+    f = np.column_stack([step([1.0, 0.0], 0.0), step([0.0, 1.0], 0.0)])
+    q, h = observer.process_covariance(unit), np.array([[1.0, 0.0]])
+    r = np.array([[1e-4]])
+    x, p = observer.initial(unit, z[0], u[0])
+    xs = []
+    for k in range(300):
+        if k:
+            x, p = f @ xs[-1] + g * u[k - 1, 0], f @ p @ f.T + q
+        gain = p @ h.T / (h @ p @ h.T + r)
+        x = x + (gain @ (z[k] - h @ x)).ravel()
+        p = (np.eye(2) - gain @ h) @ p
+        xs.append(x)
+    np.testing.assert_allclose(x_post, np.array(xs), rtol=1e-8, atol=1e-10)
