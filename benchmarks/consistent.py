@@ -332,3 +332,82 @@ def costs(n_samples: int = 2000, repeats: int = 5) -> dict[str, Any]:
         for name in wrapped:
             out[f"{plant}_identifier_{name}_over_plant_step"] = timings[name] / 500 / plant_step
     return out
+
+
+def pd_controlled_arm(
+    seed: int, n_samples: int, noise: float = 0.01, kp=(30.0, 15.0), kd=(3.0, 1.5)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The arm (both joints driven) under a PD position controller with smooth references.
+
+    References: multisines to 0.5 Hz of +-2.4 rad (RMS 0.8 rad) per joint; the controller
+    ``tau = kp (r - q_m) - kd (q_m - q_m,prev) / dt`` (clipped to +-10 N m) sees the angles
+    ``q_m`` with noise of ``noise`` times their spread, as a position-controlled robot's
+    torques are its controller's. Returns the torques, the measured and the true angles,
+    and dt.
+    """
+    env = gymnasium.make("honu_gym/PlanarManipulator-v0", max_episode_steps=None)
+    dt = float(env.unwrapped.plant.dt)
+    span = np.array([2.4, 2.4])
+    ref = excitation_signal("multisine", n_samples, -span, span, dt, seed, 0.5)
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed + 99)
+    sigma = noise * 0.8  # about 1 % of the angles' spread (the references' RMS)
+    measured, truth, torques = [obs + sigma * rng.normal(size=2)], [info["state"][:2]], []
+    previous = measured[0]
+    for k in range(n_samples - 1):
+        velocity = (measured[-1] - previous) / dt
+        tau = np.clip(np.array(kp) * (ref[k] - measured[-1]) - np.array(kd) * velocity, -10, 10)
+        obs, _, _, _, info = env.step(tau)
+        torques.append(tau)
+        previous = measured[-1]
+        measured.append(obs + sigma * rng.normal(size=2))
+        truth.append(info["state"][:2])
+    torques.append(torques[-1])
+    return np.array(torques), np.array(measured), np.array(truth), dt
+
+
+def closed_loop_arm(
+    seeds: tuple[int, ...] = (0, 1), noise: float = 0.01, n_train: int = 4000, n_test: int = 2000
+) -> dict[str, Any]:
+    """Torque -> angle models of the PD-controlled arm: the free runs' per-joint RMSE (deg).
+
+    The consistent mechanism (sparse weak form, static and refined) against a subspace
+    model (:mod:`benchmarks.subspace`: the stable order that runs best on the last
+    quarter of the training record, refitted on all of it while that stays stable), each
+    run from 20 measured samples of another reference trajectory.
+    """
+    from benchmarks import subspace
+
+    head, runs = 20, []
+    for seed in seeds:
+        u, y, _, dt = pd_controlled_arm(seed, n_train, noise)
+        u_test, y_test, q_test, _ = pd_controlled_arm(seed + 50, n_test, noise)
+        order, peer = subspace.best_model(u, y)
+        linear = subspace.simulate(peer, u_test, y_test[:head])
+        row = {
+            "seed": seed,
+            "subspace_order": order,
+            "subspace_deg": np.degrees(_joint_rms(linear, q_test, head)).tolist(),
+        }
+        for name, options in (("static", {}), ("dynamic", {"mode": "dynamic"})):
+            model = LagrangianHONU(dt)
+            result = model.fit(u, y, sparsity=0.01, **options)
+            run = model.simulate(u_test, y_test[:head])
+            row[f"lagrangian_{name}_deg"] = np.degrees(_joint_rms(run, q_test, head)).tolist()
+            row[f"lagrangian_{name}_status"] = result.status
+        runs.append(row)
+    ratio = [np.mean(r["lagrangian_dynamic_deg"]) / np.mean(r["subspace_deg"]) for r in runs]
+    return {
+        "worst_lagrangian_dynamic_deg": float(max(max(r["lagrangian_dynamic_deg"]) for r in runs)),
+        "worst_lagrangian_static_deg": float(max(max(r["lagrangian_static_deg"]) for r in runs)),
+        "best_subspace_deg": float(min(np.mean(r["subspace_deg"]) for r in runs)),
+        "worst_ratio_to_subspace": float(max(ratio)),
+        "diverged": int(
+            sum(not np.all(np.isfinite(r[k])) for r in runs for k in r if k.endswith("_deg"))
+        ),
+        "runs": runs,
+    }
+
+
+def _joint_rms(run: np.ndarray, truth: np.ndarray, start: int) -> np.ndarray:
+    return np.sqrt(np.mean((run[start:] - truth[start:]) ** 2, axis=0))

@@ -209,6 +209,14 @@ def consistent(size: str = "full", figures: str | None = None) -> list[Task]:
     tasks.append(
         Task(
             "consistent",
+            "LagrangianHONU against a subspace model on the PD-controlled arm",
+            "benchmarks.consistent:closed_loop_arm",
+            {} if full else {"seeds": (0,), "n_train": 1500, "n_test": 500},
+        )
+    )
+    tasks.append(
+        Task(
+            "consistent",
             "LagrangianHONU costs against the plants' steps",
             "benchmarks.consistent:costs",
             {} if full else {"n_samples": 300, "repeats": 1},
