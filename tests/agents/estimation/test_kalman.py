@@ -58,6 +58,7 @@ def test_filter_matches_filterpy():
     ours = ExtendedKalmanFilter(np.zeros(2), np.eye(2), Q, R, H)
     ref = filterpy.KalmanFilter(dim_x=2, dim_z=1)
     ref.x, ref.P, ref.F, ref.H, ref.Q, ref.R = np.zeros((2, 1)), np.eye(2), F, H, Q, R
+    xs, ps = [], []
     for k in range(200):
         ours.predict(F @ ours.x, F)
         ours.update(z[k])
@@ -65,6 +66,12 @@ def test_filter_matches_filterpy():
         ref.update(z[k])
         np.testing.assert_allclose(ours.x, ref.x[:, 0], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(ours.P, ref.P, rtol=1e-9, atol=1e-12)
+        xs.append(ref.x[:, 0].copy())
+        ps.append(ref.P.copy())
+    # the smoother against filterpy's rts_smoother (x0 is the first prediction's)
+    smoothed_ref = ref.rts_smoother(np.array(xs)[:, :, None], np.array(ps))[0][:, :, 0]
+    ours_smoothed, _, _ = linear_pass(z, F, Q, H, R, F @ np.zeros(2), F @ np.eye(2) @ F.T + Q)
+    np.testing.assert_allclose(ours_smoothed, smoothed_ref, rtol=1e-8, atol=1e-10)
 
 
 def test_normalized_innovations_lie_within_chi_square_bounds():
