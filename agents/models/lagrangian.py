@@ -19,7 +19,6 @@ estimates, on any input.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -28,13 +27,12 @@ from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
-from agents.estimation.kalman import kinematic_smoother, noise_floor
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_kernel as kernel
 from agents.models import lagrangian_observer as observer
-from agents.models.lagrangian_refine import refine
 from agents.models.lagrangian_terms import BLOCKS, LagrangianTerms
+from agents.models.lagrangian_training import train
 from agents.units.regressors import as_head, as_recordings, is_recording_list
 
 WIDTHS = (41, 81, 161)  # the test functions' widths a fit chooses among (samples)
@@ -202,7 +200,8 @@ class LagrangianHONU:
         self._require()
         return self.terms.n_parameters - 1
 
-    def _terms_for(self, n: int, m: int) -> LagrangianTerms:
+    def terms_for(self, n: int, m: int) -> LagrangianTerms:
+        """The terms of this unit's settings for ``n`` joints and ``m`` inputs."""
         joints = (
             range(1, n)
             if self.mass_joints == "serial"
@@ -223,7 +222,7 @@ class LagrangianHONU:
             reference=self.reference,
         )
 
-    def _use_terms(self, terms: LagrangianTerms) -> None:
+    def use_terms(self, terms: LagrangianTerms) -> None:
         """Take new terms: every table derived from the old ones is dropped."""
         self.terms = terms
         self._model_cache = self._constants = self._layout = None
@@ -418,163 +417,9 @@ class LagrangianHONU:
         widths = WIDTHS if width is None else (check_int("width", width, 5),)
         if not (isinstance(sparsity, (int, float)) and 0 <= sparsity < np.inf):
             raise ValueError(f"sparsity must be a number >= 0, got {sparsity!r}")
-        start = time.perf_counter()
         recs = self._recordings(u, y)
-        shortest = min(yi.shape[0] for _, yi in recs)
-        if shortest < widths[0] + 2:
-            raise ValueError(f"a recording needs at least {widths[0] + 2} samples, got {shortest}")
-        widths = [w for w in widths if w == widths[0] or 3 * w <= shortest]
-        n = recs[0][1].shape[1] // (2 if self.outputs == "state" else 1)
-        m = recs[0][0].shape[1]
-        warm = init == "current" and self.theta is not None
-        if not warm:
-            self._use_terms(self._terms_for(n, m))
-        self.noise_std = np.max([noise_floor(yi) for _, yi in recs], axis=0)
-        smoothed = [self._kinematic(yi) for _, yi in recs]
-        angles = np.vstack([s[0] for s in smoothed])
-        velocities = np.vstack([s[1] for s in smoothed])
-        self.angle_scale = np.std(angles, axis=0) + np.ptp(angles, axis=0)
-        self.velocity_scale = 2.0 * np.std(velocities, axis=0) + 1e-9
-        accel_scale = np.sqrt(np.mean(np.vstack([s[2] for s in smoothed]) ** 2, axis=0)) + 1e-9
-        losses = []
-        if warm:
-            smoothed = self._model_smoothed(recs, accel_scale) or smoothed
-        if warm:
-            width = widths[0]
-        else:
-            width, loss = self._choose_width(recs, smoothed, widths, sparsity, accel_scale)
-            losses.append(loss)
-        for it in range(iterations + 1):
-            if it or warm:  # the smoother keeps the last noise estimate until the end
-                losses.append(self._solve(recs, smoothed, width, sparsity, choose=False))
-            if it == iterations:
-                if it or warm:
-                    self.process_noise, _ = observer.estimate_process_noise(self, recs, accel_scale)
-                break
-            again = self._model_smoothed(recs, accel_scale)
-            if again is None:
-                break
-            smoothed = again
-        learners = [
-            f"weak-form least squares (test functions of {width} samples), "
-            f"{len(losses)} smoother passes"
-        ]
-        if mode == "dynamic":
-            lm = LevenbergMarquardt(max_epochs=20, tol=1e-6) if learner is None else learner
-            refined = refine(self, recs, horizon, lm)
-            losses += refined.loss
-            learners += refined.learners
-            self.process_noise, _ = observer.estimate_process_noise(self, recs, accel_scale)
-        status, message = self._diagnose(recs)
-        self.result = FitResult(
-            theta=self.theta.copy(),
-            loss=losses,
-            thetas=[self.theta.copy()],
-            status=status,
-            message=message,
-            n_epochs=len(losses),
-            seconds=time.perf_counter() - start,
-            learners=learners,
-            mode=mode,
-        )
+        self.result = train(self, recs, mode, init, widths, iterations, sparsity, horizon, learner)
         return self.result
-
-    def _choose_width(self, recs, smoothed, widths, sparsity, accel_scale) -> tuple[int, float]:
-        """The test functions' width whose first fit the innovations' likelihood prefers.
-
-        Each width is one least-squares solve on the model-free smoothed states and a
-        search of the process noise; the model that predicts the records best (largest
-        likelihood of its filter's innovations) keeps its parameters.
-        """
-        best = None
-        for width in widths:
-            loss = self._solve(recs, smoothed, width, sparsity, choose=True)
-            sigma, ll = observer.estimate_process_noise(self, recs, accel_scale)
-            if best is None or ll > best[0]:
-                kept = (self.theta, self.fixed, self.coulomb_scale, self.lag)
-                best = (ll, width, loss, sigma, kept)
-        _, width, loss, self.process_noise, kept = best
-        self.theta, self.fixed, self.coulomb_scale, self.lag = kept
-        self._model_cache = self._steps = None
-        return width, loss
-
-    def _kinematic(self, yi: np.ndarray):
-        """Model-free smoothed angles, velocities, accelerations of one record."""
-        q_meas = yi[:, : yi.shape[1] // 2] if self.outputs == "state" else yi
-        q, v, a = kinematic_smoother(q_meas, self.dt)
-        if self.outputs == "state":  # the velocity is measured: smooth it as a signal
-            v, a, _ = kinematic_smoother(yi[:, q_meas.shape[1] :], self.dt)
-        return q, v, a
-
-    def _model_smoothed(self, recs, accel_scale):
-        """The model's RTS-smoothed angles and velocities per record (None if a pass fails)."""
-        out = []
-        for ui, yi in recs:
-            xs = observer.smooth_record(self, ui, yi)
-            if xs is None:
-                return None
-            n = self.n_joints
-            out.append((xs[:, :n], xs[:, n : 2 * n], None))
-        return out
-
-    def _solve(self, recs, smoothed, width, sparsity, choose: bool) -> float:
-        """One bounded least-squares solve of the weak form (lag and Coulomb grids first)."""
-        terms = self.terms
-        v_rms = float(np.sqrt(np.mean(np.vstack([s[1] for s in smoothed]) ** 2)))
-        scales = [self.coulomb_scale]
-        if self.coulomb is True and choose:
-            scales = list(
-                v_rms * np.array([0.003, 0.006, 0.01, 0.02, 0.03, 0.06, 0.1, 0.3]) + 1e-12
-            )
-        lags = [self.lag]
-        if self.actuator_lag == "fit" and choose:
-            lags = list(self.dt * 2.0 ** np.arange(-4.0, 4.5))
-        best = None
-        for scale in scales:
-            for lag in lags:
-                rows = np.vstack(
-                    [
-                        fitting.weak_rows(
-                            terms,
-                            yi[:, : terms.n],
-                            sq,
-                            sv,
-                            fitting.period_means(ui, lag, self.dt)[0],
-                            self.dt,
-                            width,
-                            scale or 1.0,
-                        )
-                        for (ui, yi), (sq, sv, _) in zip(recs, smoothed, strict=True)
-                    ]
-                )
-                if choose:
-                    fixed, sign = fitting.fixed_gain(terms, rows)
-                else:
-                    fixed, sign = self.fixed, float(np.sign(self.theta[self.fixed]))
-                theta, loss = fitting.solve(terms, rows, fixed, sign, sparsity)
-                if best is None or loss < best[0]:
-                    best = (loss, theta, fixed, scale, lag)
-        loss, theta, self.fixed, self.coulomb_scale, self.lag = best
-        self.set_theta(theta)
-        return loss
-
-    def _diagnose(self, recs) -> tuple[str, str]:
-        """``"diverged"`` with the record and sample if a free run leaves 1000x its range."""
-        for i, (ui, yi) in enumerate(recs):
-            run = self.simulate(ui, yi[: self.max_lag + 4])
-            bad = ~np.all(np.isfinite(run), axis=1)
-            if bad.any():
-                k = int(np.argmax(bad))
-                return "diverged", (
-                    f"the free run diverges on training record {i} at sample {k}: the "
-                    "weights are consistent, so this is an input the model amplifies"
-                    " (try a longer record, or coulomb/actuator_lag options)"
-                )
-        return "converged", (
-            f"weak form, {self.terms.n_parameters - 1} parameters; process noise "
-            + ", ".join(f"{s:.3g}" for s in self.process_noise)
-            + f"; measurement noise {', '.join(f'{s:.3g}' for s in self.noise_std)}"
-        )
 
     # -- prediction ------------------------------------------------------------------
     def _pairs(self, u: Any, y: Any):
@@ -692,55 +537,9 @@ class LagrangianHONU:
 
     # -- printing and files ------------------------------------------------------------
     def equation(self, precision: int = 4) -> str:
-        """The fitted energies, friction and input, one line each."""
+        """The fitted mass matrix, potential, friction and input, a line each."""
         self._require()
-        t, th = self.terms, self.theta
-        psi, chi = t.feature_names()
-
-        def fmt(c: float, name: str, first: bool) -> str:
-            sign = "-" if c < 0 else ("" if first else "+")
-            value = f"{abs(c):.{precision}g}"
-            return f"{sign}{value}" + ("" if name == "1" else f" {name}")
-
-        names, coeffs = t.mass_harmonics(th)
-        tiny = 0.5 * 10.0**-precision * max(1.0, float(np.abs(coeffs).max()))
-        lines = ["T = 1/2 q'^T M(q) q' with"]
-        for i in range(t.n):
-            for j in range(i, t.n):
-                parts = [
-                    fmt(c, name, not k)
-                    for k, (c, name) in enumerate(
-                        (c, name)
-                        for c, name in zip(coeffs[i, j], names, strict=True)
-                        if abs(c) >= tiny
-                    )
-                ]
-                lines.append(f"  M{i + 1}{j + 1} = {' '.join(parts) or '0'}")
-        pot = t.block(th, "potential")
-        terms = [fmt(c, nm, i == 0) for i, (c, nm) in enumerate(zip(pot, chi, strict=True))]
-        kept = [s for s, c in zip(terms, pot, strict=True) if abs(c) >= 0.5 * 10.0**-precision]
-        springs = t.block(th, "spring")
-        kept += [f"+{k:.{precision}g}/2 q{j + 1}^2" for j, k in enumerate(springs) if k > 0]
-        lines.append("V = " + (" ".join(kept).lstrip("+") or "0"))
-        friction = [f"{d:.{precision}g} q{j + 1}'" for j, d in enumerate(t.block(th, "viscous"))]
-        for j, f in enumerate(t.block(th, "coulomb")):
-            friction.append(f"{f:.{precision}g} tanh(q{j + 1}'/{self.coulomb_scale:.3g})")
-        lines.append("friction: " + " + ".join(friction))
-        gain = t.block(th, "gain")
-        drive = "(u{k} - q{k})" if self.reference else "u{k}"
-        inputs = [
-            f"{gain[i, k]:.{precision}g} "
-            + drive.format(k=k + 1)
-            + ("" if t.n == 1 else f" -> q{i + 1}")
-            for i in range(t.n)
-            for k in range(t.m)
-            if abs(gain[i, k]) >= 0.5 * 10.0**-precision
-        ]
-        lag = f" (lag {self.lag:.3g} s)" if self.lag else ""
-        offset = t.block(th, "offset")
-        extra = [f"offset {o:+.{precision}g} -> q{j + 1}" for j, o in enumerate(offset)]
-        lines.append("input: " + " + ".join(inputs + extra) + lag)
-        return "\n".join(lines)
+        return self.terms.describe(self.theta, precision, self.coulomb_scale, self.lag)
 
     def save(self, path: Any):
         """Save to one file (JSON settings, npz arrays, no pickle); return its Path."""
@@ -770,7 +569,7 @@ class LagrangianHONU:
         meta, arrays = load_archive(path, of_class=cls.__name__)
         try:
             unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
-            unit._use_terms(unit._terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
+            unit.use_terms(unit.terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
             unit.fixed = int(meta["fixed"])
             unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]
             theta = np.asarray(arrays["theta"], dtype=float)

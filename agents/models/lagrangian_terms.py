@@ -368,6 +368,61 @@ class LagrangianTerms:
             names += [f"cos({phase})", f"sin({phase})"]
         return names, coeffs
 
+    def describe(
+        self, theta: np.ndarray, precision: int = 4, scale: float | None = None, lag=None
+    ) -> str:
+        """The model of ``theta`` as text: M entry by entry, V, friction, input.
+
+        ``scale``: the Coulomb velocity scale, ``lag``: the actuator's time constant.
+        """
+        t, th = self, theta
+        _, chi = t.feature_names()
+
+        def fmt(c: float, name: str, first: bool) -> str:
+            sign = "-" if c < 0 else ("" if first else "+")
+            value = f"{abs(c):.{precision}g}"
+            return f"{sign}{value}" + ("" if name == "1" else f" {name}")
+
+        names, coeffs = t.mass_harmonics(th)
+        tiny = 0.5 * 10.0**-precision * max(1.0, float(np.abs(coeffs).max()))
+        lines = ["T = 1/2 q'^T M(q) q' with"]
+        for i in range(t.n):
+            for j in range(i, t.n):
+                parts = [
+                    fmt(c, name, not k)
+                    for k, (c, name) in enumerate(
+                        (c, name)
+                        for c, name in zip(coeffs[i, j], names, strict=True)
+                        if abs(c) >= tiny
+                    )
+                ]
+                lines.append(f"  M{i + 1}{j + 1} = {' '.join(parts) or '0'}")
+        pot = t.block(th, "potential")
+        terms = [fmt(c, nm, i == 0) for i, (c, nm) in enumerate(zip(pot, chi, strict=True))]
+        kept = [s for s, c in zip(terms, pot, strict=True) if abs(c) >= 0.5 * 10.0**-precision]
+        springs = t.block(th, "spring")
+        kept += [f"+{k:.{precision}g}/2 q{j + 1}^2" for j, k in enumerate(springs) if k > 0]
+        lines.append("V = " + (" ".join(kept).lstrip("+") or "0"))
+        friction = [f"{d:.{precision}g} q{j + 1}'" for j, d in enumerate(t.block(th, "viscous"))]
+        for j, f in enumerate(t.block(th, "coulomb")):
+            friction.append(f"{f:.{precision}g} tanh(q{j + 1}'/{scale:.3g})")
+        lines.append("friction: " + " + ".join(friction))
+        gain = t.block(th, "gain")
+        drive = "(u{k} - q{k})" if self.reference else "u{k}"
+        inputs = [
+            f"{gain[i, k]:.{precision}g} "
+            + drive.format(k=k + 1)
+            + ("" if t.n == 1 else f" -> q{i + 1}")
+            for i in range(t.n)
+            for k in range(t.m)
+            if abs(gain[i, k]) >= 0.5 * 10.0**-precision
+        ]
+        lag = f" (lag {lag:.3g} s)" if lag else ""
+        offset = t.block(th, "offset")
+        extra = [f"offset {o:+.{precision}g} -> q{j + 1}" for j, o in enumerate(offset)]
+        lines.append("input: " + " + ".join(inputs + extra) + lag)
+        return "\n".join(lines)
+
     # -- names ----------------------------------------------------------------------
     def feature_names(self) -> tuple[list[str], list[str]]:
         """Names of ``psi``'s and ``chi``'s terms."""

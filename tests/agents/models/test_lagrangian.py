@@ -15,7 +15,7 @@ from honu_gym.manipulator import manipulator_dynamics
 def arm_unit(**options):
     """A 2-joint unit with its terms built for one input (no fit)."""
     unit = LagrangianHONU(0.01, **options)
-    unit._use_terms(unit._terms_for(2, 1))
+    unit.use_terms(unit.terms_for(2, 1))
     unit.fixed = unit.terms.slices["gain"].start
     unit.noise_std, unit.process_noise = np.full(2, 1e-3), np.full(2, 1e-2)
     unit.angle_scale, unit.velocity_scale = np.ones(2), np.ones(2)
@@ -237,7 +237,7 @@ def test_reference_inputs_are_a_p_loop_whose_spring_is_its_gain():
 def test_the_observer_is_the_kalman_filter_on_a_mass_spring_damper():
     """A linear model (constant mass, spring, damper): the EKF is the textbook Kalman filter."""
     unit = LagrangianHONU(0.05, gravity_degree=0, spring=True, substeps=4)
-    unit._use_terms(unit._terms_for(1, 1))
+    unit.use_terms(unit.terms_for(1, 1))
     unit.fixed = unit.terms.slices["gain"].start
     theta = np.zeros(unit.terms.n_parameters)
     t = unit.terms
