@@ -66,6 +66,17 @@ def potential_waves(n: int, degree: int) -> np.ndarray:
     return np.array(out, dtype=np.int64).reshape(-1, n)
 
 
+def phase_name(wave, joints) -> str:
+    """``k . q`` written out: ``q1+q2``, ``2q1``, ``q1-q2`` (``joints``: each entry's joint)."""
+    used = [(j, c) for j, c in zip(joints, wave, strict=True) if c != 0]
+    return "".join(
+        ("+" if c > 0 and i > 0 else "-" if c < 0 else "")
+        + ("" if abs(c) == 1 else str(abs(c)))
+        + f"q{j + 1}"
+        for i, (j, c) in enumerate(used)
+    )
+
+
 def trig_base(q: np.ndarray, joints: np.ndarray):
     """``[1, sin q_j, cos q_j]`` over ``joints`` (N, 1 + 2J) and its derivative in q (N, ., n)."""
     n_s, n = q.shape
@@ -359,12 +370,7 @@ class LagrangianTerms:
         coeffs = np.linalg.lstsq(basis, values, rcond=None)[0].T.reshape(self.n, self.n, -1)
         names = ["1"]
         for k in self._harmonic_waves():
-            phase = "".join(
-                ("+" if c > 0 and i > 0 else "-" if c < 0 else "")
-                + ("" if abs(c) == 1 else str(abs(c)))
-                + f"q{self.mass_joints[j] + 1}"
-                for i, (j, c) in enumerate((j, c) for j, c in enumerate(k) if c != 0)
-            )
+            phase = phase_name(k, self.mass_joints)
             names += [f"cos({phase})", f"sin({phase})"]
         return names, coeffs
 
@@ -439,11 +445,6 @@ class LagrangianTerms:
             psi = term_names(self.mass_degree, base(self.mass_joints))
         chi = []
         for k in self.waves:
-            phase = "".join(
-                ("+" if c > 0 and i > 0 else "-" if c < 0 else "")
-                + ("" if abs(c) == 1 else str(abs(c)))
-                + f"q{j + 1}"
-                for i, (j, c) in enumerate((j, c) for j, c in enumerate(k) if c != 0)
-            )
+            phase = phase_name(k, range(self.n))
             chi += [f"cos({phase})", f"sin({phase})"]
         return psi, chi
