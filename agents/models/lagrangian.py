@@ -328,20 +328,14 @@ class LagrangianHONU:
             fastest = max(fastest, float(friction.max()) / scale / max(smallest, 1e-300))
         return max(self.substeps, int(np.ceil(5.0 * self.dt * fastest)))
 
-    @property
-    def process_matrix(self) -> np.ndarray:
-        """The filter's ``Q``."""
-        return observer.process_covariance(self)
-
-    @property
-    def noise_matrix(self) -> np.ndarray:
-        """The filter's ``R``."""
-        return observer.noise_matrix(self)
-
-    @property
-    def measurement_matrix(self) -> np.ndarray:
-        """The filter's ``H``."""
-        return observer.measurement(self)
+    def filter_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The observer's ``Q`` (process), ``R`` (measurement) and ``H`` (measured part)."""
+        self._require()
+        return (
+            observer.process_covariance(self),
+            observer.noise_matrix(self),
+            observer.measurement(self),
+        )
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``M(q)`` (N, n, n) at angles ``q`` (N, n)."""

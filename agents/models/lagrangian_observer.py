@@ -209,12 +209,11 @@ class ObserverState:
 
     def __init__(self, x: np.ndarray, P: np.ndarray, unit: LagrangianHONU) -> None:  # noqa: N803
         self.x, self.P = x, P
-        self.Q, self.R, self.H = process_covariance(unit), noise_matrix(unit), measurement(unit)
+        self.Q, self.R, self.H = unit.filter_matrices()
         self.x_prev: np.ndarray | None = None  # the posterior before the pending step
         self.u_last: np.ndarray | None = None
         self.pending = False  # x, P are a prediction awaiting its measurement
         self.posterior: tuple | None = None  # (y, x, P): an update already computed for y
-        self.ready = True
 
 
 def stream_start(unit: LagrangianHONU, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
