@@ -78,8 +78,9 @@ def payload_novelty(
     then NGD (mu = 0.1). ``model="MECH"``: the mechanism unit (inverse dynamics), least
     squares, then RLS (lam = 0.999) on the inverse-dynamics rows of the delayed
     Savitzky-Golay derivatives (inside held torques). ``model="LAG"``: the consistent
-    mechanism (weak form, sparse), then RLS (lam = 0.999) on its momentum balance over each
-    sample from the filter's states (any input). Reports the first alarm after the
+    mechanism (weak form, sparse), then RLS (lam = 0.999, delta = 100: R_0 = 0.01 I, a prior
+    that trusts the fit) on its momentum balance over each sample from the filter's states
+    (any input). Reports the first alarm after the
     switch (delay) and the alarm rate before it, counted once the detector has its full
     window.
     """
@@ -94,7 +95,11 @@ def payload_novelty(
     elif model == "MECH":
         unit, learner = MechanismHONU(plant.unwrapped.plant.dt), RLS(lam=0.999)
     elif model == "LAG":
-        unit, learner = LagrangianHONU(plant.unwrapped.plant.dt), RLS(lam=0.999)
+        # RLS started confident in the fit (R_0 = 0.01 I): with the uninformed default
+        # (R_0 = 1000 I) its first steps wander along directions the data barely excite,
+        # and learning entropy fires before the switch (14 false alarms in seed 2, 11 in 3)
+        unit = LagrangianHONU(plant.unwrapped.plant.dt)
+        learner = RLS(lam=0.999, delta=100.0)
     else:
         raise ValueError(f"model must be 'CNU', 'MECH' or 'LAG', got {model!r}")
     options = {"sparsity": 0.01} if model == "LAG" else {}
