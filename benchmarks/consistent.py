@@ -2,9 +2,11 @@
 
 - :func:`noise_recipe`: output noise of 1 % or 5 % of ``std(y)`` on training and test,
   worst case over 2 data seeds x 5 noise realizations: the free run from the first 6
-  noisy test samples, the 100-step prediction (scored after its start-up, where it is
-  a prediction from measured outputs), the one-step prediction beside a linear ARX
-  model's fitted to the same noisy record, divergences, fit seconds.
+  noisy test samples (beside the SPEC's true parameters run from the same samples: what
+  the head allows), the 100-step prediction (scored after its start-up, where it is a
+  prediction from measured outputs), the one-step prediction beside a linear ARX model's
+  fitted to the same noisy record, divergences (10x the test's range) and non-finite
+  runs apart, fit seconds.
 - :func:`motor_rig`: the voltage-driven motor rig (``honu_gym/MotorPendulum-v0``,
   encoder quantization and noise): in-band and broadband free runs, one-step prediction.
 - :func:`costs`: ``simulate``, ``predict(steps_ahead=100)`` and the online identifier
@@ -13,6 +15,7 @@
 
 from __future__ import annotations
 
+import copy
 import time
 from itertools import product
 from typing import Any
@@ -31,7 +34,9 @@ from honu_gym.recording import excitation_signal
 RECIPES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "pendulum": ({}, {}),
     "p_pendulum": ({"reference": True}, {}),  # the input is the P loop's reference angle
-    "manipulator": ({}, {"sparsity": 0.01, "mode": "dynamic"}),
+    # windows of 400 samples: fewer window starts to fit than 100 (at 5 % noise the
+    # worst 100-step NRMSE 0.094 -> 0.046, at 1 % 0.015 -> 0.0089, fits no slower)
+    "manipulator": ({}, {"sparsity": 0.01, "mode": "dynamic", "horizon": 400}),
 }
 MOTOR = {"coulomb": True, "actuator_lag": "fit", "offset": True}  # the motor rig's recipe
 
@@ -59,6 +64,35 @@ def arx_one_step(u, y, u_test, y_test, na: int = 4, nb: int = 4) -> np.ndarray:
     out = np.full(y_test.shape, np.nan)
     out[k0:] = regressors(u_test, y_test) @ weights
     return out
+
+
+def true_theta(plant: str, unit: LagrangianHONU) -> np.ndarray:
+    """The SPEC's parameters in ``unit``'s terms (its torque unit: the input gain 1).
+
+    The pendulum: ``J q'' + fd q' + m g l sin q = u``; the P-controlled one divides by
+    kp = 2 (``u`` its reference); the arm: uniform rods, ``M11 = 5/12 + 1/4 cos q2``,
+    ``M12 = 1/12 + 1/8 cos q2``, ``M22 = 1/12``, gravity ``-7.3575 cos q1 - 2.4525 cos(q1 + q2)``.
+    """
+    t = unit.terms
+    theta = np.zeros(t.n_parameters)
+    names = t.feature_names()[1]
+    pot = t.slices["potential"].start
+    if plant in ("pendulum", "p_pendulum"):
+        p = honu_gym.PendulumParams()
+        scale = 2.0 if plant == "p_pendulum" else 1.0
+        theta[t.slices["inertia"]] = p.J / scale
+        theta[pot + names.index("cos(q1)")] = -p.mgl / scale
+        theta[t.slices["viscous"]] = p.fd / scale
+        theta[t.slices["gain"]] = 1.0
+    else:
+        p = np.zeros((t.k, t.k))
+        p[0, 0], p[0, 2], p[0, 3], p[2, 3], p[3, 3] = 5 / 12, 0.125, 1 / 12, 0.125, 1 / 12
+        theta[t.slices["inertia"]] = t.vech(p + np.triu(p, 1).T)
+        theta[pot + names.index("cos(q1)")] = -9.81 * 0.75
+        theta[pot + names.index("cos(q1+q2)")] = -9.81 * 0.25
+        theta[t.slices["viscous"]] = 0.1
+        theta[t.slices["gain"]] = [1.0, 0.0]
+    return theta
 
 
 def _noisy(y: np.ndarray, noise: float, rng: np.random.Generator) -> np.ndarray:
@@ -91,9 +125,17 @@ def recipe_run(
     one = model.predict(u_test, seen)
     arx = arx_one_step(u, y_noisy, u_test, seen)
     k0 = 4
+    # the same free run with the true parameters: what the head of noisy samples allows
+    truth = copy.deepcopy(model)
+    truth.fixed = truth.terms.slices["gain"].start
+    truth.set_theta(true_theta(plant, truth))
+    reference = free_run_score(truth.simulate(u_test, seen[:head]), y_test, head)
     out = {
         "free_run_nrmse": score.nrmse,
         "diverged_at": score.diverged_at,
+        "free_run_finite": bool(np.all(np.isfinite(free))),
+        "true_parameters_free_run_nrmse": reference.nrmse,
+        "true_parameters_diverged_at": reference.diverged_at,
         "h100_nrmse": nrmse(h100, y_test, model.max_lag + 100).tolist(),
         "one_step_nrmse": nrmse(one, y_test, k0).tolist(),
         "arx_one_step_nrmse": nrmse(arx, y_test, k0).tolist(),
@@ -164,6 +206,13 @@ def noise_recipe(
         "worst_one_step_over_arx": float(np.max(ratio)),
         "worst_one_step_nrmse": float(max(max(r["one_step_nrmse"]) for r in runs)),
         "diverged": int(sum(r["diverged_at"] is not None for r in runs)),
+        "not_finite": int(sum(not r["free_run_finite"] for r in runs)),
+        "true_parameters_worst_free_run_nrmse": float(
+            max(max(r["true_parameters_free_run_nrmse"] or [np.inf]) for r in runs)
+        ),
+        "true_parameters_diverged": int(
+            sum(r["true_parameters_diverged_at"] is not None for r in runs)
+        ),
         "max_fit_seconds": float(max(r["fit_seconds"] for r in runs)),
         "runs": [{k: v for k, v in r.items() if k != "equation"} for r in runs],
         "worst_equation": worst["equation"],
