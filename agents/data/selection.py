@@ -1,111 +1,95 @@
-"""A model that chooses itself: fit the documented candidates, keep the best on validation.
+"""A model that chooses itself: screen the documented candidates, refine the best, refit.
 
-:func:`select` splits the last part of every recording off for validation, fits every
-candidate for the kind of data on the rest, runs each free on the validation parts (from
-their first ``head`` samples) and returns the one whose worst-channel free-run NRMSE is
-lowest. A candidate whose fit fails or whose free run diverges (or leaves ten times the
-validation data's range) is listed with the reason and never wins.
+:func:`select` judges every candidate (:mod:`agents.data.candidates`) by blocked
+time-series folds (:func:`agents.data.folds.blocked_folds`): fitted on the other blocks,
+run free on each held-out block from its first ``head`` samples, scored by the worst
+channel's NRMSE, averaged over the folds. A cheap static screen ranks them all; the best
+few that can be refined are fitted again with their refinement and scored the same way;
+the winner is refitted on all the data. A candidate whose fit fails or whose free run
+diverges (or leaves ten times the block's range) on any fold never wins and is listed
+with the reason.
+
+The verdict compares the winner with what the data allow: the validation NRMSE against
+the noise floor (:func:`agents.data.folds.noise_floor_nrmse`), its one-step prediction
+against persistence ``y(k) = y(k-1)``, and warns (printed and in
+:attr:`Selection.warnings`), saying what to try, when the winner is a fallback (a more
+accurate candidate diverged), worse than persistence or more than ten times the floor.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from agents.core.checks import check_choice, check_int
-from agents.models.mechanism import MechanismHONU
-from agents.units.honu import HONU
+from agents.core.progress import Progress, quiet
+from agents.data.candidates import KINDS, Candidate, candidates_for
+from agents.data.folds import blocked_folds, noise_floor_nrmse, persistence_nrmse
+from agents.models.lagrangian_training import kinematic
 from agents.units.regressors import as_recordings
-from agents.units.sinusoidal import SinusoidalHONU
 
-# the noise-robust mechanism settings: a wide, low-order velocity fit for the weak form
-SMOOTH = {"stencil": 21, "stencil_order": 3}
-
-
-MINIMAL = {"mass_degree": 0, "gravity_degree": 1, "velocity_trig_degree": 0}  # one joint
-
-
-def _mechanism(**options: Any) -> Callable:
-    """A mechanism candidate: the noise-robust settings, least squares then refine."""
-
-    def make(dt, n_in, n_out):
-        return MechanismHONU(dt, **SMOOTH, **options), {"mode": "dynamic", "horizon": 1000}
-
-    return make
+TIE = 0.02  # validation scores this close (relative) cannot tell candidates apart
+# among tied candidates the first family here wins: a consistent model stays stable
+# outside the validation blocks' range, where in-range validation cannot look
+PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
+FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
+FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
 
 
-MECHANISMS = {
-    "MECH minimal": _mechanism(**MINIMAL),
-    "MECH minimal, Coulomb": _mechanism(**MINIMAL, coulomb=True),
-    "MECH minimal, actuator lag": _mechanism(**MINIMAL, actuator_lag="fit"),
-    "MECH full": _mechanism(),
-}
-
-
-def _honu(order: int, ny: int, nu: int, mode: str):
-    def make(dt, n_in, n_out):
-        return HONU(order, ny, nu, n_inputs=n_in, n_outputs=n_out, normalize=True), {"mode": mode}
-
-    return make
-
-
-def _angles(order: int, ny: int, nu: int):
-    def make(dt, n_in, n_out):
-        unit = SinusoidalHONU(order, ny, nu, n_inputs=n_in, n_outputs=n_out, angle_outputs=True)
-        return unit, {"mode": "static"}
-
-    return make
-
-
-GENERIC = {
-    "LNU(4,4) static": _honu(1, 4, 4, "static"),
-    "LNU(4,4) dynamic": _honu(1, 4, 4, "dynamic"),
-    "QNU(3,3) static": _honu(2, 3, 3, "static"),
-    "CNU(2,2) static": _honu(3, 2, 2, "static"),
-}
-
-# kind of data -> {name: factory(dt, n_inputs, n_outputs) -> (model, fit options)}
-CANDIDATES: dict[str, dict[str, Callable]] = {
-    # a torque (or a voltage through a motor) drives a mechanism whose angles are measured
-    "mechanism": {**MECHANISMS, "ANG-CNU(3,3) static": _angles(3, 3, 3)},
-    # a controller closes the loop on the angle; the input is its reference
-    "closed_loop": {
-        **MECHANISMS,
-        "MECH minimal, spring": _mechanism(**MINIMAL, spring=True),
-        "MECH minimal, spring, Coulomb": _mechanism(**MINIMAL, spring=True, coulomb=True),
-        "ANG-CNU(3,3) static": _angles(3, 3, 3),
-        **GENERIC,
-    },
-    "generic": GENERIC,
-}
+class SelectionWarning(UserWarning):
+    """The selected model is a fallback, worse than persistence or far above the noise floor."""
 
 
 @dataclass
 class Selection:
-    """What :func:`select` chose: the model fitted on the training parts, and every candidate.
+    """What :func:`select` chose, every candidate's figures and the verdict.
 
-    ``table`` rows: ``name``, ``nrmse`` (worst channel's validation free-run NRMSE, inf
-    if it diverged or failed), ``diverged_at`` (validation sample), ``fit_seconds``,
-    ``error`` (why a fit failed).
+    ``table`` rows: ``name``, ``kind``, ``stage`` (``"screen"`` or ``"refined"``),
+    ``nrmse`` (mean over the folds of the worst channel's validation free-run NRMSE; inf
+    if a fold diverged or failed), ``folds`` (each fold's), ``one_step`` (the winner's
+    validation one-step NRMSE, worst fold), ``refit_nrmse`` (the winner refitted on all the data: its free run
+    on them), ``seconds``, ``note`` (why it failed or where it diverged).
     """
 
     name: str
     model: Any
+    kind: str = ""
     table: list[dict[str, Any]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    noise_floor: float = float("nan")
+    persistence: float = float("nan")
+    options: dict[str, Any] = field(default_factory=dict)
+    refit: bool = True
+
+    @property
+    def row(self) -> dict[str, Any]:
+        """The winner's row of the table."""
+        return next(r for r in self.table if r["name"] == self.name and r["final"])
 
     def __str__(self) -> str:
-        lines = [f"{'candidate':34s} {'validation NRMSE':>17s} {'fit s':>7s}  note"]
-        for row in sorted(self.table, key=lambda r: r["nrmse"]):
-            mark = " <- chosen" if row["name"] == self.name else ""
-            note = row["error"] or (
-                f"diverged at {row['diverged_at']}" if row["diverged_at"] is not None else ""
+        lines = [f"{'candidate':44s} {'stage':8s} {'valid NRMSE':>11s} {'1-step':>8s} {'s':>6s}  note"]
+        for r in sorted(self.table, key=lambda r: (r["nrmse"], r["stage"] != "refined")):
+            mark = " <- chosen" if r["name"] == self.name and r["final"] else ""
+            lines.append(
+                f"{r['name'][:44]:44s} {r['stage']:8s} {r['nrmse']:11.4g} {r['one_step']:8.3g} "
+                f"{r['seconds']:6.2f}  {r['note']}{mark}"
+            )
+        if self.name:
+            refit = (
+                f"; refitted on all the data: free run {self.row['refit_nrmse']:.4g}"
+                if self.refit
+                else "; fitted on the folds' training blocks (refit=False)"
             )
             lines.append(
-                f"{row['name']:34s} {row['nrmse']:17.4g} {row['fit_seconds']:7.2f}  {note}{mark}"
+                f"chosen: {self.name} ({self.kind}), validation NRMSE {self.row['nrmse']:.4g} "
+                f"against a noise floor of {self.noise_floor:.3g} and persistence's one-step "
+                f"{self.persistence:.3g}{refit}"
             )
+        lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
@@ -113,87 +97,328 @@ def select(
     u: Any,
     y: Any,
     dt: float,
-    kind: str = "generic",
-    validation: float = 0.25,
+    kind: str = "auto",
+    outputs: str = "angles",
+    folds: int = 3,
     head: int = 10,
+    refine: int = 2,
+    refit: bool = True,
     candidates: list[str] | None = None,
-    progress: bool = False,
+    n_jobs: int = 1,
+    progress: bool = True,
 ) -> Selection:
-    """Fit the candidates for ``kind`` and return the best by validation free run.
+    """Screen the candidates for ``kind`` by blocked folds, refine the best, refit the winner.
 
     Parameters
     ----------
     u, y : arrays (N, ...) or lists of them
-        Inputs and measured outputs (angles in rad for the mechanism kinds).
+        Inputs and measured outputs: angles in rad (``outputs="angles"``), the state
+        ``[q, q']`` (``outputs="state"``), or any signals (``kind="generic"``).
     dt : float
         Sampling period (s).
-    kind : {"mechanism", "closed_loop", "generic"}
+    kind : {"auto", "mechanism", "closed_loop", "generic"}
         ``"mechanism"``: a torque or voltage drives it; ``"closed_loop"``: a controller
-        closes the loop and the input is its reference; ``"generic"``: any plant
-        (:data:`CANDIDATES` lists each kind's candidates).
-    validation : float
-        Fraction at the end of every recording held out for validation.
+        closes the loop and the input is its reference; ``"generic"``: any plant;
+        ``"auto"`` (default): every kind's candidates, the result says which kind won.
+    outputs : {"angles", "state"}
+        ``"state"``: ``y`` holds ``[q, q']`` and the winner predicts the whole state (what
+        :class:`agents.HonuModelEnv` needs for a state-based reward).
+    folds : int
+        Contiguous validation blocks per recording (at least 2).
     head : int
-        Validation samples that start each free run (its initial state is estimated
-        from them) and are not scored.
+        Samples that start each validation free run (not scored).
+    refine : int
+        How many of the best screened candidates with a refinement are refined.
+    refit : bool
+        Refit the winner on all the data (default); False keeps a fold's training fit.
     candidates : list of str, optional
-        A subset of the kind's candidate names.
+        A subset of the candidates' names (:func:`agents.data.candidates.candidates_for`).
+    n_jobs : int
+        Worker processes for the fits (joblib; -1 all cores). The same winner for any
+        value: every fit is deterministic.
     progress : bool
-        Print one line per candidate as it finishes.
+        A progress bar over the fits.
 
     Returns
     -------
     Selection
-        ``model`` is the winner as fitted on the training parts.
+        ``model`` the winner (refitted on all the data unless ``refit=False``), ``table``
+        every candidate's figures, ``warnings`` the verdict's warnings.
     """
-    check_choice("kind", kind, tuple(CANDIDATES))
-    if not 0.05 <= validation <= 0.5:
-        raise ValueError(f"validation must be a fraction in [0.05, 0.5], got {validation!r}")
+    check_choice("kind", kind, ("auto", *KINDS))
+    check_choice("outputs", outputs, ("angles", "state"))
+    folds = check_int("folds", folds, 2)
     head = check_int("head", head, 2)
-    pool = CANDIDATES[kind]
-    names = list(pool) if candidates is None else list(candidates)
+    refine = check_int("refine", refine, 0)
+    recs = as_recordings(u, y)
+    n_in, n_out = recs[0][0].shape[1], recs[0][1].shape[1]
+    if outputs == "state" and n_out % 2:
+        raise ValueError(f'outputs="state" needs [q, q\'] (2n columns), got {n_out} columns')
+    n_joints = n_out // 2 if outputs == "state" else n_out
+    pool = _pool(kind, n_joints, outputs, candidates)
+    splits = blocked_folds(recs, folds, min_block=max(5 * head, 60))
+    smoothed = None
+    if any(c.smoothed for c in pool):  # one model-free smoother pass per recording
+        smoothed = [kinematic(yi, dt, outputs) for _, yi in recs]
+    job = _Job(dt, n_in, n_out, outputs, head, splits, smoothed, [a for a, _ in recs], [b for _, b in recs])
+    bar = Progress(len(pool), enabled=progress, desc="select: screen")
+    screened = _run(job, [(c, c.screen, c.screen_folds) for c in pool], n_jobs, bar)
+    rows = [_row(c, "screen", result) for c, result in zip(pool, screened, strict=True)]
+    refinable = [r for c, r in zip(pool, rows, strict=True) if c.refine is not None]
+    names = [r["name"] for r in _ranked(refinable)[:refine]]
+    ranked = [i for i, c in enumerate(pool) if c.name in names]
+    if ranked:
+        bar = Progress(len(ranked), enabled=progress, desc="select: refine")
+        refined = _run(job, [(pool[i], pool[i].refine, False) for i in ranked], n_jobs, bar)
+        for i, result in zip(ranked, refined, strict=True):
+            rows.append(_row(pool[i], "refined", result))
+    final = _finals(rows)
+    finite = [r for r in final if np.isfinite(r["nrmse"])]
+    if not finite:
+        raise RuntimeError(
+            "every candidate failed or diverged on validation:\n" + str(Selection("", None, table=rows))
+        )
+    best = _ranked(finite)[0]
+    cand = next(c for c in pool if c.name == best["name"])
+    best["one_step"] = max(
+        _one_step(m, fold.valid, head) for m, fold in zip(best["models"], splits, strict=True)
+    )
+    for r in rows:
+        del r["models"]
+    fit_options = cand.refine if best["stage"] == "refined" else cand.screen
+    if refit:
+        model = job.fit(cand, fit_options, recs, smoothed)
+        best["refit_nrmse"] = _free_run(model, recs, head)[0]
+    else:
+        model = job.fit(cand, fit_options, *job.training(0))
+    chosen = Selection(
+        best["name"],
+        model,
+        kind=cand.kind,
+        table=rows,
+        noise_floor=max(noise_floor_nrmse(recs), FLOOR_MIN),
+        persistence=max(persistence_nrmse(fold.valid, head) for fold in splits),
+        options={**cand.options, **fit_options},
+        refit=refit,
+    )
+    chosen.warnings = _verdict(chosen, best, final)
+    for text in chosen.warnings:
+        warnings.warn(text, SelectionWarning, stacklevel=2)
+    return chosen
+
+
+def _pool(kind: str, n_joints: int, outputs: str, names: list[str] | None) -> list[Candidate]:
+    pool: dict[str, Candidate] = {}
+    for k in KINDS if kind == "auto" else (kind,):
+        for c in candidates_for(k, n_joints, outputs):
+            pool.setdefault(c.name, c)  # a candidate two kinds share is tried once
+    if names is None:
+        return list(pool.values())
     unknown = [n for n in names if n not in pool]
     if unknown:
         raise ValueError(f"unknown candidates {unknown} for kind {kind!r}; known: {list(pool)}")
-    recs = as_recordings(u, y)
-    train, valid = [], []
-    for ui, yi in recs:
-        cut = int(round(len(ui) * (1 - validation)))
-        if len(ui) - cut < 2 * head:
-            raise ValueError(
-                f"a recording of {len(ui)} samples leaves {len(ui) - cut} for validation; "
-                f"need at least {2 * head}: record longer or raise validation"
-            )
-        train.append((ui[:cut], yi[:cut]))
-        valid.append((ui[cut:], yi[cut:]))
-    n_in, n_out = recs[0][0].shape[1], recs[0][1].shape[1]
-    rows, best = [], None
-    for name in names:
-        row = {"name": name, "nrmse": np.inf, "diverged_at": None, "fit_seconds": 0.0, "error": ""}
+    return [pool[n] for n in names]
+
+
+@dataclass
+class _Job:
+    """What every fit of one selection shares: the data, the folds, the smoothed records."""
+
+    dt: float
+    n_in: int
+    n_out: int
+    outputs: str
+    head: int
+    splits: list
+    smoothed: list | None
+    us: list = field(default_factory=list)
+    ys: list = field(default_factory=list)
+
+    def training(self, fold: int) -> tuple[list, list | None]:
+        """Fold ``fold``'s training parts and their cut of the shared smoothed kinematics."""
+        train = self.splits[fold].train
+        recs = [(a, b) for a, b, _, _ in train]
+        if self.smoothed is None:
+            return recs, None
+        cut = [
+            tuple(s[first : first + len(a)] for s in self.smoothed[r][:3])
+            for a, _, r, first in train
+        ]
+        return recs, cut
+
+    def fit(self, cand: Candidate, options: dict, recs: list, smoothed: list | None) -> Any:
+        model = cand.build(self.dt, self.n_in, self.n_out, self.outputs)
+        extra = {"smoothed": smoothed} if cand.smoothed and smoothed is not None else {}
+        us, ys = [a for a, _ in recs], [b for _, b in recs]
+        model.fit(us, ys, **options, **extra)
+        return model
+
+    def score(self, cand: Candidate, options: dict, at_once: bool) -> list[dict[str, Any]]:
+        """Every fold: fit on its training parts, run free on its validation blocks."""
+        if at_once:  # the model fits every fold in one pass over the full records
+            start = time.perf_counter()
+            try:
+                model = cand.build(self.dt, self.n_in, self.n_out, self.outputs)
+                holdouts = [fold.holdout for fold in self.splits]
+                models = model.screen(self.us, self.ys, holdouts, self.smoothed, **options)
+            except FAILURES as exc:
+                return [_failed(exc, time.perf_counter() - start)] * len(self.splits)
+            seconds = (time.perf_counter() - start) / len(self.splits)
+            return [self.validate(m, f, seconds) for f, m in enumerate(models)]
+        out = []
+        for f in range(len(self.splits)):
+            start = time.perf_counter()
+            try:
+                recs, smoothed = self.training(f)
+                fold_options = dict(options)
+                if "horizon" in fold_options:  # windows no longer than half the shortest part
+                    shortest = min(len(a) for a, _ in recs)
+                    fold_options["horizon"] = max(10, min(fold_options["horizon"], shortest // 2))
+                model = self.fit(cand, fold_options, recs, smoothed)
+            except FAILURES as exc:
+                out.append(_failed(exc, time.perf_counter() - start))
+                continue
+            out.append(self.validate(model, f, time.perf_counter() - start))
+        return out
+
+    def validate(self, model: Any, fold: int, seconds: float) -> dict[str, Any]:
+        """A fitted fold model's free run on its validation blocks."""
         start = time.perf_counter()
+        out = {"error": "", "model": model}
         try:
-            model, options = pool[name](dt, n_in, n_out)
-            if "horizon" in options:  # windows no longer than the shortest training part
-                shortest = min(len(a) for a, _ in train)
-                options["horizon"] = max(10, min(options["horizon"], shortest // 2))
-            model.fit([a for a, _ in train], [b for _, b in train], **options)
-            row["nrmse"], row["diverged_at"] = _validate(model, valid, head)
-        except (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
-            row["error"] = f"{type(exc).__name__}: {exc}"
-        row["fit_seconds"] = time.perf_counter() - start
-        rows.append(row)
-        if np.isfinite(row["nrmse"]) and (best is None or row["nrmse"] < best[0]):
-            best = (row["nrmse"], name, model)
-        if progress:
-            print(f"select: {name}: {row['nrmse']:.4g} ({row['fit_seconds']:.1f} s)", flush=True)
-    if best is None:
-        raise RuntimeError(
-            "every candidate failed or diverged on validation:\n" + str(Selection("", None, rows))
+            out["nrmse"], out["diverged_at"] = _free_run(model, self.splits[fold].valid, self.head)
+        except FAILURES as exc:
+            return _failed(exc, seconds + time.perf_counter() - start)
+        out["seconds"] = seconds + time.perf_counter() - start
+        return out
+
+
+def _failed(exc: BaseException, seconds: float) -> dict[str, Any]:
+    return {
+        "nrmse": np.inf,
+        "diverged_at": None,
+        "error": f"{type(exc).__name__}: {exc}",
+        "model": None,
+        "seconds": seconds,
+    }
+
+
+def _task(job: _Job, cand: Candidate, options: dict, at_once: bool) -> list[dict[str, Any]]:
+    with np.errstate(all="ignore"), warnings.catch_warnings(), quiet():
+        warnings.simplefilter("ignore")
+        return job.score(cand, options, at_once)
+
+
+def _run(job: _Job, tasks: list, n_jobs: int, bar: Progress) -> list[dict[str, Any]]:
+    """Every ``(candidate, options, at once)`` scored, serially or on joblib's workers, in order."""
+    if n_jobs == 1:
+        out = []
+        for cand, options, at_once in tasks:
+            out.append(_task(job, cand, options, at_once))
+            bar.step(cand.name)
+        return out
+    from joblib import Parallel, delayed
+
+    results = Parallel(n_jobs=n_jobs, return_as="generator")(
+        delayed(_task)(job, *t) for t in tasks
+    )
+    out = []
+    for (cand, _, _), result in zip(tasks, results, strict=True):
+        out.append(result)
+        bar.step(cand.name)
+    return out
+
+
+def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any]:
+    scores = [r["nrmse"] for r in fold_results]
+    note = ""
+    for f, r in enumerate(fold_results):
+        if r["error"]:
+            note = f"fold {f}: {r['error']}"
+            break
+        if r["diverged_at"] is not None:
+            note = f"diverged on fold {f} at validation sample {r['diverged_at']}"
+            break
+    return {
+        "name": cand.name,
+        "kind": cand.kind,
+        "stage": stage,
+        "nrmse": float(np.mean(scores)) if np.all(np.isfinite(scores)) else np.inf,
+        "folds": scores,
+        "one_step": np.nan,  # the winner's only (a one-step pass costs more than a free run)
+        "models": [r["model"] for r in fold_results],
+        "refit_nrmse": np.nan,
+        "seconds": float(sum(r["seconds"] for r in fold_results)),
+        "note": note,
+        "final": False,
+    }
+
+
+def _ranked(rows: list[dict]) -> list[dict]:
+    """Finite rows best first; rows within :data:`TIE` of the best ordered by preference.
+
+    The preference: the family (:data:`PREFERENCE`), then fewer options (a shorter name).
+    """
+    rows = sorted((r for r in rows if np.isfinite(r["nrmse"])), key=lambda r: r["nrmse"])
+    if not rows:
+        return []
+    tied = [r for r in rows if r["nrmse"] <= rows[0]["nrmse"] * (1 + TIE)]
+    rest = [r for r in rows if r["nrmse"] > rows[0]["nrmse"] * (1 + TIE)]
+
+    def preference(r: dict) -> tuple:
+        family = r["name"].split()[0].split("(")[0].split("-")[0]
+        order = PREFERENCE.index(family) if family in PREFERENCE else len(PREFERENCE)
+        return (order, len(r["name"]), r["nrmse"])
+
+    return sorted(tied, key=preference) + rest
+
+
+def _finals(rows: list[dict]) -> list[dict]:
+    """Each candidate's deciding row: the refined one where it is finite, else the screen's."""
+    by_name: dict[str, dict] = {}
+    for r in rows:
+        kept = by_name.get(r["name"])
+        if kept is None or (r["stage"] == "refined" and r["nrmse"] <= kept["nrmse"]):
+            by_name[r["name"]] = r
+    for r in by_name.values():
+        r["final"] = True
+    return list(by_name.values())
+
+
+def _verdict(chosen: Selection, best: dict, final: list[dict]) -> list[str]:
+    """The warnings a user must read before trusting the winner, each saying what to try."""
+    out = []
+    beaten = [
+        r
+        for r in final
+        if not np.isfinite(r["nrmse"])
+        and any(a < b for a, b in zip(r["folds"], best["folds"], strict=True))
+    ]
+    if beaten:
+        names = ", ".join(f"{r['name']} ({r['note']})" for r in beaten[:3])
+        out.append(
+            f"{chosen.name} is a fallback: {len(beaten)} candidate(s) more accurate on some "
+            f"fold failed or diverged on another: {names}. Try longer recordings that stay in "
+            "the range you will use, less noise, or the consistent candidates (kind='mechanism')"
         )
-    return Selection(best[1], best[2], rows)
+    if best["one_step"] > chosen.persistence:
+        out.append(
+            f"{chosen.name}'s one-step prediction (NRMSE {best['one_step']:.3g}) is worse than "
+            f"persistence y(k) = y(k-1) ({chosen.persistence:.3g}): check dt and that y(k+1) "
+            "follows u(k), or sample slower"
+        )
+    ratio = best["nrmse"] / chosen.noise_floor
+    if ratio > 10:
+        out.append(
+            f"{chosen.name}'s validation free-run NRMSE {best['nrmse']:.3g} is {ratio:.0f}x the "
+            f"noise floor ({chosen.noise_floor:.3g}): the candidates miss structure of this "
+            "plant. Try another kind (kind='auto'), an input that excites the whole range, "
+            "or the options the table's best rows lack"
+        )
+    return out
 
 
-def _validate(model: Any, valid: list, head: int) -> tuple[float, int | None]:
+def _free_run(model: Any, valid: list, head: int) -> tuple[float, int | None]:
     """Worst-channel free-run NRMSE over the validation parts, and a divergence sample."""
     worst = 0.0
     for ui, yi in valid:
@@ -205,8 +430,24 @@ def _validate(model: Any, valid: list, head: int) -> tuple[float, int | None]:
         bad = ~np.isfinite(err).all(axis=1) | np.any(np.abs(err) > 10 * span + 1e-12, axis=1)
         if bad.any():
             return np.inf, int(start + np.argmax(bad))
-        scale = np.std(ref, axis=0)
-        worst = max(
-            worst, float(np.max(np.sqrt(np.mean(err**2, axis=0)) / np.where(scale > 0, scale, 1.0)))
-        )
+        worst = max(worst, _nrmse(err, ref))
     return worst, None
+
+
+def _one_step(model: Any, valid: list, head: int) -> float:
+    """Worst-channel one-step NRMSE over the validation parts (inf where not finite)."""
+    worst = 0.0
+    for ui, yi in valid:
+        start = max(head, getattr(model, "max_lag", 0))
+        with np.errstate(all="ignore"):
+            pred = np.asarray(model.predict(ui, yi, steps_ahead=1), dtype=float).reshape(yi.shape)
+        err = pred[start:] - yi[start:]
+        if not np.all(np.isfinite(err)):
+            return np.inf
+        worst = max(worst, _nrmse(err, yi[start:]))
+    return worst
+
+
+def _nrmse(err: np.ndarray, ref: np.ndarray) -> float:
+    scale = np.std(ref, axis=0)
+    return float(np.max(np.sqrt(np.mean(err**2, axis=0)) / np.where(scale > 0, scale, 1.0)))

@@ -32,6 +32,7 @@ from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_kernel as kernel
 from agents.models import lagrangian_observer as observer
 from agents.models.lagrangian_terms import BLOCKS, LagrangianTerms
+from agents.models.lagrangian_screen import fold_fits
 from agents.models.lagrangian_training import train
 from agents.units.regressors import as_head, as_recordings, is_recording_list
 
@@ -366,6 +367,7 @@ class LagrangianHONU:
         iterations: int = 2,
         sparsity: float = 0.0,
         horizon: int = 100,
+        smoothed: list | None = None,
     ) -> FitResult:
         """Fit on one record or a list of records: weak-form least squares, smoother, repeat.
 
@@ -394,6 +396,11 @@ class LagrangianHONU:
             Drop terms contributing less than this fraction of the input's column.
         horizon : int
             Dynamic: samples per window of the refinement.
+        smoothed : list of (q, q', q'') arrays, optional
+            The model-free smoothed kinematics of each record
+            (:func:`agents.models.lagrangian_training.kinematic`), reused instead of
+            smoothed again: model selection smooths each recording once for every
+            candidate and fold.
 
         Returns
         -------
@@ -412,8 +419,36 @@ class LagrangianHONU:
         if not (isinstance(sparsity, (int, float)) and 0 <= sparsity < np.inf):
             raise ValueError(f"sparsity must be a number >= 0, got {sparsity!r}")
         recs = self._recordings(u, y)
-        self.result = train(self, recs, mode, init, widths, iterations, sparsity, horizon, learner)
+        if smoothed is not None and len(smoothed) != len(recs):
+            raise ValueError(f"smoothed has {len(smoothed)} records, the data {len(recs)}")
+        self.result = train(
+            self, recs, mode, init, widths, iterations, sparsity, horizon, learner, smoothed
+        )
         return self.result
+
+    def screen(
+        self,
+        u: Any,
+        y: Any,
+        holdouts: list,
+        smoothed: list | None = None,
+        width: int = 81,
+        sparsity: float = 0.0,
+    ) -> list[LagrangianHONU]:
+        """Cheap fits for model selection: one weak-form solve per fold, no refinement.
+
+        ``holdouts[f][r]`` is fold f's held-out ``(start, stop)`` block of record r (or
+        None); fold f's copy of the unit is fitted on the weak rows whose test functions
+        lie outside its blocks (:func:`agents.models.lagrangian_screen.fold_fits`), so
+        it can be validated on them. The unit itself gets the terms, no parameters.
+        """
+        recs = self._recordings(u, y)
+        for holdout in holdouts:
+            if len(holdout) != len(recs):
+                raise ValueError(f"a holdout lists {len(holdout)} records, the data {len(recs)}")
+        width = check_int("width", width, 5)
+        width = min(width, max(5, (min(len(ui) for ui, _ in recs) // 3) | 1))
+        return fold_fits(self, recs, smoothed, holdouts, width, float(sparsity))
 
     # -- prediction ------------------------------------------------------------------
     def _pairs(self, u: Any, y: Any):

@@ -66,6 +66,14 @@ def workspace(n, model, dt):
 
 
 @numba.njit(cache=True)
+def _tanh(z):
+    """``tanh(z)`` for a real or complex-step argument (numba's complex tanh is NaN past 355)."""
+    if abs(z.real) > 20.0:  # saturated: the derivative (< 2e-17) is below every step's
+        return np.sign(z.real) + 0.0 * z
+    return np.tanh(z)
+
+
+@numba.njit(cache=True)
 def accelerations(q, v, x, model, a, work):
     """``a = -M(q)^-1 r(q, q', x)`` into ``a`` (any float or complex dtype); False if singular.
 
@@ -117,7 +125,7 @@ def accelerations(q, v, x, model, a, work):
             r[i] += spring[i] * q[i]
         r[i] += viscous[i] * v[i]
         if coulomb.size:
-            r[i] += coulomb[i] * np.tanh(v[i] / opts[0])
+            r[i] += coulomb[i] * _tanh(v[i] / opts[0])
         for k in range(gain.shape[1]):
             if opts[2] > 0:  # reference inputs: the torque B (u - q) of a P loop
                 r[i] -= gain[i, k] * (x[k] - q[k])

@@ -37,6 +37,7 @@ def train(
     sparsity: float,
     horizon: int,
     learner: LevenbergMarquardt | None,
+    smoothed: list | None = None,
 ) -> FitResult:
     """Fit ``unit`` on validated recordings (see :meth:`LagrangianHONU.fit`)."""
     start = time.perf_counter()
@@ -49,13 +50,7 @@ def train(
     warm = init == "current" and unit.theta is not None
     if not warm:
         unit.use_terms(unit.terms_for(n, m))
-    unit.noise_std = np.max([noise_floor(yi) for _, yi in recs], axis=0)
-    smoothed = [kinematic(unit, yi) for _, yi in recs]
-    angles = np.vstack([s[0] for s in smoothed])
-    velocities = np.vstack([s[1] for s in smoothed])
-    unit.angle_scale = np.std(angles, axis=0) + np.ptp(angles, axis=0)
-    unit.velocity_scale = 2.0 * np.std(velocities, axis=0) + 1e-9
-    accel_scale = np.sqrt(np.mean(np.vstack([s[2] for s in smoothed]) ** 2, axis=0)) + 1e-9
+    smoothed, accel_scale = prepare(unit, recs, smoothed)
     losses = []
     if warm:
         smoothed = model_smoothed(unit, recs) or smoothed
@@ -99,6 +94,21 @@ def train(
     )
 
 
+def prepare(unit, recs, smoothed) -> tuple[list, np.ndarray]:
+    """Noise floor, smoothed kinematics (unless given) and the data's scales; the accelerations'."""
+    unit.noise_std = np.max([noise_floor(yi) for _, yi in recs], axis=0)
+    if smoothed is None:
+        smoothed = [kinematic(yi, unit.dt, unit.outputs) for _, yi in recs]
+    elif any(len(s[0]) != len(yi) for s, (_, yi) in zip(smoothed, recs, strict=True)):
+        raise ValueError("each smoothed record must have as many samples as its record")
+    angles = np.vstack([s[0] for s in smoothed])
+    velocities = np.vstack([s[1] for s in smoothed])
+    unit.angle_scale = np.std(angles, axis=0) + np.ptp(angles, axis=0)
+    unit.velocity_scale = 2.0 * np.std(velocities, axis=0) + 1e-9
+    accel_scale = np.sqrt(np.mean(np.vstack([s[2] for s in smoothed]) ** 2, axis=0)) + 1e-9
+    return smoothed, accel_scale
+
+
 def choose_width(unit, recs, smoothed, widths, sparsity, accel_scale) -> tuple[int, float]:
     """The test functions' width whose first fit the innovations' likelihood prefers.
 
@@ -118,12 +128,15 @@ def choose_width(unit, recs, smoothed, widths, sparsity, accel_scale) -> tuple[i
     return width, loss
 
 
-def kinematic(unit, yi: np.ndarray):
-    """Model-free smoothed angles, velocities, accelerations of one record."""
-    q_meas = yi[:, : yi.shape[1] // 2] if unit.outputs == "state" else yi
-    q, v, a = kinematic_smoother(q_meas, unit.dt)
-    if unit.outputs == "state":  # the velocity is measured: smooth it as a signal
-        v, a, _ = kinematic_smoother(yi[:, q_meas.shape[1] :], unit.dt)
+def kinematic(yi: np.ndarray, dt: float, outputs: str = "angles"):
+    """Model-free smoothed angles, velocities, accelerations of one record (N, n) each.
+
+    ``yi`` holds the angles (N, n), or with ``outputs="state"`` the state (N, 2n).
+    """
+    q_meas = yi[:, : yi.shape[1] // 2] if outputs == "state" else yi
+    q, v, a = kinematic_smoother(q_meas, dt)
+    if outputs == "state":  # the velocity is measured: smooth it as a signal
+        v, a, _ = kinematic_smoother(yi[:, q_meas.shape[1] :], dt)
     return q, v, a
 
 
@@ -141,7 +154,23 @@ def model_smoothed(unit, recs):
 
 def solve_weak(unit, recs, smoothed, width, sparsity, choose: bool) -> float:
     """One bounded least-squares solve of the weak form (lag and Coulomb grids first)."""
-    terms = unit.terms
+    best = None
+    for scale, lag in weak_grid(unit, smoothed, choose):
+        rows = np.vstack(weak_record_rows(unit, recs, smoothed, width, scale, lag))
+        if choose:
+            fixed, sign = fitting.fixed_gain(unit.terms, rows)
+        else:
+            fixed, sign = unit.fixed, float(np.sign(unit.theta[unit.fixed]))
+        theta, loss = fitting.solve(unit.terms, rows, fixed, sign, sparsity)
+        if best is None or loss < best[0]:
+            best = (loss, theta, fixed, scale, lag)
+    loss, theta, unit.fixed, unit.coulomb_scale, unit.lag = best
+    unit.set_theta(theta)
+    return loss
+
+
+def weak_grid(unit, smoothed, choose: bool) -> list[tuple]:
+    """The (Coulomb scale, lag) pairs a solve tries: the grids where they are fitted."""
     v_rms = float(np.sqrt(np.mean(np.vstack([s[1] for s in smoothed]) ** 2)))
     scales = [unit.coulomb_scale]
     if unit.coulomb is True and choose:
@@ -149,34 +178,25 @@ def solve_weak(unit, recs, smoothed, width, sparsity, choose: bool) -> float:
     lags = [unit.lag]
     if unit.actuator_lag == "fit" and choose:
         lags = list(unit.dt * 2.0 ** np.arange(-4.0, 4.5))
-    best = None
-    for scale in scales:
-        for lag in lags:
-            rows = np.vstack(
-                [
-                    fitting.weak_rows(
-                        terms,
-                        yi[:, : terms.n],
-                        sq,
-                        sv,
-                        fitting.period_means(ui, lag, unit.dt)[0],
-                        unit.dt,
-                        width,
-                        scale or 1.0,
-                    )
-                    for (ui, yi), (sq, sv, _) in zip(recs, smoothed, strict=True)
-                ]
-            )
-            if choose:
-                fixed, sign = fitting.fixed_gain(terms, rows)
-            else:
-                fixed, sign = unit.fixed, float(np.sign(unit.theta[unit.fixed]))
-            theta, loss = fitting.solve(terms, rows, fixed, sign, sparsity)
-            if best is None or loss < best[0]:
-                best = (loss, theta, fixed, scale, lag)
-    loss, theta, unit.fixed, unit.coulomb_scale, unit.lag = best
-    unit.set_theta(theta)
-    return loss
+    return [(scale, lag) for scale in scales for lag in lags]
+
+
+def weak_record_rows(unit, recs, smoothed, width, scale, lag) -> list[np.ndarray]:
+    """Each record's weak-form rows (K n, p) for one Coulomb scale and lag."""
+    terms = unit.terms
+    return [
+        fitting.weak_rows(
+            terms,
+            yi[:, : terms.n],
+            sq,
+            sv,
+            fitting.period_means(ui, lag, unit.dt)[0],
+            unit.dt,
+            width,
+            scale or 1.0,
+        )
+        for (ui, yi), (sq, sv, _) in zip(recs, smoothed, strict=True)
+    ]
 
 
 def diagnose(unit, recs) -> tuple[str, str]:

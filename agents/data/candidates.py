@@ -1,0 +1,161 @@
+"""The candidates model selection tries, generated from each model's documented options.
+
+A :class:`Candidate` is a model class, its constructor options, the options of its cheap
+screening fit and, where the model has one, of its refinement. :func:`candidates_for` builds
+them for a kind of data as the product of each family's option grid (:data:`FAMILIES`),
+so a new option of a model becomes a candidate by adding it to one grid:
+
+- ``CONS``: the physically consistent mechanism (:class:`agents.LagrangianHONU`),
+  Coulomb friction x actuator lag x offset torque (x sparsity for several joints); for a
+  closed loop a spring or the P loop's ``reference`` structure x Coulomb. Screened by
+  its weak form on every fold at once (:meth:`agents.LagrangianHONU.screen`), refined
+  by output error.
+- ``MECH``: the inverse-dynamics mechanism (:class:`agents.MechanismHONU`), estimator x
+  Coulomb x actuator lag (a spring x Coulomb for a closed loop; x sparsity for several
+  joints), the minimal structure for one joint, screened static, refined by output
+  error.
+- ``ANG``: the angle-output sinusoidal HONU; ``LNU``/``QNU``/``CNU``: generic HONUs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import product
+from typing import Any, Callable
+
+from agents.models.lagrangian import LagrangianHONU
+from agents.models.mechanism import MechanismHONU
+from agents.units.honu import HONU
+from agents.units.sinusoidal import SinusoidalHONU
+
+KINDS = ("mechanism", "closed_loop", "generic")
+
+# the noise-robust settings of the inverse-dynamics unit: a wide, low-order velocity fit
+SMOOTH = {"stencil": 21, "stencil_order": 3}
+MINIMAL = {"mass_degree": 0, "gravity_degree": 1, "velocity_trig_degree": 0}  # one joint
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One model to try: ``build(dt, n_inputs, n_outputs)`` and its fit options.
+
+    ``screen``: the cheap fit's options (static); ``refine``: the refinement's options
+    (None: the screen's fit is final); ``kind``: the kind of data it is meant for.
+    """
+
+    name: str
+    kind: str
+    make: Callable[..., Any]
+    options: dict[str, Any] = field(default_factory=dict)
+    screen: dict[str, Any] = field(default_factory=dict)
+    refine: dict[str, Any] | None = None
+    smoothed: bool = False  # its fit reuses the recordings' shared smoothed kinematics
+    screen_folds: bool = False  # its screen fits every fold at once (``model.screen``)
+
+    def build(self, dt: float, n_inputs: int, n_outputs: int, outputs: str) -> Any:
+        """A fresh, unfitted model."""
+        return self.make(dt, n_inputs, n_outputs, outputs, **self.options)
+
+
+def _consistent(dt, n_in, n_out, outputs, **options):
+    return LagrangianHONU(dt, outputs=outputs, **options)
+
+
+def _mechanism(dt, n_in, n_out, outputs, **options):
+    base = dict(SMOOTH, **(MINIMAL if n_out // (2 if outputs == "state" else 1) == 1 else {}))
+    return MechanismHONU(dt, outputs=outputs, **base, **options)
+
+
+def _angles(dt, n_in, n_out, outputs, order, lags):
+    return SinusoidalHONU(
+        order, lags, lags, n_inputs=n_in, n_outputs=n_out, angle_outputs=outputs == "angles"
+    )
+
+
+def _honu(dt, n_in, n_out, outputs, order, ny, nu):
+    return HONU(order, ny, nu, n_inputs=n_in, n_outputs=n_out, normalize=True)
+
+
+def _label(options: dict[str, Any]) -> str:
+    words = []
+    for key, value in options.items():
+        if value in (False, None, 0, 0.0, "auto"):
+            continue
+        name = key.replace("actuator_lag", "actuator lag").replace("coulomb", "Coulomb")
+        words.append(name if value is True or value == "fit" else f"{name} {value}")
+    return ", ".join(words)
+
+
+def _grid(grid: dict[str, tuple]) -> list[dict[str, Any]]:
+    keys = list(grid)
+    return [dict(zip(keys, values, strict=True)) for values in product(*grid.values())]
+
+
+def _family(prefix, kind, make, model_grid, fit_grid, screen, refine, smoothed, at_once=False):
+    out = []
+    for model_options, fit_options in product(_grid(model_grid), _grid(fit_grid)):
+        label = _label({**model_options, **fit_options})
+        out.append(
+            Candidate(
+                name=f"{prefix} {label}" if label else prefix,
+                kind=kind,
+                make=make,
+                options=model_options,
+                screen={**screen, **fit_options},
+                refine=None if refine is None else {**fit_options, **refine},
+                smoothed=smoothed,
+                screen_folds=at_once,
+            )
+        )
+    return out
+
+
+def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Candidate]:
+    """Every candidate for ``kind`` (``"mechanism"``, ``"closed_loop"``, ``"generic"``).
+
+    ``n_joints``: the measured angles (with ``outputs="state"`` half the columns).
+    """
+    several = n_joints > 1
+    sparsity = {"sparsity": (0.0, 0.01)} if several else {}
+    if kind == "generic":
+        return [
+            Candidate("LNU(4,4) static", kind, _honu, {"order": 1, "ny": 4, "nu": 4}, {"mode": "static"}),
+            Candidate("LNU(4,4) dynamic", kind, _honu, {"order": 1, "ny": 4, "nu": 4}, {"mode": "dynamic"}),
+            Candidate("QNU(3,3) static", kind, _honu, {"order": 2, "ny": 3, "nu": 3}, {"mode": "static"}),
+            Candidate("CNU(2,2) static", kind, _honu, {"order": 3, "ny": 2, "nu": 2}, {"mode": "static"}),
+        ]
+    if kind == "closed_loop":  # the input is a reference: no actuator behind it
+        cons_grid = {"spring": (True,), "coulomb": (False, True)}
+        loop_grid = {"reference": (True,), "coulomb": (False, True)}
+        mech_grid = {"spring": (True,), "coulomb": (False, True)}
+    else:
+        cons_grid = {"coulomb": (False, True), "actuator_lag": (None, "fit"), "offset": (False, True)}
+        loop_grid = None
+        mech_grid = {"coulomb": (False, True), "actuator_lag": (None, "fit")}
+    horizon = 400 if several else 100
+    cons = []
+    for grid in (cons_grid, loop_grid):
+        if grid is not None:
+            cons += _family(
+                "CONS",
+                kind,
+                _consistent,
+                grid,
+                sparsity,
+                screen={"width": 81},
+                refine={"mode": "dynamic", "horizon": horizon},
+                smoothed=True,
+                at_once=True,
+            )
+    mech = _family(
+        "MECH",
+        kind,
+        _mechanism,
+        mech_grid,
+        {"estimator": ("weak", "differences"), **sparsity},
+        screen={"mode": "static"},
+        refine={"mode": "dynamic", "horizon": 1000},
+        smoothed=False,
+    )
+    angle = [Candidate("ANG-CNU(3,3) static", kind, _angles, {"order": 3, "lags": 3}, {"mode": "static"})]
+    return cons + mech + angle
