@@ -48,6 +48,9 @@ class SelectionWarning(UserWarning):
 class Selection:
     """What :func:`select` chose, every candidate's figures and the verdict.
 
+    ``options`` and ``fit_options``: the winner's constructor and fit options (the
+    model is ``type(model)(dt, **options)`` fitted with ``fit(u, y, **fit_options)``).
+
     ``table`` rows: ``name``, ``kind``, ``stage`` (``"screen"`` or ``"refined"``),
     ``nrmse`` (mean over the folds of the worst channel's validation free-run NRMSE; inf
     if a fold diverged or failed), ``folds`` (each fold's), ``one_step`` (the winner's
@@ -63,6 +66,7 @@ class Selection:
     noise_floor: float = float("nan")
     persistence: float = float("nan")
     options: dict[str, Any] = field(default_factory=dict)
+    fit_options: dict[str, Any] = field(default_factory=dict)
     refit: bool = True
 
     @property
@@ -198,7 +202,8 @@ def select(
         table=rows,
         noise_floor=max(noise_floor_nrmse(recs), FLOOR_MIN),
         persistence=max(persistence_nrmse(fold.valid, head) for fold in splits),
-        options={**cand.options, **fit_options},
+        options=dict(cand.options),
+        fit_options=dict(fit_options),
         refit=refit,
     )
     chosen.warnings = _verdict(chosen, best, final)

@@ -1,10 +1,17 @@
-"""agents.select: the best candidate by validation free run, never a diverging one."""
+"""agents.select: blocked folds, candidates that fail never win, a verdict that warns."""
 
+import warnings
+
+import gymnasium
 import numpy as np
 import pytest
 
-from agents import LNU, MechanismHONU, select
+import honu_gym
+from agents import LNU, LagrangianHONU, select
 from agents.data import selection
+from agents.data.candidates import Candidate, candidates_for
+from agents.data.folds import blocked_folds
+from agents.data.selection import SelectionWarning
 from tests.agents.plants_for_tests import simulate_eq49, steps
 
 
@@ -26,6 +33,50 @@ class Broken:
         raise ValueError("cannot fit this")
 
 
+MARK = 0.123456789
+
+
+class Oracle:
+    """Knows the plant ``y(k) = u(k-1)`` exactly, but explodes where ``u`` holds the marker."""
+
+    max_lag = 1
+
+    def fit(self, u, y, **_):
+        return None
+
+    def simulate(self, u, y_head):
+        u = np.asarray(u, float).ravel()
+        if np.any(u == MARK):
+            return np.full(len(u), np.nan)
+        return np.concatenate([np.asarray(y_head, float).ravel()[:1], u[:-1]])
+
+    def predict(self, u, y, steps_ahead=1):
+        return self.simulate(u, y)
+
+
+class Mean:
+    """A poor, stable model: the head's mean forever."""
+
+    max_lag = 1
+
+    def fit(self, u, y, **_):
+        return None
+
+    def simulate(self, u, y_head):
+        return np.full(len(u), float(np.mean(y_head)))
+
+    def predict(self, u, y, steps_ahead=1):
+        return np.full(len(u), float(np.mean(y)))
+
+
+def fake(name, model_class, **screen):
+    return Candidate(name, "generic", lambda dt, n_in, n_out, outputs: model_class(), screen=screen)
+
+
+def use(monkeypatch, *pool):
+    monkeypatch.setattr(selection, "candidates_for", lambda kind, n, outputs: list(pool))
+
+
 @pytest.fixture
 def eq49():
     u = steps(np.random.default_rng(0), 2000)
@@ -33,50 +84,133 @@ def eq49():
 
 
 def test_a_diverging_or_failing_candidate_never_wins(monkeypatch, eq49):
-    pool = {
-        "exploding": lambda dt, n_in, n_out: (Exploding(), {}),
-        "broken": lambda dt, n_in, n_out: (Broken(), {}),
-        "LNU": lambda dt, n_in, n_out: (LNU(2, 2), {"mode": "static"}),
-    }
-    monkeypatch.setitem(selection.CANDIDATES, "generic", pool)
-    chosen = select(*eq49, dt=1.0)
+    lnu = Candidate(
+        "LNU", "generic", lambda dt, n_in, n_out, outputs: LNU(2, 2), screen={"mode": "static"}
+    )
+    use(monkeypatch, fake("exploding", Exploding), fake("broken", Broken), lnu)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SelectionWarning)
+        chosen = select(*eq49, dt=1.0, kind="generic", progress=False)
     assert chosen.name == "LNU" and isinstance(chosen.model, LNU)
     rows = {r["name"]: r for r in chosen.table}
-    assert rows["exploding"]["nrmse"] == np.inf and rows["exploding"]["diverged_at"] is not None
-    assert "cannot fit this" in rows["broken"]["error"]
+    assert rows["exploding"]["nrmse"] == np.inf and "diverged on fold" in rows["exploding"]["note"]
+    assert "cannot fit this" in rows["broken"]["note"]
     assert rows["LNU"]["nrmse"] < 0.05
     assert "<- chosen" in str(chosen).splitlines()[1]
-    monkeypatch.setitem(selection.CANDIDATES, "generic", {"exploding": pool["exploding"]})
+    use(monkeypatch, fake("exploding", Exploding))
     with pytest.raises(RuntimeError, match="every candidate failed or diverged"):
-        select(*eq49, dt=1.0)
+        select(*eq49, dt=1.0, kind="generic", progress=False)
 
 
-def test_selection_is_deterministic_and_checks_its_arguments(eq49):
-    names = ["LNU(4,4) static", "QNU(3,3) static"]
-    first, second = (select(*eq49, dt=1.0, candidates=names) for _ in range(2))
-    assert first.name == second.name
-    assert [r["nrmse"] for r in first.table] == [r["nrmse"] for r in second.table]
+def test_fallback_and_noise_floor_warnings_fire_on_crafted_data_and_not_on_clean(monkeypatch):
+    k = np.arange(900.0)
+    u = np.sin(0.05 * k) + 0.5 * np.sin(0.13 * k + 1.0)  # smooth: a low noise floor
+    y = np.concatenate([[0.0], u[:-1]])  # y(k) = u(k-1), no noise
+    marked = u.copy()
+    marked[700] = MARK  # the oracle explodes on the last fold only
+    use(monkeypatch, fake("oracle", Oracle), fake("mean", Mean))
+    with pytest.warns(SelectionWarning) as caught:
+        chosen = select(marked, np.concatenate([[0.0], marked[:-1]]), dt=1.0, progress=False)
+    texts = " ".join(str(w.message) for w in caught)
+    assert chosen.name == "mean"
+    assert "is a fallback" in texts and "oracle" in texts and "diverged on fold 2" in texts
+    assert "x the noise floor" in texts and "worse than persistence" in texts
+    assert chosen.warnings and all(w in str(chosen) for w in chosen.warnings)
+    # the clean, exactly modelled case: no warning at all
+    use(monkeypatch, fake("oracle", Oracle))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SelectionWarning)
+        chosen = select(u, y, dt=1.0, progress=False)
+    assert chosen.name == "oracle" and chosen.warnings == []
+
+
+def test_folds_never_cross_a_recording_boundary():
+    lengths = (900, 120, 1500)
+    recs = [
+        (1000.0 * r + np.arange(n, dtype=float)[:, None], np.zeros((n, 1)))
+        for r, n in enumerate(lengths)
+    ]
+    folds = blocked_folds(recs, 3, min_block=60)
+    for fold in folds:
+        for u, _, r, first in fold.train:
+            assert np.all(np.diff(u[:, 0]) == 1.0)  # one contiguous piece of one record
+            assert u[0, 0] == 1000.0 * r + first
+        for (u, _), held in zip(fold.valid, [h for h in fold.holdout if h is not None]):
+            assert np.all(np.diff(u[:, 0]) == 1.0)
+            seen = np.concatenate([t[0][:, 0] for t in fold.train])
+            assert not np.isin(u[:, 0], seen).any()  # never trained on its own block
+    # the short record (120 < 3 x 60) trains in every fold and is never validated on
+    assert all(fold.holdout[1] is None for fold in folds)
+    held = np.concatenate([v[0][:, 0] for fold in folds for v in fold.valid])
+    expected = np.concatenate([recs[0][0][:, 0], recs[2][0][:, 0]])
+    np.testing.assert_array_equal(np.sort(held), expected)
+    with pytest.raises(ValueError, match="no recording is long enough"):
+        blocked_folds([recs[1]], 3, min_block=60)
+
+
+def pendulum_records(observe=None, n=1500, seed=2):
+    kwargs = {"observe": observe} if observe else {}
+    env = gymnasium.make("honu_gym/TorsionalPendulum-v0", max_episode_steps=None, **kwargs)
+    u = np.clip(honu_gym.multisine(np.random.default_rng(seed), n, 0.05, 0.5, 1.0), -3, 3)
+    y = [env.reset(seed=0)[0]] + [env.step(u[k : k + 1])[0] for k in range(n - 1)]
+    return u.reshape(-1, 1), np.array(y)
+
+
+def test_the_refit_winner_equals_a_direct_fit_with_its_options():
+    u, y = pendulum_records()
+    chosen = select(
+        u, y, dt=0.05, candidates=["CONS", "CONS Coulomb", "LNU(4,4) static"], progress=False
+    )
+    assert chosen.name.startswith("CONS") and chosen.kind == "mechanism"
+    assert chosen.row["nrmse"] < 1e-3 and np.isfinite(chosen.row["refit_nrmse"])
+    direct = LagrangianHONU(0.05, outputs="angles", **chosen.options)
+    direct.fit(u, y, **chosen.fit_options)
+    np.testing.assert_allclose(chosen.model.theta, direct.theta, rtol=1e-9, atol=1e-12)
+
+
+def test_selection_is_deterministic_on_every_backend_and_checks_its_arguments(eq49):
+    names = ["LNU(4,4) static", "QNU(3,3) static", "CNU(2,2) static"]
+    runs = [select(*eq49, dt=1.0, candidates=names, n_jobs=j, progress=False) for j in (1, 1, 2)]
+    for other in runs[1:]:
+        assert other.name == runs[0].name
+        assert [r["nrmse"] for r in other.table] == [r["nrmse"] for r in runs[0].table]
     with pytest.raises(ValueError, match="kind must be one of"):
         select(*eq49, dt=1.0, kind="robot")
     with pytest.raises(ValueError, match="unknown candidates"):
         select(*eq49, dt=1.0, candidates=["LNU(9,9)"])
-    with pytest.raises(ValueError, match="validation must be a fraction"):
-        select(*eq49, dt=1.0, validation=0.9)
+    with pytest.raises(ValueError, match="folds must be an integer >= 2|folds must be"):
+        select(*eq49, dt=1.0, folds=1)
+    with pytest.raises(ValueError, match='outputs="state" needs'):
+        select(*eq49, dt=1.0, outputs="state")
 
 
-def test_a_pendulum_chooses_a_mechanism_unit():
-    import gymnasium
+def test_candidates_come_from_the_option_grids():
+    names = [c.name for c in candidates_for("mechanism", 1)]
+    assert "CONS Coulomb, actuator lag, offset" in names and "MECH Coulomb, actuator lag, estimator weak" in names
+    assert len(names) == len(set(names)) == 8 + 8 + 1
+    arm = [c.name for c in candidates_for("mechanism", 2)]
+    assert "CONS sparsity 0.01" in arm and len(arm) == 16 + 16 + 1
+    loop = [c.name for c in candidates_for("closed_loop", 1)]
+    assert "CONS reference, Coulomb" in loop and "CONS spring" in loop
 
-    import honu_gym  # noqa: F401
 
-    u = np.clip(honu_gym.multisine(np.random.default_rng(2), 1600, 0.05, 0.5, 1.0), -3, 3)
-    env = gymnasium.make("honu_gym/TorsionalPendulum-v0", max_episode_steps=None)
-    y = [env.reset(seed=0)[0][0]] + [env.step(u[k : k + 1])[0][0] for k in range(len(u) - 1)]
-    chosen = select(
-        u,
-        np.array(y),
-        dt=0.05,
-        kind="mechanism",
-        candidates=["MECH minimal", "ANG-CNU(3,3) static"],
+def test_the_state_output_winner_steps_in_the_model_env_with_a_state_reward():
+    u, x = pendulum_records(observe="state")
+    chosen = select(u, x, dt=0.05, outputs="state", candidates=["CONS"], progress=False)
+    assert isinstance(chosen.model, LagrangianHONU) and chosen.model.n_outputs == 2
+    kwargs = {"observe": "state"}
+    model_env = gymnasium.make(
+        "agents/HonuModel-v0", unit=chosen.model, plant="honu_gym/TorsionalPendulum-v0",
+        plant_kwargs=kwargs,
     )
-    assert isinstance(chosen.model, MechanismHONU) and chosen.table[0]["nrmse"] < 1e-3
+    plant = gymnasium.make("honu_gym/TorsionalPendulum-v0", **kwargs)
+    actions = np.random.default_rng(5).uniform(-2, 2, (60, 1))
+    out = []
+    for env in (model_env, plant):
+        obs, _ = env.reset(seed=1)
+        rows = []
+        for a in actions:
+            obs, reward, *_ = env.step(a)
+            rows.append([*obs, reward])
+        out.append(np.array(rows))
+    np.testing.assert_allclose(out[0], out[1], atol=0.05)
