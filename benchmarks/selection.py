@@ -6,7 +6,8 @@ record (default kind "auto"), its winner's free run on the clean test record fro
 first ``head`` noisy test samples; beside it every documented candidate fitted on the
 whole training record with each of its fits (screen and, where it has one, refinement),
 scored the same way, the best of them being the hindsight choice. Reported: the ratio
-of the two (goal <= 1.2), whether a winner more than 10x above the noise floor carried
+of the two (goal <= 1.2; NRMSEs below 1e-4 count as 1e-4: both models are exact
+there, a ratio of 1e-6 to 1e-15 says nothing a user can see), whether a winner more than 10x above the noise floor carried
 the warning, and select's wall time.
 """
 
@@ -27,6 +28,7 @@ from benchmarks.scoring import plant_data, plant_dt
 from honu_gym.recording import excitation_signal
 
 PLANTS = ("pendulum", "p_pendulum", "manipulator")
+RESOLUTION = 1e-4  # test NRMSEs below this count as this in the ratio: both are exact
 NOISES = (0.0, 0.01, 0.05)
 
 
@@ -58,7 +60,6 @@ def hindsight(u, y, dt, u_test, y_test, seen, head: int) -> tuple[str, float]:
                 fits.append(("refined", cand.refine))
             for stage, options in fits:
                 model = cand.build(dt, np.shape(u)[1] if np.ndim(u) > 1 else 1, y2.shape[1], "angles")
-                options = {k: v for k, v in options.items() if k != "width"}  # screen-only
                 try:
                     with np.errstate(all="ignore"), warnings.catch_warnings(), quiet():
                         warnings.simplefilter("ignore")
@@ -87,7 +88,7 @@ def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str) -> dict[st
         "test_nrmse": ours,
         "hindsight": name,
         "hindsight_nrmse": best,
-        "ratio": ours / best if best > 0 else np.inf,
+        "ratio": max(ours, RESOLUTION) / max(best, RESOLUTION),
         "validation_nrmse": chosen.row["nrmse"],
         "noise_floor": chosen.noise_floor,
         "over_floor": bool(over_floor),

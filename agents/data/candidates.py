@@ -14,7 +14,8 @@ so a new option of a model becomes a candidate by adding it to one grid:
   Coulomb x actuator lag (a spring x Coulomb for a closed loop; x sparsity for several
   joints), the minimal structure for one joint, screened static, refined by output
   error.
-- ``ANG``: the angle-output sinusoidal HONU; ``LNU``/``QNU``/``CNU``: generic HONUs.
+- ``ANG``: the angle-output sinusoidal HONU; ``LNU``/``QNU``/``CNU``: generic HONUs
+  (the LNU refined as a dynamic, recurrent unit).
 """
 
 from __future__ import annotations
@@ -119,8 +120,14 @@ def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Ca
     sparsity = {"sparsity": (0.0, 0.01)} if several else {}
     if kind == "generic":
         return [
-            Candidate("LNU(4,4) static", kind, _honu, {"order": 1, "ny": 4, "nu": 4}, {"mode": "static"}),
-            Candidate("LNU(4,4) dynamic", kind, _honu, {"order": 1, "ny": 4, "nu": 4}, {"mode": "dynamic"}),
+            Candidate(
+                "LNU(4,4)",
+                kind,
+                _honu,
+                {"order": 1, "ny": 4, "nu": 4},
+                {"mode": "static"},
+                refine={"mode": "dynamic"},
+            ),
             Candidate("QNU(3,3) static", kind, _honu, {"order": 2, "ny": 3, "nu": 3}, {"mode": "static"}),
             Candidate("CNU(2,2) static", kind, _honu, {"order": 3, "ny": 2, "nu": 2}, {"mode": "static"}),
         ]
@@ -142,7 +149,7 @@ def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Ca
                 _consistent,
                 grid,
                 sparsity,
-                screen={"width": 81},
+                screen={},
                 refine={"mode": "dynamic", "horizon": horizon},
                 smoothed=True,
                 at_once=True,

@@ -379,11 +379,13 @@ def _ranked(rows: list[dict]) -> list[dict]:
 
 
 def _finals(rows: list[dict]) -> list[dict]:
-    """Each candidate's deciding row: the refined one where it is finite, else the screen's."""
+    """Each candidate's deciding row: the refined one where it beats the screen's by
+    more than :data:`TIE` (a refinement the folds cannot tell from the static fit is
+    not worth its cost or its risk), else the screen's."""
     by_name: dict[str, dict] = {}
     for r in rows:
         kept = by_name.get(r["name"])
-        if kept is None or (r["stage"] == "refined" and r["nrmse"] <= kept["nrmse"]):
+        if kept is None or (r["stage"] == "refined" and r["nrmse"] < kept["nrmse"] / (1 + TIE)):
             by_name[r["name"]] = r
     for r in by_name.values():
         r["final"] = True

@@ -106,13 +106,19 @@ def smooth_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray):
     return xs
 
 
+NOISE_SAMPLES = 4000  # samples per record the process-noise search filters
+
+
 def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray):
     """``sigma`` (n,) maximizing the innovations' likelihood over the records, and that maximum.
 
     ``accel_scale`` (the recordings' typical accelerations per joint) times a factor: the
     decades 1e-5 .. 1 first, then the half decades beside the best (8 points, each one
-    compiled filter pass per record).
+    compiled filter pass over the first :data:`NOISE_SAMPLES` samples of every record:
+    one number per joint needs no more).
     """
+
+    recs = [(ui[:NOISE_SAMPLES], yi[:NOISE_SAMPLES]) for ui, yi in recs]
 
     def likelihood(exponent: float) -> float:
         sigma = np.maximum(accel_scale * 10.0**exponent, 1e-12)

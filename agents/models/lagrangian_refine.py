@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     from agents.models.lagrangian import LagrangianHONU
 
 GAP = 1e-3  # the largest change of the mass matrix a certificate may make (relative)
+# windows a refinement fits at most, spread evenly over the records: a longer record adds
+# cost (every window's start is a parameter), not information the few parameters lack
+MAX_WINDOWS = 60
 
 
 class WindowedRuns(BatchedDifferences):
@@ -133,7 +136,10 @@ class WindowedRuns(BatchedDifferences):
 
 
 def window_problem(unit: LagrangianHONU, recs: list, horizon: int) -> WindowedRuns:
-    """Every record cut into windows of ``horizon`` samples, started from the smoothed state."""
+    """Every record cut into windows of ``horizon`` samples, started from the smoothed state.
+
+    At most :data:`MAX_WINDOWS` of them, evenly spread.
+    """
     starts, inputs, targets = [], [], []
     for ui, yi in recs:
         xs = observer.smooth_record(unit, ui, yi)
@@ -145,6 +151,9 @@ def window_problem(unit: LagrangianHONU, recs: list, horizon: int) -> WindowedRu
             targets.append(yi[k + 1 : k + horizon + 1])
     if not starts:
         raise ValueError(f"no record holds a window of {horizon} samples: use a shorter horizon")
+    if len(starts) > MAX_WINDOWS:
+        keep = np.unique(np.linspace(0, len(starts) - 1, MAX_WINDOWS).round().astype(int))
+        starts, inputs, targets = ([a[i] for i in keep] for a in (starts, inputs, targets))
     terms = unit.terms
     reduced = fitting.reduce(terms, unit.theta)
     free = np.flatnonzero(reduced != 0)

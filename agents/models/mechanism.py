@@ -533,6 +533,37 @@ class MechanismHONU:
         )
         return q_end.reshape(shape), v_end.reshape(shape)
 
+    def free_run(self, q0, v0, inputs, limit: float) -> np.ndarray:
+        """The angles (H, n) after each of ``inputs`` (H, n_in) from one state, in one compiled call.
+
+        What :meth:`advance` gives sample by sample; NaN from where ``|q|`` leaves
+        ``limit`` or the mass matrix is singular.
+        """
+        q2 = np.array(q0, dtype=float).reshape(1, -1)
+        v2 = np.array(v0, dtype=float).reshape(1, -1)
+        inputs = np.ascontiguousarray(np.asarray(inputs, dtype=float)[None])
+        tables, options = self.kernel_settings(q2.shape[1])
+        trajectory = np.empty((1, inputs.shape[1], q2.shape[1]))
+        tangent.run(
+            q2,
+            v2,
+            inputs,
+            np.ascontiguousarray(self.mass),
+            np.ascontiguousarray(self.bias),
+            np.ascontiguousarray(self.gain),
+            tables,
+            options,
+            _NO_COLUMNS,
+            self.dt / self.substeps,
+            self.substeps,
+            float(limit),
+            trajectory,
+            _NO_SENSITIVITY,
+            np.empty_like(q2),
+            np.empty_like(v2),
+        )
+        return trajectory[0]
+
     def _advance_sets(self, q, v, u, weights):
         """:meth:`advance` with one weight set per state, in numpy (the reference)."""
         h, n = self.dt / self.substeps, q.shape[-1]

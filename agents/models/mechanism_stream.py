@@ -220,6 +220,9 @@ def runs(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, steps: int | None) -
                 else:
                     q, v, trajectory = head_fit(unit, u[None, : head - 1], y[None, :head])
                     out[:head] = trajectory[0]
+                    if steps > 0:  # the angles alone: one compiled run
+                        out[head:] = unit.free_run(q[0], v[0], u[head - 1 : n_samples - 1], limit)
+                    return out
             else:
                 out[:2] = y[:2]
                 origins = np.arange(1, n_samples - 1)

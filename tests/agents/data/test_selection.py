@@ -159,7 +159,7 @@ def pendulum_records(observe=None, n=1500, seed=2):
 def test_the_refit_winner_equals_a_direct_fit_with_its_options():
     u, y = pendulum_records()
     chosen = select(
-        u, y, dt=0.05, candidates=["CONS", "CONS Coulomb", "LNU(4,4) static"], progress=False
+        u, y, dt=0.05, candidates=["CONS", "CONS Coulomb", "LNU(4,4)"], progress=False
     )
     assert chosen.name.startswith("CONS") and chosen.kind == "mechanism"
     assert chosen.row["nrmse"] < 1e-3 and np.isfinite(chosen.row["refit_nrmse"])
@@ -169,7 +169,7 @@ def test_the_refit_winner_equals_a_direct_fit_with_its_options():
 
 
 def test_selection_is_deterministic_on_every_backend_and_checks_its_arguments(eq49):
-    names = ["LNU(4,4) static", "QNU(3,3) static", "CNU(2,2) static"]
+    names = ["LNU(4,4)", "QNU(3,3) static", "CNU(2,2) static"]
     runs = [select(*eq49, dt=1.0, candidates=names, n_jobs=j, progress=False) for j in (1, 1, 2)]
     for other in runs[1:]:
         assert other.name == runs[0].name
