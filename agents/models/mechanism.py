@@ -536,12 +536,14 @@ class MechanismHONU:
     def free_run(self, q0, v0, inputs, limit: float) -> np.ndarray:
         """The angles (H, n) after each of ``inputs`` (H, n_in) from one state, in one compiled call.
 
-        What :meth:`advance` gives sample by sample; NaN from where ``|q|`` leaves
+        ``inputs`` as :meth:`advance` takes them (after an actuator lag's
+        :meth:`torques`). What :meth:`advance` gives sample by sample; NaN from where ``|q|`` leaves
         ``limit`` or the mass matrix is singular.
         """
         q2 = np.array(q0, dtype=float).reshape(1, -1)
         v2 = np.array(v0, dtype=float).reshape(1, -1)
-        inputs = np.ascontiguousarray(np.asarray(inputs, dtype=float)[None])
+        inputs = np.asarray(inputs, dtype=float)
+        inputs = np.ascontiguousarray(inputs.reshape(1, inputs.shape[0], -1))
         tables, options = self.kernel_settings(q2.shape[1])
         trajectory = np.empty((1, inputs.shape[1], q2.shape[1]))
         tangent.run(

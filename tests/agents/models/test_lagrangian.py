@@ -88,6 +88,31 @@ def test_the_compiled_step_is_the_plants_rk4_and_its_jacobian_is_exact(arm_recor
     np.testing.assert_allclose(lin, jac, rtol=0, atol=0.05)
 
 
+def test_the_complex_step_jacobian_stays_finite_where_coulomb_friction_saturates():
+    # numba's complex tanh is NaN beyond |x| ~ 355: a stiff Coulomb scale met that
+    unit = LagrangianHONU(0.05, coulomb=0.002)
+    unit.use_terms(unit.terms_for(1, 1))
+    theta = np.zeros(unit.terms.n_parameters)
+    t = unit.terms.slices
+    theta[t["inertia"]], theta[t["viscous"]], theta[t["coulomb"]], theta[t["gain"]] = 0.2, 0.5, 0.3, 1
+    unit.fixed = t["gain"].start
+    unit.set_theta(theta)
+    model = unit.kernel_model(theta)
+    buffers = kernel.stepper(1, 400, model)
+    jac = np.empty((2, 2))
+    s = np.array([0.3, 2.0])  # v / scale = 1000
+    kernel.step_jacobian(s, np.array([0.1]), model, 1, 0.05 / 400, 400, jac, buffers)
+    central = np.empty((2, 2))
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = 1e-7
+        hi = kernel.step(s + e, np.array([0.1]), model, 1, 0.05 / 400, 400, buffers)
+        lo = kernel.step(s - e, np.array([0.1]), model, 1, 0.05 / 400, 400, buffers)
+        central[:, j] = (hi - lo) / 2e-7
+    assert np.all(np.isfinite(jac))
+    np.testing.assert_allclose(jac, central, rtol=1e-5, atol=1e-7)
+
+
 def random_consistent(terms, rng):
     """theta of a random consistent model: P = L L^T, friction and springs >= 0."""
     theta = np.zeros(terms.n_parameters)

@@ -53,6 +53,17 @@ def test_the_arm_runs_free_at_larger_torques_than_it_was_trained_on(arm):
     np.testing.assert_allclose(sim[:2], y_test[:2], atol=1e-12)  # the head: its fitted run
 
 
+def test_the_compiled_free_run_is_advance_sample_by_sample(arm):
+    unit, _, (u_test, y_test) = arm
+    q, v = y_test[10], np.array([0.3, -0.2])
+    u = np.reshape(u_test, (-1, 1))
+    run = unit.free_run(q, v, u[10:400], limit=1e6)
+    for k in range(390):
+        q, v = unit.advance(q, v, u[10 + k])
+        np.testing.assert_array_equal(run[k], q)
+    assert np.isnan(unit.free_run(q, 1e3 * np.ones(2), u[:50], limit=10.0)[-1]).all()
+
+
 def test_predictions_ahead_run_from_measured_states(arm):
     unit, _, (u_test, y_test) = arm
     u_test, y_test = u_test[:300], y_test[:300]
