@@ -22,7 +22,7 @@ from agents.core.protocol import LinearInParameters, Model
 from agents.core.results import FitResult
 from agents.core.version import __version__ as __version__
 from agents.data.saved import load_model
-from agents.data.selection import Selection, select
+from agents.data.selection import Selection, SelectionWarning, select
 from agents.learners.batch import ConjugateGradient, LevenbergMarquardt
 from agents.learners.front import fit_batch
 from agents.learners.online import GD, NGD, RLS, Adam, OnlineLearner
@@ -53,6 +53,7 @@ __all__ = [
     "Model",
     "load_model",
     "select",
+    "SelectionWarning",
     "Selection",
     "LNU",
     "NGD",

@@ -36,6 +36,7 @@ TIE = 0.02  # validation scores this close (relative) cannot tell candidates apa
 # among tied candidates the first family here wins: a consistent model stays stable
 # outside the validation blocks' range, where in-range validation cannot look
 PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
+ONE_STEP = 200  # validation samples per block the one-step verdict scores (and persistence)
 FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
 FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
 
@@ -201,7 +202,10 @@ def select(
         kind=cand.kind,
         table=rows,
         noise_floor=max(noise_floor_nrmse(recs), FLOOR_MIN),
-        persistence=max(persistence_nrmse(fold.valid, head) for fold in splits),
+        persistence=max(
+            persistence_nrmse([(a, b[: head + ONE_STEP]) for a, b in fold.valid], head)
+            for fold in splits
+        ),
         options=dict(cand.options),
         fit_options=dict(fit_options),
         refit=refit,
@@ -442,9 +446,11 @@ def _free_run(model: Any, valid: list, head: int) -> tuple[float, int | None]:
 
 
 def _one_step(model: Any, valid: list, head: int) -> float:
-    """Worst-channel one-step NRMSE over the validation parts (inf where not finite)."""
+    """Worst-channel one-step NRMSE over the validation parts' first :data:`ONE_STEP`
+    samples after ``head`` (inf where not finite)."""
     worst = 0.0
     for ui, yi in valid:
+        ui, yi = ui[: head + ONE_STEP], yi[: head + ONE_STEP]
         start = max(head, getattr(model, "max_lag", 0))
         with np.errstate(all="ignore"):
             pred = np.asarray(model.predict(ui, yi, steps_ahead=1), dtype=float).reshape(yi.shape)
