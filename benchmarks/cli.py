@@ -22,6 +22,8 @@ SUITE_HELP = {
     "payload novelty",
     "consistent": "the consistent mechanism (LagrangianHONU): noise recipes (worst case), "
     "the motor rig, its costs against the plants, payload novelty",
+    "selection": "agents.select against the best candidate in hindsight on every plant and "
+    "noise level and the motor rig; its time for 20,000 samples",
     "speed": "micro-benchmarks against their anchors; cost against size (log-log slopes)",
     "peers": "SysIdentPy FROLS, PySINDy and padasip on the same splits (the peers extra)",
     "data": "the measured benchmarks (EMPS, Cascaded Tanks, Silverbox, coupled drives); "

@@ -8,7 +8,7 @@ whole training record with each of its fits (screen and, where it has one, refin
 scored the same way, the best of them being the hindsight choice. Reported: the ratio
 of the two (goal <= 1.2; NRMSEs below 1e-4 count as 1e-4: both models are exact
 there, a ratio of 1e-6 to 1e-15 says nothing a user can see), whether a winner more than 10x above the noise floor carried
-the warning, and select's wall time.
+the warning, select's wall time, and the README's recipe for the plant beside it.
 """
 
 from __future__ import annotations
@@ -20,10 +20,11 @@ from typing import Any
 import numpy as np
 
 import honu_gym
-from agents import select
+from agents import LagrangianHONU, select
 from agents.core.progress import quiet
 from agents.data.candidates import candidates_for
 from agents.data.selection import SelectionWarning
+from benchmarks.consistent import MOTOR, RECIPES
 from benchmarks.scoring import plant_data, plant_dt
 from honu_gym.recording import excitation_signal
 
@@ -72,8 +73,18 @@ def hindsight(u, y, dt, u_test, y_test, seen, head: int) -> tuple[str, float]:
     return best
 
 
-def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str) -> dict[str, Any]:
-    """select against hindsight on one data set."""
+def recipe(plant: str, u, y, dt, u_test, y_test, seen, head: int) -> float:
+    """The README's recipe for ``plant`` (``benchmarks.consistent``), scored the same way."""
+    options, fit_options = (MOTOR, {"mode": "dynamic"}) if plant == "motor" else RECIPES[plant]
+    model = LagrangianHONU(dt, **options)
+    with np.errstate(all="ignore"), warnings.catch_warnings(), quiet():
+        warnings.simplefilter("ignore")
+        model.fit(u, y, **fit_options)
+    return _score(model, u_test, y_test, seen, head)
+
+
+def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str, plant: str) -> dict[str, Any]:
+    """select against hindsight and against the README's recipe on one data set."""
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SelectionWarning)
@@ -82,7 +93,10 @@ def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str) -> dict[st
     ours = _score(chosen.model, u_test, y_test, seen, head)
     name, best = hindsight(u, y_noisy, dt, u_test, y_test, seen, head)
     over_floor = chosen.row["nrmse"] > 10 * chosen.noise_floor
+    by_recipe = recipe(plant, u, y_noisy, dt, u_test, y_test, seen, head)
     return {
+        "recipe_nrmse": by_recipe,
+        "ratio_to_recipe": max(ours, RESOLUTION) / max(by_recipe, RESOLUTION),
         "case": label,
         "chosen": chosen.name,
         "test_nrmse": ours,
@@ -98,28 +112,55 @@ def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str) -> dict[st
     }
 
 
-def run(seed: int = 0, n_train: int = 4000, n_test: int = 2000, head: int = 10) -> dict[str, Any]:
-    """Every plant x noise level, and the motor rig (encoder plus 0.001 rad noise)."""
-    rows = []
-    for plant in PLANTS:
-        (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
-        for noise in NOISES:
-            rng = np.random.default_rng(seed + 7 + int(1000 * noise))
-            noisy = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
-            seen = y_test + noise * np.std(y_test, axis=0) * rng.normal(size=np.shape(y_test))
-            seen = np.asarray(seen).reshape(len(seen), -1)
-            rows.append(
-                case(u, noisy, plant_dt(plant), u_test, np.reshape(y_test, seen.shape), seen, head, f"{plant} {noise:g}")
-            )
-            print(_line(rows[-1]), flush=True)
+def plant_case(
+    plant: str, noise: float, seed: int = 0, n_train: int = 4000, n_test: int = 2000, head: int = 10
+) -> dict[str, Any]:
+    """One plant of the suite at one output-noise level (a fraction of ``std(y)``)."""
+    (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
+    rng = np.random.default_rng(seed + 7 + int(1000 * noise))
+    noisy = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
+    seen = y_test + noise * np.std(y_test, axis=0) * rng.normal(size=np.shape(y_test))
+    seen = np.asarray(seen).reshape(len(seen), -1)
+    clean = np.reshape(y_test, seen.shape)
+    row = case(u, noisy, plant_dt(plant), u_test, clean, seen, head, f"{plant} {noise:g}", plant)
+    print(_line(row), flush=True)
+    return row
+
+
+def motor_case(seed: int = 0, n_train: int = 4000, n_test: int = 2000, head: int = 10) -> dict[str, Any]:
+    """The motor rig (encoder counts plus 0.001 rad noise), scored against the true angle."""
     env = "honu_gym/MotorPendulum-v0"
     low, high = np.array([-5.0]), np.array([5.0])
     u = excitation_signal("multisine", n_train, low, high, 0.025, seed, 1.5)
     u_in = excitation_signal("multisine", n_test, low, high, 0.025, seed + 100, 1.5)
     rec = honu_gym.record(env, u, seed=seed, noise_std=0.001)
     test = honu_gym.record(env, u_in, seed=seed + 1, noise_std=0.001)
-    rows.append(case(rec.u, rec.y, 0.025, test.u, test.state[:, :1], test.y, head, "motor rig"))
-    print(_line(rows[-1]), flush=True)
+    row = case(rec.u, rec.y, 0.025, test.u, test.state[:, :1], test.y, head, "motor rig", "motor")
+    print(_line(row), flush=True)
+    return row
+
+
+def timing(n_samples: int = 20000, n_jobs: int = 1, repeats: int = 2) -> dict[str, Any]:
+    """select's wall time on a 1 %-noisy pendulum record of ``n_samples`` (best of ``repeats``).
+
+    The kernels are compiled (cached) before the clock starts.
+    """
+    (u, y), _ = plant_data("pendulum", 0, n_samples, 100)
+    noisy = y + 0.01 * np.std(y) * np.random.default_rng(0).normal(size=np.shape(y))
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SelectionWarning)
+            chosen = select(u, noisy, 0.05, n_jobs=n_jobs, progress=False)
+        best = min(best, time.perf_counter() - start)
+    return {"n_samples": n_samples, "n_jobs": n_jobs, "seconds": best, "chosen": chosen.name}
+
+
+def run(seed: int = 0) -> dict[str, Any]:
+    """Every plant x noise level and the motor rig, serially."""
+    rows = [plant_case(plant, noise, seed) for plant in PLANTS for noise in NOISES]
+    rows.append(motor_case(seed))
     return {
         "rows": rows,
         "worst_ratio": float(max(r["ratio"] for r in rows)),
@@ -132,7 +173,7 @@ def _line(r: dict) -> str:
     return (
         f"{r['case']:16s} chosen {r['chosen'][:34]:34s} test {r['test_nrmse']:.4g}  "
         f"hindsight {r['hindsight'][:34]:34s} {r['hindsight_nrmse']:.4g}  ratio {r['ratio']:.2f}  "
-        f"{r['seconds']:.1f} s  warnings {len(r['warned'])}"
+        f"recipe {r['recipe_nrmse']:.4g}  {r['seconds']:.1f} s  warnings {len(r['warned'])}"
     )
 
 

@@ -11,7 +11,7 @@ from benchmarks import thesis
 from benchmarks.runner import Task
 from benchmarks.scoring import CLOSED_FORM
 
-SUITES = ("quick", "thesis", "units", "consistent", "speed", "peers", "data", "rl")
+SUITES = ("quick", "thesis", "units", "consistent", "selection", "speed", "peers", "data", "rl")
 
 
 def _unit_task(
@@ -234,6 +234,41 @@ def consistent(size: str = "full", figures: str | None = None) -> list[Task]:
     return tasks
 
 
+def selection(size: str = "full") -> list[Task]:
+    """agents.select against the best candidate in hindsight, per plant and noise; its time."""
+    if size != "full":
+        return [
+            Task(
+                "selection",
+                "select on the 1 %-noisy pendulum (reduced)",
+                "benchmarks.selection:plant_case",
+                {"plant": "pendulum", "noise": 0.01, "n_train": 1200, "n_test": 400},
+            )
+        ]
+    tasks = [
+        Task(
+            "selection",
+            f"select on {plant}, output noise {noise:g}, against hindsight",
+            "benchmarks.selection:plant_case",
+            {"plant": plant, "noise": noise},
+        )
+        for plant, noise in product(("pendulum", "p_pendulum", "manipulator"), (0.0, 0.01, 0.05))
+    ]
+    tasks.append(
+        Task("selection", "select on the motor rig", "benchmarks.selection:motor_case", {})
+    )
+    tasks += [
+        Task(
+            "selection",
+            f"select's time for 20,000 samples, {jobs} worker(s)",
+            "benchmarks.selection:timing",
+            {"n_jobs": jobs},
+        )
+        for jobs in (1, 2)
+    ]
+    return tasks
+
+
 def speed(size: str = "full") -> list[Task]:
     """Micro-benchmarks with their anchors, and cost against size (log-log exponents)."""
     if size != "full":
@@ -340,6 +375,7 @@ BUILDERS = {
     "thesis": thesis_suite,
     "units": units,
     "consistent": consistent,
+    "selection": selection,
     "speed": speed,
     "peers": peers,
     "data": data,
