@@ -7,8 +7,9 @@ first ``head`` noisy test samples; beside it every documented candidate fitted o
 whole training record with each of its fits (screen and, where it has one, refinement),
 scored the same way, the best of them being the hindsight choice. Reported: the ratio
 of the two (goal <= 1.2; NRMSEs below 1e-4 count as 1e-4: both models are exact
-there, a ratio of 1e-6 to 1e-15 says nothing a user can see), whether a winner more than 10x above the noise floor carried
-the warning, select's wall time, and the README's recipe for the plant beside it.
+there, a ratio of 1e-6 to 1e-15 says nothing a user can see), whether a winner more
+than 10x above the noise floor carried the warning, select's wall time, and the
+README's recipe for the plant beside it.
 """
 
 from __future__ import annotations
@@ -60,7 +61,9 @@ def hindsight(u, y, dt, u_test, y_test, seen, head: int) -> tuple[str, float]:
             if cand.refine is not None:
                 fits.append(("refined", cand.refine))
             for stage, options in fits:
-                model = cand.build(dt, np.shape(u)[1] if np.ndim(u) > 1 else 1, y2.shape[1], "angles")
+                model = cand.build(
+                    dt, np.shape(u)[1] if np.ndim(u) > 1 else 1, y2.shape[1], "angles"
+                )
                 try:
                     with np.errstate(all="ignore"), warnings.catch_warnings(), quiet():
                         warnings.simplefilter("ignore")
@@ -84,7 +87,7 @@ def recipe(plant: str, u, y, dt, u_test, y_test, seen, head: int) -> float:
 
 
 def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str, plant: str) -> dict[str, Any]:
-    """select against hindsight and against the README's recipe on one data set."""
+    """Select against hindsight and against the README's recipe on one data set."""
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SelectionWarning)
@@ -107,7 +110,8 @@ def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str, plant: str
         "noise_floor": chosen.noise_floor,
         "over_floor": bool(over_floor),
         "warned": [str(w.message)[:80] for w in caught],
-        "over_floor_warned": (not over_floor) or any("noise floor" in str(w.message) for w in caught),
+        "over_floor_warned": (not over_floor)
+        or any("noise floor" in str(w.message) for w in caught),
         "seconds": seconds,
     }
 
@@ -127,7 +131,9 @@ def plant_case(
     return row
 
 
-def motor_case(seed: int = 0, n_train: int = 4000, n_test: int = 2000, head: int = 10) -> dict[str, Any]:
+def motor_case(
+    seed: int = 0, n_train: int = 4000, n_test: int = 2000, head: int = 10
+) -> dict[str, Any]:
     """The motor rig (encoder counts plus 0.001 rad noise), scored against the true angle."""
     env = "honu_gym/MotorPendulum-v0"
     low, high = np.array([-5.0]), np.array([5.0])
@@ -141,7 +147,7 @@ def motor_case(seed: int = 0, n_train: int = 4000, n_test: int = 2000, head: int
 
 
 def timing(n_samples: int = 20000, n_jobs: int = 1, repeats: int = 2) -> dict[str, Any]:
-    """select's wall time on a 1 %-noisy pendulum record of ``n_samples`` (best of ``repeats``).
+    """Select's wall time on a 1 %-noisy pendulum record of ``n_samples`` (best of ``repeats``).
 
     The kernels are compiled (cached) before the clock starts.
     """

@@ -128,15 +128,23 @@ def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Ca
                 {"mode": "static"},
                 refine={"mode": "dynamic"},
             ),
-            Candidate("QNU(3,3) static", kind, _honu, {"order": 2, "ny": 3, "nu": 3}, {"mode": "static"}),
-            Candidate("CNU(2,2) static", kind, _honu, {"order": 3, "ny": 2, "nu": 2}, {"mode": "static"}),
+            Candidate(
+                "QNU(3,3) static", kind, _honu, {"order": 2, "ny": 3, "nu": 3}, {"mode": "static"}
+            ),
+            Candidate(
+                "CNU(2,2) static", kind, _honu, {"order": 3, "ny": 2, "nu": 2}, {"mode": "static"}
+            ),
         ]
     if kind == "closed_loop":  # the input is a reference: no actuator behind it
         cons_grid = {"spring": (True,), "coulomb": (False, True)}
         loop_grid = {"reference": (True,), "coulomb": (False, True)}
         mech_grid = {"spring": (True,), "coulomb": (False, True)}
     else:
-        cons_grid = {"coulomb": (False, True), "actuator_lag": (None, "fit"), "offset": (False, True)}
+        cons_grid = {
+            "coulomb": (False, True),
+            "actuator_lag": (None, "fit"),
+            "offset": (False, True),
+        }
         loop_grid = None
         mech_grid = {"coulomb": (False, True), "actuator_lag": (None, "fit")}
     horizon = 400 if several else 100
@@ -164,5 +172,7 @@ def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Ca
         refine={"mode": "dynamic", "horizon": 1000},
         smoothed=False,
     )
-    angle = [Candidate("ANG-CNU(3,3) static", kind, _angles, {"order": 3, "lags": 3}, {"mode": "static"})]
+    angle = [
+        Candidate("ANG-CNU(3,3) static", kind, _angles, {"order": 3, "lags": 3}, {"mode": "static"})
+    ]
     return cons + mech + angle

@@ -18,8 +18,11 @@ from agents.estimation.kalman import noise_floor
 
 
 class Fold(NamedTuple):
-    """One fold: training parts ``(u, y, record, first sample)``, validation ``(u, y)``
-    blocks, and per record the held-out ``(start, stop)`` samples (None: none)."""
+    """One fold: training parts, validation blocks, and each record's held-out samples.
+
+    ``train``: ``(u, y, record, first sample)``; ``valid``: ``(u, y)``; ``holdout``: per
+    record ``(start, stop)`` or None.
+    """
 
     train: list
     valid: list

@@ -55,8 +55,9 @@ class Selection:
     ``table`` rows: ``name``, ``kind``, ``stage`` (``"screen"`` or ``"refined"``),
     ``nrmse`` (mean over the folds of the worst channel's validation free-run NRMSE; inf
     if a fold diverged or failed), ``folds`` (each fold's), ``one_step`` (the winner's
-    validation one-step NRMSE, worst fold), ``refit_nrmse`` (the winner refitted on all the data: its free run
-    on them), ``seconds``, ``note`` (why it failed or where it diverged).
+    validation one-step NRMSE, worst fold), ``refit_nrmse`` (the winner refitted on all
+    the data: its free run on them), ``seconds``, ``note`` (why it failed or where it
+    diverged).
     """
 
     name: str
@@ -76,7 +77,9 @@ class Selection:
         return next(r for r in self.table if r["name"] == self.name and r["final"])
 
     def __str__(self) -> str:
-        lines = [f"{'candidate':44s} {'stage':8s} {'valid NRMSE':>11s} {'1-step':>8s} {'s':>6s}  note"]
+        lines = [
+            f"{'candidate':44s} {'stage':8s} {'valid NRMSE':>11s} {'1-step':>8s} {'s':>6s}  note"
+        ]
         for r in sorted(self.table, key=lambda r: (r["nrmse"], r["stage"] != "refined")):
             mark = " <- chosen" if r["name"] == self.name and r["final"] else ""
             lines.append(
@@ -165,7 +168,9 @@ def select(
     smoothed = None
     if any(c.smoothed for c in pool):  # one model-free smoother pass per recording
         smoothed = [kinematic(yi, dt, outputs) for _, yi in recs]
-    job = _Job(dt, n_in, n_out, outputs, head, splits, smoothed, [a for a, _ in recs], [b for _, b in recs])
+    job = _Job(
+        dt, n_in, n_out, outputs, head, splits, smoothed, [a for a, _ in recs], [b for _, b in recs]
+    )
     bar = Progress(len(pool), enabled=progress, desc="select: screen")
     screened = _run(job, [(c, c.screen, c.screen_folds) for c in pool], n_jobs, bar)
     rows = [_row(c, "screen", result) for c, result in zip(pool, screened, strict=True)]
@@ -181,7 +186,8 @@ def select(
     finite = [r for r in final if np.isfinite(r["nrmse"])]
     if not finite:
         raise RuntimeError(
-            "every candidate failed or diverged on validation:\n" + str(Selection("", None, table=rows))
+            "every candidate failed or diverged on validation:\n"
+            + str(Selection("", None, table=rows))
         )
     best = _ranked(finite)[0]
     cand = next(c for c in pool if c.name == best["name"])
@@ -328,9 +334,7 @@ def _run(job: _Job, tasks: list, n_jobs: int, bar: Progress) -> list[dict[str, A
         return out
     from joblib import Parallel, delayed
 
-    results = Parallel(n_jobs=n_jobs, return_as="generator")(
-        delayed(_task)(job, *t) for t in tasks
-    )
+    results = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(_task)(job, *t) for t in tasks)
     out = []
     for (cand, _, _), result in zip(tasks, results, strict=True):
         out.append(result)
@@ -383,9 +387,11 @@ def _ranked(rows: list[dict]) -> list[dict]:
 
 
 def _finals(rows: list[dict]) -> list[dict]:
-    """Each candidate's deciding row: the refined one where it beats the screen's by
-    more than :data:`TIE` (a refinement the folds cannot tell from the static fit is
-    not worth its cost or its risk), else the screen's."""
+    """Each candidate's deciding row: the refined one if clearly better, else the screen's.
+
+    Clearly: by more than :data:`TIE` (a refinement the folds cannot tell from the
+    static fit is not worth its cost or its risk).
+    """
     by_name: dict[str, dict] = {}
     for r in rows:
         kept = by_name.get(r["name"])
@@ -446,8 +452,10 @@ def _free_run(model: Any, valid: list, head: int) -> tuple[float, int | None]:
 
 
 def _one_step(model: Any, valid: list, head: int) -> float:
-    """Worst-channel one-step NRMSE over the validation parts' first :data:`ONE_STEP`
-    samples after ``head`` (inf where not finite)."""
+    """Worst-channel one-step NRMSE on the validation parts (inf where not finite).
+
+    Their first :data:`ONE_STEP` samples after ``head``: a verdict needs no more.
+    """
     worst = 0.0
     for ui, yi in valid:
         ui, yi = ui[: head + ONE_STEP], yi[: head + ONE_STEP]

@@ -31,8 +31,8 @@ from agents.learners.batch import LevenbergMarquardt
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_kernel as kernel
 from agents.models import lagrangian_observer as observer
-from agents.models.lagrangian_terms import BLOCKS, LagrangianTerms
 from agents.models.lagrangian_screen import fold_fits
+from agents.models.lagrangian_terms import BLOCKS, LagrangianTerms
 from agents.models.lagrangian_training import train
 from agents.units.regressors import as_head, as_recordings, is_recording_list
 

@@ -117,7 +117,6 @@ def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray):
     compiled filter pass over the first :data:`NOISE_SAMPLES` samples of every record:
     one number per joint needs no more).
     """
-
     recs = [(ui[:NOISE_SAMPLES], yi[:NOISE_SAMPLES]) for ui, yi in recs]
 
     def likelihood(exponent: float) -> float:

@@ -39,14 +39,18 @@ def fold_fits(
     ``holdouts[f][r]``: fold f's held-out ``(start, stop)`` samples of record r, or None.
     The gain to fix, the Coulomb scale and the lag are chosen per fold by its residual;
     the process noise (which only starts the validation runs) by the innovations'
-    likelihood on the first samples of the first fold's training parts. A fold with no rows left raises ValueError.
+    likelihood on the first samples of the first fold's training parts. A fold with
+    too few rows left raises ValueError.
     """
     n = recs[0][1].shape[1] // (2 if unit.outputs == "state" else 1)
     unit.use_terms(unit.terms_for(n, recs[0][0].shape[1]))
     smoothed, accel_scale = prepare(unit, recs, smoothed)
     half = (width - 1) // 2
     starts = [test_functions(len(ui), width, unit.dt)[0] - half for ui, _ in recs]
-    grid = [(point, weak_record_rows(unit, recs, smoothed, width, *point)) for point in weak_grid(unit, smoothed, True)]
+    grid = [
+        (point, weak_record_rows(unit, recs, smoothed, width, *point))
+        for point in weak_grid(unit, smoothed, True)
+    ]
     models, sigma = [], None
     for holdout in holdouts:
         keep = [_outside(s, width, h, n) for s, h in zip(starts, holdout, strict=True)]

@@ -534,7 +534,7 @@ class MechanismHONU:
         return q_end.reshape(shape), v_end.reshape(shape)
 
     def free_run(self, q0, v0, inputs, limit: float) -> np.ndarray:
-        """The angles (H, n) after each of ``inputs`` (H, n_in) from one state, in one compiled call.
+        """The angles (H, n) after each of ``inputs`` (H, n_in) from one state: one compiled call.
 
         ``inputs`` as :meth:`advance` takes them (after an actuator lag's
         :meth:`torques`). What :meth:`advance` gives sample by sample; NaN from where ``|q|`` leaves

@@ -135,8 +135,9 @@ def test_folds_never_cross_a_recording_boundary():
         for u, _, r, first in fold.train:
             assert np.all(np.diff(u[:, 0]) == 1.0)  # one contiguous piece of one record
             assert u[0, 0] == 1000.0 * r + first
-        for (u, _), held in zip(fold.valid, [h for h in fold.holdout if h is not None]):
-            assert np.all(np.diff(u[:, 0]) == 1.0)
+        held = [h for h in fold.holdout if h is not None]
+        for (u, _), (a, b) in zip(fold.valid, held, strict=True):
+            assert np.all(np.diff(u[:, 0]) == 1.0) and len(u) == b - a
             seen = np.concatenate([t[0][:, 0] for t in fold.train])
             assert not np.isin(u[:, 0], seen).any()  # never trained on its own block
     # the short record (120 < 3 x 60) trains in every fold and is never validated on
@@ -158,9 +159,7 @@ def pendulum_records(observe=None, n=1500, seed=2):
 
 def test_the_refit_winner_equals_a_direct_fit_with_its_options():
     u, y = pendulum_records()
-    chosen = select(
-        u, y, dt=0.05, candidates=["CONS", "CONS Coulomb", "LNU(4,4)"], progress=False
-    )
+    chosen = select(u, y, dt=0.05, candidates=["CONS", "CONS Coulomb", "LNU(4,4)"], progress=False)
     assert chosen.name.startswith("CONS") and chosen.kind == "mechanism"
     assert chosen.row["nrmse"] < 1e-3 and np.isfinite(chosen.row["refit_nrmse"])
     direct = LagrangianHONU(0.05, outputs="angles", **chosen.options)
@@ -186,7 +185,10 @@ def test_selection_is_deterministic_on_every_backend_and_checks_its_arguments(eq
 
 def test_candidates_come_from_the_option_grids():
     names = [c.name for c in candidates_for("mechanism", 1)]
-    assert "CONS Coulomb, actuator lag, offset" in names and "MECH Coulomb, actuator lag, estimator weak" in names
+    assert (
+        "CONS Coulomb, actuator lag, offset" in names
+        and "MECH Coulomb, actuator lag, estimator weak" in names
+    )
     assert len(names) == len(set(names)) == 8 + 8 + 1
     arm = [c.name for c in candidates_for("mechanism", 2)]
     assert "CONS sparsity 0.01" in arm and len(arm) == 16 + 16 + 1
@@ -200,7 +202,9 @@ def test_the_state_output_winner_steps_in_the_model_env_with_a_state_reward():
     assert isinstance(chosen.model, LagrangianHONU) and chosen.model.n_outputs == 2
     kwargs = {"observe": "state"}
     model_env = gymnasium.make(
-        "agents/HonuModel-v0", unit=chosen.model, plant="honu_gym/TorsionalPendulum-v0",
+        "agents/HonuModel-v0",
+        unit=chosen.model,
+        plant="honu_gym/TorsionalPendulum-v0",
         plant_kwargs=kwargs,
     )
     plant = gymnasium.make("honu_gym/TorsionalPendulum-v0", **kwargs)

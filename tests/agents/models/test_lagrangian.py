@@ -94,7 +94,12 @@ def test_the_complex_step_jacobian_stays_finite_where_coulomb_friction_saturates
     unit.use_terms(unit.terms_for(1, 1))
     theta = np.zeros(unit.terms.n_parameters)
     t = unit.terms.slices
-    theta[t["inertia"]], theta[t["viscous"]], theta[t["coulomb"]], theta[t["gain"]] = 0.2, 0.5, 0.3, 1
+    theta[t["inertia"]], theta[t["viscous"]], theta[t["coulomb"]], theta[t["gain"]] = (
+        0.2,
+        0.5,
+        0.3,
+        1,
+    )
     unit.fixed = t["gain"].start
     unit.set_theta(theta)
     model = unit.kernel_model(theta)
