@@ -45,7 +45,7 @@ class SelectionWarning(UserWarning):
     """The selected model is a fallback, worse than persistence or far above the noise floor."""
 
 
-@dataclass
+@dataclass(repr=False)
 class Selection:
     """What :func:`select` chose, every candidate's figures and the verdict.
 

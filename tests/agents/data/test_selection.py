@@ -97,6 +97,7 @@ def test_a_diverging_or_failing_candidate_never_wins(monkeypatch, eq49):
     assert "cannot fit this" in rows["broken"]["note"]
     assert rows["LNU"]["nrmse"] < 0.05
     assert "<- chosen" in str(chosen).splitlines()[1]
+    assert repr(chosen).startswith("Selection('LNU', kind='generic'") and len(repr(chosen)) < 120
     use(monkeypatch, fake("exploding", Exploding))
     with pytest.raises(RuntimeError, match="every candidate failed or diverged"):
         select(*eq49, dt=1.0, kind="generic", progress=False)
