@@ -76,6 +76,14 @@ class Selection:
         """The winner's row of the table."""
         return next(r for r in self.table if r["name"] == self.name and r["final"])
 
+    def __repr__(self) -> str:
+        if not self.name:
+            return f"Selection(no winner, {len(self.table)} rows)"
+        return (
+            f"Selection({self.name!r}, kind={self.kind!r}, validation NRMSE "
+            f"{self.row['nrmse']:.4g}, {len(self.table)} rows, {len(self.warnings)} warning(s))"
+        )
+
     def __str__(self) -> str:
         lines = [
             f"{'candidate':44s} {'stage':8s} {'valid NRMSE':>11s} {'1-step':>8s} {'s':>6s}  note"
