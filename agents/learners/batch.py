@@ -23,6 +23,7 @@ import scipy.linalg
 from agents.core.checks import check_int, check_positive
 from agents.core.progress import Progress
 from agents.core.results import FitResult
+from agents.core.threads import SMALL_PROBLEM, one_blas_thread
 
 
 class Problem(Protocol):
@@ -300,10 +301,12 @@ class StaticProblem:
             (phi.shape[0], self.n_w + self.n_out), dtype=np.result_type(phi, targets), order="F"
         )
         augmented[:, : self.n_w], augmented[:, self.n_w :] = phi, targets
-        (r_full,) = scipy.linalg.qr(augmented, mode="r", overwrite_a=True, check_finite=False)
-        r_full = np.triu(r_full[: self.n_w + self.n_out])
-        # scipy's LAPACK for both factorizations: one BLAS thread pool, no contention
-        u_r, sv, vh = scipy.linalg.svd(r_full[: self.n_w, : self.n_w], check_finite=False)
+        # scipy's LAPACK for both factorizations, a small one on one BLAS thread: threads
+        # on a shared machine cost it 2-40x (agents.core.threads)
+        with one_blas_thread(augmented.size < SMALL_PROBLEM):
+            (r_full,) = scipy.linalg.qr(augmented, mode="r", overwrite_a=True, check_finite=False)
+            r_full = np.triu(r_full[: self.n_w + self.n_out])
+            u_r, sv, vh = scipy.linalg.svd(r_full[: self.n_w, : self.n_w], check_finite=False)
         cutoff = np.finfo(float).eps * max(phi.shape) * (sv[0] if sv.size else 0.0)
         self.sv = np.where(sv > cutoff, sv, 0.0)
         self.v = vh.conj().T  # (l, l)

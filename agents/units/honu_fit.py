@@ -6,6 +6,7 @@ unit's hooks ``_starts_from_static`` and ``_static_least_squares`` (the ECV-HONU
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -26,7 +27,12 @@ MODES = ("static", "dynamic")
 def fit_unit(
     unit: Any, u, y, learner, mode, epochs, jacobian, init, horizon, memory_limit=None
 ) -> FitResult:
-    """The body of :meth:`agents.HONU.fit` (see its parameters)."""
+    """The body of :meth:`agents.HONU.fit` (see its parameters).
+
+    ``result.seconds`` is the wall time of the whole call (the features and their
+    factorization included).
+    """
+    start = time.perf_counter()
     check_choice("mode", mode, MODES)
     check_choice("init", init, ("auto", "static", "current"))
     check_count("epochs", epochs)
@@ -65,6 +71,7 @@ def fit_unit(
     unit._trained = True
     if result.support is not None:
         unit.trainable = result.support.reshape(unit.weights.shape)
+    result.seconds = time.perf_counter() - start
     unit.result = result
     return result
 

@@ -332,3 +332,17 @@ def test_errors_that_teach_too_few_samples_and_use_before_fit():
             call()
     online = LNU(ny=2, nu=2).fit(u[:6], y[:6], learner=NGD())  # online: sample by sample
     assert online.status in ("completed", "stalled", "diverged")
+
+
+def test_fit_seconds_is_the_wall_time_of_the_whole_call():
+    import time
+
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-1, 1, 3000)
+    y = np.convolve(u, [0.0, 0.5, 0.2], mode="full")[:3000]
+    unit = CNU(4, 4)
+    start = time.perf_counter()
+    result = unit.fit(u, y)
+    wall = time.perf_counter() - start
+    # the features and their factorization included (they were outside the clock)
+    assert 0.9 * wall - 1e-3 <= result.seconds <= wall
