@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-@dataclass
+@dataclass(repr=False)
 class FitResult:
     """Outcome of a fit, batch or online.
 
@@ -53,6 +53,14 @@ class FitResult:
     n_refused: int = 0
     mode: str = "static"
     support: np.ndarray | None = None
+
+    def __repr__(self) -> str:
+        """One line: status, epochs, last loss, seconds, size (the arrays stay attributes)."""
+        loss = f"{self.loss[-1]:.4g}" if self.loss else "none"
+        return (
+            f"FitResult(status={self.status!r}, mode={self.mode!r}, n_epochs={self.n_epochs}, "
+            f"loss={loss}, seconds={self.seconds:.3g}, n_weights={np.size(self.theta)})"
+        )
 
     def weights_history(self, n_out: int) -> np.ndarray:
         """Weights per epoch, shape (n_epochs + 1, n_out, l): the thesis's weight plots."""

@@ -346,3 +346,13 @@ def test_fit_seconds_is_the_wall_time_of_the_whole_call():
     wall = time.perf_counter() - start
     # the features and their factorization included (they were outside the clock)
     assert 0.9 * wall - 1e-3 <= result.seconds <= wall
+
+
+def test_a_fit_result_prints_one_short_line():
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-1, 1, 2000)
+    y = np.convolve(u, [0.0, 0.5, 0.2], mode="full")[:2000]
+    result = CNU(6, 4).fit(u, y)  # 286 weights, 11 weight snapshots
+    text = repr(result)
+    assert text.startswith("FitResult(status='converged', mode='static'") and len(text) < 150
+    assert "n_weights=286" in text and result.thetas  # the arrays stay attributes
