@@ -26,6 +26,7 @@ import numpy as np
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels
+from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import lagrangian_fit as fitting
@@ -167,6 +168,16 @@ class LagrangianHONU:
         self._free_index: np.ndarray | None = None
         self._constants: tuple | None = None  # the kernel's index tables (fixed by the terms)
         self._steps: int | None = None
+
+    def __repr__(self) -> str:
+        fitted = (
+            ""
+            if self.theta is None
+            else (
+                f"{self.n_joints} joint(s), {self.n_inputs} input(s), {self.n_parameters} parameters"
+            )
+        )
+        return settings_repr(self, self._SETTINGS, fitted)
 
     # -- sizes -------------------------------------------------------------------
     def _require(self) -> None:

@@ -35,6 +35,7 @@ from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.integrators import rk4_step
 from agents.core.protocol import check_channels
+from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import mechanism_stream as stream
@@ -176,6 +177,20 @@ class MechanismHONU:
         "coulomb_scale",
         "lag",
     )
+
+    def __repr__(self) -> str:
+        fitted = (
+            ""
+            if self.mass is None
+            else (
+                f"{self.mass.shape[0]} joint(s), {self.gain.shape[1]} input(s), "
+                f"{self.mass.size + self.bias.size + self.gain.size} weights"
+            )
+        )
+        names = self._SETTINGS[:-2]
+        if self.stencil_order == self.stencil - 1:  # the default, derived from the stencil
+            names = tuple(n for n in names if n != "stencil_order")
+        return settings_repr(self, names, fitted)
 
     def save(self, path: Any):
         """Save to one file (JSON settings and npz weights, no pickle); return its Path."""

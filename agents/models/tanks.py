@@ -35,6 +35,7 @@ import numpy as np
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels
+from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.models import tank_fit, tank_run
@@ -441,6 +442,10 @@ class TankCascadeHONU:
 
     # -- persistence -------------------------------------------------------------------
     _SETTINGS = ("dt", "n_tanks", "order", "capacity", "substeps", "n_init", "max_epochs")
+
+    def __repr__(self) -> str:
+        fitted = "" if self.weights is None else f"{np.size(self.weights)} weights"
+        return settings_repr(self, self._SETTINGS, fitted)
 
     def save(self, path: Any):
         """Save to one file (JSON settings and npz weights, no pickle); return its Path."""
