@@ -80,6 +80,8 @@ class ModelEnv(gym.Env):
         self.unit.prepare_stream(n_act, n_obs, source="the plant")
         if reward_fn is None and not hasattr(self.plant_env.unwrapped, "reward_from_observation"):
             raise ValueError("this plant has no reward_from_observation: pass reward_fn")
+        if reward_fn is None:
+            self._check_reward()
         self.reward_fn = reward_fn
         spec = self.plant_env.spec
         self.max_episode_steps = max_episode_steps or (spec.max_episode_steps if spec else None)
@@ -88,6 +90,30 @@ class ModelEnv(gym.Env):
         self._task = np.zeros(0)
         self._steps = 0
         self.n_diverged = 0
+
+    def _check_reward(self) -> None:
+        """Refuse now, not at the first step inside a trainer, a reward the model cannot give.
+
+        The plant's reward of a model's observation is tried once on the observation
+        space's centre: a plant whose reward needs a state the model does not predict
+        (an angles-only model of a plant rewarding angle and velocity) says so here.
+        """
+        space = self.observation_space
+        obs = np.where(
+            np.isfinite(space.low) & np.isfinite(space.high), (space.low + space.high) / 2, 0.0
+        )
+        task = getattr(self.plant_env.unwrapped, "task", None)
+        task = np.zeros(0) if task is None else np.asarray(task)
+        try:
+            self.plant_env.unwrapped.reward_from_observation(
+                obs, np.zeros(self.action_space.shape), task
+            )
+        except ValueError as exc:
+            raise ValueError(
+                f"the model environment cannot reward this model's predictions: {exc}"
+            ) from exc
+        except Exception:  # noqa: BLE001 - anything else needs a reset first; step will tell
+            pass
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset the plant for its start and task; start the model's history there."""

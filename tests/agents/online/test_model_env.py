@@ -111,10 +111,13 @@ def test_model_env_errors_are_named(exact_lnu):
         ValueError, match="the unit predicts 1 output\\(s\\) from 1 input\\(s\\); the plant has 2"
     ):
         ModelEnv(str(exact_lnu), "honu_gym/SecondOrder-v0", plant_kwargs={"observe": "state"})
-    env = ModelEnv(str(exact_lnu), "honu_gym/TorsionalPendulum-v0")
-    env.reset(seed=0)
+    # refused at construction (gymnasium.make), not at the first step inside a trainer
+    with pytest.raises(ValueError, match="cannot reward this model.*reward needs its full state"):
+        ModelEnv(str(exact_lnu), "honu_gym/TorsionalPendulum-v0")
     with pytest.raises(ValueError, match="reward needs its full state"):
-        env.step([0.0])
+        gymnasium.make(
+            "agents/HonuModel-v0", unit=str(exact_lnu), plant="honu_gym/TorsionalPendulum-v0"
+        )
     from tests.agents.online.test_identifier import WhiteNoiseEnv
 
     with pytest.raises(
