@@ -595,7 +595,7 @@ def table1(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     results, preds = {}, []
     for name, unit in (("HONU r=1", HONU(1, 6, 4)), ("ECV-HONU r=1", ECVHONU(1, 6, 4))):
         start = time.perf_counter()
-        result = unit.fit(u, y)
+        result = unit.fit(u, y, learner=LM())  # the thesis's learner
         seconds = time.perf_counter() - start
         results[name] = result
         pred = np.real(unit.predict(u_test, y_test))

@@ -174,7 +174,8 @@ class LagrangianHONU:
             ""
             if self.theta is None
             else (
-                f"{self.n_joints} joint(s), {self.n_inputs} input(s), {self.n_parameters} parameters"
+                f"{self.n_joints} joint(s), {self.n_inputs} input(s), "
+                f"{self.n_parameters} parameters"
             )
         )
         return settings_repr(self, self._SETTINGS, fitted)

@@ -22,6 +22,7 @@ import numpy as np
 
 from agents.learners.batch import LevenbergMarquardt, StaticProblem
 from agents.learners.front import fit_batch
+from agents.learners.varpro import VariableProjection
 from agents.units.honu import HONU
 from agents.units.output_maps import ExponentialBasis, PolynomialBasis
 
@@ -121,6 +122,14 @@ class ECVHONU(CVHONU):
     def _make_basis(self, n: int) -> PolynomialBasis:
         """The ECV output map."""
         return ExponentialBasis(self.order, n)
+
+    def default_learners(self, mode: str) -> list:
+        """Static: variable projection (W by least squares, L-M on omega alone), else L-M.
+
+        Measured on the pendulum's ECV-HONU(1, 6, 4): L-M stops at a loss of 1.1e-6 after
+        100 epochs, variable projection at 5.5e-10 (scipy's level) in less time.
+        """
+        return [VariableProjection()] if mode == "static" else [LevenbergMarquardt()]
 
     def _starts_from_static(self, mode: str, online: bool) -> bool:
         """A batch fit from zero weights starts from :meth:`_static_least_squares`."""

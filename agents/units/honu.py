@@ -16,6 +16,7 @@ from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_count
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
+from agents.learners.batch import LevenbergMarquardt
 from agents.learners.online import OnlineLearner
 from agents.units.honu_archive import check_counts, restore_arrays, unit_arrays, unit_meta
 from agents.units.honu_fit import fit_unit, static_least_squares
@@ -275,6 +276,10 @@ class HONU:
         return fit_unit(self, u, y, learner, mode, epochs, jacobian, init, horizon, memory_limit)
 
     # hooks of the fit (agents.units.honu_fit) that a subclass may change
+    def default_learners(self, mode: str) -> list:
+        """The learners ``fit`` runs when none is given: its best measured (L-M here)."""
+        return [LevenbergMarquardt()]
+
     def _starts_from_static(self, mode: str, online: bool) -> bool:
         """Whether ``init="auto"`` starts from the static solution: dynamic batch fits."""
         return mode == "dynamic" and not online

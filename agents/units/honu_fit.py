@@ -36,7 +36,7 @@ def fit_unit(
     check_choice("mode", mode, MODES)
     check_choice("init", init, ("auto", "static", "current"))
     check_count("epochs", epochs)
-    learners = learners_of(learner)
+    learners = unit.default_learners(mode) if learner is None else learners_of(learner)
     raw = as_recordings(u, y, dtype=unit.dtype)  # the sizes, before the unit allocates
     kind = "batch" if not isinstance(learners, OnlineLearner) else type(learners).__name__
     n_in, n_out = raw[0][0].shape[1], raw[0][1].shape[1]

@@ -10,6 +10,7 @@ from agents import (
     RLS,
     Adam,
     ConjugateGradient,
+    LevenbergMarquardt,
     VariableProjection,
     as_complex,
 )
@@ -240,3 +241,14 @@ def test_variable_projection_leaves_the_real_saddle_on_real_data():
         losses[escape] = result.loss[-1]
         assert np.any(np.imag(unit.omega)) == escape
     assert losses[True] < 0.5 * losses[False]
+
+
+def test_the_ecv_honu_s_default_static_fit_is_variable_projection():
+    from benchmarks.plants import record, steps
+
+    u = steps(4, 2000, -2.0, 2.0, (20, 60))
+    y = record("honu_gym/TorsionalPendulum-v0", u)
+    default = ECVHONU(1, 6, 4).fit(u, y)
+    by_lm = ECVHONU(1, 6, 4).fit(u, y, learner=LevenbergMarquardt())
+    assert default.learners[0].startswith("VariableProjection")
+    assert default.loss[-1] < 0.01 * by_lm.loss[-1]  # measured 7e-10 against 3.5e-6
