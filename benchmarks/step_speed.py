@@ -9,6 +9,7 @@ loops a user of the field would write, with the same arithmetic) or are the peer
 
 from __future__ import annotations
 
+import re
 import time
 from typing import Callable
 
@@ -32,7 +33,15 @@ def per_step(run: Callable[[], object], n_steps: int, repeat: int = 5) -> float:
 
 
 def _row(path: str, ours: float, ref: float, goal: str) -> Row:
-    return (path, ours, ref, ours / ref, goal)
+    return (path, ours, ref, ours / ref, _judged(ours / ref, goal))
+
+
+def _judged(ratio: float, goal: str) -> str:
+    """A ratio goal ``"<= 2"`` becomes ``"<= 2: met"`` or ``"<= 2: missed"``; others stay."""
+    bound = re.fullmatch(r"<=\s*([0-9.]+)", goal.strip())
+    if bound:
+        return f"{goal}: {'met' if ratio <= float(bound.group(1)) else 'missed'}"
+    return goal
 
 
 def _env_loop(env, actions) -> Callable[[], None]:

@@ -14,6 +14,12 @@ import numpy as np
 from agents import CNU, NGD, RLS, LevenbergMarquardt, col
 
 
+def _faster(theirs: float, ours: float) -> str:
+    """``ours 2.1x faster`` or ``ours 2.1x slower``: never a factor below 1."""
+    ratio = theirs / ours
+    return f"ours {ratio:.2g}x faster" if ratio >= 1 else f"ours {1 / ratio:.2g}x slower"
+
+
 def best_of(fn: Callable[[], object], repeat: int = 3) -> float:
     """Best wall time of ``repeat`` calls (s)."""
     times = []
@@ -52,7 +58,7 @@ def bench_features(rows: list, n_samples: int = 100_000) -> None:
             (
                 f"  sklearn PolynomialFeatures(3, order={order!r})",
                 f"{theirs * 1e3:.1f} ms",
-                f"ours {theirs / ours:.2f}x faster",
+                _faster(theirs, ours),
             )
         )
 
@@ -102,7 +108,7 @@ def bench_online(rows: list, n_samples: int = 2000) -> None:
             (
                 f"  padasip {name}",
                 f"{seconds:.1f} us/sample",
-                f"ours {seconds / ours[key]:.1f}x faster",
+                _faster(seconds, ours[key]),
             )
         )
 
@@ -144,7 +150,7 @@ def bench_static_fit(rows: list, n_samples: int = 4000) -> None:
         (
             "  SysIdentPy FROLS, degree 3, 40 terms",
             f"{frols * 1e3:.0f} ms",
-            f"ours {frols / lm:.0f}x faster",
+            _faster(frols, lm),
         )
     )
 

@@ -107,6 +107,13 @@ def load_archive(
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no {kind} file at {str(path)!r}")
+    with open(path, "rb") as handle:
+        magic = handle.read(4)
+    if magic[:2] != b"PK" and magic != b"\x93NUM":  # numpy would take it for pickled data
+        raise ValueError(
+            f"{str(path)!r} is not a {kind} file: it is not a zip archive (starts with "
+            f"{magic!r}); save units with their save() method"
+        )
     try:
         with open(path, "rb") as handle:  # our handle: closed on every path
             data = np.load(handle, allow_pickle=False)

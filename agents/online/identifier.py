@@ -26,7 +26,7 @@ def _indices(name: str, value: Sequence[int] | None, size: int, default_all: boo
         return np.arange(size) if default_all else np.arange(0)
     idx = np.asarray(value, dtype=int).reshape(-1)
     if idx.size and (idx.min() < 0 or idx.max() >= size):
-        raise ValueError(f"{name} must index entries 0..{size - 1}, got {list(idx)}")
+        raise ValueError(f"{name} must index entries 0..{size - 1}, got {idx.tolist()}")
     return idx
 
 

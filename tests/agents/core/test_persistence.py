@@ -59,8 +59,9 @@ def test_truncated_file_is_rejected(tmp_path, data):
 def test_foreign_files_are_rejected(tmp_path):
     text = tmp_path / "notes.txt"
     text.write_text("hello")
-    with pytest.raises(ValueError, match="is not a readable honu-gym-unit file"):
+    with pytest.raises(ValueError, match="is not a honu-gym-unit file: it is not a zip") as err:
         HONU.load(text)
+    assert "allow_pickle" not in str(err.value)  # not numpy's advice to unpickle it
     plain = tmp_path / "plain.npz"
     np.savez(plain, weights=np.zeros(3))
     with pytest.raises(ValueError, match="no '__meta__' entry"):
