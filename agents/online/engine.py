@@ -149,6 +149,20 @@ class OnlineIdentification:
         self.states[i] = self.unit_of(i).start(np.asarray(y0)[None])
         self.pending[i] = None
 
+    def idle_info(self, i: int) -> dict[str, Any]:
+        """The info of a step that predicted nothing (a reset): the keys of :meth:`observe`."""
+        return {
+            "ready": False,
+            "refused": False,
+            "novelty": 0.0,
+            "novel": False,
+            "prediction": None,
+            "error": None,
+            "nrmse": None,
+            "n_updates": self.n_updates(i),
+            "diverged": False,
+        }
+
     def predict(self, i: int, u: np.ndarray) -> np.ndarray | None:
         """Take the input ``u_k`` of stream ``i``; return the prediction of ``y_{k+1}``.
 
@@ -168,16 +182,10 @@ class OnlineIdentification:
         model, learner, state = self.units[k], self.learners[k], self.states[i]
         prediction = self.pending[i]
         self.pending[i] = None
-        info: dict[str, Any] = {
-            "ready": prediction is not None,
-            "refused": False,
-            "novelty": 0.0,
-            "novel": False,
-        }
         if prediction is None:
             model.observe(state, y)  # the history fills with measurements
-            info.update(prediction=None, error=None, nrmse=None, n_updates=self.n_updates(i))
-            return info
+            return self.idle_info(i)
+        info: dict[str, Any] = {"ready": True, "refused": False, "novelty": 0.0, "novel": False}
         if self.learning and learner is not None:
             row = model.adaptation(state, y)
             if row is not None:

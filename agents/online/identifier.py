@@ -162,6 +162,8 @@ class HonuIdentifier(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self.engine.reset_stream(0, self.channels.y(obs))
         self._obs = obs
+        info = dict(info)
+        info["identifier"] = self.engine.idle_info(0)  # the step's keys: code may read it always
         return obs, info
 
     def step(self, action: Any):

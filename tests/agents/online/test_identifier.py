@@ -37,7 +37,9 @@ def test_prediction_is_made_before_the_step_it_predicts():
     unit = LNU(ny=1, nu=1, n_inputs=1, n_outputs=1)
     unit.weights = [0.1, 0.5, 0.2]
     env = HonuIdentifier(WhiteNoiseEnv(), unit, NGD(), learning=False)
-    obs, _ = env.reset(seed=0)
+    obs, info = env.reset(seed=0)
+    # the reset's info has the step's identifier keys, nothing predicted yet
+    assert info["identifier"]["prediction"] is None and not info["identifier"]["ready"]
     errors = []
     for k in range(200):
         a = np.array([np.sin(k)])
@@ -47,6 +49,8 @@ def test_prediction_is_made_before_the_step_it_predicts():
         assert rec["prediction"][0] == pytest.approx(expected)
         errors.append(rec["error"][0])
         np.testing.assert_allclose(rec["error"], obs - rec["prediction"])
+    assert set(rec) == set(info_at_reset := env.reset(seed=0)[1]["identifier"])
+    assert info_at_reset["n_updates"] == rec["n_updates"]
     # an honest predictor cannot see the noise: its error has the noise's spread
     assert np.std(errors) > 0.8
 
