@@ -53,6 +53,11 @@ class Candidate:
     smoothed: bool = False  # its fit reuses the recordings' shared smoothed kinematics
     screen_folds: bool = False  # its screen fits every fold at once (``model.screen``)
 
+    @property
+    def n_options(self) -> int:
+        """How many documented options it switches on (the words after its family)."""
+        return len(self.name.split(" ", 1)[1].split(", ")) if " " in self.name else 0
+
     def build(self, dt: float, n_inputs: int, n_outputs: int, outputs: str) -> Any:
         """A fresh, unfitted model."""
         return self.make(dt, n_inputs, n_outputs, outputs, **self.options)

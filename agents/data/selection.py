@@ -3,11 +3,15 @@
 :func:`select` judges every candidate (:mod:`agents.data.candidates`) by blocked
 time-series folds (:func:`agents.data.folds.blocked_folds`): fitted on the other blocks,
 run free on each held-out block from its first ``head`` samples, scored by the worst
-channel's NRMSE, averaged over the folds. A cheap static screen ranks them all; the best
-few that can be refined are fitted again with their refinement and scored the same way;
-the winner is refitted on all the data. A candidate whose fit fails or whose free run
-diverges (or leaves ten times the block's range) on any fold never wins and is listed
-with the reason.
+channel's NRMSE, averaged over the folds, and ranked by its excess over the measurement
+noise (``sqrt(NRMSE^2 - noise^2)``: once the noise dominates, the total NRMSE hides
+twofold differences of the model's own error). Candidates within :data:`TIE` of the best
+are ordered by preference: the consistent family first (it stays stable outside the
+blocks' range, where in-range validation cannot look), then fewer options. A cheap
+static screen ranks them all; the best few that can be refined are fitted again with
+their refinement and scored the same way; the winner is refitted on all the data. A
+candidate whose fit fails or whose free run diverges (or leaves ten times the block's
+range) on any fold never wins and is listed with the reason.
 
 The verdict compares the winner with what the data allow: the validation NRMSE against
 the noise floor (:func:`agents.data.folds.noise_floor_nrmse`), its one-step prediction
@@ -29,10 +33,12 @@ from agents.core.checks import check_choice, check_int
 from agents.core.progress import Progress, quiet
 from agents.data.candidates import KINDS, Candidate, candidates_for
 from agents.data.folds import blocked_folds, noise_floor_nrmse, persistence_nrmse
+from agents.estimation.kalman import noise_floor
 from agents.models.lagrangian_training import kinematic
 from agents.units.regressors import as_recordings
 
-TIE = 0.02  # validation scores this close (relative) cannot tell candidates apart
+TIE = 0.05  # excess errors this close (relative) cannot tell candidates apart
+EXACT = 1e-4  # nor below this: both models are exact to what a user can see
 # among tied candidates the first family here wins: a consistent model stays stable
 # outside the validation blocks' range, where in-range validation cannot look
 PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
@@ -54,7 +60,8 @@ class Selection:
 
     ``table`` rows: ``name``, ``kind``, ``stage`` (``"screen"`` or ``"refined"``),
     ``nrmse`` (mean over the folds of the worst channel's validation free-run NRMSE; inf
-    if a fold diverged or failed), ``folds`` (each fold's), ``one_step`` (the winner's
+    if a fold diverged or failed), ``excess`` (the same with the measurement noise taken
+    out: what ranks them), ``folds`` (each fold's NRMSE), ``one_step`` (the winner's
     validation one-step NRMSE, worst fold), ``refit_nrmse`` (the winner refitted on all
     the data: its free run on them), ``seconds``, ``note`` (why it failed or where it
     diverged).
@@ -86,13 +93,14 @@ class Selection:
 
     def __str__(self) -> str:
         lines = [
-            f"{'candidate':44s} {'stage':8s} {'valid NRMSE':>11s} {'1-step':>8s} {'s':>6s}  note"
+            f"{'candidate':44s} {'stage':8s} {'valid NRMSE':>11s} {'excess':>8s} {'1-step':>8s} "
+            f"{'s':>6s}  note"
         ]
-        for r in sorted(self.table, key=lambda r: (r["nrmse"], r["stage"] != "refined")):
+        for r in sorted(self.table, key=lambda r: (r["excess"], r["stage"] != "refined")):
             mark = " <- chosen" if r["name"] == self.name and r["final"] else ""
             lines.append(
-                f"{r['name'][:44]:44s} {r['stage']:8s} {r['nrmse']:11.4g} {r['one_step']:8.3g} "
-                f"{r['seconds']:6.2f}  {r['note']}{mark}"
+                f"{r['name'][:44]:44s} {r['stage']:8s} {r['nrmse']:11.4g} {r['excess']:8.3g} "
+                f"{r['one_step']:8.3g} {r['seconds']:6.2f}  {r['note']}{mark}"
             )
         if self.name:
             refit = (
@@ -309,7 +317,9 @@ class _Job:
         start = time.perf_counter()
         out = {"error": "", "model": model}
         try:
-            out["nrmse"], out["diverged_at"] = _free_run(model, self.splits[fold].valid, self.head)
+            out["nrmse"], out["excess"], out["diverged_at"] = _free_run(
+                model, self.splits[fold].valid, self.head
+            )
         except FAILURES as exc:
             return _failed(exc, seconds + time.perf_counter() - start)
         out["seconds"] = seconds + time.perf_counter() - start
@@ -319,6 +329,7 @@ class _Job:
 def _failed(exc: BaseException, seconds: float) -> dict[str, Any]:
     return {
         "nrmse": np.inf,
+        "excess": np.inf,
         "diverged_at": None,
         "error": f"{type(exc).__name__}: {exc}",
         "model": None,
@@ -352,6 +363,7 @@ def _run(job: _Job, tasks: list, n_jobs: int, bar: Progress) -> list[dict[str, A
 
 def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any]:
     scores = [r["nrmse"] for r in fold_results]
+    excess = [r["excess"] for r in fold_results]
     note = ""
     for f, r in enumerate(fold_results):
         if r["error"]:
@@ -365,6 +377,8 @@ def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any
         "kind": cand.kind,
         "stage": stage,
         "nrmse": float(np.mean(scores)) if np.all(np.isfinite(scores)) else np.inf,
+        "excess": float(np.mean(excess)) if np.all(np.isfinite(excess)) else np.inf,
+        "n_options": cand.n_options,
         "folds": scores,
         "one_step": np.nan,  # the winner's only (a one-step pass costs more than a free run)
         "models": [r["model"] for r in fold_results],
@@ -376,20 +390,21 @@ def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any
 
 
 def _ranked(rows: list[dict]) -> list[dict]:
-    """Finite rows best first; rows within :data:`TIE` of the best ordered by preference.
+    """Finite rows by excess error; those within :data:`TIE` of the best by preference.
 
-    The preference: the family (:data:`PREFERENCE`), then fewer options (a shorter name).
+    The preference: the family (:data:`PREFERENCE`), then fewer options, then the excess.
     """
-    rows = sorted((r for r in rows if np.isfinite(r["nrmse"])), key=lambda r: r["nrmse"])
+    rows = sorted((r for r in rows if np.isfinite(r["nrmse"])), key=lambda r: r["excess"])
     if not rows:
         return []
-    tied = [r for r in rows if r["nrmse"] <= rows[0]["nrmse"] * (1 + TIE)]
-    rest = [r for r in rows if r["nrmse"] > rows[0]["nrmse"] * (1 + TIE)]
+    bar = rows[0]["excess"] * (1 + TIE) + EXACT
+    tied = [r for r in rows if r["excess"] <= bar]
+    rest = [r for r in rows if r["excess"] > bar]
 
     def preference(r: dict) -> tuple:
         family = r["name"].split()[0].split("(")[0].split("-")[0]
         order = PREFERENCE.index(family) if family in PREFERENCE else len(PREFERENCE)
-        return (order, len(r["name"]), r["nrmse"])
+        return (order, r["n_options"], r["excess"])
 
     return sorted(tied, key=preference) + rest
 
@@ -403,7 +418,8 @@ def _finals(rows: list[dict]) -> list[dict]:
     by_name: dict[str, dict] = {}
     for r in rows:
         kept = by_name.get(r["name"])
-        if kept is None or (r["stage"] == "refined" and r["nrmse"] < kept["nrmse"] / (1 + TIE)):
+        better = r["excess"] + EXACT < kept["excess"] / (1 + TIE) if kept else True
+        if kept is None or (r["stage"] == "refined" and better):
             by_name[r["name"]] = r
     for r in by_name.values():
         r["final"] = True
@@ -443,9 +459,14 @@ def _verdict(chosen: Selection, best: dict, final: list[dict]) -> list[str]:
     return out
 
 
-def _free_run(model: Any, valid: list, head: int) -> tuple[float, int | None]:
-    """Worst-channel free-run NRMSE over the validation parts, and a divergence sample."""
-    worst = 0.0
+def _free_run(model: Any, valid: list, head: int) -> tuple[float, float, int | None]:
+    """Worst-channel free-run NRMSE over the validation parts, its excess, a divergence sample.
+
+    The excess ``sqrt(max(mse - noise^2, 0)) / std`` per channel takes out the
+    measurement noise (:func:`agents.estimation.kalman.noise_floor` of the part): what
+    the model itself gets wrong, which the total hides once the noise dominates it.
+    """
+    worst = excess = 0.0
     for ui, yi in valid:
         start = max(head, getattr(model, "max_lag", 0))
         with np.errstate(all="ignore"):
@@ -454,9 +475,12 @@ def _free_run(model: Any, valid: list, head: int) -> tuple[float, int | None]:
         span = np.ptp(ref, axis=0)
         bad = ~np.isfinite(err).all(axis=1) | np.any(np.abs(err) > 10 * span + 1e-12, axis=1)
         if bad.any():
-            return np.inf, int(start + np.argmax(bad))
+            return np.inf, np.inf, int(start + np.argmax(bad))
         worst = max(worst, _nrmse(err, ref))
-    return worst, None
+        scale = np.std(ref, axis=0)
+        mse = np.maximum(np.mean(err**2, axis=0) - noise_floor(yi) ** 2, 0.0)
+        excess = max(excess, float(np.max(np.sqrt(mse) / np.where(scale > 0, scale, 1.0))))
+    return worst, excess, None
 
 
 def _one_step(model: Any, valid: list, head: int) -> float:
