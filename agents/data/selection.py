@@ -42,6 +42,11 @@ EXACT = 1e-4  # nor below this: both models are exact to what a user can see
 # among tied candidates the first family here wins: a consistent model stays stable
 # outside the validation blocks' range, where in-range validation cannot look
 PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
+# a long record's folds: per-fold fits use at most this many training samples and score
+# at most VALID_SAMPLES of each block (the refit uses everything): the cost stays that
+# of a 4000-sample record, the ranking needs no more
+FOLD_SAMPLES = 4000
+VALID_SAMPLES = 4000
 ONE_STEP = 200  # validation samples per block the one-step verdict scores (and persistence)
 FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
 FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
@@ -268,6 +273,10 @@ class _Job:
     def training(self, fold: int) -> tuple[list, list | None]:
         """Fold ``fold``'s training parts and their cut of the shared smoothed kinematics."""
         train = self.splits[fold].train
+        total = sum(len(a) for a, _, _, _ in train)
+        if total > FOLD_SAMPLES:  # a long record: every part's first share of the budget
+            keep = FOLD_SAMPLES / total
+            train = [(a[:n], b[:n], r, first) for a, b, r, first in train if (n := _share(a, keep))]
         recs = [(a, b) for a, b, _, _ in train]
         if self.smoothed is None:
             return recs, None
@@ -317,13 +326,18 @@ class _Job:
         start = time.perf_counter()
         out = {"error": "", "model": model}
         try:
-            out["nrmse"], out["excess"], out["diverged_at"] = _free_run(
-                model, self.splits[fold].valid, self.head
-            )
+            valid = [(ui[:VALID_SAMPLES], yi[:VALID_SAMPLES]) for ui, yi in self.splits[fold].valid]
+            out["nrmse"], out["excess"], out["diverged_at"] = _free_run(model, valid, self.head)
         except FAILURES as exc:
             return _failed(exc, seconds + time.perf_counter() - start)
         out["seconds"] = seconds + time.perf_counter() - start
         return out
+
+
+def _share(part: np.ndarray, keep: float) -> int:
+    """Samples of a training part a capped fold keeps (none of a part too short to fit)."""
+    n = int(np.ceil(len(part) * keep))
+    return n if n >= 60 else 0
 
 
 def _failed(exc: BaseException, seconds: float) -> dict[str, Any]:
