@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.core.checks import check_choice, check_int
+from agents.core.checks import check_choice, check_int, check_positive
 from agents.core.progress import Progress, quiet
 from agents.data.candidates import KINDS, Candidate, candidates_for
 from agents.data.folds import blocked_folds, noise_floor_nrmse, persistence_nrmse
@@ -174,6 +174,9 @@ def select(
         ``model`` the winner (refitted on all the data unless ``refit=False``), ``table``
         every candidate's figures, ``warnings`` the verdict's warnings.
     """
+    dt = check_positive("dt", dt)
+    if isinstance(candidates, str):
+        raise ValueError(f"candidates must be a list of names, got the string {candidates!r}")
     check_choice("kind", kind, ("auto", *KINDS))
     check_choice("outputs", outputs, ("angles", "state"))
     folds = check_int("folds", folds, 2)

@@ -180,6 +180,10 @@ def test_selection_is_deterministic_on_every_backend_and_checks_its_arguments(eq
         select(*eq49, dt=1.0, candidates=["LNU(9,9)"])
     with pytest.raises(ValueError, match="folds must be an integer >= 2|folds must be"):
         select(*eq49, dt=1.0, folds=1)
+    with pytest.raises(ValueError, match="dt must be"):
+        select(*eq49, dt=0.0)
+    with pytest.raises(ValueError, match="candidates must be a list of names"):
+        select(*eq49, dt=1.0, candidates="LNU(4,4)")
     with pytest.raises(ValueError, match='outputs="state" needs'):
         select(*eq49, dt=1.0, outputs="state")
 
