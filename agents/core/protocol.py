@@ -155,3 +155,45 @@ def is_linear(model: Any) -> bool:
     """Whether online learners can adapt ``model`` (it has the regressor row)."""
     cls = type(model)
     return callable(getattr(cls, "adaptation", None)) and hasattr(cls, "parameters")
+
+
+def run_signals(
+    u: Any, y: Any, n_inputs: int, n_outputs: int, min_head: int, whole: bool, call: str
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``u`` (N, n_inputs) and ``y`` (h, n_outputs) of one record for a model's run, checked.
+
+    The shared checks of ``simulate`` and ``predict`` (every model gets the same
+    errors): real numbers (no strings, no complex values silently truncated), the
+    model's channel counts, finite inputs, at least ``min_head`` samples of ``y`` and,
+    for ``whole`` (a prediction from measured outputs), one per input sample. Returns
+    float arrays and whether ``y`` was one-dimensional.
+    """
+    arrays = []
+    for name, value in (("u", u), ("y", y)):
+        a = np.asarray(value)
+        if a.dtype.kind not in "biuf":
+            kind = "complex" if a.dtype.kind == "c" else a.dtype.name
+            raise ValueError(f"{call}: {name} must hold real numbers, got {kind} values")
+        a = a.astype(float)
+        if a.ndim == 0 or a.ndim > 2:
+            raise ValueError(f"{call}: {name} must be (N,) or (N, channels), got shape {a.shape}")
+        arrays.append(a[:, None] if a.ndim == 1 else a)
+    ua, ya = arrays
+    one_d = np.ndim(y) == 1
+    if ua.shape[0] == 0:
+        raise ValueError(f"{call}: u is empty (no sample to run)")
+    if ua.shape[1] != n_inputs:
+        hint = " (transposed? samples go down the rows)" if ua.shape[0] == n_inputs else ""
+        raise ValueError(f"{call}: u has {ua.shape[1]} input column(s), the model {n_inputs}{hint}")
+    if ya.shape[1] != n_outputs:
+        raise ValueError(f"{call}: y has {ya.shape[1]} output column(s), the model {n_outputs}")
+    if not np.all(np.isfinite(ua)):
+        bad = int(np.argmax(~np.all(np.isfinite(ua), axis=1)))
+        raise ValueError(f"{call}: u must be finite; sample {bad} is not")
+    if ya.shape[0] < min_head:
+        raise ValueError(f"{call}: the model needs at least {min_head} measured sample(s) of y")
+    if whole and ya.shape[0] < ua.shape[0]:
+        raise ValueError(
+            f"{call} needs y for every sample of u: u has {ua.shape[0]}, y {ya.shape[0]}"
+        )
+    return ua, ya, one_d

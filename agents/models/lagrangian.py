@@ -25,7 +25,7 @@ import numpy as np
 
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
-from agents.core.protocol import check_channels
+from agents.core.protocol import check_channels, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
@@ -463,25 +463,23 @@ class LagrangianHONU:
         return fold_fits(self, recs, smoothed, holdouts, width, float(sparsity))
 
     # -- prediction ------------------------------------------------------------------
-    def _pairs(self, u: Any, y: Any):
+    def _pairs(self, u: Any, y: Any, call: str, whole: bool = False):
         many = is_recording_list(u)
         us, ys = (list(u), list(y)) if many else ([u], [y])
-        pairs = []
-        for ui, yi in zip(us, ys, strict=True):
-            ua = np.asarray(ui, dtype=float)
-            ua = ua[:, None] if ua.ndim == 1 else ua
-            ya = np.asarray(yi, dtype=float)
-            pairs.append((ua, ya[:, None] if ya.ndim == 1 else ya, ya.ndim == 1))
+        if len(us) != len(ys):
+            raise ValueError(f"{call}: {len(us)} input records and {len(ys)} output records")
+        pairs = [
+            run_signals(ui, yi, self.n_inputs, self.n_outputs, 1, whole, call)
+            for ui, yi in zip(us, ys, strict=True)
+        ]
         return many, pairs
 
     def simulate(self, u: Any, y_head: Any) -> Any:
         """The free run over ``u`` from the state filtered over ``y_head`` (NaN once diverged)."""
         self._require()
-        many, pairs = self._pairs(u, y_head)
+        many, pairs = self._pairs(u, y_head, "simulate")
         outs = []
         for ua, ya, one_d in pairs:
-            if ya.shape[0] < 1:
-                raise ValueError("the unit needs at least one measured sample of y")
             out = observer.simulate(self, ua, ya)
             outs.append(out[:, 0] if one_d else out)
         return outs if many else outs[0]
@@ -492,13 +490,9 @@ class LagrangianHONU:
         if steps_ahead is None:
             return self.simulate(u, y)
         steps = check_count("steps_ahead", steps_ahead)
-        many, pairs = self._pairs(u, y)
+        many, pairs = self._pairs(u, y, "predict", whole=True)
         outs = []
         for ua, ya, one_d in pairs:
-            if ya.shape[0] < ua.shape[0]:
-                raise ValueError(
-                    f"predict needs y for every sample of u: u has {ua.shape[0]}, y {ya.shape[0]}"
-                )
             out = observer.predict(self, ua, ya[: ua.shape[0]], steps)
             outs.append(out[:, 0] if one_d else out)
         return outs if many else outs[0]

@@ -34,7 +34,7 @@ from scipy.signal import savgol_filter
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.integrators import rk4_step
-from agents.core.protocol import check_channels
+from agents.core.protocol import check_channels, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
@@ -760,14 +760,16 @@ class MechanismHONU:
         us = list(u) if many else [u]
         ys = list(y) if many else [y]
         outs = []
+        if self.mass is None:
+            raise RuntimeError("the unit is not fitted yet: call fit() first")
+        if len(us) != len(ys):
+            raise ValueError(f"{len(us)} input records and {len(ys)} output records")
+        call = "simulate" if steps_ahead is None else "predict"
+        n_out = self.mass.shape[0] * (2 if self.outputs == "state" else 1)
         for ui, yi in zip(us, ys, strict=True):
-            ua = np.asarray(ui, dtype=float)
-            ua = ua[:, None] if ua.ndim == 1 else ua
-            ya = np.asarray(yi, dtype=float)
-            one_d = ya.ndim == 1
-            ya = ya[:, None] if one_d else ya
-            if ya.shape[0] < 2:
-                raise ValueError("the unit needs the first two measured samples of y")
+            ua, ya, one_d = run_signals(
+                ui, yi, self.gain.shape[1], n_out, 2, steps_ahead is not None, call
+            )
             out = stream.runs(self, ua, ya, steps_ahead)
             outs.append(out[:, 0] if one_d else out)
         return outs if many else outs[0]

@@ -1,0 +1,49 @@
+"""Both mechanism models check their run's signals up front, with the same errors."""
+
+import numpy as np
+import pytest
+
+from agents import LagrangianHONU, MechanismHONU
+
+
+def pendulum(n=900):
+    u = np.repeat(np.random.default_rng(0).uniform(-2, 2, n // 30 + 1), 30)[:n]
+    y, s = np.zeros(n), np.zeros(2)
+    for k in range(n - 1):  # 0.2 q'' + 0.5 q' + 2 sin q = u, explicit Euler on 20 substeps
+        for _ in range(20):
+            s = s + 0.0025 * np.array([s[1], (u[k] - 2 * np.sin(s[0]) - 0.5 * s[1]) / 0.2])
+        y[k + 1] = s[0]
+    return u, y
+
+
+@pytest.fixture(scope="module", params=["lagrangian", "mechanism"])
+def fitted(request):
+    u, y = pendulum()
+    if request.param == "lagrangian":
+        model = LagrangianHONU(0.05)
+    else:
+        model = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    model.fit(u, y)
+    return model, u, y
+
+
+def test_bad_signals_are_refused_before_any_run(fitted):
+    model, u, y = fitted
+    with pytest.raises(ValueError, match="simulate: u must be finite; sample 5 is not"):
+        model.simulate(np.where(np.arange(len(u)) == 5, np.nan, u), y[:6])
+    with pytest.raises(ValueError, match="u has 2 input column"):
+        model.simulate(np.column_stack([u, u]), y[:6])
+    with pytest.raises(ValueError, match="y has 2 output column"):
+        model.simulate(u, np.column_stack([y, y])[:6])
+    with pytest.raises(ValueError, match="predict needs y for every sample of u"):
+        model.predict(u, y[:100])
+    with pytest.raises(ValueError, match="must hold real numbers, got complex"):
+        model.simulate(u + 0j, y[:6])
+    with pytest.raises(ValueError, match="must hold real numbers"):
+        model.simulate(u.astype(str), y[:6])
+    with pytest.raises(ValueError, match="u is empty"):
+        model.simulate(np.zeros(0), y[:6])
+    with pytest.raises(ValueError, match="transposed"):
+        model.simulate(np.tile(u[:1], (1, 5)), y[:6])  # one sample of five "inputs"
+    run = model.simulate(u, y[:6])  # the good call still runs, the same length
+    assert run.shape == u.shape and np.all(np.isfinite(run))
