@@ -229,7 +229,16 @@ def stream_start(unit: LagrangianHONU, y_head: np.ndarray, u_head: np.ndarray) -
 
 
 def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np.ndarray:
-    """The filter's prediction under input ``u``; returns the predicted measurement."""
+    """The filter's prediction under input ``u``; returns the predicted measurement.
+
+    An input that is not finite (or of the wrong size) is refused with a ValueError and
+    the state kept: one NaN would otherwise stay in the state for good.
+    """
+    if u.shape != (unit.n_inputs,) or not np.all(np.isfinite(u)):
+        raise ValueError(
+            f"step: the input must be {unit.n_inputs} finite value(s), got {u.tolist()}; "
+            "the state is kept"
+        )
     x_out, p_out = np.empty_like(state.x), np.empty_like(state.P)
     kernel.predict_step(
         state.x,
@@ -260,10 +269,23 @@ def posterior(unit: LagrangianHONU, state: ObserverState, y: np.ndarray):
 
 
 def stream_observe(unit: LagrangianHONU, state: ObserverState, y: np.ndarray) -> None:
-    """The measurement update (a free run without a pending prediction restarts from ``y``)."""
+    """The measurement update (a free run without a pending prediction restarts from ``y``).
+
+    Entries of ``y`` that are not finite are skipped (the filter's update ignores them);
+    a state that a divergence left non-finite restarts from the next finite ``y``.
+    """
+    if y.shape != (unit.n_outputs,):
+        raise ValueError(f"observe: y must hold {unit.n_outputs} value(s), got shape {y.shape}")
+    finite = np.isfinite(y)
+    if not (np.all(np.isfinite(state.x)) and np.all(np.isfinite(state.P))):
+        if finite.all():  # recover: a fresh filter state from this one sample
+            fresh = stream_start(unit, y[None], np.zeros((0, unit.n_inputs)))
+            state.x, state.P = fresh.x, fresh.P
+            state.pending, state.posterior, state.x_prev = False, None, None
+        return
     if not state.pending:  # no prediction to correct: the measurement sets the measured part
         state.x = state.x.copy()
-        state.x[: unit.n_outputs] = y
+        state.x[: unit.n_outputs][finite] = y[finite]
         return
     state.x, state.P = posterior(unit, state, y)
     state.pending, state.posterior = False, None

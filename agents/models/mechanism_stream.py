@@ -53,8 +53,17 @@ def start(unit: MechanismHONU, y_head: Any, u_head: Any = None) -> MechanismStat
 
 
 def step(unit: MechanismHONU, state: MechanismState, u: Any) -> np.ndarray | None:
-    """Advance angle and (hidden) velocity one sample under torque ``u`` (held)."""
+    """Advance angle and (hidden) velocity one sample under torque ``u`` (held).
+
+    An input that is not finite (or of the wrong size) is refused with a ValueError and
+    the state kept: one NaN would otherwise stay in the state for good.
+    """
     ua = np.asarray(u, dtype=float).reshape(1, -1)
+    if ua.shape[1] != unit.gain.shape[1] or not np.all(np.isfinite(ua)):
+        raise ValueError(
+            f"step: the input must be {unit.gain.shape[1]} finite value(s), got "
+            f"{ua[0].tolist()}; the state is kept"
+        )
     state.u_last = ua
     state.u_hist.append(ua[0])
     if state.v is None:
@@ -73,9 +82,20 @@ def observe(unit: MechanismHONU, state: MechanismState, y: Any) -> None:
     """The measured angles replace the prediction; the velocity is shot anew to reach them.
 
     Shooting from the previous angles under the held torque (three Gauss-Newton
-    steps from the predicted velocity, or from the difference quotient).
+    steps from the predicted velocity, or from the difference quotient). A measurement
+    that is not finite is skipped (the prediction stands); a state a divergence left
+    non-finite restarts from the next finite one (as a head of one sample).
     """
     y2 = np.asarray(y, dtype=float).reshape(1, -1)
+    if not np.all(np.isfinite(y2)):  # a lost measurement: the prediction stands
+        state.provisional = False
+        return
+    if not (np.all(np.isfinite(state.q)) and (state.v is None or np.all(np.isfinite(state.v)))):
+        state.q, state.v, state.provisional = unit.angles_of(y2), None, False  # restart
+        if unit.outputs == "state":
+            state.v = y2[:, y2.shape[1] // 2 :]
+        state.y_hist.append(state.q[0])
+        return
     if unit.outputs == "state":  # angles and velocities measured: nothing to shoot
         state.q, state.v = unit.angles_of(y2), y2[:, y2.shape[1] // 2 :]
         state.provisional = False

@@ -47,3 +47,40 @@ def test_bad_signals_are_refused_before_any_run(fitted):
         model.simulate(np.tile(u[:1], (1, 5)), y[:6])  # one sample of five "inputs"
     run = model.simulate(u, y[:6])  # the good call still runs, the same length
     assert run.shape == u.shape and np.all(np.isfinite(run))
+
+
+def test_a_nan_never_stays_in_the_stream_state(fitted):
+    model, u, y = fitted
+    u2, y2 = u.reshape(-1, 1), y.reshape(-1, 1)
+    m = model.max_lag
+    state = model.start(y2[:m], u2[: m - 1])
+    for k in range(m, 200):
+        if k == 50:
+            with pytest.raises(ValueError, match="step: the input must be 1 finite value"):
+                model.step(state, [np.nan])
+        prediction = model.step(state, u2[k - 1])
+        if k == 80:
+            model.observe(state, [np.nan])  # a lost sample: skipped
+        else:
+            model.observe(state, y2[k])
+    assert prediction is not None and np.all(np.isfinite(prediction))
+    assert abs(prediction[0] - y2[199, 0]) < 0.05  # still tracking the plant
+
+
+def test_a_diverged_stream_state_recovers_at_the_next_good_measurement(fitted):
+    model, u, y = fitted
+    u2, y2 = u.reshape(-1, 1), y.reshape(-1, 1)
+    m = model.max_lag
+    state = model.start(y2[:m], u2[: m - 1])
+    for k in range(m, 60):
+        model.step(state, u2[k - 1])
+        model.observe(state, y2[k])
+    if isinstance(model, LagrangianHONU):  # as a divergence leaves it
+        state.x = np.full_like(state.x, np.nan)
+    else:
+        state.q = np.full_like(state.q, np.nan)
+    outs = []
+    for k in range(60, 120):
+        outs.append(model.step(state, u2[k - 1]))
+        model.observe(state, y2[k])
+    assert outs[-1] is not None and abs(outs[-1][0] - y2[119, 0]) < 0.05
