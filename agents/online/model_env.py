@@ -82,6 +82,7 @@ class ModelEnv(gym.Env):
             raise ValueError("this plant has no reward_from_observation: pass reward_fn")
         if reward_fn is None:
             self._check_reward()
+        self._check_period()
         self.reward_fn = reward_fn
         spec = self.plant_env.spec
         self.max_episode_steps = max_episode_steps or (spec.max_episode_steps if spec else None)
@@ -90,6 +91,18 @@ class ModelEnv(gym.Env):
         self._task = np.zeros(0)
         self._steps = 0
         self.n_diverged = 0
+
+    def _check_period(self) -> None:
+        """A model sampled at another period than the plant would run at the wrong speed."""
+        env = self.plant_env.unwrapped
+        plant_dt = getattr(getattr(env, "plant", None), "dt", None) or getattr(env, "dt", None)
+        model_dt = getattr(self.unit, "dt", None)
+        if plant_dt is not None and model_dt is not None:
+            if not np.isclose(float(plant_dt), float(model_dt), rtol=1e-9, atol=0.0):
+                raise ValueError(
+                    f"the model's sampling period is {model_dt} s, the plant's {plant_dt} s: "
+                    "identify it at the plant's period"
+                )
 
     def _check_reward(self) -> None:
         """Refuse now, not at the first step inside a trainer, a reward the model cannot give.

@@ -153,3 +153,25 @@ def test_a_diverging_model_ends_the_episode_with_one_warning():
         while not env.step([0.0])[3]:
             pass
     assert env.n_diverged == 2
+
+
+def test_a_model_sampled_at_another_period_is_refused():
+    from agents import MechanismHONU
+
+    rng = np.random.default_rng(0)
+    env = gymnasium.make("honu_gym/TorsionalPendulum-v0", observe="state", max_episode_steps=None)
+    x = [env.reset(seed=0)[0]]
+    u = np.repeat(rng.uniform(-2, 2, 40), 20)[:, None]
+    for a in u[:-1]:
+        x.append(env.step(a)[0])
+    unit = MechanismHONU(
+        0.5, outputs="state", mass_degree=0, gravity_degree=1, velocity_trig_degree=0
+    )
+    unit.fit(u, np.array(x))  # fitted, at the wrong period (the plant samples at 0.05 s)
+    with pytest.raises(ValueError, match="sampling period is 0.5 s, the plant's 0.05 s"):
+        gymnasium.make(
+            "agents/HonuModel-v0",
+            unit=unit,
+            plant="honu_gym/TorsionalPendulum-v0",
+            plant_kwargs={"observe": "state"},
+        )
