@@ -157,7 +157,8 @@ def select(
     head : int
         Samples that start each validation free run (not scored).
     refine : int
-        How many of the best screened candidates with a refinement are refined.
+        How many of the best screened candidates of each family with a refinement are
+        refined (those within three times the best screen's excess error).
     refit : bool
         Refit the winner on all the data (default); False keeps a fold's training fit.
     candidates : list of str, optional
@@ -199,7 +200,7 @@ def select(
     screened = _run(job, [(c, c.screen, c.screen_folds) for c in pool], n_jobs, bar)
     rows = [_row(c, "screen", result) for c, result in zip(pool, screened, strict=True)]
     refinable = [r for c, r in zip(pool, rows, strict=True) if c.refine is not None]
-    names = [r["name"] for r in _ranked(refinable)[:refine]]
+    names = _to_refine(refinable, refine)
     ranked = [i for i, c in enumerate(pool) if c.name in names]
     if ranked:
         bar = Progress(len(ranked), enabled=progress, desc="select: refine")
@@ -406,6 +407,30 @@ def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any
     }
 
 
+def _to_refine(rows: list[dict], per_family: int) -> list[str]:
+    """The best ``per_family`` screened rows of every family, if within 3x the best excess.
+
+    Per family: a refinement can reorder families (an unconstrained fit may screen
+    best and a consistent one refine best), and a family far behind is not worth it.
+    """
+    ranked = _ranked(rows)
+    if not ranked:
+        return []
+    bar = 3.0 * ranked[0]["excess"] + EXACT
+    taken: dict[str, int] = {}
+    names = []
+    for r in ranked:
+        family = _family(r["name"])
+        if r["excess"] <= bar and taken.get(family, 0) < per_family:
+            taken[family] = taken.get(family, 0) + 1
+            names.append(r["name"])
+    return names
+
+
+def _family(name: str) -> str:
+    return name.split()[0].split("(")[0].split("-")[0]
+
+
 def _ranked(rows: list[dict]) -> list[dict]:
     """Finite rows by excess error; those within :data:`TIE` of the best by preference.
 
@@ -419,7 +444,7 @@ def _ranked(rows: list[dict]) -> list[dict]:
     rest = [r for r in rows if r["excess"] > bar]
 
     def preference(r: dict) -> tuple:
-        family = r["name"].split()[0].split("(")[0].split("-")[0]
+        family = _family(r["name"])
         order = PREFERENCE.index(family) if family in PREFERENCE else len(PREFERENCE)
         return (order, r["n_options"], r["excess"])
 
