@@ -197,3 +197,27 @@ def run_signals(
             f"{call} needs y for every sample of u: u has {ua.shape[0]}, y {ya.shape[0]}"
         )
     return ua, ya, one_d
+
+
+LARGEST = 1e100  # magnitudes above this overflow a fit's squares and products
+
+
+def check_fit_records(recs: list, who: str) -> None:
+    """The shared refusals of a fit's ``(u, y)`` records (every model gets the same words).
+
+    Values beyond :data:`LARGEST` (their products overflow float64: rescale them), and
+    an input that never changes (nothing separates its effect from a constant: the fit
+    would report a gain it cannot see).
+    """
+    for name, index in (("u", 0), ("y", 1)):
+        top = max(float(np.max(np.abs(r[index]))) if r[index].size else 0.0 for r in recs)
+        if not np.isfinite(top) or top > LARGEST:
+            raise ValueError(
+                f"{who}: {name} holds values up to {top:.3g}; their squares overflow "
+                "float64: rescale the data (e.g. angles in rad, torques in N m) or normalize it"
+            )
+    if all(np.ptp(ui, axis=0).max(initial=0.0) == 0 for ui, _ in recs):
+        raise ValueError(
+            f"{who}: the input never changes (every input column is constant), so it does "
+            "not excite the plant and its gain cannot be identified: record with a varying input"
+        )

@@ -25,7 +25,7 @@ import numpy as np
 
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
-from agents.core.protocol import check_channels, run_signals
+from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
@@ -363,6 +363,7 @@ class LagrangianHONU:
     # -- fitting -------------------------------------------------------------------
     def _recordings(self, u: Any, y: Any) -> list:
         recs = as_recordings(u, y)
+        check_fit_records(recs, "LagrangianHONU.fit")
         n_out = recs[0][1].shape[1]
         if self.outputs == "state" and n_out % 2:
             raise ValueError(f'outputs="state" needs [q, q\'] (2n columns), got {n_out} columns')

@@ -157,6 +157,12 @@ def solve_weak(unit, recs, smoothed, width, sparsity, choose: bool) -> float:
     best = None
     for scale, lag in weak_grid(unit, smoothed, choose):
         rows = np.vstack(weak_record_rows(unit, recs, smoothed, width, scale, lag))
+        if rows.shape[0] <= unit.terms.n_parameters:
+            raise ValueError(
+                f"too few equations for the parameters: {rows.shape[0]} weak-form equations "
+                f"(test functions of {width} samples) for {unit.terms.n_parameters}: record "
+                "longer (or pass a smaller width)"
+            )
         if choose:
             fixed, sign = fitting.fixed_gain(unit.terms, rows)
         else:

@@ -34,7 +34,7 @@ from scipy.signal import savgol_filter
 from agents.core.archive import load_archive, save_archive
 from agents.core.checks import check_choice, check_count, check_int, check_positive
 from agents.core.integrators import rk4_step
-from agents.core.protocol import check_channels, run_signals
+from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
@@ -218,7 +218,9 @@ class MechanismHONU:
 
     def _recordings(self, u: Any, y: Any) -> list:
         """Validated recordings with the angles as outputs."""
-        return [(ui, self.angles_of(yi)) for ui, yi in as_recordings(u, y)]
+        recs = as_recordings(u, y)
+        check_fit_records(recs, "MechanismHONU.fit")
+        return [(ui, self.angles_of(yi)) for ui, yi in recs]
 
     # -- features ----------------------------------------------------------------------
     @staticmethod

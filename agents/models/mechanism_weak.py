@@ -143,6 +143,12 @@ def weak_least_squares(
             unit.coulomb_scale, unit.lag = scale, lag
             parts = [weak_rows(unit, unit.torques(ui), yi, width) for ui, yi in recs]
             design = np.concatenate([p[0] for p in parts])
+            if design.shape[0] <= design.shape[-1]:
+                raise ValueError(
+                    f"too few equations for the weights: {design.shape[0]} test function(s) "
+                    f"of {width} samples for {design.shape[-1]} weights per joint: record "
+                    "longer (or pass a smaller width)"
+                )
             targets = np.concatenate([p[1] for p in parts])
             weights, squared = solve_joints(design, targets, sparsity)
             score = float(np.sum(squared / np.mean(targets**2, axis=0)))

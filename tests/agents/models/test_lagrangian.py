@@ -231,7 +231,7 @@ def test_bad_settings_and_files_raise(tmp_path):
     rec = honu_gym.record("honu_gym/TorsionalPendulum-v0", "steps", 400, seed=0)
     unit = LagrangianHONU(0.05)
     with pytest.raises(ValueError, match="at least 43 samples"):
-        unit.fit(rec.u[:30], rec.y[:30])
+        unit.fit(rec.u[:30] + np.linspace(0, 1, 30)[:, None], rec.y[:30])  # a varying input
     unit.fit(rec.u, rec.y)
     with pytest.raises(ValueError, match="predict needs y for every sample"):
         unit.predict(rec.u, rec.y[:10])

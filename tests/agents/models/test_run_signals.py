@@ -84,3 +84,21 @@ def test_a_diverged_stream_state_recovers_at_the_next_good_measurement(fitted):
         outs.append(model.step(state, u2[k - 1]))
         model.observe(state, y2[k])
     assert outs[-1] is not None and abs(outs[-1][0] - y2[119, 0]) < 0.05
+
+
+@pytest.mark.parametrize("cls", ["lagrangian", "mechanism"])
+def test_degenerate_fits_teach_instead_of_reporting_converged(cls):
+    u, y = pendulum()
+
+    def fit(u, y):
+        if cls == "lagrangian":
+            return LagrangianHONU(0.05).fit(u, y)
+        unit = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+        return unit.fit(u, y, estimator="weak")
+
+    with pytest.raises(ValueError, match="the input never changes.*does not excite"):
+        fit(np.zeros_like(u), y)
+    with pytest.raises(ValueError, match="too few equations for the"):
+        fit(u[:45], y[:45])
+    with pytest.raises(ValueError, match="y holds values up to 2e\\+200.*rescale"):
+        fit(u, y * 1e200)
