@@ -41,3 +41,17 @@ def check_positive(name: str, value: Any, upper: float | None = None) -> float:
         bound = f"in (0, {upper}]" if upper is not None else "> 0"
         raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
     return float(value)
+
+
+def check_array(name: str, value: Any, shape: tuple, dtype: Any = float) -> np.ndarray:
+    """``value`` as an array of ``shape``, or a ValueError saying which condition failed."""
+    arr = np.asarray(value, dtype=dtype)
+    if arr.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        raise ValueError(
+            f"{name} must be finite: {int(bad.sum())} of its {arr.size} entries are not "
+            f"(the first at index {np.unravel_index(int(np.argmax(bad)), arr.shape)})"
+        )
+    return arr

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from agents.core.archive import load_archive, save_archive
-from agents.core.checks import check_choice, check_count, check_int, check_positive
+from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
@@ -266,11 +266,7 @@ class LagrangianHONU:
 
     @parameters.setter
     def parameters(self, value: np.ndarray) -> None:
-        w = np.asarray(value, dtype=float)
-        if w.shape != (1, self.n_parameters) or not np.isfinite(w.sum()):
-            raise ValueError(
-                f"parameters must be finite with shape {(1, self.n_parameters)}, got {w.shape}"
-            )
+        w = check_array("parameters", value, (1, self.n_parameters))
         theta = self.theta.copy()
         theta[self._free] = w[0]
         self.set_theta(theta)

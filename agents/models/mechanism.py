@@ -32,7 +32,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from agents.core.archive import load_archive, save_archive
-from agents.core.checks import check_choice, check_count, check_int, check_positive
+from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
 from agents.core.integrators import rk4_step
 from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
@@ -473,8 +473,7 @@ class MechanismHONU:
         w = np.asarray(value, dtype=float)
         n, l_m = self.mass.shape[0], self.mass.shape[2]
         n_w = n * l_m - 1 + self.bias.shape[1] + self.gain.shape[1]
-        if w.shape != (n, n_w) or not np.isfinite(w.sum()):
-            raise ValueError(f"parameters must be finite with shape {(n, n_w)}, got {w.shape}")
+        w = check_array("parameters", w, (n, n_w))
         mass = np.zeros_like(self.mass)
         for i in range(n):
             pos = 0

@@ -232,7 +232,7 @@ def fit_online(
     result.status = "completed"
     result.message = f"{epochs} online pass(es); {result.n_refused} update(s) refused"
     power = float(np.mean([np.mean(np.abs(y) ** 2) for _, y in recordings]))
-    judge_online(result, learner, len(errors), power)
+    judge_online(result, learner, epochs * per_pass, power)  # refusals count every pass
     if diverged:
         rec, sample = diverged[-1]
         result.status = "diverged"

@@ -13,7 +13,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from agents.core.archive import load_archive, save_archive
-from agents.core.checks import check_count
+from agents.core.checks import check_array, check_count
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
@@ -141,10 +141,7 @@ class HONU:
         arr = np.asarray(value, dtype=self.dtype)
         if arr.ndim == 1:
             arr = arr[None, :]
-        if arr.shape != self.weights.shape or not np.all(np.isfinite(arr)):
-            raise ValueError(
-                f"weights must be finite with shape {self.weights.shape}, got {arr.shape}"
-            )
+        arr = check_array("weights", arr, self.weights.shape, self.dtype)
         self._weights = arr.copy()
         self._trained = True
 

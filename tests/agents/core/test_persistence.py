@@ -80,8 +80,11 @@ def test_damaged_arrays_are_rejected(tmp_path, data):
     path = tmp_path / "bad.honu"
     save_archive(path, unit._meta(), {"weights": np.zeros((1, 7))})
     with pytest.raises(
-        ValueError, match="is a damaged unit file: weights must be finite with shape"
+        ValueError, match=r"is a damaged unit file: weights must have shape \(1, 3\), got \(1, 7\)"
     ):
+        HONU.load(path)
+    save_archive(path, unit._meta(), {"weights": np.array([[0.1, np.nan, 0.2]])})
+    with pytest.raises(ValueError, match=r"weights must be finite: 1 of its 3 entries are not"):
         HONU.load(path)
 
 
