@@ -41,7 +41,8 @@ def inverse_dynamics_least_squares(unit: MechanismHONU, recs: list) -> FitResult
     if q.shape[0] < 2 * n_w:
         raise ValueError(
             f"only {q.shape[0]} samples lie inside held inputs for {n_w} weights per "
-            "joint: record longer, or hold the inputs for more samples"
+            "joint: record longer, hold the inputs for more samples, or pass "
+            "estimator='weak', which fits any input signal"
         )
     design = unit.design(q, v, a, uu)
     weights, squared = solve_joints(design, -a)
