@@ -144,7 +144,10 @@ class ModelEnv(gym.Env):
         """Predict the next observation with the unit; reward it as the plant would."""
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=float).reshape(self.action_space.shape)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "biuf":  # as the plants: no parsing, no truncation
+            raise ValueError(f"action must hold real numbers, got {raw.dtype.name} {action!r}")
+        a = raw.astype(float).reshape(self.action_space.shape)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, self.action_space.low, self.action_space.high)

@@ -175,3 +175,12 @@ def test_a_model_sampled_at_another_period_is_refused():
             plant="honu_gym/TorsionalPendulum-v0",
             plant_kwargs={"observe": "state"},
         )
+
+
+def test_string_and_complex_actions_are_refused(exact_lnu):
+    env = ModelEnv(str(exact_lnu), "honu_gym/SecondOrder-v0")
+    env.reset(seed=0)
+    for bad in (["0.5"], [0.5 + 1j]):
+        with pytest.raises(ValueError, match="action must hold real numbers"):
+            env.step(bad)
+    env.step([0.5])  # a real action still steps
