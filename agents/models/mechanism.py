@@ -207,7 +207,14 @@ class MechanismHONU:
         try:
             unit = cls(**{k: meta[k] for k in cls._SETTINGS[:-2] if k in meta})
             unit.coulomb_scale, unit.lag = meta.get("coulomb_scale"), meta.get("lag")
-            unit.mass, unit.bias, unit.gain = arrays["mass"], arrays["bias"], arrays["gain"]
+            gain = np.asarray(arrays["gain"], dtype=float)
+            if gain.ndim != 2 or not (1 <= gain.shape[0] <= 100 and 1 <= gain.shape[1] <= 1000):
+                raise ValueError(f"gain must be (joints, inputs), got shape {gain.shape}")
+            n, n_in = gain.shape
+            l_m, l_h, _ = unit.sizes(n, n_in)
+            unit.mass = check_array("mass", arrays["mass"], (n, n, l_m))
+            unit.bias = check_array("bias", arrays["bias"], (n, l_h))
+            unit.gain = check_array("gain", gain, (n, n_in))
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
         return unit

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from agents.core.archive import load_archive, save_archive
-from agents.core.checks import check_choice, check_count, check_int, check_positive
+from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
@@ -467,8 +467,12 @@ class TankCascadeHONU:
         try:
             unit = cls(**{k: meta[k] for k in cls._SETTINGS}, starts=tuple(meta["starts"]))
             unit.n_inputs = int(meta["n_inputs"])
-            unit.weights, unit.spill = arrays["weights"], arrays["spill"]
-            unit.typical_levels = arrays["levels"]
+            if not 1 <= unit.n_inputs <= 1000:
+                raise ValueError(f"n_inputs {unit.n_inputs} is not a count of inputs")
+            n_w = sum(unit._sizes(unit.n_inputs))
+            unit.weights = check_array("weights", arrays["weights"], (n_w,))
+            unit.spill = check_array("spill", arrays["spill"], (unit.n_tanks - 1,))
+            unit.typical_levels = check_array("levels", arrays["levels"], (unit.n_tanks,))
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
         return unit

@@ -102,3 +102,27 @@ def test_degenerate_fits_teach_instead_of_reporting_converged(cls):
         fit(u[:45], y[:45])
     with pytest.raises(ValueError, match="y holds values up to 2e\\+200.*rescale"):
         fit(u, y * 1e200)
+
+
+def test_crafted_mechanism_and_tank_files_never_reach_compiled_code(tmp_path):
+    from agents import TankCascadeHONU
+    from agents.core.archive import load_archive, save_archive
+
+    u, y = pendulum()
+    unit = MechanismHONU(0.05)  # mass_degree 1: mass (1, 1, 3)
+    unit.fit(u, y)
+    meta, arrays = load_archive(unit.save(tmp_path / "m.honu"))
+    for key, bad in (("mass", np.zeros((1, 1, 1))), ("bias", np.zeros((1, 1)))):
+        save_archive(tmp_path / "bad.honu", meta, {**arrays, key: bad})
+        with pytest.raises(ValueError, match=f"damaged unit file: {key} must have shape"):
+            MechanismHONU.load(tmp_path / "bad.honu")
+    save_archive(tmp_path / "nan.honu", meta, {**arrays, "gain": np.full((1, 1), np.nan)})
+    with pytest.raises(ValueError, match="gain must be finite"):
+        MechanismHONU.load(tmp_path / "nan.honu")
+    tank = TankCascadeHONU(4.0)
+    tank.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
+    meta, arrays = load_archive(tank.save(tmp_path / "t.honu"))
+    for key in ("weights", "spill"):
+        save_archive(tmp_path / "bad.honu", meta, {**arrays, key: np.zeros(0)})
+        with pytest.raises(ValueError, match=f"damaged unit file: {key} must have shape"):
+            TankCascadeHONU.load(tmp_path / "bad.honu")
