@@ -12,10 +12,16 @@ def is_int(value: Any) -> bool:
     return not isinstance(value, bool) and isinstance(value, (int, np.integer))
 
 
-def check_int(name: str, value: Any, low: int = 1) -> int:
-    """``value`` as an int, or a ValueError naming ``name`` unless it is an integer >= low."""
+def check_int(name: str, value: Any, low: int = 1, high: int | None = None) -> int:
+    """``value`` as an int, or a ValueError naming ``name`` unless an integer in [low, high].
+
+    ``high`` bounds counts a file or a caller could make absurd (a model with 10^9
+    substeps hangs its first run; one of 10^7 tanks allocates gigabytes).
+    """
     if not is_int(value) or value < low:
         raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if high is not None and value > high:
+        raise ValueError(f"{name} must be an integer <= {high}, got {value!r}")
     return int(value)
 
 

@@ -143,11 +143,11 @@ class LagrangianHONU:
             self.mass_joints = mass_joints
         else:
             self.mass_joints = [check_int("mass_joints entry", j, 0) for j in mass_joints]
-        self.mass_degree = check_int("mass_degree", mass_degree, 0)
+        self.mass_degree = check_int("mass_degree", mass_degree, 0, 6)
         self.gravity_degree = (
-            None if gravity_degree is None else check_int("gravity_degree", gravity_degree, 0)
+            None if gravity_degree is None else check_int("gravity_degree", gravity_degree, 0, 8)
         )
-        self.substeps = check_int("substeps", substeps, 1)
+        self.substeps = check_int("substeps", substeps, 1, 10_000)
         self.outputs = check_choice("outputs", outputs, ("angles", "state"))
         self.spring, self.offset = bool(spring), bool(offset)
         self.coulomb = _option("coulomb", coulomb, (False, True))

@@ -135,8 +135,8 @@ class MechanismHONU:
         self.coulomb_scale = None if isinstance(self.coulomb, bool) else self.coulomb
         self.lag = None if self.actuator_lag in (None, "fit") else self.actuator_lag
         self.dt = check_positive("dt", dt)
-        self.mass_degree = check_int("mass_degree", mass_degree, 0)
-        self.gravity_degree = check_int("gravity_degree", gravity_degree, 0)
+        self.mass_degree = check_int("mass_degree", mass_degree, 0, 6)
+        self.gravity_degree = check_int("gravity_degree", gravity_degree, 0, 8)
         self.velocity_degree = check_int("velocity_degree", velocity_degree, 1)
         self.velocity_trig_degree = check_int("velocity_trig_degree", velocity_trig_degree, 0)
         self.stencil = check_int("stencil", stencil, 3)
@@ -146,7 +146,7 @@ class MechanismHONU:
         self.stencil_order = check_int("stencil_order", order, 2)
         if self.stencil_order >= self.stencil:
             raise ValueError(f"stencil_order must be below stencil ({self.stencil}), got {order}")
-        self.substeps = check_int("substeps", substeps, 1)
+        self.substeps = check_int("substeps", substeps, 1, 10_000)
         self.mass: np.ndarray | None = None  # (n, n, l_m): M_ij = mass[i, j] . trig
         self.bias: np.ndarray | None = None  # (n, l_h): h_i = bias[i] . h-features
         self.gain: np.ndarray | None = None  # (n, n_in): B

@@ -92,15 +92,15 @@ class TankCascadeHONU:
         max_epochs: int = 40,
     ) -> None:
         self.dt = check_positive("dt", dt)
-        self.n_tanks = check_int("n_tanks", n_tanks, 1)
-        self.order = check_int("order", order, 1)
+        self.n_tanks = check_int("n_tanks", n_tanks, 1, 100)
+        self.order = check_int("order", order, 1, 6)
         self.capacity = None if capacity is None else check_positive("capacity", capacity)
-        self.substeps = check_int("substeps", substeps, 1)
-        self.n_init = check_int("n_init", n_init, 1)
+        self.substeps = check_int("substeps", substeps, 1, 10_000)
+        self.n_init = check_int("n_init", n_init, 1, 10_000)
         self.starts = tuple(check_positive("starts", float(f)) for f in starts)
         if not self.starts:
             raise ValueError("starts must hold at least one fraction")
-        self.max_epochs = check_int("max_epochs", max_epochs, 1)
+        self.max_epochs = check_int("max_epochs", max_epochs, 1, 1_000_000)
         self.n_inputs: int | None = None
         self.weights: np.ndarray | None = None  # (n_w,): the tanks' HONUs, tank by tank
         self.spill: np.ndarray | None = None  # (n_tanks - 1,)

@@ -126,3 +126,23 @@ def test_crafted_mechanism_and_tank_files_never_reach_compiled_code(tmp_path):
         save_archive(tmp_path / "bad.honu", meta, {**arrays, key: np.zeros(0)})
         with pytest.raises(ValueError, match=f"damaged unit file: {key} must have shape"):
             TankCascadeHONU.load(tmp_path / "bad.honu")
+
+
+def test_absurd_counts_in_a_file_are_refused_at_load(tmp_path):
+    from agents import TankCascadeHONU
+    from agents.core.archive import load_archive, save_archive
+
+    tank = TankCascadeHONU(4.0)
+    tank.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
+    meta, arrays = load_archive(tank.save(tmp_path / "t.honu"))
+    for key, value in (("substeps", 10**9), ("n_tanks", 10**7), ("n_init", 10**9)):
+        save_archive(tmp_path / "bad.honu", {**meta, key: value}, arrays)
+        with pytest.raises(ValueError, match=f"damaged unit file: {key} must be an integer <="):
+            TankCascadeHONU.load(tmp_path / "bad.honu")
+    u, y = pendulum()
+    unit = LagrangianHONU(0.05)
+    unit.fit(u, y)
+    meta, arrays = load_archive(unit.save(tmp_path / "l.honu"))
+    save_archive(tmp_path / "bad.honu", {**meta, "substeps": 10**9}, arrays)
+    with pytest.raises(ValueError, match="substeps must be an integer <= 10000"):
+        LagrangianHONU.load(tmp_path / "bad.honu")
