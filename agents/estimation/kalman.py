@@ -21,15 +21,15 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from agents.core.checks import check_positive
+from agents.core.jit import njit
 
 LOG_2PI = math.log(2.0 * math.pi)
 
 
-@numba.njit(cache=True)
+@njit
 def small_matmul(a, b):
     """``a @ b`` of small matrices by loops (numba's ``@`` calls BLAS: slower below 8 x 8)."""
     out = np.zeros((a.shape[0], b.shape[1]))
@@ -41,7 +41,7 @@ def small_matmul(a, b):
     return out
 
 
-@numba.njit(cache=True)
+@njit
 def small_matvec(a, v):
     """``a @ v`` of a small matrix and vector by loops."""
     out = np.zeros(a.shape[0])
@@ -51,7 +51,7 @@ def small_matvec(a, v):
     return out
 
 
-@numba.njit(cache=True)
+@njit
 def predict_covariance(P, F, Q, out):  # noqa: N803
     """``out = F P F^T + Q`` (symmetrized)."""
     fp = small_matmul(F, P)
@@ -62,7 +62,7 @@ def predict_covariance(P, F, Q, out):  # noqa: N803
             out[i, j] = 0.5 * (full[i, j] + full[j, i])
 
 
-@numba.njit(cache=True)
+@njit
 def _cholesky(a):
     """The lower Cholesky factor of a small symmetric positive definite ``a`` (loops, no LAPACK).
 
@@ -85,7 +85,7 @@ def _cholesky(a):
     return low
 
 
-@numba.njit(cache=True)
+@njit
 def _cho_solve(low, b):
     """``A^-1 b`` for ``A = low low^T`` and ``b`` (n,) or (n, k), by two triangular sweeps."""
     n = low.shape[0]
@@ -105,7 +105,7 @@ def _cho_solve(low, b):
     return x
 
 
-@numba.njit(cache=True)
+@njit
 def update(x, P, z, H, R, x_out, P_out, innovation):  # noqa: N803
     """The measurement update of ``(x, P)`` with ``z``; returns ``(nis, log det S)``.
 
@@ -162,7 +162,7 @@ def update(x, P, z, H, R, x_out, P_out, innovation):  # noqa: N803
     return nis, logdet
 
 
-@numba.njit(cache=True)
+@njit
 def rts_smooth(x_post, P_post, x_prior, P_prior, F):  # noqa: N803
     """Rauch-Tung-Striebel smoothing of a filter pass (all arrays over samples k).
 
@@ -183,7 +183,7 @@ def rts_smooth(x_post, P_post, x_prior, P_prior, F):  # noqa: N803
     return xs, ps
 
 
-@numba.njit(cache=True)
+@njit
 def linear_pass(z, F, Q, H, R, x0, P0):  # noqa: N803
     """A Kalman filter pass of the time-invariant model ``x' = F x``; smoothed by RTS.
 

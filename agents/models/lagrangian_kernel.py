@@ -20,16 +20,16 @@ numba (cached on disk); every loop runs on small arrays, so nothing calls BLAS.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from agents.core.jit import njit
 from agents.estimation.kalman import predict_covariance, small_matmul, update
 from agents.models.mechanism_tangent import col_terms
 
 COMPLEX_STEP = 1e-30
 
 
-@numba.njit(cache=True)
+@njit
 def _trig(q, joints, z, dz):
     """``[1, sin q_j, cos q_j]`` over ``joints`` into ``z`` and its q-derivative into ``dz``."""
     dz[:, :] = 0.0
@@ -44,7 +44,7 @@ def _trig(q, joints, z, dz):
         dz[1 + n_j + c, j] = -s
 
 
-@numba.njit(cache=True)
+@njit
 def workspace(n, model, dt):
     """Work arrays of :func:`accelerations` for ``n`` joints, of dtype ``dt`` (allocated once)."""
     joints, mass_rows = model[7], model[8]
@@ -65,7 +65,7 @@ def workspace(n, model, dt):
     )
 
 
-@numba.njit(cache=True)
+@njit
 def _tanh(z):
     """``tanh(z)`` for a real or complex-step argument (numba's complex tanh is NaN past 355)."""
     if abs(z.real) > 20.0:  # saturated: the derivative (< 2e-17) is below every step's
@@ -73,7 +73,7 @@ def _tanh(z):
     return np.tanh(z)
 
 
-@numba.njit(cache=True)
+@njit
 def accelerations(q, v, x, model, a, work):
     """``a = -M(q)^-1 r(q, q', x)`` into ``a`` (any float or complex dtype); False if singular.
 
@@ -143,7 +143,7 @@ def accelerations(q, v, x, model, a, work):
     return _solve(m, r, a)
 
 
-@numba.njit(cache=True)
+@njit
 def _solve(m, r, out):
     """``out = -m^-1 r`` by Gaussian elimination with partial pivoting (m, r overwritten)."""
     n = r.shape[0]
@@ -175,7 +175,7 @@ def _solve(m, r, out):
     return True
 
 
-@numba.njit(cache=True)
+@njit
 def _rates(s, x, model, n, ds, work):
     """``ds[:2n] = [q', q'']`` of state ``s`` under torque inputs ``x``; False if M is singular."""
     q, v = s[:n], s[n : 2 * n]
@@ -185,7 +185,7 @@ def _rates(s, x, model, n, ds, work):
     return ok
 
 
-@numba.njit(cache=True)
+@njit
 def sample_step(s, u, model, n, h, substeps, work, stages):
     """The state one sample later (``substeps`` RK4 steps of ``h``, ``u`` held); NaN if singular.
 
@@ -230,7 +230,7 @@ def sample_step(s, u, model, n, h, substeps, work, stages):
     return out
 
 
-@numba.njit(cache=True)
+@njit
 def stepper(n, ns, model):
     """The work arrays of :func:`step`: real and complex workspaces and RK4 stages."""
     return (
@@ -242,13 +242,13 @@ def stepper(n, ns, model):
     )
 
 
-@numba.njit(cache=True)
+@njit
 def step(s, u, model, n, h, substeps, buffers):
     """:func:`sample_step` with the buffers of :func:`stepper`."""
     return sample_step(s, u, model, n, h, substeps, buffers[0], buffers[1])
 
 
-@numba.njit(cache=True)
+@njit
 def step_jacobian(s, u, model, n, h, substeps, jac, buffers):
     """The next state and ``jac = d(next)/ds`` (complex step: exact to rounding)."""
     ns = s.shape[0]
@@ -264,7 +264,7 @@ def step_jacobian(s, u, model, n, h, substeps, jac, buffers):
     return sample_step(s, u, model, n, h, substeps, work, stages)
 
 
-@numba.njit(cache=True)
+@njit
 def linearized_step(s, u, model, n, h, substeps, jac, buffers):
     """The next state and the Jacobian of RK4 on the rates linearized at ``s``.
 
@@ -304,7 +304,7 @@ def linearized_step(s, u, model, n, h, substeps, jac, buffers):
     return sample_step(s, u, model, n, h, substeps, work, stages)
 
 
-@numba.njit(cache=True)
+@njit
 def free_runs(s0, inputs, model, n, h, substeps, limit, out):
     """Runs from states ``s0`` (B, ns) under ``inputs`` (B, H, m) into ``out`` (B, H, ns).
 
@@ -327,7 +327,7 @@ def free_runs(s0, inputs, model, n, h, substeps, limit, out):
                 out[b, k] = s
 
 
-@numba.njit(cache=True)
+@njit
 def filter_pass(z, inputs, model, n, h, substeps, Q, R, H, x0, P0, limit):  # noqa: N803
     """An extended Kalman filter pass over measurements ``z`` (N, nz) under ``inputs`` (N, m).
 
@@ -366,7 +366,7 @@ def filter_pass(z, inputs, model, n, h, substeps, Q, R, H, x0, P0, limit):  # no
     return x_post, p_post, x_prior, p_prior, fs, nis, logdet
 
 
-@numba.njit(cache=True)
+@njit
 def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out):  # noqa: N803
     """One filter prediction of a stream: ``x_out = f(x, u)``, ``P_out = F P F^T + Q``.
 
@@ -378,7 +378,7 @@ def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out):  # noqa: N803
     predict_covariance(P, jac, Q, P_out)
 
 
-@numba.njit(cache=True)
+@njit
 def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
     """One sample's momentum, ``dT/dq`` and other features (``LagrangianTerms.rows``'s parts).
 
@@ -438,7 +438,7 @@ def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
             rest[i, offsets[6] + i] = -1.0
 
 
-@numba.njit(cache=True)
+@njit
 def balance_rows(s0, s1, u, model, n, dt, pair_a, pair_b, offsets):
     """Rows (n, p) of the momentum balance over one sample between states ``s0`` and ``s1``.
 

@@ -24,9 +24,9 @@ is the tests' reference.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from agents.core.jit import njit
 from agents.units.polynomial import factor_rows
 
 
@@ -56,7 +56,7 @@ def column_map(masks) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
-@numba.njit(cache=True)
+@njit
 def col_terms(z, dz, rows, out, dout):
     """``col`` terms of ``z`` into ``out`` and their derivatives ``dz``-chained into ``dout``.
 
@@ -81,7 +81,7 @@ def col_terms(z, dz, rows, out, dout):
                 dout[t, k] += other * dz[m, k]
 
 
-@numba.njit(cache=True)
+@njit
 def _inverse(m, inv, work):
     """``inv = m^-1`` by Gauss-Jordan with partial pivoting; False if singular."""
     n = m.shape[0]
@@ -112,7 +112,7 @@ def _inverse(m, inv, work):
     return True
 
 
-@numba.njit(cache=True)
+@njit
 def _solved(minv, r, out):
     """``out = minv r`` (the solution of ``M x = r``, ``minv = M^-1``)."""
     for i in range(r.shape[0]):
@@ -122,7 +122,7 @@ def _solved(minv, r, out):
         out[i] = s
 
 
-@numba.njit(cache=True)
+@njit
 def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq, da_dv, da_dw):
     """Accelerations ``a`` of one state and (``jac``) their derivatives; False if singular."""
     mass_rows, grav_rows, trig_rows, vel_rows = tables
@@ -244,7 +244,7 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
     return True
 
 
-@numba.njit(cache=True)
+@njit
 def _rates(q, v, u, model, S, a, dk):  # noqa: N803
     """The stage's ``a`` and, with ``jac``, ``dk = J S + B`` (2n, P); False if singular.
 
@@ -268,7 +268,7 @@ def _rates(q, v, u, model, S, a, dk):  # noqa: N803
     return True
 
 
-@numba.njit(cache=True)
+@njit
 def run(
     q0,
     v0,

@@ -11,9 +11,9 @@ the tests compare against) and ``_advance``'s overflow.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from agents.core.jit import njit
 from agents.units.polynomial import index_table
 
 
@@ -24,7 +24,7 @@ def factor_tables(n_inputs: int, order: int) -> tuple[np.ndarray, np.ndarray]:
     return first, rest
 
 
-@numba.njit(cache=True)
+@njit
 def _rates(x, u, w, bounds, first, rest, z, out):
     """``dx_i/dt = w_i . col^r(z_i)`` of every tank into ``out``.
 
@@ -55,7 +55,7 @@ def _rates(x, u, w, bounds, first, rest, z, out):
         out[i] = rate
 
 
-@numba.njit(cache=True)
+@njit
 def _advance_one(x, u, w, bounds, first, rest, capacity, h, substeps, work):
     """One sample period of one parameter row: RK4 substeps, each then its overflow."""
     n = x.shape[0]
@@ -83,7 +83,7 @@ def _advance_one(x, u, w, bounds, first, rest, capacity, h, substeps, work):
                     x[i + 1] += spill[i] * excess
 
 
-@numba.njit(cache=True)
+@njit
 def advance(x, u, params, bounds, first, rest, capacity, h, substeps, limit):
     """One sample period of every row: levels (P, n) in place, inputs (P, m), params (P, .)."""
     work = np.empty((6, max(x.shape[1], 3 + u.shape[1]) + 1))
@@ -98,7 +98,7 @@ def advance(x, u, params, bounds, first, rest, capacity, h, substeps, limit):
                 break
 
 
-@numba.njit(cache=True)
+@njit
 def run(u, levels, params, bounds, first, rest, capacity, h, substeps, limit, states):  # noqa: E501
     """Outputs (P, N) of free runs from levels (P, n); ``states`` (P, N, n) or (0, 0, 0)."""
     n_rows, n_samples, n = levels.shape[0], u.shape[0], levels.shape[1]

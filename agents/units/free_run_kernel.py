@@ -15,11 +15,12 @@ with ``dyhat_{k+1,o}/dx_i = sum_t W_ot d(prod_p x_(t_p))/dx_i``, summed term by 
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from agents.core.jit import njit
 
-@numba.njit(cache=True)
+
+@njit
 def poly_free_run(P, rows, ny, nu, u, y, jac, limit, x, c, g):  # noqa: N803
     """Run ``y`` (N, n_out) on from its first rows; return the diverged sample or -1.
 
