@@ -1,0 +1,10 @@
+"""python -m agents.warmup compiles (or loads) every kernel family and says so."""
+
+from agents import warmup
+
+
+def test_warmup_runs_every_kernel_family(capsys):
+    labels = [label for label, _ in warmup.steps()]
+    assert len(labels) == 4 and any("consistent" in lab for lab in labels)
+    assert warmup.main() == 0
+    assert "compiled (or loaded from the cache) in" in capsys.readouterr().out
