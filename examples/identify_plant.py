@@ -7,14 +7,18 @@ dynamic one online by NGD, and scores both in free run on new steps.
 
 import argparse
 
-import numpy as np
-
-import honu_gym
-from agents import LNU, NGD
-
-parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-parser.add_argument("--samples", type=int, default=3000, help="training samples (default 3000)")
+parser = argparse.ArgumentParser(
+    description=__doc__.splitlines()[0],
+    formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+)
+parser.add_argument("--samples", type=int, default=3000, help="training samples")
 args = parser.parse_args()
+
+# the heavy imports after the arguments: --help answers at once
+import numpy as np  # noqa: E402
+
+import honu_gym  # noqa: E402
+from agents import LNU, NGD  # noqa: E402
 
 u_train = honu_gym.random_steps(np.random.default_rng(0), args.samples, -1.0, 1.0, 10, 40)
 u_test = honu_gym.random_steps(np.random.default_rng(1), 600, -1.0, 1.0, 10, 40)

@@ -13,18 +13,22 @@ the clean test angles.
 import argparse
 import time
 
-import gymnasium
-import numpy as np
-
-import honu_gym
-from agents import MechanismHONU
-from benchmarks.plants import record  # y[k+1] follows u[k]
-
-parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser = argparse.ArgumentParser(
+    description=__doc__.splitlines()[0],
+    formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+)
 parser.add_argument("--noise", type=float, default=0.0, help="output noise, fraction of std(y)")
 parser.add_argument("--excitation", choices=("steps", "multisine"), default="steps")
 parser.add_argument("--plot", default=None, help="write the test's free run to this PNG")
 args = parser.parse_args()
+
+# the heavy imports after the arguments: --help answers at once
+import gymnasium  # noqa: E402
+import numpy as np  # noqa: E402
+
+import honu_gym  # noqa: E402
+from agents import MechanismHONU  # noqa: E402
+from benchmarks.plants import record  # y[k+1] follows u[k]  # noqa: E402
 
 PLANT = "honu_gym/TorsionalPendulum-v0"
 dt = gymnasium.make(PLANT).unwrapped.plant.dt

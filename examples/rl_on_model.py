@@ -16,9 +16,10 @@ import argparse
 import json
 from pathlib import Path
 
-from benchmarks.rl import figure, model_vs_plant
-
-parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser = argparse.ArgumentParser(
+    description=__doc__.splitlines()[0],
+    formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+)
 parser.add_argument(
     "--real-steps", type=int, default=1000, help="plant steps that identify the model"
 )
@@ -31,6 +32,9 @@ parser.add_argument(
 )
 parser.add_argument("--algo", choices=("SAC", "PPO"), default="SAC")
 args = parser.parse_args()
+
+# the heavy imports after the arguments: --help answers at once
+from benchmarks.rl import figure, model_vs_plant  # noqa: E402
 
 metrics = model_vs_plant(
     args.real_steps,

@@ -11,20 +11,25 @@ collects, and the script prints how its one-step error fell and saves the unit.
 
 import argparse
 
-import gymnasium
-import numpy as np
-import torch
-from stable_baselines3 import PPO, SAC
-
-import honu_gym  # noqa: F401 - registers the plants
-from agents import NGD, SinusoidalHONU
-from agents.online.sb3 import IdentifierCallback
-
-parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-parser.add_argument("--steps", type=int, default=20000, help="agent steps (default 20000)")
-parser.add_argument("--algo", choices=("PPO", "SAC"), default="PPO", help="default PPO")
+parser = argparse.ArgumentParser(
+    description=__doc__.splitlines()[0],
+    formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+)
+parser.add_argument("--steps", type=int, default=20000, help="agent steps")
+parser.add_argument("--algo", choices=("PPO", "SAC"), default="PPO", help="the SB3 algorithm")
 parser.add_argument("--out", default="pendulum_cnu.honu", help="where the unit is saved")
 args = parser.parse_args()
+
+# the heavy imports after the arguments: --help answers at once
+import gymnasium  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from stable_baselines3 import PPO, SAC  # noqa: E402
+
+import honu_gym  # noqa: E402, F401 - registers the plants
+from agents import NGD, SinusoidalHONU  # noqa: E402
+from agents.online.sb3 import IdentifierCallback  # noqa: E402
+
 torch.set_num_threads(1)  # small networks: one thread is faster than two shared ones
 
 env = gymnasium.make("honu_gym/TorsionalPendulum-v0", normalize_actions=True)
