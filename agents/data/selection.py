@@ -38,7 +38,7 @@ from agents.models.lagrangian_training import kinematic
 from agents.units.regressors import as_recordings
 
 TIE = 0.05  # excess errors this close (relative) cannot tell candidates apart
-EXACT = 1e-4  # nor below this: both models are exact to what a user can see
+EXACT = 1e-6  # nor below this: both are exact to rounding and noise-free data
 # among tied candidates the first family here wins: a consistent model stays stable
 # outside the validation blocks' range, where in-range validation cannot look
 PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
@@ -48,6 +48,7 @@ PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
 FOLD_SAMPLES = 4000
 VALID_SAMPLES = 4000
 ONE_STEP = 200  # validation samples per block the one-step verdict scores (and persistence)
+STRUCTURAL = ("CONS", "MECH")  # families whose refinement is always worth a try
 FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
 FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
 
@@ -408,10 +409,13 @@ def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any
 
 
 def _to_refine(rows: list[dict], per_family: int) -> list[str]:
-    """The best ``per_family`` screened rows of every family, if within 3x the best excess.
+    """The best ``per_family`` screened rows of every family (others: within 3x the best).
 
-    Per family: a refinement can reorder families (an unconstrained fit may screen
-    best and a consistent one refine best), and a family far behind is not worth it.
+    Per family: a refinement can reorder families (an unconstrained fit may screen best
+    and a consistent one refine best). The mechanisms' static fits are biased by their
+    derivative or weak-form estimates and their refinement can gain any factor (the
+    clean arm's MECH: 0.027 -> 1e-11), so theirs are always refined; a HONU's refinement
+    gains little, so a HONU far behind is not refined.
     """
     ranked = _ranked(rows)
     if not ranked:
@@ -421,7 +425,8 @@ def _to_refine(rows: list[dict], per_family: int) -> list[str]:
     names = []
     for r in ranked:
         family = _family(r["name"])
-        if r["excess"] <= bar and taken.get(family, 0) < per_family:
+        close = r["excess"] <= bar or family in STRUCTURAL
+        if close and taken.get(family, 0) < per_family:
             taken[family] = taken.get(family, 0) + 1
             names.append(r["name"])
     return names
@@ -432,16 +437,23 @@ def _family(name: str) -> str:
 
 
 def _ranked(rows: list[dict]) -> list[dict]:
-    """Finite rows by excess error; those within :data:`TIE` of the best by preference.
+    """Finite rows by excess error (then total); those tied with the best by preference.
+
+    Tied: within :data:`TIE` (plus :data:`EXACT`) of the best in excess and in total.
 
     The preference: the family (:data:`PREFERENCE`), then fewer options, then the excess.
     """
-    rows = sorted((r for r in rows if np.isfinite(r["nrmse"])), key=lambda r: r["excess"])
+    rows = sorted(
+        (r for r in rows if np.isfinite(r["nrmse"])), key=lambda r: (r["excess"], r["nrmse"])
+    )
     if not rows:
         return []
+    # tied: as good in excess and in total (an overestimated noise floor zeroes the excess
+    # of clean-data candidates whose totals still differ tenfold)
     bar = rows[0]["excess"] * (1 + TIE) + EXACT
-    tied = [r for r in rows if r["excess"] <= bar]
-    rest = [r for r in rows if r["excess"] > bar]
+    total = rows[0]["nrmse"] * (1 + TIE) + EXACT
+    tied = [r for r in rows if r["excess"] <= bar and r["nrmse"] <= total]
+    rest = [r for r in rows if not (r["excess"] <= bar and r["nrmse"] <= total)]
 
     def preference(r: dict) -> tuple:
         family = _family(r["name"])
@@ -460,7 +472,11 @@ def _finals(rows: list[dict]) -> list[dict]:
     by_name: dict[str, dict] = {}
     for r in rows:
         kept = by_name.get(r["name"])
-        better = r["excess"] + EXACT < kept["excess"] / (1 + TIE) if kept else True
+        better = (
+            kept is None
+            or r["excess"] + EXACT < kept["excess"] / (1 + TIE)
+            or (r["excess"] <= kept["excess"] and r["nrmse"] + EXACT < kept["nrmse"] / (1 + TIE))
+        )
         if kept is None or (r["stage"] == "refined" and better):
             by_name[r["name"]] = r
     for r in by_name.values():
