@@ -54,12 +54,24 @@ FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError,
 
 
 class SelectionWarning(UserWarning):
-    """The selected model is a fallback, worse than persistence or far above the noise floor."""
+    """The selected model is a fallback, worse than persistence or far above the noise floor.
+
+    ``message``: what is wrong and what to try.
+    """
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
 
 
 @dataclass(repr=False)
 class Selection:
     """What :func:`select` chose, every candidate's figures and the verdict.
+
+    ``name`` and ``kind``: the winner and the kind of data its candidates are for;
+    ``model``: the winner (refitted on all the data unless ``refit`` is False);
+    ``warnings``: the verdict's warnings; ``noise_floor``: the records' noise relative to
+    their spread (at least 1e-3); ``persistence``: the one-step NRMSE of
+    ``y(k) = y(k-1)`` on the validation blocks (worst fold).
 
     ``options`` and ``fit_options``: the winner's constructor and fit options (the
     model is ``type(model)(dt, **options)`` fitted with ``fit(u, y, **fit_options)``).
