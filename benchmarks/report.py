@@ -92,6 +92,8 @@ def markdown(records: list[dict]) -> str:
             for r in verdicts:
                 m = r["metrics"]
                 verdict = "holds" if m["holds"] else "does not hold"
+                if m.get("size", "full") != "full":  # quick's checks: never the thesis verdict
+                    verdict = f"{verdict} at the reduced size: not the verdict (honu-bench thesis)"
                 lines.append(f"| {m['thesis']} | {cell(m['claim'])} | {verdict} |")
             lines.append("")
             for r in verdicts:  # every number, 3 significant digits (thesis.md: with figures)

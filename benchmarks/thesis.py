@@ -804,7 +804,9 @@ def run_one(name: str, size: str = "full", figures: str | None = None) -> dict[s
     """One experiment's verdict record (the ``thesis`` suite's task); PNGs into ``figures``."""
     if name not in EXPERIMENTS:
         raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {name!r}")
-    return verdict(name, EXPERIMENTS[name](size, figures))
+    record = verdict(name, EXPERIMENTS[name](size, figures))
+    record["size"] = size  # a reduced run is a check, not the thesis verdict
+    return record
 
 
 def run(

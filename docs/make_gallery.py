@@ -16,6 +16,10 @@ lines = ["| experiment | thesis | claim | holds (reduced run) |", "|---|---|---|
 for rec in records:
     m = rec["metrics"] or {}
     holds = m.get("holds", rec["status"])
+    if holds is True:
+        holds = "yes"
+    elif holds is False:  # a reduced run checks the code, not the thesis's claim
+        holds = "no, at the reduced size (not the thesis verdict: `honu-bench thesis`)"
     lines.append(f"| {rec['name']} | {m.get('thesis', '')} | {m.get('claim', '')} | {holds} |")
 lines.append("")
 for png in sorted(static.glob("thesis_*.png")):

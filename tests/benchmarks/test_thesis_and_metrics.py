@@ -180,3 +180,25 @@ def test_record_aligns_outputs_with_inputs():
 def test_bad_size_is_named():
     with pytest.raises(ValueError, match="size must be one of"):
         thesis.table1(size="huge")
+
+
+def test_a_reduced_thesis_check_is_never_reported_as_the_thesis_verdict():
+    from benchmarks.report import markdown
+
+    record = thesis.verdict("table1", {})  # no numbers: every clause fails
+    for size, words in (
+        ("reduced", "does not hold at the reduced size: not the verdict"),
+        ("full", "| does not hold |"),
+    ):
+        text = markdown(
+            [
+                {
+                    "suite": "quick",
+                    "name": "t",
+                    "status": "ok",
+                    "metrics": {**record, "size": size},
+                    "seconds": 1.0,
+                }
+            ]
+        )
+        assert words in text
