@@ -50,6 +50,8 @@ VALID_SAMPLES = 4000
 ONE_STEP = 200  # validation samples per block the one-step verdict scores (and persistence)
 STRUCTURAL = ("CONS", "MECH")  # families whose refinement is always worth a try
 FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
+SPREAD = 5.0  # a fold this many times the median decides the ranking alone
+REFIT_GROWTH = 3.0  # a refit whose free run on its data exceeds its validation this much
 FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
 
 
@@ -525,6 +527,22 @@ def _verdict(chosen: Selection, best: dict, final: list[dict]) -> list[str]:
             f"noise floor ({chosen.noise_floor:.3g}): the candidates miss structure of this "
             "plant. Try another kind (kind='auto'), an input that excites the whole range, "
             "or the options the table's best rows lack"
+        )
+    folds = np.asarray(best["folds"], dtype=float)
+    if folds.size > 2 and folds.max() > SPREAD * np.median(folds) + EXACT:
+        worst = int(np.argmax(folds))
+        out.append(
+            f"{chosen.name}'s validation is dominated by fold {worst} (NRMSE {folds[worst]:.3g} "
+            f"against a median of {np.median(folds):.3g}): that block lies where the others "
+            "do not reach, so the ranking mostly measures it. Check the block, or record the "
+            "range you will use in every part"
+        )
+    refit = best.get("refit_nrmse", np.nan)
+    if chosen.refit and not refit <= REFIT_GROWTH * best["nrmse"] + EXACT:
+        out.append(
+            f"{chosen.name} refitted on all the data runs free at NRMSE {refit:.3g} on them, "
+            f"against {best['nrmse']:.3g} on validation: the refit is worse than its folds "
+            "promised. Try refit=False (a fold's fit) or a longer horizon"
         )
     return out
 

@@ -13,6 +13,7 @@ the stream state of the step API.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -234,7 +235,7 @@ def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np
     An input that is not finite (or of the wrong size) is refused with a ValueError and
     the state kept: one NaN would otherwise stay in the state for good.
     """
-    if u.shape != (unit.n_inputs,) or not np.all(np.isfinite(u)):
+    if u.shape != (unit.n_inputs,) or not math.isfinite(u.sum()):  # one test per step
         raise ValueError(
             f"step: the input must be {unit.n_inputs} finite value(s), got {u.tolist()}; "
             "the state is kept"

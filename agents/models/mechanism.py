@@ -534,26 +534,7 @@ class MechanismHONU:
         u2 = np.ascontiguousarray(
             np.broadcast_to(u.reshape(-1, u.shape[-1]), (q2.shape[0], u.shape[-1]))
         )
-        tables, options = self.kernel_settings(q2.shape[1])
-        q_end, v_end = np.empty_like(q2), np.empty_like(q2)
-        tangent.run(
-            q2,
-            v2,
-            u2[:, None, :],
-            np.ascontiguousarray(self.mass),
-            np.ascontiguousarray(self.bias),
-            np.ascontiguousarray(self.gain),
-            tables,
-            options,
-            _NO_COLUMNS,
-            self.dt / self.substeps,
-            self.substeps,
-            np.inf,
-            np.empty((q2.shape[0], 1, q2.shape[1])),
-            _NO_SENSITIVITY,
-            q_end,
-            v_end,
-        )
+        _, q_end, v_end = self._runs(q2, v2, u2[:, None, :], np.inf)
         return q_end.reshape(shape), v_end.reshape(shape)
 
     def free_run(self, q0, v0, inputs, limit: float) -> np.ndarray:
@@ -566,13 +547,21 @@ class MechanismHONU:
         q2 = np.array(q0, dtype=float).reshape(1, -1)
         v2 = np.array(v0, dtype=float).reshape(1, -1)
         inputs = np.asarray(inputs, dtype=float)
-        inputs = np.ascontiguousarray(inputs.reshape(1, inputs.shape[0], -1))
-        tables, options = self.kernel_settings(q2.shape[1])
-        trajectory = np.empty((1, inputs.shape[1], q2.shape[1]))
+        trajectory, _, _ = self._runs(q2, v2, inputs.reshape(1, inputs.shape[0], -1), limit)
+        return trajectory[0]
+
+    def _runs(self, q0, v0, inputs, limit: float):
+        """Compiled free runs of windows ``q0, v0`` (W, n) under ``inputs`` (W, H, n_in).
+
+        Returns the angles after every sample (W, H, n) and the last state (W, n) twice.
+        """
+        tables, options = self.kernel_settings(q0.shape[1])
+        trajectory = np.empty((q0.shape[0], inputs.shape[1], q0.shape[1]))
+        q_end, v_end = np.empty_like(q0), np.empty_like(q0)
         tangent.run(
-            q2,
-            v2,
-            inputs,
+            q0,
+            v0,
+            np.ascontiguousarray(inputs),
             np.ascontiguousarray(self.mass),
             np.ascontiguousarray(self.bias),
             np.ascontiguousarray(self.gain),
@@ -584,10 +573,10 @@ class MechanismHONU:
             float(limit),
             trajectory,
             _NO_SENSITIVITY,
-            np.empty_like(q2),
-            np.empty_like(v2),
+            q_end,
+            v_end,
         )
-        return trajectory[0]
+        return trajectory, q_end, v_end
 
     def _advance_sets(self, q, v, u, weights):
         """:meth:`advance` with one weight set per state, in numpy (the reference)."""

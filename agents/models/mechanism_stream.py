@@ -7,6 +7,7 @@ forms the inverse-dynamics rows an online learner adapts the weights with.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -59,7 +60,7 @@ def step(unit: MechanismHONU, state: MechanismState, u: Any) -> np.ndarray | Non
     the state kept: one NaN would otherwise stay in the state for good.
     """
     ua = np.asarray(u, dtype=float).reshape(1, -1)
-    if ua.shape[1] != unit.gain.shape[1] or not np.all(np.isfinite(ua)):
+    if ua.shape[1] != unit.gain.shape[1] or not math.isfinite(ua.sum()):  # one test a step
         raise ValueError(
             f"step: the input must be {unit.gain.shape[1]} finite value(s), got "
             f"{ua[0].tolist()}; the state is kept"

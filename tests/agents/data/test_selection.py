@@ -223,3 +223,21 @@ def test_the_state_output_winner_steps_in_the_model_env_with_a_state_reward():
             rows.append([*obs, reward])
         out.append(np.array(rows))
     np.testing.assert_allclose(out[0], out[1], atol=0.05)
+
+
+class Skewed(Oracle):
+    """Near the plant everywhere but on the block that holds the marker."""
+
+    def simulate(self, u, y_head):
+        u = np.asarray(u, float).ravel()
+        exact = np.concatenate([np.asarray(y_head, float).ravel()[:1], u[:-1]])
+        return exact + (0.5 if np.any(u == MARK) else 0.01)
+
+
+def test_a_validation_one_fold_decides_is_flagged(monkeypatch):
+    k = np.arange(900.0)
+    u = np.sin(0.05 * k) + 0.5 * np.sin(0.13 * k + 1.0)
+    u[700] = MARK
+    use(monkeypatch, fake("skewed", Skewed))
+    with pytest.warns(SelectionWarning, match="validation is dominated by fold 2"):
+        select(u, np.concatenate([[0.0], u[:-1]]), dt=1.0, progress=False)
