@@ -50,7 +50,7 @@ VALID_SAMPLES = 4000
 ONE_STEP = 200  # validation samples per block the one-step verdict scores (and persistence)
 STRUCTURAL = ("CONS", "MECH")  # families whose refinement is always worth a try
 FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
-SPREAD = 5.0  # a fold this many times the median decides the ranking alone
+SPREAD = 3.0  # a fold this many times the median decides the ranking (the 5 % arm: 3.8)
 REFIT_GROWTH = 3.0  # a refit whose free run on its data exceeds its validation this much
 FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
 
