@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def keep(rec: dict) -> None:  # nothing finished is lost on a crash
             done.append(rec)
-            f.write(json.dumps(rec, default=report._default) + "\n")
+            f.write(json.dumps(rec, default=report.json_default) + "\n")
             f.flush()
 
         records = run_tasks(

@@ -19,7 +19,8 @@ from benchmarks.schema import SCHEMA_VERSION, validate
 from benchmarks.thesis_report import cell, fmt, metrics_table
 
 
-def _default(obj: Any) -> Any:
+def json_default(obj: Any) -> Any:
+    """``json.dumps``'s ``default``: numpy scalars and arrays as Python numbers and lists."""
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
@@ -35,7 +36,7 @@ def write_json(out: Path, records: list[dict], command: list[str]) -> Path:
         "schema_version": SCHEMA_VERSION,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "command": command,
-        "records": json.loads(json.dumps(records, default=_default)),
+        "records": json.loads(json.dumps(records, default=json_default)),
     }
     validate(document)
     out.mkdir(parents=True, exist_ok=True)

@@ -310,9 +310,9 @@ def bench_ecv(n_samples: int = 4000) -> list[Row]:
     y = record("honu_gym/TorsionalPendulum-v0", u)
     unit = ECVHONU(1, 6, 4)
     unit.fit(u, y, learner=VariableProjection(max_epochs=1))  # sets the channels
-    recs = [unit._inward(ui, yi) for ui, yi in unit._recordings(u, y)[0]]
+    recs = [unit.inward(ui, yi) for ui, yi in unit.recordings(u, y)[0]]
     x, t = unit.lags.stacked(recs)
-    start = unit._static_least_squares(recs).ravel()
+    start = unit.static_solution(recs).ravel()
     basis, p = unit.basis, start.size
 
     def residual(theta):
@@ -367,7 +367,7 @@ def bench_refine_jacobian(n_samples: int = 4000, horizon: int = 1000) -> list[Ro
     unit.fit(u, y)
     problem = window_problem(unit, [(u.reshape(len(u), -1), y)], horizon)
     theta = np.concatenate([unit.pack_weights(), problem.starts0])
-    ours = best_of(lambda: problem._normal_equations_at(theta), 3)
+    ours = best_of(lambda: problem.normal_equations_at(theta), 3)
     ref = best_of(lambda: problem.finite_difference_normal_equations(theta), 1)
     return [
         _row(

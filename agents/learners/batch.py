@@ -42,7 +42,7 @@ class Problem(Protocol):
 class BatchedDifferences:
     """Base of problems whose loss run also carries its forward-difference Jacobian.
 
-    A subclass defines ``_normal_equations_at(theta)``: ``(loss, J^H J, J^H e)``, or
+    A subclass defines ``normal_equations_at(theta)``: ``(loss, J^H J, J^H e)``, or
     ``(inf, None, None)`` when the run is not finite. A batched simulation costs per step,
     not per parameter set, so :meth:`loss` computes the normal equations too and keeps
     them: an accepted L-M trial needs no second run.
@@ -69,7 +69,7 @@ class BatchedDifferences:
     def _evaluate(self, theta: np.ndarray):
         if self._last is not None and np.array_equal(self._last[0], theta):
             return self._last[1]
-        out = self._normal_equations_at(theta)
+        out = self.normal_equations_at(theta)
         self._last = (theta.copy(), out)
         return out
 

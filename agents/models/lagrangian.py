@@ -251,7 +251,7 @@ class LagrangianHONU:
         self._model_cache = self._steps = None
 
     @property
-    def _free(self) -> np.ndarray:
+    def free_mask(self) -> np.ndarray:
         """Indices of theta an online learner adapts: all but the fixed gain."""
         if self._free_index is None or self._free_index[0] != (self.fixed, self.terms):
             index = np.arange(self.terms.n_parameters)
@@ -262,13 +262,13 @@ class LagrangianHONU:
     def parameters(self) -> np.ndarray:
         """The parameters an online learner adapts (1, p): theta without the fixed gain."""
         self._require()
-        return self.theta[self._free][None, :]
+        return self.theta[self.free_mask][None, :]
 
     @parameters.setter
     def parameters(self, value: np.ndarray) -> None:
         w = check_array("parameters", value, (1, self.n_parameters))
         theta = self.theta.copy()
-        theta[self._free] = w[0]
+        theta[self.free_mask] = w[0]
         self.set_theta(theta)
 
     def kernel_model(self, theta: np.ndarray | None = None, scale=None, lag=None) -> tuple:
@@ -528,7 +528,7 @@ class LagrangianHONU:
         y = np.asarray(y, dtype=float).reshape(-1)
         x_new, _ = observer.posterior(self, state, y)
         rows = self.balance_rows(state.x_prev, x_new, state.u_last)
-        c = rows[:, self._free]
+        c = rows[:, self.free_mask]
         return c, -rows @ self.theta  # the residual: target - C w with the fixed gain moved
 
     def balance_rows(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray) -> np.ndarray:

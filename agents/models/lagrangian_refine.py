@@ -95,7 +95,8 @@ class WindowedRuns(BatchedDifferences):
         certified = fitting.project(self.terms, theta)
         return fitting.mass_gap(self.terms, certified, theta) < GAP
 
-    def _normal_equations_at(self, phi: np.ndarray):
+    def normal_equations_at(self, phi: np.ndarray):
+        """``(loss, J^T J, J^T e)`` at ``phi``, or None where M is not positive definite."""
         theta, shape, starts = self.split(phi)
         if not self.consistent(theta):
             return np.inf, None, None

@@ -231,12 +231,12 @@ class MechanismHONU:
 
     # -- features ----------------------------------------------------------------------
     @staticmethod
-    def _angles(q: np.ndarray) -> np.ndarray:
+    def angle_base(q: np.ndarray) -> np.ndarray:
         """``[1, sin q, cos q]`` of angles (B, n): the input of every trigonometric HONU."""
         return np.concatenate([np.ones(q.shape[:-1] + (1,)), np.sin(q), np.cos(q)], axis=-1)
 
     @staticmethod
-    def _col(base: np.ndarray, degree: int) -> np.ndarray:
+    def trig_col(base: np.ndarray, degree: int) -> np.ndarray:
         """``col^r`` of ``base = [1, ...]``; degree 0: the constant alone.
 
         ``col^1(x) = x`` is returned as it is: no call and no copy on the hot path.
@@ -245,15 +245,15 @@ class MechanismHONU:
             return col(base, degree)
         return base if degree == 1 else base[..., :1]
 
-    def _h_features(self, base: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
+    def bias_features(self, base: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The features of h: gravity, trigonometric times velocity monomials, options.
 
         The options follow: the spring ``q`` and smooth Coulomb friction
         ``tanh(q' / scale)``. The gravity terms' constant is an offset torque.
         """
-        grav = self._col(base, self.gravity_degree)
-        trig = self._col(base, self.velocity_trig_degree)
-        vel = self._col(
+        grav = self.trig_col(base, self.gravity_degree)
+        trig = self.trig_col(base, self.velocity_trig_degree)
+        vel = self.trig_col(
             np.concatenate([np.ones(v.shape[:-1] + (1,)), v], axis=-1), self.velocity_degree
         )
         prod = trig[..., :, None] * vel[..., None, 1:]
@@ -264,7 +264,7 @@ class MechanismHONU:
             parts.append(np.tanh(v / (self.coulomb_scale or 1.0)))
         return np.concatenate(parts, axis=-1)
 
-    def _names(self, n: int) -> tuple[list[str], list[str]]:
+    def term_name_lists(self, n: int) -> tuple[list[str], list[str]]:
         """Names of a mass entry's terms and of h's terms."""
         base = ["1", *[f"sin(q{j + 1})" for j in range(n)], *[f"cos(q{j + 1})" for j in range(n)]]
         vel = ["1", *[f"q{j + 1}'" for j in range(n)]]
@@ -286,7 +286,7 @@ class MechanismHONU:
         if self.mass is None:
             raise RuntimeError("the unit is not fitted yet")
         n = self.mass.shape[0]
-        mass_names, h_names = self._names(n)
+        mass_names, h_names = self.term_name_lists(n)
 
         def poly(w: np.ndarray, names: list[str]) -> str:
             terms = [
@@ -399,8 +399,8 @@ class MechanismHONU:
     def sizes(self, n: int, n_in: int) -> tuple[int, int, int]:
         """Lengths of a mass entry's and of h's features, and the weights per joint."""
         zero = np.zeros((1, n))
-        l_m = self._col(self._angles(zero), self.mass_degree).shape[1]
-        l_h = self._h_features(self._angles(zero), zero, zero).shape[1]
+        l_m = self.trig_col(self.angle_base(zero), self.mass_degree).shape[1]
+        l_h = self.bias_features(self.angle_base(zero), zero, zero).shape[1]
         return l_m, l_h, n * l_m - 1 + l_h + n_in
 
     def design(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -411,8 +411,8 @@ class MechanismHONU:
         ``col(trig) q''_j`` (``M_ii``'s constant left out), h's features and ``-u``.
         """
         n = q.shape[1]
-        base = self._angles(q)
-        trig, hf = self._col(base, self.mass_degree), self._h_features(base, v, q)
+        base = self.angle_base(q)
+        trig, hf = self.trig_col(base, self.mass_degree), self.bias_features(base, v, q)
         rows = []
         for i in range(n):
             blocks = [trig[:, 1:] * a[:, [j]] if j == i else trig * a[:, [j]] for j in range(n)]
@@ -505,13 +505,13 @@ class MechanismHONU:
         if self.mass is None:
             raise RuntimeError("the unit is not fitted yet: call fit() first")
         mass, bias, gain = (self.mass, self.bias, self.gain) if weights is None else weights
-        base = self._angles(q)  # sin and cos once: M and both parts of h reuse them
+        base = self.angle_base(q)  # sin and cos once: M and both parts of h reuse them
         if self.mass_degree == 0:  # a constant mass matrix: no trigonometric factor
             m = mass[..., 0]
         else:
-            m = np.einsum("...ijt,...t->...ij", mass, self._col(base, self.mass_degree))
+            m = np.einsum("...ijt,...t->...ij", mass, self.trig_col(base, self.mass_degree))
         rhs = np.einsum("...ik,...k->...i", gain, u)
-        rhs = rhs - np.einsum("...il,...l->...i", bias, self._h_features(base, v, q))
+        rhs = rhs - np.einsum("...il,...l->...i", bias, self.bias_features(base, v, q))
         if q.shape[-1] == 1:  # one joint: a division, not a batched LAPACK call
             return rhs / m[..., 0]
         return np.linalg.solve(m, rhs[..., None])[..., 0]
@@ -618,7 +618,7 @@ class MechanismHONU:
         return cached[1], (self.spring, scale)
 
     # -- output-error refinement -------------------------------------------------------
-    def _free(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def free_masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Which weights the refinement fits: masks of ``mass``, ``bias`` and ``gain``.
 
         Every weight but each diagonal's constant (fixed at 1), and with a sparse fit's
@@ -636,14 +636,14 @@ class MechanismHONU:
 
     def pack_weights(self) -> np.ndarray:
         """The refined weights as one vector (see :meth:`_free`)."""
-        masks = self._free()
+        masks = self.free_masks()
         arrays = (self.mass, self.bias, self.gain)
         return np.concatenate([a[m] for a, m in zip(arrays, masks, strict=True)])
 
     def unpack_weights(self, theta: np.ndarray):
         """``(mass, bias, gain)`` of parameter vectors (P, n_theta), a leading axis P each."""
         out, pos = [], 0
-        for array, mask in zip((self.mass, self.bias, self.gain), self._free(), strict=True):
+        for array, mask in zip((self.mass, self.bias, self.gain), self.free_masks(), strict=True):
             full = np.broadcast_to(array, (theta.shape[0], *array.shape)).copy()
             full[:, mask] = theta[:, pos : pos + int(mask.sum())]
             pos += int(mask.sum())

@@ -74,11 +74,11 @@ def trig_rate(unit: MechanismHONU, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     ``[0, cos q q', -sin q q']``; a central difference in that direction is exact to
     rounding for degrees up to 2 and to ``eps^2`` above.
     """
-    base = unit._angles(q)
+    base = unit.angle_base(q)
     rate = np.concatenate([np.zeros(q.shape[:-1] + (1,)), np.cos(q) * v, -np.sin(q) * v], axis=-1)
     eps = 1e-4
-    hi = unit._col(base + eps * rate, unit.mass_degree)
-    lo = unit._col(base - eps * rate, unit.mass_degree)
+    hi = unit.trig_col(base + eps * rate, unit.mass_degree)
+    lo = unit.trig_col(base - eps * rate, unit.mass_degree)
     return (hi - lo) / (2 * eps)
 
 
@@ -94,11 +94,11 @@ def weak_rows(unit: MechanismHONU, u: np.ndarray, q: np.ndarray, width: int):
         return integrate(kernel, f, centres - (width - 1) // 2)
 
     v = unit.smooth(q, 1)
-    base = unit._angles(q)
-    trig = unit._col(base, unit.mass_degree)
+    base = unit.angle_base(q)
+    trig = unit.trig_col(base, unit.mass_degree)
     trig_dt = trig_rate(unit, q, v)
-    hw = weigh(phi, unit._h_features(base, v, q))
-    _, h_names = unit._names(n)
+    hw = weigh(phi, unit.bias_features(base, v, q))
+    _, h_names = unit.term_name_lists(n)
     for j in range(n):  # viscous terms: int phi q_j' = -int phi' q_j (no velocity estimate)
         if f"q{j + 1}'" in h_names:
             hw[:, h_names.index(f"q{j + 1}'")] = -weigh(d1, q[:, j])

@@ -46,7 +46,7 @@ class WindowedFreeRun(BatchedDifferences):
         self.target_energy = 0.5 * float(np.sum(targets**2))
         self.limit = 1e3 * (1.0 + float(np.max(np.abs(targets))))
         self.tables, self.options = unit.kernel_settings(self.n)
-        self.cols = tangent.column_map(unit._free())
+        self.cols = tangent.column_map(unit.free_masks())
 
     def split(self, theta: np.ndarray):
         """Weights (p,) and window starts (W, 2n) of a parameter vector."""
@@ -114,7 +114,7 @@ class WindowedFreeRun(BatchedDifferences):
         e = (self.targets - self.run(theta, jacobian=False)[0]).ravel()
         return 0.5 * float(e @ e) if np.all(np.isfinite(e)) else np.inf
 
-    def _normal_equations_at(self, theta: np.ndarray):
+    def normal_equations_at(self, theta: np.ndarray):
         """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``).
 
         ``J`` from the runs' tangent (:mod:`agents.models.mechanism_tangent`): a start

@@ -72,7 +72,7 @@ class OutputErrorProblem(BatchedDifferences):
         ]
         return np.concatenate(errors, axis=1)
 
-    def _normal_equations_at(self, theta: np.ndarray):
+    def normal_equations_at(self, theta: np.ndarray):
         """``(loss, J^T J, J^T e)`` at ``theta`` (or ``(inf, None, None)``), one batch."""
         step = 1e-6 * np.maximum(1.0, np.abs(theta * self.scale)) / self.scale  # in theta: 1e-6
         errors = self._errors(np.vstack([theta, theta + np.diag(step)]))

@@ -21,50 +21,9 @@ from agents.core.checks import check_choice
 from agents.core.protocol import Model, check_model, is_linear
 from agents.learners.online import OnlineLearner
 from agents.online.novelty import LearningEntropy
+from agents.online.score import Score
 
 MODES = ("static", "dynamic")
-
-
-class _Score:
-    """Exponentially weighted NRMSE: ``sqrt(mean e^2) / std(y)`` over about ``window`` samples."""
-
-    def __init__(self, window: int = 1000) -> None:
-        self.window, self.count = window, 0
-        self.e2 = self.mean = self.var = None
-
-    def add(self, e: np.ndarray, y: np.ndarray) -> float:
-        """Add one error and output; return the current NRMSE (the worst channel)."""
-        self.count += 1
-        a = max(1.0 / self.count, 1.0 / self.window)
-        if e.size == 1:  # one channel: the same sums on floats (18 -> 1 us a step)
-            return self._add_one(a, e.item(), np.asarray(y).item())
-        e2, y = np.abs(e) ** 2, np.asarray(y)
-        if self.count == 1:
-            self.e2 = e2.astype(float)
-            self.mean = y.astype(np.result_type(y, float))
-            self.var = np.zeros(e2.shape)
-        else:
-            self.e2 = (1 - a) * self.e2 + a * e2
-            delta = y - self.mean
-            self.mean = self.mean + a * delta
-            self.var = (1 - a) * (self.var + a * np.abs(delta) ** 2)
-        std = np.sqrt(self.var)
-        return float(np.max(np.sqrt(self.e2) / np.where(std > 0, std, 1.0)))
-
-    def _add_one(self, a: float, e: complex, y: complex) -> float:
-        """:meth:`add` of one channel, in Python floats (or complex numbers)."""
-        m = abs(e)
-        e2 = m * m  # a product overflows to inf; a float's ** 2 raises OverflowError
-        if self.count == 1:
-            self.e2, self.mean, self.var = e2, y, 0.0
-        else:
-            self.e2 = (1 - a) * self.e2 + a * e2
-            delta = y - self.mean
-            self.mean = self.mean + a * delta
-            d = abs(delta)
-            self.var = (1 - a) * (self.var + a * (d * d))
-        std = self.var**0.5
-        return self.e2**0.5 / (std if std > 0 else 1.0)
 
 
 class OnlineIdentification:
@@ -126,7 +85,7 @@ class OnlineIdentification:
             None if novelty is None else (novelty if k == 0 else copy.deepcopy(novelty))
             for k in range(copies)
         ]
-        self.scores = [_Score() for _ in range(copies)]
+        self.scores = [Score() for _ in range(copies)]
         self.shared = shared
         self.states: list[Any] = [None] * n_streams
         self.pending: list[np.ndarray | None] = [None] * n_streams

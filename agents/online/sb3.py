@@ -64,13 +64,14 @@ class IdentifierCallback(BaseCallback):
         )
         prepare(unit, self.channels)
         self.engine = OnlineIdentification(unit, learner, env.num_envs, True, mode, novelty)
-        last = self.model._last_obs
+        last = self.model._last_obs  # noqa: SLF001 - SB3 keeps the last observation only there
         for i in range(env.num_envs):
             self.engine.reset_stream(i, self.channels.y(last[i]))
 
     def _on_step(self) -> bool:
         engine, ch = self.engine, self.channels
-        previous = self.model._last_obs  # still the observation the actions answered
+        # still the observation the actions answered (SB3 exposes it nowhere else)
+        previous = self.model._last_obs  # noqa: SLF001
         actions = self.locals.get("clipped_actions", self.locals["actions"])
         new_obs, dones, infos = self.locals["new_obs"], self.locals["dones"], self.locals["infos"]
         errs, scores = [], []

@@ -116,7 +116,8 @@ class ECVHONU(CVHONU):
     def _meta(self) -> dict:
         return {**super()._meta(), "omega0": [self.omega0.real, self.omega0.imag]}
 
-    def _restore_settings(self, meta: dict) -> None:
+    def restore_settings(self, meta: dict) -> None:
+        """Set ``omega0`` from saved metadata."""
         self.omega0 = complex(*meta["omega0"])
 
     def _make_basis(self, n: int) -> PolynomialBasis:
@@ -131,11 +132,11 @@ class ECVHONU(CVHONU):
         """
         return [VariableProjection()] if mode == "static" else [LevenbergMarquardt()]
 
-    def _starts_from_static(self, mode: str, online: bool) -> bool:
-        """A batch fit from zero weights starts from :meth:`_static_least_squares`."""
+    def starts_from_static(self, mode: str, online: bool) -> bool:
+        """A batch fit from zero weights starts from :meth:`static_solution`."""
         return not online and not np.any(self.weights)
 
-    def _static_least_squares(self, recs: list) -> np.ndarray:
+    def static_solution(self, recs: list) -> np.ndarray:
         """``[W_ls(omega0) | omega0]``: least-squares W for small fixed exponents.
 
         ``omega = 0`` with the least-squares W is a stationary point of the ECV cost

@@ -31,6 +31,7 @@ from agents.units.regressors import (
     as_recordings,
     is_recording_list,
 )
+from agents.units.structure import HonuStructure, fit_scaling, inward, outward
 
 
 class HONU:
@@ -189,33 +190,40 @@ class HONU:
                 f"the data has {n_in} and {n_out}"
             )
 
-    def _recordings(self, u: Any, y: Any) -> tuple[list, bool]:
+    def recordings(self, u: Any, y: Any) -> tuple[list, bool]:
         """Validated recordings, and whether y was given 1-D (outputs are shaped alike)."""
         recs = as_recordings(u, y, dtype=self.dtype)
         self._check_channels(recs[0][0].shape[1], recs[0][1].shape[1])
         first_y = y[0] if is_recording_list(u) else y
         return recs, np.ndim(first_y) == 1
 
-    def _fit_scaling(self, recs: list) -> None:
-        u_all = np.vstack([u for u, _ in recs])
-        y_all = np.vstack([y for _, y in recs])
+    def fit_scaling(self, recs: list) -> None:
+        """Set :attr:`scaling` from recordings (:func:`agents.units.structure.fit_scaling`)."""
+        self.scaling = fit_scaling(recs)
 
-        def stats(a: np.ndarray):
-            peak = np.max(np.abs(a), axis=0)
-            peak = np.where(peak > 0, peak, 1.0)  # so huge values do not square to inf
-            std = np.std(a / peak, axis=0) * peak
-            return np.mean(a, axis=0), np.where(std > 0, std, 1.0)
+    @property
+    def structure(self) -> HonuStructure:
+        """The unit without its weights (lags, output map, scaling), for its engines."""
+        return HonuStructure(self.lags, self.basis, self.scaling, self.dtype)
 
-        (u_mean, u_std), (y_mean, y_std) = stats(u_all), stats(y_all)
-        self.scaling = {"u_mean": u_mean, "u_std": u_std, "y_mean": y_mean, "y_std": y_std}
+    def inward(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Inputs and outputs in the unit's (normalized) coordinates."""
+        return self.inward_u(u), self.inward_y(y)
 
-    def _inward(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self._scale_u(u), self._scale_y(y)
+    def inward_u(self, u: np.ndarray) -> np.ndarray:
+        """Inputs in the unit's coordinates: ``(u - u_mean) / u_std`` when normalized."""
+        s = self.scaling
+        return u if s is None else inward(u, s["u_mean"], s["u_std"])
 
-    def _outward(self, y: np.ndarray) -> np.ndarray:
-        if self.scaling is None:
-            return y
-        return y * self.scaling["y_std"] + self.scaling["y_mean"]
+    def inward_y(self, y: np.ndarray) -> np.ndarray:
+        """Outputs in the unit's coordinates: ``(y - y_mean) / y_std`` when normalized."""
+        s = self.scaling
+        return y if s is None else inward(y, s["y_mean"], s["y_std"])
+
+    def outward(self, y: np.ndarray) -> np.ndarray:
+        """Outputs in physical units: ``z y_std + y_mean`` when normalized."""
+        s = self.scaling
+        return y if s is None else outward(y, s["y_mean"], s["y_std"])
 
     # -- fitting -----------------------------------------------------------------------
     def fit(
@@ -277,11 +285,11 @@ class HONU:
         """The learners ``fit`` runs when none is given: its best measured (L-M here)."""
         return [LevenbergMarquardt()]
 
-    def _starts_from_static(self, mode: str, online: bool) -> bool:
+    def starts_from_static(self, mode: str, online: bool) -> bool:
         """Whether ``init="auto"`` starts from the static solution: dynamic batch fits."""
         return mode == "dynamic" and not online
 
-    def _static_least_squares(self, recs: list) -> np.ndarray:
+    def static_solution(self, recs: list) -> np.ndarray:
         """The static least-squares weights (n_out, l) of normalized recordings."""
         return static_least_squares(self, recs)
 
@@ -303,11 +311,11 @@ class HONU:
         """
         check_count("steps_ahead", steps_ahead)
         self._check_trained("predict")
-        recs, one_d = self._recordings(u, y)
+        recs, one_d = self.recordings(u, y)
         outs = []
         for ui, yi in recs:
-            zu, zy = self._inward(ui, yi)
-            out = self._outward(
+            zu, zy = self.inward(ui, yi)
+            out = self.outward(
                 k_step(self.basis, self.weights, self.lags, zu, zy, int(steps_ahead))
             )
             outs.append(out[:, 0] if one_d else out)
@@ -339,9 +347,9 @@ class HONU:
             raise ValueError(
                 f"y_init must hold at least max_lag={self.max_lag} samples, got {y02.shape[0]}"
             )
-        zu, zy = self._inward(u2, y02[: u2.shape[0]])
+        zu, zy = self.inward(u2, y02[: u2.shape[0]])
         start = fit_initial(self.basis, self.weights, self.lags, zu, zy)
-        out = self._outward(free_run(self.basis, self.weights, self.lags, zu, start).y)
+        out = self.outward(free_run(self.basis, self.weights, self.lags, zu, start).y)
         return out[:, 0] if np.ndim(y_init) == 1 else out
 
     # -- the step API (agents.core.protocol) --------------------------------------------
@@ -381,17 +389,9 @@ class HONU:
         state = StepState(self.lags, self.dtype)
         for k in range(y2.shape[0]):
             if k:
-                state.push_u(self._scale_u(u2[k - 1]))
+                state.push_u(self.inward_u(u2[k - 1]))
             self.observe(state, y2[k])
         return state
-
-    def _scale_u(self, u: np.ndarray) -> np.ndarray:
-        s = self.scaling
-        return u if s is None else (u - s["u_mean"]) / s["u_std"]
-
-    def _scale_y(self, y: np.ndarray) -> np.ndarray:
-        s = self.scaling
-        return y if s is None else (y - s["y_mean"]) / s["y_std"]
 
     def step(self, state: StepState, u: Any) -> np.ndarray | None:
         """Predict ``y_{k+1}`` under ``u_k`` (physical units); the prediction enters the history.
@@ -400,7 +400,7 @@ class HONU:
         """
         lags = self._lags  # the per-step path: no property calls
         u = np.asarray(u, dtype=self.dtype)
-        state.push_u(u if self.scaling is None else self._scale_u(u.reshape(lags.n_in)))
+        state.push_u(u if self.scaling is None else self.inward_u(u.reshape(lags.n_in)))
         if state.n_y < lags.ny or state.n_u < lags.nu:
             state.pending = None
             return None
@@ -410,13 +410,13 @@ class HONU:
         state.pending = (x, weights, yhat, direct)
         state.push_y(yhat)
         state.provisional = True
-        return self._outward(yhat)  # a new array: the buffer holds a copy of yhat
+        return self.outward(yhat)  # a new array: the buffer holds a copy of yhat
 
     def observe(self, state: StepState, y: Any) -> None:
         """The measured ``y`` replaces the last prediction in the history (or extends it)."""
         z = np.asarray(y, dtype=self.dtype)
         if self.scaling is not None:
-            z = self._scale_y(z.reshape(self._lags.n_out))
+            z = self.inward_y(z.reshape(self._lags.n_out))
         if state.provisional:
             state.y_buf[0] = z
             state.provisional = False
@@ -436,11 +436,11 @@ class HONU:
             yhat, direct = self.basis.step(x, self._weights)
         z = np.asarray(y, dtype=self.dtype)
         if self.scaling is not None:
-            z = self._scale_y(z.reshape(self._lags.n_out))
+            z = self.inward_y(z.reshape(self._lags.n_out))
         return direct, z - yhat
 
     # -- persistence -------------------------------------------------------------------
-    def _restore_settings(self, meta: dict[str, Any]) -> None:
+    def restore_settings(self, meta: dict[str, Any]) -> None:
         """Set a subclass's own constructor settings from saved metadata (none here)."""
 
     def _meta(self) -> dict[str, Any]:
@@ -464,16 +464,17 @@ class HONU:
             raise ValueError(f"{str(path)!r} holds a {name}, not a {cls.__name__}")
         try:
             check_counts(meta, arrays)  # before the unit allocates anything
-            unit = unit_cls._from_meta(meta)
+            unit = unit_cls.from_meta(meta)
             restore_arrays(unit, meta, arrays)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
         return unit
 
     @classmethod
-    def _from_meta(cls, meta: dict[str, Any]) -> HONU:
+    def from_meta(cls, meta: dict[str, Any]) -> HONU:
+        """An untrained unit with the settings of a file's metadata (:meth:`load`)."""
         unit = cls.__new__(cls)
-        unit._restore_settings(meta)
+        unit.restore_settings(meta)
         HONU.__init__(
             unit,
             order=meta["order"],

@@ -86,17 +86,6 @@ def restore_arrays(unit: Any, meta: dict[str, Any], arrays: dict[str, np.ndarray
         spec = meta["learner"]
         learner = ONLINE_LEARNERS[spec["class"]](**spec["hyperparameters"])
         state = {k[8:]: arrays[k] for k in arrays if k.startswith("learner_")}
-        expected = learner._initial_state(unit.weights.shape, unit.weights.dtype)
-        for key, like in expected.items():
-            got = state.get(key)
-            if got is None or got.shape != like.shape or not np.all(np.isfinite(got)):
-                raise ValueError(
-                    f"learner state {key} must be finite with shape {like.shape}, got "
-                    f"{None if got is None else got.shape}"
-                )
-        if "scale" in state and np.any(state["scale"] <= 0):
-            raise ValueError("learner state scale must be positive")
-        learner.state = state
+        learner.restore_state(state, unit.weights.shape, unit.weights.dtype)
         learner.n_updates, learner.n_refused = spec["n_updates"], spec["n_refused"]
-        learner.shape = unit.weights.shape
         unit.learner = learner

@@ -1,7 +1,7 @@
 """How a HONU is fitted: validation, scaling, the start, then the batch or online learner.
 
 :meth:`agents.HONU.fit` calls :func:`fit_unit`; a subclass changes the start through the
-unit's hooks ``_starts_from_static`` and ``_static_least_squares`` (the ECV-HONU does).
+unit's hooks ``starts_from_static`` and ``static_solution`` (the ECV-HONU does).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def fit_unit(
     n_in, n_out = raw[0][0].shape[1], raw[0][1].shape[1]
     n_samples = sum(r[0].shape[0] for r in raw)
     check_fit_size(unit, n_in, n_out, n_samples, mode, kind, memory_limit)
-    recs, _ = unit._recordings(u, y)
+    recs, _ = unit.recordings(u, y)
     for i, (ui, _) in enumerate(recs):
         if ui.shape[0] <= unit.max_lag:
             raise ValueError(
@@ -51,24 +51,23 @@ def fit_unit(
     if not online_learner(learners):
         check_rows(unit, recs)
     if unit.normalize and unit.scaling is None:
-        unit._fit_scaling(recs)
-    recs = [unit._inward(ui, yi) for ui, yi in recs]
+        unit.fit_scaling(recs)
+    recs = [unit.inward(ui, yi) for ui, yi in recs]
     check_scale(unit, recs)
     online = isinstance(learners, OnlineLearner)
     if horizon is not None:
         if mode != "dynamic" or online:
             raise ValueError("horizon applies to dynamic batch fits (mode='dynamic', L-M)")
         check_count("horizon", horizon)
-    if init == "static" or (init == "auto" and unit._starts_from_static(mode, online)):
-        unit._weights = unit._static_least_squares(recs)
+    if init == "static" or (init == "auto" and unit.starts_from_static(mode, online)):
+        unit.weights = unit.static_solution(recs)
     if online:
         result = fit_online_unit(unit, recs, learners, mode, epochs, jacobian)
     else:
         if horizon is not None:
             recs = windows(recs, unit.max_lag, int(horizon))
         result = fit_batch_unit(unit, recs, learners, mode)
-    unit._weights = result.theta.reshape(unit.weights.shape).astype(unit.dtype)
-    unit._trained = True
+    unit.weights = result.theta.reshape(unit.weights.shape)  # checked, copied, trained
     if result.support is not None:
         unit.trainable = result.support.reshape(unit.weights.shape)
     result.seconds = time.perf_counter() - start

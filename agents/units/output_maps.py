@@ -184,12 +184,12 @@ class SinusoidalBasis(PolynomialBasis):
         self.n_poly = self.n_params
         self.n_params = self.n_poly + self.passthrough.size
         # a x_j for every (frequency, entry) pair, frequency-major
-        self._ent = np.tile(self.entries, self.freqs.size)
-        self._freq = np.repeat(self.freqs, self.entries.size)
+        self.phase_entries = np.tile(self.entries, self.freqs.size)
+        self.phase_freqs = np.repeat(self.freqs, self.entries.size)
 
     def augment(self, x: np.ndarray) -> np.ndarray:
         """``z = [A x, sin(a x_j), cos(a x_j)]`` of regressors (N, n) or (n,)."""
-        phase = x[..., self._ent] * self._freq
+        phase = x[..., self.phase_entries] * self.phase_freqs
         lin = x if self.linear_map is None else x @ self.linear_map.T
         return np.concatenate([lin, np.sin(phase), np.cos(phase)], axis=-1)
 
@@ -219,15 +219,15 @@ class SinusoidalBasis(PolynomialBasis):
         full[:, self.keep] = P[:, : self.n_poly]
         return full
 
-    def _chain(self, gz: np.ndarray, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
+    def chain(self, gz: np.ndarray, x: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
         """``dy/dx`` (..., n_out, n) from ``dy/dz`` (..., n_out, n_z) at regressors x (..., n)."""
         lin = gz[..., : self.n_lin]
         g = lin.copy() if self.linear_map is None else lin @ self.linear_map
-        k = self._ent.size
-        phase = x[..., None, self._ent] * self._freq
-        chain = gz[..., self.n_lin : self.n_lin + k] * (self._freq * np.cos(phase))
-        chain -= gz[..., self.n_lin + k :] * (self._freq * np.sin(phase))
-        np.add.at(g, (..., self._ent), chain)  # an entry may carry several frequencies
+        k = self.phase_entries.size
+        phase = x[..., None, self.phase_entries] * self.phase_freqs
+        chain = gz[..., self.n_lin : self.n_lin + k] * (self.phase_freqs * np.cos(phase))
+        chain -= gz[..., self.n_lin + k :] * (self.phase_freqs * np.sin(phase))
+        np.add.at(g, (..., self.phase_entries), chain)  # an entry may carry several frequencies
         if self.passthrough.size:
             g[..., self.passthrough] += P[:, self.n_poly :]
         return g
@@ -235,7 +235,7 @@ class SinusoidalBasis(PolynomialBasis):
     def input_gradient(self, x: np.ndarray, P: np.ndarray, entries: slice) -> np.ndarray:  # noqa: N803
         """``dy/dx[entries]`` by the chain rule through ``A`` and the sinusoids."""
         gz = output_gradient(self.augment(x), self.poly_weights(P), self.order)
-        return self._chain(gz, x, P)[:, entries]
+        return self.chain(gz, x, P)[:, entries]
 
 
 def _input_gradient_batch(z: np.ndarray, P: np.ndarray, order: int) -> np.ndarray:  # noqa: N803
@@ -267,5 +267,5 @@ def input_gradient_batch(basis: PolynomialBasis, x: np.ndarray, P: np.ndarray, e
     """``dy/dx[entries]`` for a batch of regressors (B, n): (B, n_out, len(entries))."""
     if isinstance(basis, SinusoidalBasis):
         gz = _input_gradient_batch(basis.augment(x), basis.poly_weights(P), basis.order)
-        return basis._chain(gz, x, P)[:, :, entries]
+        return basis.chain(gz, x, P)[:, :, entries]
     return _input_gradient_batch(x, P, basis.order)[:, :, entries]

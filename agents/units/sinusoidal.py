@@ -136,8 +136,9 @@ class SinusoidalHONU(HONU):
         base = self.lags.names()
         b = self.basis
         fmt = lambda a: "" if a == 1.0 else f"{a:g}*"  # noqa: E731
-        sins = [f"sin({fmt(a)}{base[j]})" for a, j in zip(b._freq, b._ent, strict=True)]
-        coss = [f"cos({fmt(a)}{base[j]})" for a, j in zip(b._freq, b._ent, strict=True)]
+        phases = list(zip(b.phase_freqs, b.phase_entries, strict=True))
+        sins = [f"sin({fmt(a)}{base[j]})" for a, j in phases]
+        coss = [f"cos({fmt(a)}{base[j]})" for a, j in phases]
         lin = self._increment_map(self.lags.n)[1] if self.angle_outputs else base
         names = term_names(self.order, lin + sins + coss)
         if b.keep is not None:
@@ -155,7 +156,8 @@ class SinusoidalHONU(HONU):
             "sinusoid_degree": self.sinusoid_degree,
         }
 
-    def _restore_settings(self, meta: dict[str, Any]) -> None:
+    def restore_settings(self, meta: dict[str, Any]) -> None:
+        """Set the sinusoidal settings from saved metadata."""
         self.sin_entries, self.frequencies = meta["sin_entries"], meta["frequencies"]
         self.angle_outputs = bool(meta.get("angle_outputs", False))
         self.input_degree = meta.get("input_degree")

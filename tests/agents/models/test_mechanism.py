@@ -202,7 +202,7 @@ def test_the_refinement_s_tangent_jacobian_equals_forward_differences(plant, opt
     unit.fit(u2, y2)
     problem = window_problem(unit, [(u2, y2)], horizon=200)  # 3 windows
     theta = np.concatenate([unit.pack_weights(), problem.starts0])
-    loss, a, b = problem._normal_equations_at(theta)
+    loss, a, b = problem.normal_equations_at(theta)
     loss_fd, a_fd, b_fd = problem.finite_difference_normal_equations(theta)
     assert loss == pytest.approx(loss_fd, rel=1e-9)
     assert problem.loss(theta) == pytest.approx(loss, rel=1e-12)

@@ -163,7 +163,7 @@ def test_a_sparse_weak_fit_finds_the_pendulum_s_terms_and_refine_keeps_them():
         DT, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, stencil=21, stencil_order=3
     )
     unit.fit(u, noisy, estimator="weak", sparsity=0.003)
-    _, names = unit._names(1)
+    _, names = unit.term_name_lists(1)
     kept = [n for n, k in zip(names, unit.support[0, :-1], strict=True) if k]
     assert kept == ["sin(q1)", "q1'"] and unit.support[0, -1]  # and the gain
     unit.refine(u, noisy, horizon=500)
