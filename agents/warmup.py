@@ -58,6 +58,12 @@ def steps() -> list[tuple[str, object]]:
         unit.fit(u, y, mode="dynamic", learner=None)
         unit.simulate(u, y[:2])
 
+    def online() -> None:
+        from agents import NGD, RLS
+
+        for learner in (NGD(), RLS()):
+            CNU(2, 2).fit(u[:100], y[:100], learner=learner)
+
     def tanks() -> None:
         unit = TankCascadeHONU(4.0, n_tanks=2)
         unit.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
@@ -67,6 +73,7 @@ def steps() -> list[tuple[str, object]]:
         ("consistent mechanism (filter, smoother, runs)", consistent),
         ("mechanism (compiled runs)", mechanism),
         ("HONU free runs", honu),
+        ("online learners (GD, NGD, RLS updates)", online),
         ("tank cascade", tanks),
     ]
 

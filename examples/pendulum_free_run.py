@@ -28,7 +28,6 @@ import numpy as np  # noqa: E402
 
 import honu_gym  # noqa: E402
 from agents import MechanismHONU  # noqa: E402
-from benchmarks.plants import record  # y[k+1] follows u[k]  # noqa: E402
 
 PLANT = "honu_gym/TorsionalPendulum-v0"
 dt = gymnasium.make(PLANT).unwrapped.plant.dt
@@ -40,7 +39,9 @@ else:  # band-limited to 0.5 Hz, RMS a third of the range, clipped to it
         np.clip(honu_gym.multisine(np.random.default_rng(s), n, dt, 0.5, a / 3), -a, a)
         for s, n, a in ((0, 4000, 2.0), (1000, 2000, 2.5))
     )
-y_train, y_test = record(PLANT, u_train), record(PLANT, u_test)
+y_train, y_test = (
+    honu_gym.record(PLANT, u).y[:, 0] for u in (u_train, u_test)
+)  # y[k+1] after u[k]
 y_seen = y_test  # what the model is given of the test: its head
 if args.noise:
     rng = np.random.default_rng(7)
@@ -67,15 +68,21 @@ print(f"training |u| <= 2 N m, test |u| <= 2.5 N m, test angles up to {peak:.1f}
 print(f"output noise {args.noise:g} of std(y); fit {seconds:.2f} s, {unit.n_parameters} weights")
 print(f"free-run NRMSE on the test: {nrmse:.2e}")
 if args.plot:
-    from benchmarks.figures import draw
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
     t = np.arange(y_test.size) * dt
-    draw(
-        args.plot,
-        f"MechanismHONU, pendulum free run (noise {args.noise:g})",
-        [
-            ("angle (rad)", [(t, y_test, "plant"), (t, y_sim, "unit")], {"xlabel": "time (s)"}),
-            ("free-run error (rad)", [(t, y_sim - y_test, "")], {"xlabel": "time (s)"}),
-        ],
-    )
-    print(f"wrote {args.plot}")
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    top.plot(t, y_test, label="plant")
+    top.plot(t, y_sim, "--", label="unit")
+    top.set_ylabel("angle (rad)")
+    top.legend(loc="upper right")
+    bottom.plot(t, y_sim - y_test)
+    bottom.set_ylabel("free-run error (rad)")
+    bottom.set_xlabel("time (s)")
+    top.set_title(f"MechanismHONU, pendulum free run (noise {args.noise:g})")
+    fig.tight_layout()
+    fig.savefig(args.plot, dpi=110)
+    print(f"figure: {args.plot}")

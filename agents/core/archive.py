@@ -144,3 +144,36 @@ def load_archive(
     if of_class is not None and meta.get("class") != of_class:
         raise ValueError(f"{str(path)!r} holds a {meta.get('class')!r}, not a {of_class}")
     return meta, arrays
+
+
+# -- the models that can be loaded: each registers itself ---------------------------------
+SAVED_MODELS: dict[str, type] = {}
+
+
+def saved_model(cls: type) -> type:
+    """Class decorator: files whose metadata names ``cls`` load through ``cls.from_archive``.
+
+    ``from_archive(meta, arrays)`` builds the model from what the file holds and raises
+    ``KeyError``, ``TypeError`` or ``ValueError`` on anything damaged. A subclass of a
+    registered class (a HONU's CNU) is registered by its base's ``__init_subclass__``.
+    """
+    SAVED_MODELS[cls.__name__] = cls
+    return cls
+
+
+def load_saved(path: str | os.PathLike, of_class: type | None = None) -> Any:
+    """The model saved at ``path`` (one read of the file); a foreign or damaged one raises.
+
+    ``of_class``: the model must be one (a subclass counts); None: any registered model.
+    """
+    meta, arrays = load_archive(path)
+    name = meta.get("class")
+    cls = SAVED_MODELS.get(name) if isinstance(name, str) else None
+    if cls is None:
+        raise ValueError(f"{str(path)!r} holds a {name!r}, not a model of {sorted(SAVED_MODELS)}")
+    if of_class is not None and not issubclass(cls, of_class):
+        raise ValueError(f"{str(path)!r} holds a {name!r}, not a {of_class.__name__}")
+    try:
+        return cls.from_archive(meta, arrays)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc

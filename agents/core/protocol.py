@@ -20,6 +20,10 @@ The stateful free run, for the wrappers and the model environment::
 too short a history (a head shorter than the model needs): the engine then calls
 ``observe`` with each measurement until it is ready.
 
+Files: ``save(path)`` writes one archive; a model class registers itself with
+:func:`agents.core.archive.saved_model`, and ``from_archive(meta, arrays)`` builds it from
+the file read once, so ``agents.load_model`` needs no table of classes.
+
 A model linear in its parameters (:class:`LinearInParameters`) also gives the regressor
 row of its last step, ``adaptation(state, y) -> (C, e)``: ``C`` (n_out, p) is
 ``d(model equation)_o / d(parameters)_o`` and ``e`` (n_out,) the error of that equation
@@ -93,15 +97,27 @@ class Model(Protocol):
         """Write the model to one archive file (no pickle); return its path."""
         ...
 
+    @classmethod
+    def load(cls, path: Any) -> Any:
+        """The model a :meth:`save` wrote (``agents.load_model`` reads any model's file)."""
+        ...
+
+    @classmethod
+    def from_archive(cls, meta: dict, arrays: dict) -> Any:
+        """The model from a file's metadata and arrays, read once (:func:`load_saved`)."""
+        ...
+
 
 class LinearInParameters(Model, Protocol):
     """A model whose equation is linear in its parameters: online learners adapt it.
 
     ``parameters`` (n_out, p) is read and set as a whole (the setter takes the array, it
-    does not copy it).
+    does not copy it). ``learner`` is the online learner the engine adapts it with (set
+    by the engine; a HONU saves its state with the unit).
     """
 
     parameters: np.ndarray
+    learner: Any
 
     def adaptation(self, state: Any, y: Any) -> tuple[np.ndarray, np.ndarray] | None:
         """``(C, e)`` of the last step for measured ``y``, or None (no equation yet)."""
@@ -121,6 +137,7 @@ MEMBERS = (
     "equation",
     "save",
     "load",
+    "from_archive",
 )
 
 

@@ -24,6 +24,34 @@ def _linear_data(problem: Problem, learner: Any) -> tuple[np.ndarray, np.ndarray
     return problem.phi, problem.targets
 
 
+def thresholded_least_squares(
+    phi: np.ndarray, target: np.ndarray, bound: float, max_iter: int = 20
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Sequentially thresholded least squares (SINDy's STLSQ) of one output.
+
+    Solve ``phi w = target`` by least squares on the kept columns, drop every column
+    whose contribution ``|w_j| rms(phi_j)`` is below ``bound``, and solve again, until
+    the support settles or ``max_iter`` rounds. A column that is zero on the data stays
+    at weight 0; the last terms are never all dropped (the previous support stays).
+    ``bound`` 0 is plain least squares. Returns ``(w, support, rounds)``.
+    """
+    rms = np.sqrt(np.mean(np.abs(phi) ** 2, axis=0))
+    keep = rms > 0
+    scaled = phi / np.where(keep, rms, 1.0)
+    z = np.zeros(phi.shape[1], dtype=np.result_type(phi, target))
+    rounds = 0
+    while True:
+        rounds += 1
+        z[:] = 0.0
+        if keep.any():
+            z[keep] = np.linalg.lstsq(scaled[:, keep], target, rcond=None)[0]
+        small = keep & (np.abs(z) < bound)
+        if rounds >= max_iter or not small.any() or small.sum() == keep.sum():
+            break
+        keep = keep & ~small
+    return z / np.where(rms > 0, rms, 1.0), keep, rounds
+
+
 class SequentialThreshold:
     """Sequentially thresholded least squares (STLSQ, as SINDy's), for sparse units.
 
@@ -54,25 +82,18 @@ class SequentialThreshold:
     def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
         """Fit the sparse least-squares weights; appends one epoch per round."""
         phi, targets = _linear_data(problem, self)
-        rms = np.sqrt(np.mean(np.abs(phi) ** 2, axis=0))
         w = np.zeros((targets.shape[1], phi.shape[1]), dtype=np.result_type(phi, targets))
-        support = np.ones(w.shape, dtype=bool)
+        support = np.zeros(w.shape, dtype=bool)
+        scale = np.std(targets, axis=0)
         rounds = 0
-        while rounds < self.max_iter:
-            rounds += 1
-            for o in range(targets.shape[1]):
-                cols = np.flatnonzero(support[o])
-                w[o] = 0.0
-                if cols.size:
-                    w[o, cols] = np.linalg.lstsq(phi[:, cols], targets[:, o], rcond=None)[0]
-            scale = np.std(targets, axis=0)[:, None]
-            keep = np.abs(w) * rms[None, :] >= self.threshold * np.where(scale > 0, scale, 1.0)
-            keep &= support
-            result.thetas.append(w.ravel().copy())
-            result.loss.append(2.0 * problem.loss(w.ravel()) / problem.n_residuals)
-            if np.array_equal(keep, support):
-                break
-            support = keep
+        for o in range(targets.shape[1]):  # each output its own support
+            bound = self.threshold * (scale[o] if scale[o] > 0 else 1.0)
+            w[o], support[o], used = thresholded_least_squares(
+                phi, targets[:, o], bound, self.max_iter
+            )
+            rounds = max(rounds, used)
+        result.thetas.append(w.ravel().copy())
+        result.loss.append(2.0 * problem.loss(w.ravel()) / problem.n_residuals)
         result.theta = w.ravel().copy()
         result.support = support.ravel().copy()
         result.n_epochs += rounds

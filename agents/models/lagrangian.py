@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.core.archive import load_archive, save_archive
+from agents.core.archive import load_saved, save_archive, saved_model
 from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
@@ -40,6 +40,7 @@ from agents.units.regressors import as_head, as_recordings, is_recording_list
 WIDTHS = (41, 81, 161)  # the test functions' widths a fit chooses among (samples)
 
 
+@saved_model
 class LagrangianHONU:
     r"""Consistent mechanism: ``d/dt dT/dq' - dT/dq + dV/dq + d q' + f tanh(q'/s) = B x + tau0``.
 
@@ -598,34 +599,34 @@ class LagrangianHONU:
     @classmethod
     def load(cls, path: Any) -> LagrangianHONU:
         """Load a unit saved by :meth:`save`; a damaged file raises ``ValueError``."""
-        meta, arrays = load_archive(path, of_class=cls.__name__)
-        try:
-            unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
-            unit.use_terms(unit.terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
-            unit.fixed = int(meta["fixed"])
-            unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]
-            theta = np.asarray(arrays["theta"], dtype=float)
-            if theta.shape != (unit.terms.n_parameters,) or not np.all(np.isfinite(theta)):
-                raise ValueError(
-                    f"theta must be finite with shape ({unit.terms.n_parameters},), "
-                    f"got {theta.shape}"
-                )
-            if not fitting.is_consistent(unit.terms, theta):
-                raise ValueError("its inertia is not positive definite or a friction is negative")
-            unit.theta = theta
-            n_meas = unit.n_outputs
-            for name, size in (
-                ("noise_std", n_meas),
-                ("process_noise", unit.n_joints),
-                ("angle_scale", unit.n_joints),
-                ("velocity_scale", unit.n_joints),
-            ):
-                a = np.asarray(arrays[name], dtype=float)
-                if a.shape != (size,) or not np.all(np.isfinite(a)) or np.any(a < 0):
-                    raise ValueError(f"{name} must be ({size},) finite and >= 0, got {a.shape}")
-                setattr(unit, name, a)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return load_saved(path, cls)
+
+    @classmethod
+    def from_archive(cls, meta: dict, arrays: dict) -> LagrangianHONU:
+        """The unit a file's metadata and arrays describe, every array checked."""
+        unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
+        unit.use_terms(unit.terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
+        unit.fixed = int(meta["fixed"])
+        unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]
+        theta = np.asarray(arrays["theta"], dtype=float)
+        if theta.shape != (unit.terms.n_parameters,) or not np.all(np.isfinite(theta)):
+            raise ValueError(
+                f"theta must be finite with shape ({unit.terms.n_parameters},), got {theta.shape}"
+            )
+        if not fitting.is_consistent(unit.terms, theta):
+            raise ValueError("its inertia is not positive definite or a friction is negative")
+        unit.theta = theta
+        n_meas = unit.n_outputs
+        for name, size in (
+            ("noise_std", n_meas),
+            ("process_noise", unit.n_joints),
+            ("angle_scale", unit.n_joints),
+            ("velocity_scale", unit.n_joints),
+        ):
+            a = np.asarray(arrays[name], dtype=float)
+            if a.shape != (size,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+                raise ValueError(f"{name} must be ({size},) finite and >= 0, got {a.shape}")
+            setattr(unit, name, a)
         return unit
 
 

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import savgol_filter
 
-from agents.core.archive import load_archive, save_archive
+from agents.core.archive import load_saved, save_archive, saved_model
 from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
 from agents.core.integrators import rk4_step
 from agents.core.protocol import check_channels, check_fit_records, run_signals
@@ -51,6 +51,7 @@ _NO_COLUMNS = np.zeros((4, 0), dtype=np.int64)  # the compiled run without a Jac
 _NO_SENSITIVITY = np.empty((0, 0, 0, 0))
 
 
+@saved_model
 class MechanismHONU:
     """Inverse-dynamics unit ``M(q) q'' + h(q, q') = B u``, simulated in continuous time.
 
@@ -110,7 +111,7 @@ class MechanismHONU:
     True
     """
 
-    max_lag = 2  # two samples fix the initial angle and velocity
+    max_lag = 2  # the shortest head: an angle and a velocity (a longer head is fitted)
 
     def __init__(
         self,
@@ -203,20 +204,21 @@ class MechanismHONU:
     @classmethod
     def load(cls, path: Any) -> MechanismHONU:
         """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
-        meta, arrays = load_archive(path, of_class=cls.__name__)
-        try:
-            unit = cls(**{k: meta[k] for k in cls._SETTINGS[:-2] if k in meta})
-            unit.coulomb_scale, unit.lag = meta.get("coulomb_scale"), meta.get("lag")
-            gain = np.asarray(arrays["gain"], dtype=float)
-            if gain.ndim != 2 or not (1 <= gain.shape[0] <= 100 and 1 <= gain.shape[1] <= 1000):
-                raise ValueError(f"gain must be (joints, inputs), got shape {gain.shape}")
-            n, n_in = gain.shape
-            l_m, l_h, _ = unit.sizes(n, n_in)
-            unit.mass = check_array("mass", arrays["mass"], (n, n, l_m))
-            unit.bias = check_array("bias", arrays["bias"], (n, l_h))
-            unit.gain = check_array("gain", gain, (n, n_in))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return load_saved(path, cls)
+
+    @classmethod
+    def from_archive(cls, meta: dict, arrays: dict) -> MechanismHONU:
+        """The unit a file's metadata and arrays describe, every array checked."""
+        unit = cls(**{k: meta[k] for k in cls._SETTINGS[:-2] if k in meta})
+        unit.coulomb_scale, unit.lag = meta.get("coulomb_scale"), meta.get("lag")
+        gain = np.asarray(arrays["gain"], dtype=float)
+        if gain.ndim != 2 or not (1 <= gain.shape[0] <= 100 and 1 <= gain.shape[1] <= 1000):
+            raise ValueError(f"gain must be (joints, inputs), got shape {gain.shape}")
+        n, n_in = gain.shape
+        l_m, l_h, _ = unit.sizes(n, n_in)
+        unit.mass = check_array("mass", arrays["mass"], (n, n, l_m))
+        unit.bias = check_array("bias", arrays["bias"], (n, l_h))
+        unit.gain = check_array("gain", gain, (n, n_in))
         return unit
 
     def angles_of(self, y: np.ndarray) -> np.ndarray:
@@ -736,20 +738,24 @@ class MechanismHONU:
         return stream.adaptation(self, state, y)
 
     # -- prediction --------------------------------------------------------------------
-    def simulate(self, u: Any, y: Any) -> np.ndarray:
-        """Free run over ``u`` from the first two samples of ``y`` (NaN after a divergence).
+    def simulate(self, u: Any, y_head: Any) -> np.ndarray:
+        """Free run over ``u`` from the head ``y_head`` (NaN after a divergence).
 
-        Returns an array shaped like ``u``'s samples by ``y``'s channels (a list of them
-        for a list of recordings).
+        The start is the free run that best fits every head sample (least squares,
+        :func:`agents.models.mechanism_stream.head_fit`; at least two samples), and the
+        output over the head is that fitted run. Returns an array shaped like ``u``'s
+        samples by ``y_head``'s channels (a list of them for a list of recordings).
         """
-        return self.predict(u, y, steps_ahead=None)
+        return self.predict(u, y_head, steps_ahead=None)
 
     def predict(self, u: Any, y: Any, steps_ahead: int | None = 1) -> np.ndarray:
         """Predict ``steps_ahead`` samples ahead (None: the free run), as :meth:`HONU.predict`.
 
-        ``out[t]`` is predicted from the outputs measured up to ``t - steps_ahead`` (two
-        samples fix the state) and the inputs up to ``t - 1``; before that the first
-        trajectory's shorter predictions fill in, and the first two samples are copied.
+        ``out[t]`` is predicted from the outputs measured up to ``t - steps_ahead`` (each
+        origin's state fitted to the ``stencil`` samples up to it,
+        :func:`agents.models.mechanism_stream.origin_states`) and the inputs up to
+        ``t - 1``; before that the first trajectory's shorter predictions fill in, and
+        the first two samples are copied.
         """
         if steps_ahead is not None:
             check_count("steps_ahead", steps_ahead)

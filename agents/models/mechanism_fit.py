@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agents.core.results import FitResult
+from agents.learners.sparse import thresholded_least_squares
 from agents.models.mechanism_windows import held_inputs
 
 if TYPE_CHECKING:
@@ -67,23 +68,13 @@ def solve_joints(design: np.ndarray, targets: np.ndarray, sparsity: float = 0.0)
     Each design column is scaled to unit RMS before the solve; a column that is zero on
     the data stays at weight 0. ``sparsity > 0``: sequentially thresholded least squares
     (SINDy's STLSQ) -- drop every term whose contribution ``|w_j| rms(column_j)`` is below
-    ``sparsity * rms(target)``, solve again on the terms kept, until the support settles.
+    ``sparsity * rms(target)``, solve again on the terms kept, until the support settles
+    (:func:`agents.learners.sparse.thresholded_least_squares`).
     """
     n, n_w = design.shape[1], design.shape[2]
     weights, squared = np.zeros((n, n_w)), np.zeros(n)
     for i in range(n):
-        scale = np.sqrt(np.mean(design[:, i] ** 2, axis=0))
-        keep = scale > 0
-        scaled = design[:, i] / np.where(keep, scale, 1.0)
         bound = sparsity * np.sqrt(np.mean(targets[:, i] ** 2))
-        for _ in range(n_w):
-            w = np.zeros(n_w)
-            w[keep] = np.linalg.lstsq(scaled[:, keep], targets[:, i], rcond=None)[0]
-            small = keep & (np.abs(w) < bound)
-            if not small.any() or small.sum() == keep.sum():
-                break
-            keep &= ~small
-        w = w / np.where(scale > 0, scale, 1.0)
-        squared[i] = np.mean((design[:, i] @ w - targets[:, i]) ** 2)
-        weights[i] = w
+        weights[i] = thresholded_least_squares(design[:, i], targets[:, i], bound, n_w + 1)[0]
+        squared[i] = np.mean((design[:, i] @ weights[i] - targets[:, i]) ** 2)
     return weights, squared

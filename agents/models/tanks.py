@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.core.archive import load_archive, save_archive
+from agents.core.archive import load_saved, save_archive, saved_model
 from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels
 from agents.core.reprs import settings_repr
@@ -43,6 +43,7 @@ from agents.units.polynomial import col, n_features, term_names
 from agents.units.regressors import as_2d, as_head, as_recordings, is_recording_list
 
 
+@saved_model
 class TankCascadeHONU:
     """Cascade of ``n_tanks`` draining tanks with overflow, each rate a HONU of order r.
 
@@ -414,16 +415,16 @@ class TankCascadeHONU:
         fit = least_squares(residual, start, bounds=(0.0, top))
         return fit.x
 
-    def simulate(self, u: Any, y: Any = None, levels: Any = None) -> np.ndarray:
+    def simulate(self, u: Any, y_head: Any = None, levels: Any = None) -> np.ndarray:
         """Free run of the measured level over ``u`` (NaN after a divergence).
 
         The initial levels come from ``levels`` if given, else from the first ``n_init``
-        samples of ``y`` (:meth:`initial_levels`). A list of recordings gives a list.
+        samples of ``y_head`` (:meth:`initial_levels`). A list of recordings gives a list.
         """
         params = self.params()
         many = is_recording_list(u)
         us = list(u) if many else [u]
-        ys = list(y) if many and y is not None else [y] * len(us)
+        ys = list(y_head) if many and y_head is not None else [y_head] * len(us)
         outs = []
         for ui, yi in zip(us, ys, strict=True):
             ua = as_2d("u", ui, float)
@@ -434,9 +435,9 @@ class TankCascadeHONU:
                 if start.size != self.n_tanks:
                     raise ValueError(f"levels must hold {self.n_tanks} values, got {start.size}")
             elif yi is None:
-                raise ValueError("give the measured y (its first samples) or the levels")
+                raise ValueError("give the measured y_head (its first samples) or the levels")
             else:
-                start = self.initial_levels(ua, as_2d("y", yi, float)[:, 0])
+                start = self.initial_levels(ua, as_2d("y_head", yi, float)[:, 0])
             outs.append(self.run(ua, start[None], params)[0])
         return outs if many else outs[0]
 
@@ -463,16 +464,17 @@ class TankCascadeHONU:
     @classmethod
     def load(cls, path: Any) -> TankCascadeHONU:
         """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
-        meta, arrays = load_archive(path, of_class=cls.__name__)
-        try:
-            unit = cls(**{k: meta[k] for k in cls._SETTINGS}, starts=tuple(meta["starts"]))
-            unit.n_inputs = int(meta["n_inputs"])
-            if not 1 <= unit.n_inputs <= 1000:
-                raise ValueError(f"n_inputs {unit.n_inputs} is not a count of inputs")
-            n_w = sum(unit._sizes(unit.n_inputs))
-            unit.weights = check_array("weights", arrays["weights"], (n_w,))
-            unit.spill = check_array("spill", arrays["spill"], (unit.n_tanks - 1,))
-            unit.typical_levels = check_array("levels", arrays["levels"], (unit.n_tanks,))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return load_saved(path, cls)
+
+    @classmethod
+    def from_archive(cls, meta: dict, arrays: dict) -> TankCascadeHONU:
+        """The unit a file's metadata and arrays describe, every array checked."""
+        unit = cls(**{k: meta[k] for k in cls._SETTINGS}, starts=tuple(meta["starts"]))
+        unit.n_inputs = int(meta["n_inputs"])
+        if not 1 <= unit.n_inputs <= 1000:
+            raise ValueError(f"n_inputs {unit.n_inputs} is not a count of inputs")
+        n_w = sum(unit._sizes(unit.n_inputs))
+        unit.weights = check_array("weights", arrays["weights"], (n_w,))
+        unit.spill = check_array("spill", arrays["spill"], (unit.n_tanks - 1,))
+        unit.typical_levels = check_array("levels", arrays["levels"], (unit.n_tanks,))
         return unit

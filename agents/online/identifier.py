@@ -1,8 +1,10 @@
 """Identify any Gymnasium environment online: a wrapper that adapts a unit on every step.
 
-On each ``step(a_k)``: the regressor ``x_k`` is built from the history, the unit predicts
-``y_{k+1}`` *before* the inner ``step`` is called, then the observed ``y_{k+1}`` scores the
-prediction and adapts the unit. ``info["identifier"]`` reports it.
+On each ``step(a_k)``: the inner ``step`` runs first (an action the plant rejects changes
+nothing here), then the model predicts ``y_{k+1}`` from the history *before* it (the
+observation ``y_{k+1}`` is not in the state yet, so the prediction is honest), and the
+observed ``y_{k+1}`` scores the prediction and adapts the model. ``info["identifier"]``
+reports it.
 """
 
 from __future__ import annotations

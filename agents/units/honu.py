@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from agents.core.archive import load_archive, save_archive
+from agents.core.archive import load_saved, save_archive, saved_model
 from agents.core.checks import check_array, check_count
 from agents.core.protocol import check_channels
 from agents.core.results import FitResult
@@ -34,6 +34,7 @@ from agents.units.regressors import (
 from agents.units.structure import HonuStructure, fit_scaling, inward, outward
 
 
+@saved_model
 class HONU:
     """A higher-order neural unit of order r.
 
@@ -321,14 +322,14 @@ class HONU:
             outs.append(out[:, 0] if one_d else out)
         return outs if is_recording_list(u) else outs[0]
 
-    def simulate(self, u: Any, y_init: Any) -> np.ndarray:
+    def simulate(self, u: Any, y_head: Any) -> np.ndarray:
         """Free run: feed the unit's own outputs back from ``max_lag`` initial values.
 
         Parameters
         ----------
         u : array (N,) or (N, n_inputs)
             Inputs over the whole horizon.
-        y_init : array (>= max_lag,) or (>= max_lag, n_outputs)
+        y_head : array (>= max_lag,) or (>= max_lag, n_outputs)
             The measured head. With ``max_lag`` samples they start the run; with more,
             the ``max_lag`` initial values are fitted so that the free run best fits
             every head sample (least squares, :func:`agents.units.recurrent.fit_initial`):
@@ -336,21 +337,21 @@ class HONU:
 
         Returns
         -------
-        ndarray, shaped (N,) or (N, n_outputs) like ``y_init``; the first ``max_lag``
+        ndarray, shaped (N,) or (N, n_outputs) like ``y_head``; the first ``max_lag``
         rows are the initial values used. After a divergence (non-finite output) the
         rest is NaN.
         """
         self._check_trained("simulate")
-        u2, y02 = as_2d("u", u, self.dtype), as_2d("y_init", y_init, self.dtype)
+        u2, y02 = as_2d("u", u, self.dtype), as_2d("y_head", y_head, self.dtype)
         self._check_channels(u2.shape[1], y02.shape[1])
         if y02.shape[0] < self.max_lag:
             raise ValueError(
-                f"y_init must hold at least max_lag={self.max_lag} samples, got {y02.shape[0]}"
+                f"y_head must hold at least max_lag={self.max_lag} samples, got {y02.shape[0]}"
             )
         zu, zy = self.inward(u2, y02[: u2.shape[0]])
         start = fit_initial(self.basis, self.weights, self.lags, zu, zy)
         out = self.outward(free_run(self.basis, self.weights, self.lags, zu, start).y)
-        return out[:, 0] if np.ndim(y_init) == 1 else out
+        return out[:, 0] if np.ndim(y_head) == 1 else out
 
     # -- the step API (agents.core.protocol) --------------------------------------------
     @property
@@ -454,21 +455,19 @@ class HONU:
     @classmethod
     def load(cls, path: Any) -> HONU:
         """Load a unit saved by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
-        meta, arrays = load_archive(path)
-        known = {c.__name__: c for c in unit_classes()}
-        name = meta.get("class")
-        if name not in known:
-            raise ValueError(f"{str(path)!r} holds a {name!r}, not a unit of {sorted(known)}")
-        unit_cls = known[name]
-        if not issubclass(unit_cls, cls):
-            raise ValueError(f"{str(path)!r} holds a {name}, not a {cls.__name__}")
-        try:
-            check_counts(meta, arrays)  # before the unit allocates anything
-            unit = unit_cls.from_meta(meta)
-            restore_arrays(unit, meta, arrays)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc
+        return load_saved(path, cls)
+
+    @classmethod
+    def from_archive(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> HONU:
+        """The unit a file's metadata and arrays describe, every array checked."""
+        check_counts(meta, arrays)  # before the unit allocates anything
+        unit = cls.from_meta(meta)
+        restore_arrays(unit, meta, arrays)
         return unit
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        saved_model(cls)  # every unit class loads from its files
 
     @classmethod
     def from_meta(cls, meta: dict[str, Any]) -> HONU:

@@ -23,3 +23,31 @@ def steps(rng, n, low=-1.0, high=1.0, hold=(10, 40)):
         out[k : k + h] = rng.uniform(low, high)
         k += h
     return out
+
+
+def record(env_id, u, seed=0, **env_kwargs):
+    """A fresh plant's outputs under ``u`` (``y[k+1]`` follows ``u[k]``; one output 1-D)."""
+    import honu_gym
+
+    y = honu_gym.record(env_id, u, seed=seed, **env_kwargs).y
+    return y[:, 0] if y.shape[1] == 1 else y
+
+
+def plant_steps(seed, n, low, high, hold=(20, 60)):
+    """The thesis's training signal: random held steps (:func:`honu_gym.random_steps`)."""
+    import honu_gym
+
+    return honu_gym.random_steps(np.random.default_rng(seed), n, low, high, *hold)
+
+
+PLANT_RECORDS = {  # env id, keyword arguments, training range
+    "pendulum": ("honu_gym/TorsionalPendulum-v0", {}, (-2.0, 2.0)),
+    "manipulator": ("honu_gym/PlanarManipulator-v0", {"drive": "joint1"}, (-3.0, 3.0)),
+}
+
+
+def plant_record(plant, seed, n):
+    """A training record ``(u, y)`` of a plant under random held steps."""
+    env_id, kwargs, (low, high) = PLANT_RECORDS[plant]
+    u = plant_steps(seed, n, low, high)
+    return u, record(env_id, u, **kwargs)

@@ -28,8 +28,7 @@ from agents import (
 from agents.core.protocol import MEMBERS, is_linear
 from agents.data.saved import load_model
 from agents.online.model_env import ModelEnv
-from benchmarks.plants import record
-from tests.agents.plants_for_tests import simulate_eq49, steps
+from tests.agents.plants_for_tests import record, simulate_eq49, steps
 
 
 def eq49(seed, n):
@@ -99,7 +98,7 @@ def fitted(request):
     make, data, bound, real = CASES[request.param]
     u, y = data(0, 1500)
     model = make()
-    result = model.fit(u, y)
+    result = model.fit(u=u, y=y, learner=None)  # every member called by keyword
     u_test, y_test = data(1, 300)
     return request.param, model, result, (u_test, y_test), bound, real
 
@@ -114,17 +113,17 @@ def test_every_model_has_the_protocol(fitted):
 
 def test_fit_predicts_held_out_data(fitted):
     _, model, _, (u, y), bound, _ = fitted
-    assert nrmse(model.predict(u, y), y, model.max_lag) < bound
-    five = model.predict(u, y, steps_ahead=5)
+    assert nrmse(model.predict(u=u, y=y), y, model.max_lag) < bound
+    five = model.predict(u=u, y=y, steps_ahead=5)
     assert np.all(np.isfinite(five)) and five.shape == np.shape(y)
 
 
 def test_step_api_is_the_free_run(fitted):
     _, model, _, (u, y), _, _ = fitted
     m = max(model.max_lag, 2)
-    sim = model.simulate(u, y[:m])
-    state = model.start(y[:m], u[: m - 1])
-    stepped = [np.ravel(model.step(state, u[k])) for k in range(m - 1, len(u) - 1)]
+    sim = model.simulate(u=u, y_head=y[:m])
+    state = model.start(y_head=y[:m], u_head=u[: m - 1])
+    stepped = [np.ravel(model.step(state=state, u=u[k])) for k in range(m - 1, len(u) - 1)]
     np.testing.assert_allclose(np.concatenate(stepped), np.ravel(sim[m:]), rtol=1e-9, atol=1e-12)
 
 
@@ -135,11 +134,11 @@ def test_long_prediction_is_the_free_run_and_one_step_is_step_then_observe(fitte
     np.testing.assert_allclose(
         model.predict(u, y, steps_ahead=len(u)), model.simulate(u, head), rtol=1e-9, atol=1e-12
     )
-    state = model.start(y[:1])
+    state = model.start(y_head=y[:1])
     one = []
     for k in range(len(u) - 1):
-        p = model.step(state, u[k])
-        model.observe(state, y[k + 1])
+        p = model.step(state=state, u=u[k])
+        model.observe(state=state, y=y[k + 1])
         one.append(np.nan if p is None else np.ravel(p)[0])
     ref = model.predict(u, y)
     start = 2 * model.max_lag + 1  # the tank's observer starts from its head's levels
@@ -148,11 +147,15 @@ def test_long_prediction_is_the_free_run_and_one_step_is_step_then_observe(fitte
 
 def test_save_and_load_round_trip(fitted, tmp_path):
     _, model, _, (u, y), _, _ = fitted
-    path = model.save(tmp_path / "model.honu")
+    path = model.save(path=tmp_path / "model.honu")
     loaded = load_model(path)
     assert type(loaded) is type(model)
-    np.testing.assert_array_equal(loaded.simulate(u, y), model.simulate(u, y))
+    np.testing.assert_array_equal(loaded.simulate(u=u, y_head=y), model.simulate(u=u, y_head=y))
     assert loaded.equation() == model.equation()
+    again = type(model).load(path=path)  # the class's own loader reads the same file
+    np.testing.assert_array_equal(again.simulate(u=u, y_head=y), model.simulate(u=u, y_head=y))
+    n_in, n_out = np.shape(u.reshape(len(u), -1))[1], np.shape(y.reshape(len(y), -1))[1]
+    loaded.prepare_stream(n_inputs=n_in, n_outputs=n_out, source="the test")
 
 
 class Replay(gymnasium.Env):

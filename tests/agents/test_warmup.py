@@ -5,6 +5,6 @@ from agents import warmup
 
 def test_warmup_runs_every_kernel_family(capsys):
     labels = [label for label, _ in warmup.steps()]
-    assert len(labels) == 4 and any("consistent" in lab for lab in labels)
+    assert len(labels) == 5 and any("online learners" in lab for lab in labels)
     assert warmup.main() == 0
     assert "compiled (or loaded from the cache) in" in capsys.readouterr().out

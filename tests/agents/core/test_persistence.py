@@ -41,7 +41,7 @@ def test_load_by_subclass_checks_the_class(tmp_path, data):
     unit.fit(u, y)
     path = unit.save(tmp_path / "lnu.honu")
     assert type(LNU.load(path)) is LNU
-    with pytest.raises(ValueError, match="holds a LNU, not a QNU"):
+    with pytest.raises(ValueError, match="holds a 'LNU', not a QNU"):
         QNU.load(path)
 
 
@@ -67,7 +67,7 @@ def test_foreign_files_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="no '__meta__' entry"):
         HONU.load(plain)
     other = save_archive(tmp_path / "other.honu", {"class": "Pendulum"}, {"weights": np.zeros(2)})
-    with pytest.raises(ValueError, match="holds a 'Pendulum', not a unit"):
+    with pytest.raises(ValueError, match="holds a 'Pendulum', not a model of"):
         HONU.load(other)
     with pytest.raises(FileNotFoundError, match="no honu-gym-unit file at"):
         HONU.load(tmp_path / "missing.honu")

@@ -212,7 +212,7 @@ def test_fit_episodes_warns_when_every_validation_run_diverges(tmp_path):
     record_episodes(tmp_path, 4, steps=60)
 
     class Exploding(LNU):
-        def simulate(self, u, y_init):  # a model whose free run always diverges
+        def simulate(self, u, y_head):  # a model whose free run always diverges
             return np.full((len(u), 1), np.inf)
 
     with pytest.warns(RuntimeWarning, match="diverged .* on the validation episodes after every"):

@@ -66,3 +66,19 @@ def test_bad_arguments_and_dynamic_mode_are_refused():
         CNU(ny=2, nu=2, n_inputs=1, n_outputs=1).fit(
             u, y, learner=ForwardSelection(), mode="dynamic"
         )
+
+
+def test_thresholded_least_squares_recovers_a_sparse_support_and_is_lstsq_at_zero():
+    from agents.learners.sparse import thresholded_least_squares
+
+    rng = np.random.default_rng(0)
+    scales = rng.uniform(0.5, 5, 8)
+    phi = rng.normal(size=(400, 8)) * scales
+    truth = np.array([0.0, 2.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0]) / scales
+    y = phi @ truth + 1e-3 * rng.normal(size=400)
+    w, support, _ = thresholded_least_squares(phi, y, 0.05 * np.sqrt(np.mean(y**2)))
+    assert support.tolist() == (truth != 0).tolist()
+    np.testing.assert_allclose(w, truth, atol=1e-3)
+    w0, _, rounds = thresholded_least_squares(phi, y, 0.0)
+    np.testing.assert_allclose(w0, np.linalg.lstsq(phi, y, rcond=None)[0], rtol=1e-9)
+    assert rounds == 1

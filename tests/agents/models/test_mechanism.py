@@ -194,9 +194,9 @@ def test_the_refinement_s_tangent_jacobian_equals_forward_differences(plant, opt
     # mass or trig degree 2: sin^2 + cos^2 = 1 makes those fits degenerate, a mass matrix
     # near zero, where any two summation orders part.)
     from agents.models.mechanism_windows import window_problem
-    from benchmarks.scoring import plant_data
+    from tests.agents.plants_for_tests import plant_record
 
-    (u, y), _ = plant_data(plant, 0, 700, 100)
+    u, y = plant_record(plant, 0, 700)
     unit = MechanismHONU(0.05, stencil=21, stencil_order=6, **options)
     y2, u2 = y.reshape(len(y), -1), u.reshape(len(u), -1)
     unit.fit(u2, y2)

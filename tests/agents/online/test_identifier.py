@@ -209,7 +209,7 @@ def test_vector_wrapper_adapts_a_mechanism_model_like_single_wrappers():
     import copy
 
     from agents import MechanismHONU
-    from benchmarks.plants import record
+    from tests.agents.plants_for_tests import record
 
     u = honu_gym.random_steps(np.random.default_rng(3), 1500, -2.0, 2.0, 20, 60)
     fitted = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
@@ -379,7 +379,8 @@ def test_batched_identifiers_of_a_normalized_unit_equal_single_identifiers():
     # a unit fitted offline with normalize=True: the batched engine scales as the loop does
     import copy
 
-    from benchmarks.plants import record, steps
+    from tests.agents.plants_for_tests import plant_steps as steps
+    from tests.agents.plants_for_tests import record
 
     u = steps(3, 600, -2.0, 2.0, (20, 60))
     fitted = CNU(ny=2, nu=2, normalize=True)

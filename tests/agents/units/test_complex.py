@@ -230,7 +230,8 @@ def test_variable_projection_needs_a_separable_static_fit():
 def test_variable_projection_leaves_the_real_saddle_on_real_data():
     # the pendulum's one-step ECV problem on real data: real exponents stay real under
     # Gauss-Newton and stop at a saddle of the complex cost; the escape goes below it
-    from benchmarks.plants import record, steps
+    from tests.agents.plants_for_tests import plant_steps as steps
+    from tests.agents.plants_for_tests import record
 
     u = steps(4, 2000, -2.0, 2.0, (20, 60))
     y = record("honu_gym/TorsionalPendulum-v0", u)
@@ -244,7 +245,8 @@ def test_variable_projection_leaves_the_real_saddle_on_real_data():
 
 
 def test_the_ecv_honu_s_default_static_fit_is_variable_projection():
-    from benchmarks.plants import record, steps
+    from tests.agents.plants_for_tests import plant_steps as steps
+    from tests.agents.plants_for_tests import record
 
     u = steps(4, 2000, -2.0, 2.0, (20, 60))
     y = record("honu_gym/TorsionalPendulum-v0", u)

@@ -232,7 +232,7 @@ def test_errors_are_named(eq49_data):
         ValueError, match=r"the unit has 1 input\(s\) and 1 output\(s\); the data has 2 and 1"
     ):
         unit.predict(np.column_stack([u, u]), y)
-    with pytest.raises(ValueError, match="y_init must hold at least max_lag=1"):
+    with pytest.raises(ValueError, match="y_head must hold at least max_lag=1"):
         unit.simulate(u, y[:0])
     with pytest.raises(ValueError, match="steps_ahead must be a positive integer"):
         unit.predict(u, y, steps_ahead=0)
