@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +55,10 @@ class FitResult:
     n_refused: int = 0
     mode: str = "static"
     support: np.ndarray | None = None
+
+    def but(self, **changes: Any) -> FitResult:
+        """A copy with ``changes`` (a finished result is not patched on its way up)."""
+        return dataclasses.replace(self, **changes)
 
     def __repr__(self) -> str:
         """One line: status, epochs, last loss, seconds, size (the arrays stay attributes)."""

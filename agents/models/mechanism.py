@@ -375,12 +375,13 @@ class MechanismHONU:
             result = self._least_squares(u, y, estimator, width, sparsity)
         if mode == "dynamic":
             result = self.refine(u, y, horizon=horizon, learner=learner)
-        self._diagnose(u, y, result)
-        result.seconds = time.perf_counter() - start
+        self.result = result = self._diagnose(u, y, result).but(
+            seconds=time.perf_counter() - start
+        )
         return result
 
-    def _diagnose(self, u: Any, y: Any, result: FitResult) -> None:
-        """Mark the result ``"diverged"`` if the free run diverges on a training record.
+    def _diagnose(self, u: Any, y: Any, result: FitResult) -> FitResult:
+        """The result, ``"diverged"`` if the free run diverges on a training record.
 
         A fit that ends cleanly can still give a model whose free run leaves 1000 times
         the data's range at once (the equation error never sees the free run); the
@@ -391,12 +392,13 @@ class MechanismHONU:
                 run = self.predict(ui, yi[: min(6, len(yi))], steps_ahead=None)
             bad = ~np.all(np.isfinite(np.reshape(run, (len(run), -1))), axis=1)
             if bad.any():
-                result.status = "diverged"
-                result.message += (
-                    f"; but its free run diverges on training record {i} at sample "
-                    f"{int(np.argmax(bad))} (try LagrangianHONU, which cannot create energy)"
+                return result.but(
+                    status="diverged",
+                    message=result.message
+                    + f"; but its free run diverges on training record {i} at sample "
+                    f"{int(np.argmax(bad))} (try LagrangianHONU, which cannot create energy)",
                 )
-                return
+        return result
 
     def sizes(self, n: int, n_in: int) -> tuple[int, int, int]:
         """Lengths of a mass entry's and of h's features, and the weights per joint."""

@@ -405,13 +405,13 @@ def fit_dynamic(
             "(windows from measured starts: multiple shooting), a static fit, or a lower "
             "order or fewer lags"
         )
-    result.learners = stages
-    return _expanded(result, full)
+    return _expanded(result, full).but(learners=stages)
 
 
 def _expanded(result: FitResult, problem: DynamicProblem) -> FitResult:
-    """Map a masked fit's parameters back to full weights."""
-    result.theta = problem.expand(result.theta)
-    result.thetas = [problem.expand(t) for t in result.thetas]
-    result.mode = "dynamic"
-    return result
+    """The result with a masked fit's parameters mapped back to full weights."""
+    return result.but(
+        theta=problem.expand(result.theta),
+        thetas=[problem.expand(t) for t in result.thetas],
+        mode="dynamic",
+    )

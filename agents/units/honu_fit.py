@@ -70,8 +70,7 @@ def fit_unit(
     unit.weights = result.theta.reshape(unit.weights.shape)  # checked, copied, trained
     if result.support is not None:
         unit.trainable = result.support.reshape(unit.weights.shape)
-    result.seconds = time.perf_counter() - start
-    unit.result = result
+    unit.result = result = result.but(seconds=time.perf_counter() - start)
     return result
 
 
@@ -127,9 +126,7 @@ def fit_batch_unit(unit: Any, recs: list, learners: list, mode: str) -> FitResul
                 "normal equations; in dynamic mode use LevenbergMarquardt"
             )
         return fit_dynamic(unit.basis, unit.lags, unit.weights, unit.trainable, recs, learners)
-    result = fit_batch(problem, unit.weights.ravel().copy(), learners)
-    result.mode = mode
-    return result
+    return fit_batch(problem, unit.weights.ravel().copy(), learners).but(mode=mode)
 
 
 def fit_online_unit(unit: Any, recs, learner, mode, epochs, jacobian) -> FitResult:
