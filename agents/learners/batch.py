@@ -15,7 +15,7 @@ recurrent recursion each epoch.
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -26,20 +26,50 @@ from agents.core.results import FitResult
 from agents.core.threads import SMALL_PROBLEM, one_blas_thread
 
 
-class Problem(Protocol):
-    """What a batch learner needs of a least-squares problem."""
+class Problem:
+    """Everything a batch learner reads of a least-squares problem (the base of every one).
+
+    Every problem gives ``n_residuals``, :meth:`loss` and :meth:`normal_equations`. The
+    rest has defaults here, so that a learner reads it and never probes for it:
+
+    - ``target_energy``: ``1/2 sum |y|^2``; a loss below 1e-24 of it is exact to rounding.
+    - ``linear``, ``phi``, ``targets``: a problem ``phi W^T = targets`` linear in its
+      weights (the sparse learners and conjugate gradient need it).
+    - ``solves_steps``: the problem solves its own damped step (:meth:`damped_step`,
+      :meth:`max_curvature`; the static problem's factored design).
+    - :meth:`separable`: the parts of a problem linear in some of its parameters (the
+      ECV-HONU's, for variable projection), else None.
+    """
 
     n_residuals: int
-    target_energy: float  # 1/2 sum |y|^2: a loss below 1e-24 of it is exact to rounding
+    target_energy: float = 0.0
+    linear: bool = False
+    phi: np.ndarray | None = None
+    targets: np.ndarray | None = None
+    solves_steps: bool = False
 
     def loss(self, theta: np.ndarray) -> float:
         """Half the sum of squared errors at ``theta``."""
+        raise NotImplementedError
 
     def normal_equations(self, theta: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """``(loss, J^H J, J^H e)`` at ``theta``."""
+        raise NotImplementedError
+
+    def damped_step(self, theta: np.ndarray, damping: float, ridge: float = 0.0) -> np.ndarray:
+        """The L-M step ``(J^H J + (ridge + damping) I)^-1 (J^H e - ridge theta)``."""
+        raise NotImplementedError
+
+    def max_curvature(self) -> float:
+        """The largest diagonal entry of ``J^H J`` (solves_steps)."""
+        raise NotImplementedError
+
+    def separable(self) -> tuple | None:
+        """``(phi, targets, shift, n_poly)`` of a separable problem (variable projection)."""
+        return None
 
 
-class BatchedDifferences:
+class BatchedDifferences(Problem):
     """Base of problems whose loss run also carries its forward-difference Jacobian.
 
     A subclass defines ``normal_equations_at(theta)``: ``(loss, J^H J, J^H e)``, or
@@ -144,7 +174,7 @@ class LevenbergMarquardt:
 
     def _objective(self, problem: Problem, theta: np.ndarray):
         """``(loss, A, b)`` of the objective, ridge included (None, None for a linear problem)."""
-        if hasattr(problem, "damped_step"):
+        if problem.solves_steps:
             return self._trial_loss(problem, theta), None, None
         loss, a, b = problem.normal_equations(theta)
         if self.ridge:
@@ -159,7 +189,7 @@ class LevenbergMarquardt:
 
     def _step(self, problem: Problem, theta, a, b, damping: float) -> np.ndarray:
         """Solve ``(A + (ridge + damping) I) dw = b`` (the problem's own solver if it has one)."""
-        if hasattr(problem, "damped_step"):
+        if problem.solves_steps:
             return problem.damped_step(theta, damping, self.ridge)
         return _solve_spd(a + (self.ridge + damping) * np.eye(b.size), b)
 
@@ -171,7 +201,7 @@ class LevenbergMarquardt:
         else:
             curvature = (
                 problem.max_curvature()
-                if hasattr(problem, "max_curvature")
+                if problem.solves_steps
                 else float(np.max(np.abs(np.diag(a))))
             )
             mu = 1e3 / max(curvature, 1e-300)
@@ -202,7 +232,7 @@ class LevenbergMarquardt:
                 result.status = "converged"
                 result.message = f"L-M: relative improvement below tol={self.tol}"
                 break
-            if new_loss <= 1e-24 * getattr(problem, "target_energy", 0.0):
+            if new_loss <= 1e-24 * problem.target_energy:
                 result.status = "converged"
                 result.message = "L-M: the fit is exact to rounding"
                 break
@@ -242,7 +272,7 @@ class ConjugateGradient:
 
     def run(self, problem: Problem, theta: np.ndarray, result: FitResult) -> None:
         """Run CG iterations from ``theta``, appending to ``result``."""
-        if not getattr(problem, "linear", False):
+        if not problem.linear:
             raise ValueError(
                 "ConjugateGradient solves the normal equations of a unit linear in its "
                 "weights on one-step errors; use mode='static' or LevenbergMarquardt"
@@ -274,7 +304,7 @@ class ConjugateGradient:
         result.learners.append(f"ConjugateGradient({epochs} epochs)")
 
 
-class StaticProblem:
+class StaticProblem(Problem):
     """One-step (series-parallel) least squares of a unit linear in its weights.
 
     ``yhat = Phi W^T`` with ``Phi = col^r(X)`` (M, l) and ``W`` (n_out, l). The Jacobian
@@ -290,6 +320,7 @@ class StaticProblem:
     """
 
     linear = True
+    solves_steps = True
 
     def __init__(self, phi: np.ndarray, targets: np.ndarray) -> None:
         self.phi = phi

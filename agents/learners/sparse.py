@@ -17,7 +17,7 @@ from agents.learners.batch import Problem
 
 def _linear_data(problem: Problem, learner: Any) -> tuple[np.ndarray, np.ndarray]:
     """``(Phi, Y)`` of a static problem linear in its weights, for the sparse learners."""
-    if not hasattr(problem, "phi") or not getattr(problem, "linear", False):
+    if not problem.linear or problem.phi is None:
         raise ValueError(
             f"{type(learner).__name__} needs a unit linear in its weights, static mode"
         )

@@ -68,13 +68,13 @@ class VariableProjection:
 
     def run(self, problem: Any, theta: np.ndarray, result: FitResult) -> None:
         """Run epochs from ``theta`` (``[W | omega]`` per output), appending to ``result``."""
-        separable = getattr(problem, "separable", None)
-        if separable is None:
+        parts = problem.separable()
+        if parts is None:
             raise TypeError(
                 "VariableProjection needs a model linear in part of its parameters (the "
                 f"ECV-HONU's static fit); {type(problem).__name__} is not separable"
             )
-        phi, targets, shift, n_poly = separable()
+        phi, targets, shift, n_poly = parts
         p = theta.reshape(targets.shape[1], -1).copy()
         q, r = scipy.linalg.qr(phi, mode="economic")
         epochs_all = []

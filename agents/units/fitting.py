@@ -13,7 +13,7 @@ import numpy as np
 from agents.core.progress import Progress
 from agents.core.results import FitResult
 from agents.core.threads import one_blas_thread
-from agents.learners.batch import LevenbergMarquardt
+from agents.learners.batch import LevenbergMarquardt, Problem
 from agents.learners.front import fit_batch
 from agents.learners.online import OnlineLearner
 from agents.units.output_maps import shared_direct
@@ -23,7 +23,7 @@ from agents.units.regressors import Lags
 JACOBIANS = ("exact", "static")
 
 
-class DynamicProblem:
+class DynamicProblem(Problem):
     """Least squares on the free-run (simulation) error of a dynamic unit.
 
     The loss sums over recordings, each simulated from its own first ``max_lag``
@@ -274,7 +274,7 @@ def judge_online(result: FitResult, learner, n_steps: int, power: float) -> None
         )
 
 
-class NonlinearStaticProblem:
+class NonlinearStaticProblem(Problem):
     """One-step least squares of a unit not linear in its parameters (the ECV-HONU).
 
     The Jacobian ``df_o/dP_o`` depends on P, so it is recomputed at every epoch; each
