@@ -20,16 +20,12 @@ consistent.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from scipy.optimize import lsq_linear
 from scipy.signal import lfilter
 
+from agents.models.lagrangian_terms import LagrangianTerms
 from agents.models.mechanism_weak import integrate, test_functions
-
-if TYPE_CHECKING:
-    from agents.models.lagrangian_terms import LagrangianTerms
 
 EIGEN_FLOOR = 1e-6  # P's smallest eigenvalue, relative to its largest
 

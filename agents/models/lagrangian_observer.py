@@ -14,18 +14,15 @@ the stream state of the step API.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from agents.estimation.kalman import rts_smooth, update
 from agents.models import lagrangian_kernel as kernel
-
-if TYPE_CHECKING:
-    from agents.models.lagrangian import LagrangianHONU
+from agents.models.lagrangian_structure import Consistent
 
 
-def measurement(unit: LagrangianHONU) -> np.ndarray:
+def measurement(unit: Consistent) -> np.ndarray:
     """``H`` (n_meas, ns): the measured part of the state."""
     n_meas = unit.n_outputs
     h = np.zeros((n_meas, unit.n_states))
@@ -33,7 +30,7 @@ def measurement(unit: LagrangianHONU) -> np.ndarray:
     return h
 
 
-def process_covariance(unit: LagrangianHONU, sigma: np.ndarray | None = None) -> np.ndarray:
+def process_covariance(unit: Consistent, sigma: np.ndarray | None = None) -> np.ndarray:
     """``Q`` (ns, ns): white acceleration of deviation ``sigma`` (n,) per joint over a sample."""
     sigma = unit.process_noise if sigma is None else sigma
     n, dt = unit.n_joints, unit.dt
@@ -48,7 +45,7 @@ def process_covariance(unit: LagrangianHONU, sigma: np.ndarray | None = None) ->
     return q
 
 
-def initial(unit: LagrangianHONU, y0: np.ndarray, u0: np.ndarray):
+def initial(unit: Consistent, y0: np.ndarray, u0: np.ndarray):
     """A diffuse prior at the first sample: the measured part, zero velocity, the held input."""
     s = np.zeros(unit.n_states)
     s[: unit.n_outputs] = np.where(np.isfinite(y0), y0, 0.0)
@@ -59,7 +56,7 @@ def initial(unit: LagrangianHONU, y0: np.ndarray, u0: np.ndarray):
     return s, np.diag(np.maximum(spread, 1e-9) ** 2)
 
 
-def noise_matrix(unit: LagrangianHONU) -> np.ndarray:
+def noise_matrix(unit: Consistent) -> np.ndarray:
     """``R`` (n_meas, n_meas)."""
     return np.diag(np.maximum(unit.noise_std, 1e-12) ** 2)
 
@@ -69,7 +66,7 @@ def limit_of(y: np.ndarray) -> float:
     return 1e3 * (1.0 + float(np.max(np.abs(y[np.isfinite(y)])) if np.isfinite(y).any() else 1.0))
 
 
-def filter_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, sigma=None):
+def filter_record(unit: Consistent, u: np.ndarray, y: np.ndarray, sigma=None):
     """The filter pass over one record: posteriors, priors, Jacobians, NIS, log det S."""
     s0, p0 = initial(unit, y[0], u[0])
     return kernel.filter_pass(
@@ -98,7 +95,7 @@ def log_likelihood(passes) -> float:
     return total
 
 
-def smooth_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray):
+def smooth_record(unit: Consistent, u: np.ndarray, y: np.ndarray):
     """RTS-smoothed states (N, ns) of one record, or None where the filter pass stopped."""
     x_post, p_post, x_prior, p_prior, fs, nis, _ = filter_record(unit, u, y)
     if not np.all(np.isfinite(x_post)):
@@ -110,7 +107,7 @@ def smooth_record(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray):
 NOISE_SAMPLES = 4000  # samples per record the process-noise search filters
 
 
-def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray):
+def estimate_process_noise(unit: Consistent, recs, accel_scale: np.ndarray):
     """``sigma`` (n,) maximizing the innovations' likelihood over the records, and that maximum.
 
     ``accel_scale`` (the recordings' typical accelerations per joint) times a factor: the
@@ -132,7 +129,7 @@ def estimate_process_noise(unit: LagrangianHONU, recs, accel_scale: np.ndarray):
     return np.maximum(accel_scale * 10.0**best, 1e-12), tried[best]
 
 
-def head_state(unit: LagrangianHONU, u: np.ndarray, y_head: np.ndarray):
+def head_state(unit: Consistent, u: np.ndarray, y_head: np.ndarray):
     """The filtered state at the head's last sample and the smoothed outputs over the head."""
     x_post, p_post, x_prior, p_prior, fs, _, _ = filter_record(unit, u[: y_head.shape[0]], y_head)
     if not np.all(np.isfinite(x_post[-1])):
@@ -142,7 +139,7 @@ def head_state(unit: LagrangianHONU, u: np.ndarray, y_head: np.ndarray):
 
 
 def runs_from(
-    unit: LagrangianHONU,
+    unit: Consistent,
     states: np.ndarray,
     inputs: np.ndarray,
     limit: float,
@@ -169,7 +166,7 @@ def runs_from(
     return out
 
 
-def simulate(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+def simulate(unit: Consistent, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The free run over ``u`` from the state filtered over the head ``y`` (smoothed there)."""
     n_s = u.shape[0]
     head = min(y.shape[0], n_s)
@@ -183,7 +180,7 @@ def simulate(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def predict(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
+def predict(unit: Consistent, u: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
     """``steps``-ahead predictions: one filter pass, then ``steps`` steps from every origin.
 
     ``out[t]`` runs from the filtered state at ``t - steps`` (a filter pass stopped by a
@@ -213,7 +210,7 @@ def predict(unit: LagrangianHONU, u: np.ndarray, y: np.ndarray, steps: int) -> n
 class ObserverState:
     """The step API's state: the filter's ``x, P`` and ``Q, R, H``, and the pending prediction."""
 
-    def __init__(self, x: np.ndarray, P: np.ndarray, unit: LagrangianHONU) -> None:  # noqa: N803
+    def __init__(self, x: np.ndarray, P: np.ndarray, unit: Consistent) -> None:  # noqa: N803
         self.x, self.P = x, P
         self.Q, self.R, self.H = unit.filter_matrices()
         self.x_prev: np.ndarray | None = None  # the posterior before the pending step
@@ -222,14 +219,14 @@ class ObserverState:
         self.posterior: tuple | None = None  # (y, x, P): an update already computed for y
 
 
-def stream_start(unit: LagrangianHONU, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
+def stream_start(unit: Consistent, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
     """A filter state from a head: filtered over it, ready to predict its next sample."""
     u = np.vstack([u_head, np.zeros((1, unit.n_inputs))])  # the last input is not used
     x_post, p_post = filter_record(unit, u[: y_head.shape[0]], y_head)[:2]
     return ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
 
 
-def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np.ndarray:
+def stream_step(unit: Consistent, state: ObserverState, u: np.ndarray) -> np.ndarray:
     """The filter's prediction under input ``u``; returns the predicted measurement.
 
     An input that is not finite (or of the wrong size) is refused with a ValueError and
@@ -258,7 +255,7 @@ def stream_step(unit: LagrangianHONU, state: ObserverState, u: np.ndarray) -> np
     return x_out[: unit.n_outputs].copy()
 
 
-def posterior(unit: LagrangianHONU, state: ObserverState, y: np.ndarray):
+def posterior(unit: Consistent, state: ObserverState, y: np.ndarray):
     """The update of the pending prediction with ``y`` (computed once, kept for observe)."""
     if state.posterior is not None and np.array_equal(state.posterior[0], y):
         return state.posterior[1], state.posterior[2]
@@ -269,7 +266,7 @@ def posterior(unit: LagrangianHONU, state: ObserverState, y: np.ndarray):
     return x_out, p_out
 
 
-def stream_observe(unit: LagrangianHONU, state: ObserverState, y: np.ndarray) -> None:
+def stream_observe(unit: Consistent, state: ObserverState, y: np.ndarray) -> None:
     """The measurement update (a free run without a pending prediction restarts from ``y``).
 
     Entries of ``y`` that are not finite are skipped (the filter's update ignores them);

@@ -16,8 +16,6 @@ per state coordinate for all windows' starts at once (a start moves only its win
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from agents.core.results import FitResult
@@ -25,9 +23,7 @@ from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
 from agents.learners.front import fit_batch
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_observer as observer
-
-if TYPE_CHECKING:
-    from agents.models.lagrangian import LagrangianHONU
+from agents.models.lagrangian_structure import Consistent
 
 GAP = 1e-3  # the largest change of the mass matrix a certificate may make (relative)
 # windows a refinement fits at most, spread evenly over the records: a longer record adds
@@ -44,7 +40,7 @@ class WindowedRuns(BatchedDifferences):
 
     diverged_message = "the free run of a window diverges at the current parameters"
 
-    def __init__(self, unit: LagrangianHONU, starts, inputs, targets, free) -> None:
+    def __init__(self, unit: Consistent, starts, inputs, targets, free) -> None:
         self.unit, self.terms = unit, unit.terms
         self.inputs, self.targets = inputs, targets  # (W, H, m), (W, H, n_meas)
         self.n_windows, self.ns = starts.shape
@@ -136,7 +132,7 @@ class WindowedRuns(BatchedDifferences):
         return 0.5 * float(e @ e) if np.all(np.isfinite(e)) else np.inf
 
 
-def window_problem(unit: LagrangianHONU, recs: list, horizon: int) -> WindowedRuns:
+def window_problem(unit: Consistent, recs: list, horizon: int) -> WindowedRuns:
     """Every record cut into windows of ``horizon`` samples, started from the smoothed state.
 
     At most :data:`MAX_WINDOWS` of them, evenly spread.
@@ -162,9 +158,7 @@ def window_problem(unit: LagrangianHONU, recs: list, horizon: int) -> WindowedRu
     return WindowedRuns(unit, np.array(starts), np.array(inputs), np.array(targets), free)
 
 
-def refine(
-    unit: LagrangianHONU, recs: list, horizon: int, learner: LevenbergMarquardt
-) -> FitResult:
+def refine(unit: Consistent, recs: list, horizon: int, learner: LevenbergMarquardt) -> FitResult:
     """Fit the unit's parameters on the free-run error of windows; the unit keeps the result.
 
     A start whose windows already diverge returns ``status="diverged"`` with the weights

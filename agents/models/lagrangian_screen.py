@@ -11,29 +11,26 @@ Model selection (:func:`agents.data.selection.select`) screens many candidates t
 from __future__ import annotations
 
 import copy
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_observer as observer
+from agents.models.lagrangian_structure import Consistent
 from agents.models.lagrangian_training import prepare, weak_grid, weak_record_rows
 from agents.models.mechanism_weak import test_functions
-
-if TYPE_CHECKING:
-    from agents.models.lagrangian import LagrangianHONU
 
 NOISE_SAMPLES = 500  # samples per training part the process-noise search filters
 
 
 def fold_fits(
-    unit: LagrangianHONU,
+    unit: Consistent,
     recs: list,
     smoothed: list | None,
     holdouts: list[list],
     width: int,
     sparsity: float,
-) -> list[LagrangianHONU]:
+) -> list[Consistent]:
     """One fitted copy of ``unit`` per fold, each from the weak rows outside its held-out blocks.
 
     ``holdouts[f][r]``: fold f's held-out ``(start, stop)`` samples of record r, or None.

@@ -12,7 +12,6 @@ A fit whose free run diverges on its own training data says so in its status.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,13 +21,11 @@ from agents.learners.batch import LevenbergMarquardt
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_observer as observer
 from agents.models.lagrangian_refine import refine
-
-if TYPE_CHECKING:
-    from agents.models.lagrangian import LagrangianHONU
+from agents.models.lagrangian_structure import Consistent
 
 
 def train(
-    unit: LagrangianHONU,
+    unit: Consistent,
     recs: list,
     mode: str,
     init: str,

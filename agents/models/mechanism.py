@@ -375,9 +375,7 @@ class MechanismHONU:
             result = self._least_squares(u, y, estimator, width, sparsity)
         if mode == "dynamic":
             result = self.refine(u, y, horizon=horizon, learner=learner)
-        self.result = result = self._diagnose(u, y, result).but(
-            seconds=time.perf_counter() - start
-        )
+        self.result = result = self._diagnose(u, y, result).but(seconds=time.perf_counter() - start)
         return result
 
     def _diagnose(self, u: Any, y: Any, result: FitResult) -> FitResult:

@@ -3,19 +3,16 @@
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from agents.core.results import FitResult
 from agents.learners.sparse import thresholded_least_squares
+from agents.models.mechanism_structure import Mechanism
 from agents.models.mechanism_windows import held_inputs
 
-if TYPE_CHECKING:
-    from agents.models.mechanism import MechanismHONU
 
-
-def inverse_dynamics_least_squares(unit: MechanismHONU, recs: list) -> FitResult:
+def inverse_dynamics_least_squares(unit: Mechanism, recs: list) -> FitResult:
     """One least-squares solve per joint of ``unit.design . w = -q''``; the unit keeps ``w``.
 
     Velocities and accelerations by the unit's Savitzky-Golay stencil; only samples

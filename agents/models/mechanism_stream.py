@@ -10,15 +10,13 @@ from __future__ import annotations
 import math
 from collections import deque
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy.signal import savgol_coeffs
 
+from agents.models.mechanism_structure import Mechanism
 from agents.units.regressors import as_head
-
-if TYPE_CHECKING:
-    from agents.models.mechanism import MechanismHONU
 
 
 class MechanismState:
@@ -32,7 +30,7 @@ class MechanismState:
         self.u_hist: deque = deque(maxlen=stencil)  # the torques applied, newest last
 
 
-def start(unit: MechanismHONU, y_head: Any, u_head: Any = None) -> MechanismState:
+def start(unit: Mechanism, y_head: Any, u_head: Any = None) -> MechanismState:
     """A state from measured angles ``y_head`` (h, n) and torques ``u_head`` (h - 1, m).
 
     Two samples fix the angle and velocity (shooting, as ``simulate``); a head of one
@@ -53,7 +51,7 @@ def start(unit: MechanismHONU, y_head: Any, u_head: Any = None) -> MechanismStat
     return state
 
 
-def step(unit: MechanismHONU, state: MechanismState, u: Any) -> np.ndarray | None:
+def step(unit: Mechanism, state: MechanismState, u: Any) -> np.ndarray | None:
     """Advance angle and (hidden) velocity one sample under torque ``u`` (held).
 
     An input that is not finite (or of the wrong size) is refused with a ValueError and
@@ -79,7 +77,7 @@ def step(unit: MechanismHONU, state: MechanismState, u: Any) -> np.ndarray | Non
     return state.q[0].copy()
 
 
-def observe(unit: MechanismHONU, state: MechanismState, y: Any) -> None:
+def observe(unit: Mechanism, state: MechanismState, y: Any) -> None:
     """The measured angles replace the prediction; the velocity is shot anew to reach them.
 
     Shooting from the previous angles under the held torque (three Gauss-Newton
@@ -118,7 +116,7 @@ def observe(unit: MechanismHONU, state: MechanismState, y: Any) -> None:
 
 
 def adaptation(
-    unit: MechanismHONU, state: MechanismState, y: Any
+    unit: Mechanism, state: MechanismState, y: Any
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """``(C, e)`` of the inverse dynamics at the stencil's centre, for online learners.
 
@@ -150,7 +148,7 @@ def centre_coefficients(stencil: int, order: int, dt: float) -> np.ndarray:
     return coeffs
 
 
-def head_fit(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, iterations: int = 4):
+def head_fit(unit: Mechanism, u: np.ndarray, y: np.ndarray, iterations: int = 4):
     """The free runs that best fit heads ``y`` (B, h, n) under torques ``u`` (B, >= h - 1, m).
 
     Least squares over every head sample: Gauss-Newton on each head's 2n initial values
@@ -200,7 +198,7 @@ def head_fit(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, iterations: int 
     return best_traj[:, -1], best_v, best_traj
 
 
-def origin_states(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, origins: np.ndarray):
+def origin_states(unit: Mechanism, u: np.ndarray, y: np.ndarray, origins: np.ndarray):
     """States (B, n) at every origin from the ``stencil`` samples up to it (:func:`head_fit`).
 
     Origins with fewer samples before them use all they have.
@@ -217,7 +215,7 @@ def origin_states(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, origins: np
     return q, v
 
 
-def runs(unit: MechanismHONU, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
+def runs(unit: Mechanism, u: np.ndarray, y: np.ndarray, steps: int | None) -> np.ndarray:
     """``steps``-ahead predictions from every origin (None: the free run from the head ``y``).
 
     Every k-step origin's state comes from two measured samples (shooting) or, with the

@@ -20,15 +20,12 @@ noise out. This is the weak SINDy idea of Messenger and Bortz (J. Comput. Phys. 
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from agents.core.results import FitResult
 from agents.models.mechanism_fit import solve_joints
-
-if TYPE_CHECKING:
-    from agents.models.mechanism import MechanismHONU
+from agents.models.mechanism_structure import Mechanism
 
 POWER = 4  # phi = (1 - s^2)^4: phi, phi', phi'' and phi''' vanish at the support's ends
 
@@ -67,7 +64,7 @@ def _antiderivative(s: np.ndarray) -> np.ndarray:
     return np.polynomial.polynomial.polyval(s, coeffs)
 
 
-def trig_rate(unit: MechanismHONU, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+def trig_rate(unit: Mechanism, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``d/dt col^rm([1, sin q, cos q])`` along the motion (N, l_m), exact for polynomials.
 
     The features are polynomials in ``[1, sin q, cos q]`` whose rate is
@@ -82,7 +79,7 @@ def trig_rate(unit: MechanismHONU, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return (hi - lo) / (2 * eps)
 
 
-def weak_rows(unit: MechanismHONU, u: np.ndarray, q: np.ndarray, width: int):
+def weak_rows(unit: Mechanism, u: np.ndarray, q: np.ndarray, width: int):
     """Weak-form rows (K, n, p) and targets (K, n) of one recording, as :meth:`design`'s.
 
     ``u`` are the torques (after the actuator lag), ``q`` the measured angles.
@@ -115,9 +112,7 @@ def weak_rows(unit: MechanismHONU, u: np.ndarray, q: np.ndarray, width: int):
     return np.stack(rows, axis=1), targets
 
 
-def weak_least_squares(
-    unit: MechanismHONU, recs: list, width: int, sparsity: float = 0.0
-) -> FitResult:
+def weak_least_squares(unit: Mechanism, recs: list, width: int, sparsity: float = 0.0) -> FitResult:
     """Fit ``unit`` by least squares on the weak form; the scale and lag by a grid search.
 
     ``recs``: (u, q) pairs. With ``coulomb=True`` the Coulomb velocity scale and with

@@ -7,7 +7,7 @@ levels; each start first fits Torricelli's law alone, then every weight.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -16,8 +16,35 @@ from agents.core.results import FitResult
 from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
 from agents.learners.front import fit_batch
 
-if TYPE_CHECKING:
-    from agents.models.tanks import TankCascadeHONU
+
+class TankCascade(Protocol):
+    """What the fit reads and sets of a tank cascade (:class:`agents.TankCascadeHONU`).
+
+    Declared here so that the fit takes it explicitly and never imports the class.
+    """
+
+    dt: float
+    n_tanks: int
+    n_inputs: int
+    capacity: float
+    max_epochs: int
+    starts: tuple
+    bounds: Any
+    weights: Any
+    spill: Any
+    typical_levels: Any
+
+    def run(self, u: np.ndarray, levels: np.ndarray, params: np.ndarray, full: bool = False):
+        """Free runs of the levels under ``u`` from ``levels`` with ``params``."""
+        ...
+
+    def params(self) -> np.ndarray:
+        """The current parameter vector (weights and spill fractions)."""
+        ...
+
+    def initial_levels(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The initial levels that best explain a record's head."""
+        ...
 
 
 class OutputErrorProblem(BatchedDifferences):
@@ -31,7 +58,7 @@ class OutputErrorProblem(BatchedDifferences):
     (:class:`agents.learners.batch.BatchedDifferences`).
     """
 
-    def __init__(self, unit: TankCascadeHONU, recordings) -> None:
+    def __init__(self, unit: TankCascade, recordings) -> None:
         self.unit = unit
         self.inputs = [u for u, _ in recordings]
         self.targets = [y[:, 0] for _, y in recordings]
@@ -84,7 +111,7 @@ class OutputErrorProblem(BatchedDifferences):
         return 0.5 * float(e @ e), jac @ jac.T, jac @ e
 
 
-def guess(unit: TankCascadeHONU, recordings: list, fraction: float) -> np.ndarray:
+def guess(unit: TankCascade, recordings: list, fraction: float) -> np.ndarray:
     """A start: weights, spill and levels of a steady state at the mean input/output.
 
     The time constant comes from a first-order ARX fit of the output; each tank gets
@@ -113,7 +140,7 @@ def guess(unit: TankCascadeHONU, recordings: list, fraction: float) -> np.ndarra
     return np.concatenate([*lin, np.full(unit.n_tanks - 1, 0.5), np.ravel(starts)])
 
 
-def torricelli(unit: TankCascadeHONU, n_theta: int) -> np.ndarray:
+def torricelli(unit: TankCascade, n_theta: int) -> np.ndarray:
     """Which parameters the physics stage fits (constants, linear terms stay 0).
 
     Those are the input and square-root weights, the spill fractions and the initial
@@ -128,7 +155,7 @@ def torricelli(unit: TankCascadeHONU, n_theta: int) -> np.ndarray:
     return mask
 
 
-def stage_learner(unit: TankCascadeHONU, template: LevenbergMarquardt | None):
+def stage_learner(unit: TankCascade, template: LevenbergMarquardt | None):
     """A fresh L-M for one stage: a copy of ``template``, or ``max_epochs`` epochs."""
     if template is None:
         return LevenbergMarquardt(unit.max_epochs)
@@ -136,7 +163,7 @@ def stage_learner(unit: TankCascadeHONU, template: LevenbergMarquardt | None):
 
 
 def fit_from(
-    unit: TankCascadeHONU,
+    unit: TankCascade,
     problem: OutputErrorProblem,
     theta: np.ndarray,
     template: LevenbergMarquardt | None,
@@ -158,7 +185,7 @@ def fit_from(
 
 
 def fit_starts(
-    unit: TankCascadeHONU, recs: list, template: LevenbergMarquardt | None, progress: bool
+    unit: TankCascade, recs: list, template: LevenbergMarquardt | None, progress: bool
 ) -> FitResult:
     """Fit from every start of ``unit.starts``; the unit keeps the lowest training loss."""
     if recs[0][1].shape[1] != 1:
@@ -201,7 +228,7 @@ def fit_starts(
     return best
 
 
-def refit(unit: TankCascadeHONU, recs: list, template: LevenbergMarquardt | None) -> FitResult:
+def refit(unit: TankCascade, recs: list, template: LevenbergMarquardt | None) -> FitResult:
     """Every weight from the current ones, initial levels from each record's head."""
     begin = time.perf_counter()
     problem = OutputErrorProblem(unit, recs)
