@@ -28,6 +28,7 @@ from agents.learners.front import fit_batch
 from agents.learners.online import GD, NGD, RLS, Adam, OnlineLearner
 from agents.learners.sparse import ForwardSelection, SequentialThreshold
 from agents.learners.varpro import VariableProjection
+from agents.maths.polynomial import col, n_features, term_names
 from agents.models.lagrangian import LagrangianHONU
 from agents.models.mechanism import MechanismHONU
 from agents.models.tanks import TankCascadeHONU
@@ -35,7 +36,6 @@ from agents.online.identifier import HonuIdentifier, VectorHonuIdentifier
 from agents.online.novelty import LearningEntropy
 from agents.units.complex import CVHONU, ECVHONU, as_complex
 from agents.units.honu import CNU, HONU, LNU, QNU
-from agents.units.polynomial import col, n_features, term_names
 from agents.units.sinusoidal import SinusoidalHONU
 
 if "agents/HonuModel-v0" not in _gymnasium.registry:

@@ -18,7 +18,7 @@ import numpy as np
 
 import honu_gym  # noqa: F401 - registers the ids
 from agents import CNU, NGD, RLS, HonuIdentifier, VectorHonuIdentifier
-from agents.units.polynomial import index_table
+from agents.maths.polynomial import index_table
 from benchmarks.unit_speed import best_of
 
 Row = tuple[str, float, float, float, str]

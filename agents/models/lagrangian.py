@@ -29,13 +29,13 @@ from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
+from agents.maths.regressors import as_head, as_recordings, is_recording_list
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_kernel as kernel
 from agents.models import lagrangian_observer as observer
 from agents.models.lagrangian_screen import fold_fits
 from agents.models.lagrangian_terms import BLOCKS, LagrangianTerms
 from agents.models.lagrangian_training import train
-from agents.units.regressors import as_head, as_recordings, is_recording_list
 
 WIDTHS = (41, 81, 161)  # the test functions' widths a fit chooses among (samples)
 

@@ -30,8 +30,8 @@ import itertools
 
 import numpy as np
 
+from agents.maths.polynomial import term_names
 from agents.models.mechanism_tangent import rows_of
-from agents.units.polynomial import term_names
 
 BLOCKS = ("inertia", "potential", "spring", "viscous", "coulomb", "gain", "offset")
 NONNEGATIVE = ("spring", "viscous", "coulomb")

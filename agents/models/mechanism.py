@@ -38,14 +38,14 @@ from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
+from agents.maths.polynomial import col, term_names
+from agents.maths.regressors import as_recordings, is_recording_list
 from agents.models import mechanism_stream as stream
 from agents.models import mechanism_tangent as tangent
 from agents.models.mechanism_fit import inverse_dynamics_least_squares
 from agents.models.mechanism_stream import MechanismState
 from agents.models.mechanism_weak import weak_least_squares
 from agents.models.mechanism_windows import refine_on_windows
-from agents.units.polynomial import col, term_names
-from agents.units.regressors import as_recordings, is_recording_list
 
 _NO_COLUMNS = np.zeros((4, 0), dtype=np.int64)  # the compiled run without a Jacobian
 _NO_SENSITIVITY = np.empty((0, 0, 0, 0))

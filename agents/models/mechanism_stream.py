@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from scipy.signal import savgol_coeffs
 
+from agents.maths.regressors import as_head
 from agents.models.mechanism_structure import Mechanism
-from agents.units.regressors import as_head
 
 
 class MechanismState:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.core.jit import njit
-from agents.units.polynomial import factor_rows
+from agents.maths.polynomial import factor_rows
 
 
 def rows_of(length: int, degree: int) -> np.ndarray:

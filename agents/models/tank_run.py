@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.core.jit import njit
-from agents.units.polynomial import index_table
+from agents.maths.polynomial import index_table
 
 
 def factor_tables(n_inputs: int, order: int) -> tuple[np.ndarray, np.ndarray]:

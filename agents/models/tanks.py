@@ -38,9 +38,9 @@ from agents.core.protocol import check_channels
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
+from agents.maths.polynomial import col, n_features, term_names
+from agents.maths.regressors import as_2d, as_head, as_recordings, is_recording_list
 from agents.models import tank_fit, tank_run
-from agents.units.polynomial import col, n_features, term_names
-from agents.units.regressors import as_2d, as_head, as_recordings, is_recording_list
 
 
 @saved_model

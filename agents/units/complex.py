@@ -23,8 +23,8 @@ import numpy as np
 from agents.learners.batch import LevenbergMarquardt, StaticProblem
 from agents.learners.front import fit_batch
 from agents.learners.varpro import VariableProjection
+from agents.maths.output_maps import ExponentialBasis, PolynomialBasis
 from agents.units.honu import HONU
-from agents.units.output_maps import ExponentialBasis, PolynomialBasis
 
 
 def as_complex(pairs: np.ndarray) -> np.ndarray:

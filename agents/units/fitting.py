@@ -16,9 +16,9 @@ from agents.core.threads import one_blas_thread
 from agents.learners.batch import LevenbergMarquardt, Problem
 from agents.learners.front import fit_batch
 from agents.learners.online import OnlineLearner
-from agents.units.output_maps import shared_direct
-from agents.units.recurrent import fill_regressor, free_run, free_run_batch, sensitivity_step
-from agents.units.regressors import Lags
+from agents.maths.output_maps import shared_direct
+from agents.maths.recurrent import fill_regressor, free_run, free_run_batch, sensitivity_step
+from agents.maths.regressors import Lags
 
 JACOBIANS = ("exact", "static")
 
@@ -28,7 +28,7 @@ class DynamicProblem(Problem):
 
     The loss sums over recordings, each simulated from its own first ``max_lag``
     measured samples; the Jacobian is the exact recurrent one
-    (:func:`agents.units.recurrent.free_run`). A run that diverges has infinite loss, so
+    (:func:`agents.maths.recurrent.free_run`). A run that diverges has infinite loss, so
     L-M rejects the step that caused it.
     """
 

@@ -18,12 +18,10 @@ from agents.core.protocol import check_channels
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.learners.online import OnlineLearner
-from agents.units.honu_archive import check_counts, restore_arrays, unit_arrays, unit_meta
-from agents.units.honu_fit import fit_unit, static_least_squares
-from agents.units.output_maps import PolynomialBasis
-from agents.units.polynomial import format_equation, n_features, term_names
-from agents.units.recurrent import fit_initial, free_run, k_step
-from agents.units.regressors import (
+from agents.maths.output_maps import PolynomialBasis
+from agents.maths.polynomial import format_equation, n_features, term_names
+from agents.maths.recurrent import fit_initial, free_run, k_step
+from agents.maths.regressors import (
     Lags,
     StepState,
     as_2d,
@@ -31,6 +29,8 @@ from agents.units.regressors import (
     as_recordings,
     is_recording_list,
 )
+from agents.units.honu_archive import check_counts, restore_arrays, unit_arrays, unit_meta
+from agents.units.honu_fit import fit_unit, static_least_squares
 from agents.units.structure import HonuStructure, fit_scaling, inward, outward
 
 
@@ -332,7 +332,7 @@ class HONU:
         y_head : array (>= max_lag,) or (>= max_lag, n_outputs)
             The measured head. With ``max_lag`` samples they start the run; with more,
             the ``max_lag`` initial values are fitted so that the free run best fits
-            every head sample (least squares, :func:`agents.units.recurrent.fit_initial`):
+            every head sample (least squares, :func:`agents.maths.recurrent.fit_initial`):
             noise on the head averages out. Pass only the head (not the record to come).
 
         Returns

@@ -17,8 +17,8 @@ from agents.learners.batch import LevenbergMarquardt, StaticProblem
 from agents.learners.front import BATCH_LEARNERS, fit_batch
 from agents.learners.online import OnlineLearner
 from agents.learners.varpro import VariableProjection
+from agents.maths.regressors import as_recordings
 from agents.units.fitting import NonlinearStaticProblem, fit_dynamic, fit_online, windows
-from agents.units.regressors import as_recordings
 from agents.units.sizes import check_fit_size
 
 MODES = ("static", "dynamic")

@@ -13,8 +13,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from agents.core.checks import check_int
+from agents.maths.output_maps import PolynomialBasis, SinusoidalBasis
 from agents.units.honu import HONU
-from agents.units.output_maps import PolynomialBasis, SinusoidalBasis
 
 
 class SinusoidalHONU(HONU):
@@ -131,7 +131,7 @@ class SinusoidalHONU(HONU):
 
     def term_names(self) -> list[str]:
         """Products of regressors and ``sin(a*...)``, ``cos(a*...)`` names."""
-        from agents.units.polynomial import term_names
+        from agents.maths.polynomial import term_names
 
         base = self.lags.names()
         b = self.basis

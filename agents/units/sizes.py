@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 
-from agents.units.polynomial import n_features
+from agents.maths.polynomial import n_features
 
 
 def machine_memory() -> int:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.units.regressors import Lags
+from agents.maths.regressors import Lags
 
 
 def inward(v: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:

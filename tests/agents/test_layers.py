@@ -5,7 +5,7 @@ import re
 
 import agents
 
-ORDER = ["core", "estimation", "learners", "units", "models", "data", "online"]
+ORDER = ["core", "estimation", "learners", "maths", "units", "models", "data", "online"]
 ROOT = pathlib.Path(agents.__file__).parent
 
 

@@ -16,7 +16,7 @@ from agents import (
     LearningEntropy,
     VectorHonuIdentifier,
 )
-from agents.units.polynomial import col, col_one
+from agents.maths.polynomial import col, col_one
 
 
 class WhiteNoiseEnv(gymnasium.Env):

@@ -14,10 +14,10 @@ from agents import (
     VariableProjection,
     as_complex,
 )
-from agents.units.output_maps import ExponentialBasis
-from agents.units.polynomial import col
-from agents.units.recurrent import free_run
-from agents.units.regressors import Lags
+from agents.maths.output_maps import ExponentialBasis
+from agents.maths.polynomial import col
+from agents.maths.recurrent import free_run
+from agents.maths.regressors import Lags
 
 
 def complex_recursion(n=400, seed=0):

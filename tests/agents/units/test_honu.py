@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from agents import CNU, GD, HONU, LNU, NGD, QNU, RLS, Adam, ConjugateGradient, LevenbergMarquardt
-from agents.units.polynomial import col_one
+from agents.maths.polynomial import col_one
 from tests.agents.plants_for_tests import EQ49, simulate_eq49, steps
 
 

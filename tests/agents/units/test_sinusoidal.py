@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from agents import HONU, LevenbergMarquardt, SequentialThreshold, SinusoidalHONU
-from agents.units.output_maps import SinusoidalBasis
-from agents.units.recurrent import free_run
-from agents.units.regressors import Lags
+from agents.maths.output_maps import SinusoidalBasis
+from agents.maths.recurrent import free_run
+from agents.maths.regressors import Lags
 
 
 def sin_plant(n=2000, seed=0, noise=0.0):
@@ -149,7 +149,7 @@ def test_angle_basis_gradients_match_finite_differences():
     x[0] = 1.0
     p = rng.normal(size=(2, basis.n_params))
     grad = basis.input_gradient(x, p, slice(None))
-    from agents.units.output_maps import input_gradient_batch
+    from agents.maths.output_maps import input_gradient_batch
 
     batch = input_gradient_batch(basis, np.stack([x, x]), p, slice(None))
     np.testing.assert_allclose(batch[1], grad, rtol=1e-12)

@@ -3,8 +3,8 @@
 One step of a free run is a regressor of a dozen numbers, its ``col^r`` and a dot
 product: in numpy each is a call of about a microsecond, so the calls were the cost
 (a dynamic CNU ran at 2.2x a plain numpy loop of the same arithmetic). Compiled, the
-loop is the arithmetic. The equations are :func:`agents.units.recurrent.free_run`'s for
-:class:`agents.units.output_maps.PolynomialBasis`::
+loop is the arithmetic. The equations are :func:`agents.maths.recurrent.free_run`'s for
+:class:`agents.maths.output_maps.PolynomialBasis`::
 
     yhat_{k+1,o} = W_o . col^r(x_k)
     S_{k+1} = blockdiag_o(col^r(x_k)) + sum_j (dyhat_{k+1}/dyhat_{k-j}) S_{k-j}

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents.units.polynomial import (
+from agents.maths.polynomial import (
     col,
     col_one,
     index_table,

@@ -2,7 +2,7 @@
 
 A dynamic (parallel, NOE) unit feeds its own outputs back:
 ``yhat_{k+1} = f(xhat_k; P)`` with ``xhat_k = [1, yhat_k, ..., yhat_{k-ny+1}, u_k, ...]``
-(``f = W col^r`` for a HONU; any output map of :mod:`agents.units.output_maps`). Its sensitivity to
+(``f = W col^r`` for a HONU; any output map of :mod:`agents.maths.output_maps`). Its sensitivity to
 the parameters ``theta = P.ravel()`` is recurrent (real-time recurrent learning, SPEC
 section 1)::
 
@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.units.free_run_kernel import poly_free_run
-from agents.units.output_maps import PolynomialBasis
-from agents.units.polynomial import factor_rows
-from agents.units.regressors import Lags
+from agents.maths.free_run_kernel import poly_free_run
+from agents.maths.output_maps import PolynomialBasis
+from agents.maths.polynomial import factor_rows
+from agents.maths.regressors import Lags
 
 
 @dataclass
@@ -58,7 +58,7 @@ def free_run(
     Parameters
     ----------
     basis : output map
-        ``PolynomialBasis`` (HONU) or another map of :mod:`agents.units.output_maps`.
+        ``PolynomialBasis`` (HONU) or another map of :mod:`agents.maths.output_maps`.
     P : ndarray, shape (n_out, p)
         Parameters, one row per output.
     lags : Lags
@@ -161,7 +161,7 @@ def free_run_batch(
     sample at which any recording diverged (None if none did). For output maps linear in
     their parameters; multiple shooting runs its windows through it.
     """
-    from agents.units.output_maps import input_gradient_batch, step_batch
+    from agents.maths.output_maps import input_gradient_batch, step_batch
 
     n_b, n_samples, m = u.shape[0], u.shape[1], lags.max_lag
     n_out, n_p = P.shape

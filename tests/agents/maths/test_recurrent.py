@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from agents import HONU
-from agents.units.output_maps import PolynomialBasis
-from agents.units.polynomial import col_one, n_features
-from agents.units.recurrent import free_run
-from agents.units.regressors import Lags
+from agents.maths.output_maps import PolynomialBasis
+from agents.maths.polynomial import col_one, n_features
+from agents.maths.recurrent import free_run
+from agents.maths.regressors import Lags
 
 
 def manual_free_run(w, order, ny, nu, u, y0):
@@ -79,7 +79,7 @@ def test_divergence_is_reported_at_the_sample():
 
 
 def test_static_jacobian_is_col_of_the_measured_regressors():
-    from tests.agents.units.test_polynomial import brute_force_col
+    from tests.agents.maths.test_polynomial import brute_force_col
 
     rng = np.random.default_rng(2)
     unit = HONU(order=3, ny=2, nu=2, n_inputs=1, n_outputs=1)
@@ -104,8 +104,8 @@ def test_static_jacobian_is_col_of_the_measured_regressors():
     [(3, 2, 2, 1, 1, False), (2, 2, 1, 2, 2, False), (2, 2, 1, 1, 1, True)],
 )
 def test_batched_free_run_equals_one_run_per_recording(order, ny, nu, n_out, n_in, sinusoids):
-    from agents.units.output_maps import SinusoidalBasis
-    from agents.units.recurrent import free_run_batch
+    from agents.maths.output_maps import SinusoidalBasis
+    from agents.maths.recurrent import free_run_batch
 
     rng = np.random.default_rng(5)
     lags = Lags(ny, nu, n_out, n_in)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.units.polynomial import col, col_one, index_table, n_features, output_gradient
+from agents.maths.polynomial import col, col_one, index_table, n_features, output_gradient
 
 
 def shared_direct(c: np.ndarray, P: np.ndarray) -> np.ndarray:  # noqa: N803
@@ -240,7 +240,7 @@ class SinusoidalBasis(PolynomialBasis):
 
 def _input_gradient_batch(z: np.ndarray, P: np.ndarray, order: int) -> np.ndarray:  # noqa: N803
     """``d(W col^r(z)) / dz`` for a batch of regressors (B, n): (B, n_out, n)."""
-    from agents.units.polynomial import _derivative_tables
+    from agents.maths.polynomial import _derivative_tables
 
     red, mult = _derivative_tables(z.shape[1], order)
     lower = col(z, order - 1) if order > 1 else np.ones((z.shape[0], 1), dtype=z.dtype)
