@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.maths.free_run_kernel import poly_free_run
+from agents.maths.initial_state import fit_starts
 from agents.maths.output_maps import PolynomialBasis
 from agents.maths.polynomial import factor_rows
 from agents.maths.regressors import Lags
@@ -234,42 +235,22 @@ def fit_initial(
 ) -> np.ndarray:
     """Initial outputs (max_lag, n_out) whose free run best fits every sample of ``y_head``.
 
-    Least squares over the head (h, n_out), the initial values included: Gauss-Newton
-    with a finite-difference Jacobian, every perturbed start run in one batch
-    (:func:`free_run_batch`), from the measured values; the best iterate is kept. A head
-    of ``max_lag`` samples is returned as it is (nothing to fit).
+    Least squares over the head (h, n_out), the initial values included
+    (:func:`agents.maths.initial_state.fit_starts`: Gauss-Newton, every perturbed start
+    run in one batch by :func:`free_run_batch`), from the measured values. A head of
+    ``max_lag`` samples is returned as it is (nothing to fit).
     """
     m, (h, n_out) = lags.max_lag, y_head.shape
     best = y_head[:m].copy()
     if h <= m or not np.isrealobj(y_head):
         return best
-    n_theta, uh = m * n_out, u[None, :h]
-    eps = 1e-6 * max(1.0, float(np.max(np.abs(y_head))))
+    uh = u[None, :h]
 
-    def runs(starts: np.ndarray) -> np.ndarray:  # (B, m, n_out) -> (B, h, n_out)
-        out = free_run_batch(basis, P, lags, np.repeat(uh, starts.shape[0], axis=0), starts)
+    def runs(starts: np.ndarray) -> np.ndarray:  # (K, m n_out) -> (K, h, n_out)
+        k = starts.shape[0]
+        out = free_run_batch(basis, P, lags, np.repeat(uh, k, axis=0), starts.reshape(k, m, n_out))
         return out.y
 
     with np.errstate(all="ignore"):  # a diverging unit's head cost is inf: nothing fitted
-        return _gauss_newton_start(runs, best, y_head, iterations, eps, n_theta)
-
-
-def _gauss_newton_start(runs, best, y_head, iterations, eps, n_theta):
-    """Gauss-Newton on the initial values of :func:`fit_initial` (the best iterate)."""
-    m, n_out = best.shape
-    theta, base = best.copy(), runs(best[None])[0]
-    cost = float(np.sum((base - y_head) ** 2))
-    for _ in range(iterations if np.isfinite(cost) else 0):
-        starts = theta[None] + eps * np.eye(n_theta).reshape(n_theta, m, n_out)
-        jac = ((runs(starts) - base[None]) / eps).reshape(n_theta, -1).T
-        if not np.all(np.isfinite(jac)):
-            break
-        theta = theta - np.linalg.lstsq(jac, (base - y_head).ravel(), rcond=None)[0].reshape(
-            m, n_out
-        )
-        base = runs(theta[None])[0]
-        new = float(np.sum((base - y_head) ** 2))
-        if not new < cost:  # no gain (or a divergence): keep the best so far
-            break
-        cost, best = new, theta.copy()
-    return best
+        theta = fit_starts(runs, best.reshape(1, -1), y_head[None], iterations)[0]
+    return theta.reshape(m, n_out)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import savgol_coeffs
 
+from agents.maths.initial_state import fit_starts
 from agents.maths.regressors import as_head
 from agents.models.mechanism_structure import Mechanism
 
@@ -151,10 +152,10 @@ def centre_coefficients(stencil: int, order: int, dt: float) -> np.ndarray:
 def head_fit(unit: Mechanism, u: np.ndarray, y: np.ndarray, iterations: int = 4):
     """The free runs that best fit heads ``y`` (B, h, n) under torques ``u`` (B, >= h - 1, m).
 
-    Least squares over every head sample: Gauss-Newton on each head's 2n initial values
-    (finite-difference Jacobian, every head and perturbation in one batch), started from
-    a straight line through its first five samples (two samples: shooting through them). Each
-    head keeps its best iterate. Returns the states at the heads' ends, ``q, v`` (B, n),
+    Least squares over every head sample on each head's 2n initial values
+    (:func:`agents.maths.initial_state.fit_starts`, every head and perturbation in one
+    batch), started from a straight line through its first five samples (two samples:
+    shooting through them). Returns the states at the heads' ends, ``q, v`` (B, n),
     and the fitted trajectories (B, h, n).
     """
     n_b, h, n = y.shape
@@ -163,11 +164,10 @@ def head_fit(unit: Mechanism, u: np.ndarray, y: np.ndarray, iterations: int = 4)
     slope = ((t - t.mean())[None, :, None] * (first - first.mean(axis=1, keepdims=True))).sum(1)
     slope = slope / float(np.sum((t - t.mean()) ** 2))
     theta = np.concatenate([first.mean(axis=1) - slope * t.mean(), slope], axis=1)  # (B, 2n)
-    n_p = 2 * n
 
-    def run(th: np.ndarray, copies: int):  # (B * copies, 2n) -> angles, end velocities
+    def run(th: np.ndarray):  # (K, 2n), K a multiple of B -> angles, end velocities
         q, v = th[:, :n], th[:, n:]
-        torque = np.repeat(u, copies, axis=0)
+        torque = np.repeat(u, th.shape[0] // n_b, axis=0)
         out = np.empty((th.shape[0], h, n))
         out[:, 0] = q
         for k in range(1, h):
@@ -175,27 +175,8 @@ def head_fit(unit: Mechanism, u: np.ndarray, y: np.ndarray, iterations: int = 4)
             out[:, k] = q
         return out, v
 
-    traj, v_end = run(theta, 1)
-    cost = np.sum((traj - y) ** 2, axis=(1, 2))
-    best_traj, best_v = traj, v_end
-    step = 1e-6 * np.maximum(1.0, np.abs(theta))
-    for _ in range(iterations):
-        nudges = (step[:, :, None] * np.eye(n_p)).transpose(0, 2, 1).reshape(-1, n_p)
-        sets = np.repeat(theta, n_p, axis=0) + nudges
-        moved, _ = run(sets, n_p)
-        jac = (moved.reshape(n_b, n_p, h * n) - traj.reshape(n_b, 1, h * n)) / step[:, :, None]
-        jac = np.where(np.isfinite(jac), jac, 0.0)
-        r = (traj - y).reshape(n_b, h * n)
-        r = np.where(np.isfinite(r), r, 0.0)
-        normal = jac @ jac.transpose(0, 2, 1) + 1e-12 * np.eye(n_p)
-        theta = theta - np.linalg.solve(normal, (jac @ r[..., None]))[..., 0]
-        traj, v_end = run(theta, 1)
-        new = np.sum((traj - y) ** 2, axis=(1, 2))
-        better = new < cost  # NaN (a divergence) is never better
-        cost = np.where(better, new, cost)
-        best_traj = np.where(better[:, None, None], traj, best_traj)
-        best_v = np.where(better[:, None], v_end, best_v)
-    return best_traj[:, -1], best_v, best_traj
+    _, traj, v_end = fit_starts(run, theta, y, iterations)
+    return traj[:, -1], v_end, traj
 
 
 def origin_states(unit: Mechanism, u: np.ndarray, y: np.ndarray, origins: np.ndarray):
