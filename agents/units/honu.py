@@ -31,7 +31,13 @@ from agents.maths.regressors import (
 )
 from agents.units.honu_archive import check_counts, restore_arrays, unit_arrays, unit_meta
 from agents.units.honu_fit import fit_unit, static_least_squares
-from agents.units.structure import HonuStructure, fit_scaling, inward, outward
+from agents.units.structure import (
+    HonuStructure,
+    fit_scaling,
+    physical_outputs,
+    scaled_inputs,
+    scaled_outputs,
+)
 
 
 @saved_model
@@ -213,18 +219,15 @@ class HONU:
 
     def inward_u(self, u: np.ndarray) -> np.ndarray:
         """Inputs in the unit's coordinates: ``(u - u_mean) / u_std`` when normalized."""
-        s = self.scaling
-        return u if s is None else inward(u, s["u_mean"], s["u_std"])
+        return scaled_inputs(self.scaling, u)
 
     def inward_y(self, y: np.ndarray) -> np.ndarray:
         """Outputs in the unit's coordinates: ``(y - y_mean) / y_std`` when normalized."""
-        s = self.scaling
-        return y if s is None else inward(y, s["y_mean"], s["y_std"])
+        return scaled_outputs(self.scaling, y)
 
     def outward(self, y: np.ndarray) -> np.ndarray:
         """Outputs in physical units: ``z y_std + y_mean`` when normalized."""
-        s = self.scaling
-        return y if s is None else outward(y, s["y_mean"], s["y_std"])
+        return physical_outputs(self.scaling, y)
 
     # -- fitting -----------------------------------------------------------------------
     def fit(

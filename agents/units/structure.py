@@ -26,6 +26,21 @@ def outward(z: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     return z * std + mean
 
 
+def scaled_inputs(scaling: dict | None, u: np.ndarray) -> np.ndarray:
+    """Inputs in a unit's coordinates: ``(u - u_mean) / u_std`` (None: unchanged)."""
+    return u if scaling is None else inward(u, scaling["u_mean"], scaling["u_std"])
+
+
+def scaled_outputs(scaling: dict | None, y: np.ndarray) -> np.ndarray:
+    """Outputs in a unit's coordinates: ``(y - y_mean) / y_std`` (None: unchanged)."""
+    return y if scaling is None else inward(y, scaling["y_mean"], scaling["y_std"])
+
+
+def physical_outputs(scaling: dict | None, z: np.ndarray) -> np.ndarray:
+    """Outputs back in physical units: ``z y_std + y_mean`` (None: unchanged)."""
+    return z if scaling is None else outward(z, scaling["y_mean"], scaling["y_std"])
+
+
 def fit_scaling(recs: list) -> dict[str, np.ndarray]:
     """The mean and standard deviation of every input and output channel of ``recs``.
 
@@ -66,16 +81,13 @@ class HonuStructure:
     dtype: Any
 
     def inward_u(self, u: np.ndarray) -> np.ndarray:
-        """Inputs in the unit's coordinates."""
-        s = self.scaling
-        return u if s is None else inward(u, s["u_mean"], s["u_std"])
+        """Inputs in the unit's coordinates (:func:`scaled_inputs`)."""
+        return scaled_inputs(self.scaling, u)
 
     def inward_y(self, y: np.ndarray) -> np.ndarray:
-        """Outputs in the unit's coordinates."""
-        s = self.scaling
-        return y if s is None else inward(y, s["y_mean"], s["y_std"])
+        """Outputs in the unit's coordinates (:func:`scaled_outputs`)."""
+        return scaled_outputs(self.scaling, y)
 
     def outward(self, z: np.ndarray) -> np.ndarray:
-        """Outputs back in physical units."""
-        s = self.scaling
-        return z if s is None else outward(z, s["y_mean"], s["y_std"])
+        """Outputs back in physical units (:func:`physical_outputs`)."""
+        return physical_outputs(self.scaling, z)
