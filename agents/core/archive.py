@@ -10,8 +10,10 @@ into that directory (a recorder finishes complete episodes instead).
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,8 @@ FORMAT_VERSION = 1
 
 
 TEMP_SUFFIX = ".honu-tmp"
+# the most an archive may inflate to (bytes); HONU_MAX_ARCHIVE_BYTES changes it
+MAX_ARCHIVE_BYTES = 2**30
 
 
 def stale_temporaries(directory: str | os.PathLike, name: str = "*") -> list[Path]:
@@ -97,6 +101,49 @@ def save_archive(
     return path
 
 
+def check_members(path: Path, kind: str) -> None:
+    """Refuse an archive bomb before anything is inflated: ``ValueError`` naming the path.
+
+    Each member's declared size (the zip directory) adds up to at most
+    ``HONU_MAX_ARCHIVE_BYTES`` (default 1 GiB), and each npy header's shape must fit in the
+    bytes its member holds (a 428-byte member declaring shape (10**12,) is a lie told to
+    make numpy allocate). Only the headers are read.
+    """
+    limit = int(os.environ.get("HONU_MAX_ARCHIVE_BYTES", MAX_ARCHIVE_BYTES))
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive.infolist()
+            total = sum(info.file_size for info in members)
+            if total > limit:
+                raise ValueError(
+                    f"it would inflate to {total} bytes, over the limit of {limit} "
+                    "(set HONU_MAX_ARCHIVE_BYTES to read larger files you trust)"
+                )
+            for info in members:
+                with archive.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    read = (
+                        np.lib.format.read_array_header_1_0
+                        if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0
+                    )
+                    shape, _, dtype = read(member)
+                    declared = math.prod(shape) * dtype.itemsize
+                    if declared > info.file_size:
+                        raise ValueError(
+                            f"member {info.filename!r} declares shape {shape} "
+                            f"({declared} bytes) but holds {info.file_size} bytes"
+                        )
+    except ValueError as exc:
+        raise ValueError(f"{str(path)!r} is not a readable {kind} file: {exc}") from exc
+    except MemoryError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zip, zlib, npy header: all one answer
+        raise ValueError(
+            f"{str(path)!r} is not a readable {kind} file: {type(exc).__name__}: {exc}"
+        ) from exc
+
+
 def load_archive(
     path: str | os.PathLike, kind: str = FORMAT, of_class: str | None = None
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -114,6 +161,8 @@ def load_archive(
             f"{str(path)!r} is not a {kind} file: it is not a zip archive (starts with "
             f"{magic!r}); save units with their save() method"
         )
+    if magic[:2] == b"PK":
+        check_members(path, kind)
     try:
         with open(path, "rb") as handle:  # our handle: closed on every path
             data = np.load(handle, allow_pickle=False)

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg.blas
 
-from agents.core.checks import check_positive
+from agents.core.checks import check_array, check_positive
 from agents.core.threads import one_blas_thread
 from agents.learners import kernels
 
@@ -109,17 +109,16 @@ class OnlineLearner:
         that diverges at its first update).
         """
         expected = self._initial_state((int(shape[0]), int(shape[1])), np.dtype(dtype))
+        restored = {}
         for key, like in expected.items():
-            got = state.get(key)
-            if got is None or np.shape(got) != like.shape or not np.all(np.isfinite(got)):
-                raise ValueError(
-                    f"learner state {key} must be finite with shape {like.shape}, got "
-                    f"{None if got is None else np.shape(got)}"
-                )
-        if "scale" in state and np.any(np.asarray(state["scale"]) <= 0):
+            if key not in state:
+                raise ValueError(f"learner state {key} is missing")
+            name = f"learner state {key}"
+            restored[key] = check_array(name, state[key], like.shape, like.dtype).copy()
+        if "scale" in restored and np.any(restored["scale"] <= 0):
             raise ValueError("learner state scale must be positive")
         self.shape = (int(shape[0]), int(shape[1]))
-        self.state = {key: np.array(state[key], dtype=like.dtype) for key, like in expected.items()}
+        self.state = restored
 
     def _initial_state(self, shape: tuple[int, int], dtype: np.dtype) -> dict[str, np.ndarray]:
         return {}

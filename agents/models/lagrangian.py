@@ -608,11 +608,7 @@ class LagrangianHONU:
         unit.use_terms(unit.terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
         unit.fixed = int(meta["fixed"])
         unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]
-        theta = np.asarray(arrays["theta"], dtype=float)
-        if theta.shape != (unit.terms.n_parameters,) or not np.all(np.isfinite(theta)):
-            raise ValueError(
-                f"theta must be finite with shape ({unit.terms.n_parameters},), got {theta.shape}"
-            )
+        theta = check_array("theta", arrays["theta"], (unit.terms.n_parameters,))
         if not fitting.is_consistent(unit.terms, theta):
             raise ValueError("its inertia is not positive definite or a friction is negative")
         unit.theta = theta

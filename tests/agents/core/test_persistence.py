@@ -213,3 +213,46 @@ def test_saved_files_get_the_usual_permissions(tmp_path, data):
     os.umask(mask)
     path = unit.save(tmp_path / "unit.honu")
     assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def _npy_header(shape, dtype="<f8") -> bytes:
+    """An npy member whose header declares ``shape``, followed by 8 bytes of data only."""
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": dtype, "fortran_order": False, "shape": shape}
+    )
+    return buf.getvalue() + b"\0" * 8
+
+
+def test_an_archive_bomb_is_refused_before_anything_is_allocated(tmp_path, data, monkeypatch):
+    from agents.data.saved import load_model
+
+    u, y = data
+    good = LNU(ny=1, nu=1)
+    good.fit(u, y)
+    path = good.save(tmp_path / "good.honu")
+    # a member header declaring 10**12 weights (8 TB) in a few hundred bytes
+    lying = tmp_path / "lying.honu"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(lying, "w") as dst:
+        for info in src.infolist():
+            body = _npy_header((10**12,)) if info.filename == "weights.npy" else src.read(info)
+            dst.writestr(info.filename, body)
+    with pytest.raises(ValueError, match=r"declares shape \(1000000000000,\)"):
+        load_model(lying)
+    # a member that inflates past the limit (here lowered, so the test stays small)
+    big = tmp_path / "big.honu"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(big, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            dst.writestr(info.filename, src.read(info))
+        zeros = np.zeros(2_000_000)
+        import io
+
+        buf = io.BytesIO()
+        np.save(buf, zeros)
+        dst.writestr("padding.npy", buf.getvalue())  # 16 MB of zeros, ~16 kB compressed
+    monkeypatch.setenv("HONU_MAX_ARCHIVE_BYTES", str(4_000_000))
+    with pytest.raises(ValueError, match="would inflate to .* over the limit of 4000000"):
+        load_model(big)
+    assert type(load_model(path)) is LNU  # a sound file stays under the limit
