@@ -24,3 +24,45 @@ def test_import_without_a_numba_cache_compiles_in_memory_and_warns_once():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["1", "12.0", "True"]
+
+
+KERNEL = """
+from agents.core.jit import njit
+
+
+@njit
+def double(x):
+    return 2.0 * x
+"""
+
+CALL = """
+import warnings
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    import kern
+    out = kern.double(21.0)
+print(out, sum("damaged numba cache" in str(w.message) for w in caught))
+"""
+
+
+def test_a_truncated_cache_file_is_recompiled_and_overwritten(tmp_path):
+    (tmp_path / "kern.py").write_text(KERNEL)
+
+    def call():
+        done = subprocess.run(
+            [sys.executable, "-c", CALL],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            cwd=tmp_path,
+            env={**__import__("os").environ, "PYTHONPATH": str(tmp_path)},
+        )
+        assert done.returncode == 0, done.stderr
+        return done.stdout.split()
+
+    assert call() == ["42.0", "0"]  # compiled and cached
+    for pattern in ("*.nbi", "*.nbc"):  # the index, then the data file, cut short
+        for path in (tmp_path / "__pycache__").glob(pattern):
+            path.write_bytes(path.read_bytes()[:20])
+        assert call() == ["42.0", "1"]  # a miss, one warning
+        assert call() == ["42.0", "0"]  # the file was rewritten
