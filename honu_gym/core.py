@@ -172,7 +172,7 @@ class _PlantStepper:
         expect = shape if batch is None else (batch, *shape)
         # a float64 array needs no conversion (the per-step path: 6.4 -> 2 us a step)
         fast = type(action) is np.ndarray and action.dtype == np.float64
-        a = action if fast else _real_array(action)
+        a = action if fast else real_array(action)
         if a is None:
             raise ValueError(f"action must be real numbers of shape {expect}, got {action!r}")
         if batch is None and a.ndim == 0 and shape == (1,):
@@ -219,7 +219,7 @@ class _PlantStepper:
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(allowed)}")
         for key in self.plant.option_keys:
-            if key in options and _real_array(options[key]) is None:
+            if key in options and real_array(options[key]) is None:
                 raise ValueError(
                     f"options[{key!r}] must be a number or numbers, got {options[key]!r}"
                 )
@@ -231,7 +231,7 @@ class _PlantStepper:
         if "state" in options:
             nx = len(self.plant.state_names)
             need = f"options['state'] must be {nx} finite numbers"
-            x0 = _real_array(options["state"])
+            x0 = real_array(options["state"])
             if x0 is None:
                 raise ValueError(f"{need}, got {options['state']!r}")
             if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
@@ -258,7 +258,7 @@ class _PlantStepper:
         return x0, task
 
 
-def _real_array(value: Any) -> np.ndarray | None:
+def real_array(value: Any) -> np.ndarray | None:
     """``value`` as a float64 array if it is real numbers (nested or not), else None.
 
     Strings, complex numbers, objects and ragged lists are None, even when numpy could

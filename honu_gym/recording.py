@@ -12,6 +12,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from honu_gym.core import real_array
 from honu_gym.excitation import aprbs, chirp, multisine, random_steps
 
 EXCITATIONS = ("steps", "aprbs", "multisine", "chirp")
@@ -116,10 +117,20 @@ def record(
         centre, half = (low + high) / 2, (high - low) / 2 * amplitude
         u = excitation_signal(excitation, int(n_samples), centre - half, centre + half, dt, seed)
     else:
-        u = np.asarray(excitation, dtype=float)
+        u = real_array(excitation)
+        if u is None:
+            raise ValueError(
+                "excitation must be real numbers (an array (N,) or (N, m)) or one of "
+                f"'steps', 'aprbs', 'multisine', 'chirp'; got {type(excitation).__name__} "
+                f"of {np.asarray(excitation).dtype}"
+            )
         u = u[:, None] if u.ndim == 1 else u
         if u.ndim != 2 or u.shape[1] != low.size:
             raise ValueError(f"excitation must have shape (N, {low.size}), got {u.shape}")
+        if u.shape[0] < 1:
+            raise ValueError("excitation is empty: give at least one input sample")
+        if not np.all(np.isfinite(u)):
+            raise ValueError("excitation must be finite (it holds NaN or inf)")
     obs, info = env.reset(seed=seed)
     y = np.empty((u.shape[0], obs.shape[0]))
     state = np.empty((u.shape[0], info["state"].shape[0]))

@@ -53,3 +53,19 @@ def test_bad_arguments_are_named():
         aprbs(rng, 10, 0, 1, 1, 2, levels=1)
     with pytest.raises(ValueError, match="no DFT line"):
         multisine(rng, 10, 0.1, f_max=0.5)
+
+
+@pytest.mark.parametrize(
+    "excitation, message",
+    [
+        (np.array(["1", "2"]), "must be real numbers"),  # numpy would parse these
+        (np.array([1 + 1j, 2.0]), "must be real numbers"),  # and drop this imaginary part
+        (np.zeros(0), "excitation is empty"),
+        ([0.5, float("nan")], "must be finite"),
+    ],
+)
+def test_record_refuses_what_a_plant_refuses(excitation, message):
+    from honu_gym import record
+
+    with pytest.raises(ValueError, match=message):
+        record("honu_gym/TorsionalPendulum-v0", excitation)
