@@ -54,6 +54,8 @@ def as_head(
     """A step API head: ``y_head`` (h, n_out) and the h - 1 inputs during it (None: zeros)."""
     y2 = as_2d("y_head", y_head, dtype)
     h = y2.shape[0]
+    if h == 0:
+        raise ValueError("y_head is empty: a state starts from at least one measured output")
     u2 = np.zeros((h - 1, n_in), dtype) if u_head is None else as_2d("u_head", u_head, dtype)
     if y2.shape[1] != n_out or u2.shape[0] < h - 1 or u2.shape[1] != n_in:
         raise ValueError(

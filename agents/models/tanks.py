@@ -430,6 +430,8 @@ class TankCascadeHONU:
             ua = as_2d("u", ui, float)
             if ua.shape[1] != self.n_inputs:
                 raise ValueError(f"u has {ua.shape[1]} channels, the unit {self.n_inputs}")
+            if ua.shape[0] == 0:
+                raise ValueError("simulate: u is empty (no sample to run)")
             if levels is not None:
                 start = np.asarray(levels, dtype=float).ravel()
                 if start.size != self.n_tanks:
@@ -437,7 +439,10 @@ class TankCascadeHONU:
             elif yi is None:
                 raise ValueError("give the measured y_head (its first samples) or the levels")
             else:
-                start = self.initial_levels(ua, as_2d("y_head", yi, float)[:, 0])
+                head = as_2d("y_head", yi, float)
+                if head.shape[0] == 0:
+                    raise ValueError("y_head is empty: give its first samples or the levels")
+                start = self.initial_levels(ua, head[:, 0])
             outs.append(self.run(ua, start[None], params)[0])
         return outs if many else outs[0]
 

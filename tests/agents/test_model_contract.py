@@ -256,3 +256,11 @@ def test_fit_episodes_trains_any_model(fitted, tmp_path):
     # a fitted model is scored before its first epoch (epoch 0), not taken as untrained
     again = fit_episodes(copy.deepcopy(model), tmp_path, max_epochs=2, patience=1, progress=False)
     assert np.isfinite(again.validation_nrmse[0])
+
+
+def test_empty_heads_and_inputs_are_named(fitted):
+    _, model, _, (u, y), _, _ = fitted
+    with pytest.raises(ValueError, match="y_head is empty"):
+        model.start(y_head=np.zeros((0, np.shape(y.reshape(len(y), -1))[1])))
+    with pytest.raises(ValueError, match="empty|at least"):
+        model.simulate(u=u[:50], y_head=y[:0])
