@@ -18,6 +18,7 @@ unit in place of its plant (:class:`agents.online.model_env.ModelEnv`).
 
 import gymnasium as _gymnasium
 
+from agents.core.jit import tell_first_compile as _tell_first_compile
 from agents.core.protocol import LinearInParameters, Model
 from agents.core.results import FitResult
 from agents.core.version import __version__ as __version__
@@ -37,6 +38,8 @@ from agents.online.novelty import LearningEntropy
 from agents.units.complex import CVHONU, ECVHONU, as_complex
 from agents.units.honu import CNU, HONU, LNU, QNU
 from agents.units.sinusoidal import SinusoidalHONU
+
+_tell_first_compile()  # a fresh install: say that the first calls compile, once
 
 if "agents/HonuModel-v0" not in _gymnasium.registry:
     _gymnasium.register(id="agents/HonuModel-v0", entry_point="agents.online.model_env:ModelEnv")

@@ -68,6 +68,7 @@ def steps() -> list[tuple[str, object]]:
         unit = TankCascadeHONU(4.0, n_tanks=2)
         unit.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
         unit.simulate(np.abs(u[:200]), np.full((1, 1), 0.5))
+        unit.predict(np.abs(u[:100]), np.full(100, 0.5), steps_ahead=3)  # the step kernel
 
     return [
         ("consistent mechanism (filter, smoother, runs)", consistent),

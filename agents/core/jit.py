@@ -14,14 +14,48 @@ overwritten (one warning says so).
 
 from __future__ import annotations
 
+import os
 import pickle
+import sys
 import warnings
+from pathlib import Path
 from typing import Any, Callable
 
 import numba
 
 _WARNED = [False]
 _DAMAGE_WARNED = [False]
+UNCOMPILED: list[str] = []  # kernels with no cache file yet: their first call compiles
+_COMPILE_TOLD = [False]
+
+
+def _has_cache(f: Callable) -> bool:
+    """Whether numba's index file for ``f`` sits next to its source (the default place).
+
+    With ``NUMBA_CACHE_DIR`` set the files live elsewhere: counted as cached (no notice).
+    """
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return True
+    source = Path(f.__code__.co_filename)
+    pattern = f"{source.stem}.{f.__qualname__}-{f.__code__.co_firstlineno}.py*.nbi"
+    return any((source.parent / "__pycache__").glob(pattern))
+
+
+def tell_first_compile() -> None:
+    """Say once, on stderr, that kernels will compile at their first call, and how to do it ahead.
+
+    Called after ``import agents``: a fresh install's first fits and runs would
+    otherwise be silent for a minute or more.
+    """
+    if UNCOMPILED and not _COMPILE_TOLD[0]:
+        _COMPILE_TOLD[0] = True
+        print(
+            f"honu-gym: {len(UNCOMPILED)} numba kernels are not compiled yet; the first fits "
+            "and runs compile what they use (1-3 minutes in all, once: numba keeps them "
+            "on disk). `python -m agents.warmup` compiles them all now, with a bar.",
+            file=sys.stderr,
+            flush=True,
+        )
 _DAMAGE = (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError)
 
 
@@ -79,6 +113,8 @@ def njit(function: Callable | None = None, **options: Any) -> Any:
     """``numba.njit(cache=True, **options)``, falling back to no cache (warned once)."""
 
     def decorate(f: Callable) -> Any:
+        if not _has_cache(f):
+            UNCOMPILED.append(f"{f.__module__}.{f.__qualname__}")
         try:
             return numba.njit(cache=True, **options)(f)
         except RuntimeError as exc:  # "cannot cache function ...: no locator available"

@@ -66,3 +66,19 @@ def test_a_truncated_cache_file_is_recompiled_and_overwritten(tmp_path):
             path.write_bytes(path.read_bytes()[:20])
         assert call() == ["42.0", "1"]  # a miss, one warning
         assert call() == ["42.0", "0"]  # the file was rewritten
+
+
+def test_the_first_compile_is_announced_once(monkeypatch, capsys):
+    from agents.core import jit
+
+    monkeypatch.setattr(jit, "UNCOMPILED", ["agents.x.kernel"])
+    monkeypatch.setattr(jit, "_COMPILE_TOLD", [False])
+    jit.tell_first_compile()
+    jit.tell_first_compile()
+    err = capsys.readouterr().err
+    assert err.count("numba kernels are not compiled yet") == 1
+    assert "python -m agents.warmup" in err
+    monkeypatch.setattr(jit, "UNCOMPILED", [])
+    monkeypatch.setattr(jit, "_COMPILE_TOLD", [False])
+    jit.tell_first_compile()  # every kernel cached: silent
+    assert capsys.readouterr().err == ""
