@@ -56,6 +56,8 @@ def tell_first_compile() -> None:
             file=sys.stderr,
             flush=True,
         )
+
+
 _DAMAGE = (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError)
 
 

@@ -38,12 +38,13 @@ from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
-from agents.maths.polynomial import col, term_names
+from agents.maths.polynomial import term_names
 from agents.maths.regressors import as_recordings, is_recording_list
 from agents.models import mechanism_stream as stream
 from agents.models import mechanism_tangent as tangent
 from agents.models.mechanism_fit import inverse_dynamics_least_squares
 from agents.models.mechanism_stream import MechanismState
+from agents.models.mechanism_structure import angle_base, trig_col
 from agents.models.mechanism_weak import weak_least_squares
 from agents.models.mechanism_windows import refine_on_windows
 
@@ -232,30 +233,15 @@ class MechanismHONU:
         return [(ui, self.angles_of(yi)) for ui, yi in recs]
 
     # -- features ----------------------------------------------------------------------
-    @staticmethod
-    def angle_base(q: np.ndarray) -> np.ndarray:
-        """``[1, sin q, cos q]`` of angles (B, n): the input of every trigonometric HONU."""
-        return np.concatenate([np.ones(q.shape[:-1] + (1,)), np.sin(q), np.cos(q)], axis=-1)
-
-    @staticmethod
-    def trig_col(base: np.ndarray, degree: int) -> np.ndarray:
-        """``col^r`` of ``base = [1, ...]``; degree 0: the constant alone.
-
-        ``col^1(x) = x`` is returned as it is: no call and no copy on the hot path.
-        """
-        if degree > 1:
-            return col(base, degree)
-        return base if degree == 1 else base[..., :1]
-
     def bias_features(self, base: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The features of h: gravity, trigonometric times velocity monomials, options.
 
         The options follow: the spring ``q`` and smooth Coulomb friction
         ``tanh(q' / scale)``. The gravity terms' constant is an offset torque.
         """
-        grav = self.trig_col(base, self.gravity_degree)
-        trig = self.trig_col(base, self.velocity_trig_degree)
-        vel = self.trig_col(
+        grav = trig_col(base, self.gravity_degree)
+        trig = trig_col(base, self.velocity_trig_degree)
+        vel = trig_col(
             np.concatenate([np.ones(v.shape[:-1] + (1,)), v], axis=-1), self.velocity_degree
         )
         prod = trig[..., :, None] * vel[..., None, 1:]
@@ -401,8 +387,8 @@ class MechanismHONU:
     def sizes(self, n: int, n_in: int) -> tuple[int, int, int]:
         """Lengths of a mass entry's and of h's features, and the weights per joint."""
         zero = np.zeros((1, n))
-        l_m = self.trig_col(self.angle_base(zero), self.mass_degree).shape[1]
-        l_h = self.bias_features(self.angle_base(zero), zero, zero).shape[1]
+        l_m = trig_col(angle_base(zero), self.mass_degree).shape[1]
+        l_h = self.bias_features(angle_base(zero), zero, zero).shape[1]
         return l_m, l_h, n * l_m - 1 + l_h + n_in
 
     def design(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -413,8 +399,8 @@ class MechanismHONU:
         ``col(trig) q''_j`` (``M_ii``'s constant left out), h's features and ``-u``.
         """
         n = q.shape[1]
-        base = self.angle_base(q)
-        trig, hf = self.trig_col(base, self.mass_degree), self.bias_features(base, v, q)
+        base = angle_base(q)
+        trig, hf = trig_col(base, self.mass_degree), self.bias_features(base, v, q)
         rows = []
         for i in range(n):
             blocks = [trig[:, 1:] * a[:, [j]] if j == i else trig * a[:, [j]] for j in range(n)]
@@ -507,11 +493,11 @@ class MechanismHONU:
         if self.mass is None:
             raise RuntimeError("the unit is not fitted yet: call fit() first")
         mass, bias, gain = (self.mass, self.bias, self.gain) if weights is None else weights
-        base = self.angle_base(q)  # sin and cos once: M and both parts of h reuse them
+        base = angle_base(q)  # sin and cos once: M and both parts of h reuse them
         if self.mass_degree == 0:  # a constant mass matrix: no trigonometric factor
             m = mass[..., 0]
         else:
-            m = np.einsum("...ijt,...t->...ij", mass, self.trig_col(base, self.mass_degree))
+            m = np.einsum("...ijt,...t->...ij", mass, trig_col(base, self.mass_degree))
         rhs = np.einsum("...ik,...k->...i", gain, u)
         rhs = rhs - np.einsum("...il,...l->...i", bias, self.bias_features(base, v, q))
         if q.shape[-1] == 1:  # one joint: a division, not a batched LAPACK call

@@ -11,6 +11,23 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from agents.maths.polynomial import col
+
+
+def angle_base(q: np.ndarray) -> np.ndarray:
+    """``[1, sin q, cos q]`` of angles (B, n): the input of every trigonometric HONU."""
+    return np.concatenate([np.ones(q.shape[:-1] + (1,)), np.sin(q), np.cos(q)], axis=-1)
+
+
+def trig_col(base: np.ndarray, degree: int) -> np.ndarray:
+    """``col^r`` of ``base = [1, ...]``; degree 0: the constant alone.
+
+    ``col^1(x) = x`` is returned as it is: no call and no copy on the hot path.
+    """
+    if degree > 1:
+        return col(base, degree)
+    return base if degree == 1 else base[..., :1]
+
 
 class Mechanism(Protocol):
     """The members of a mechanism model its fitting helpers use."""
@@ -34,14 +51,6 @@ class Mechanism(Protocol):
     shoot_velocity: Any  # (q0, q1, u) -> the velocity that joins two angle samples
     angles_of: Any  # the angles of output samples
     observe: Any  # the protocol's observe
-
-    def angle_base(self, q: np.ndarray) -> np.ndarray:
-        """``[1, sin q, cos q]`` of the angles (..., 1 + 2n)."""
-        ...
-
-    def trig_col(self, base: np.ndarray, degree: int) -> np.ndarray:
-        """``col^degree`` of a trigonometric base: the mass features."""
-        ...
 
     def bias_features(self, base: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The gravity, spring and friction features of a state."""

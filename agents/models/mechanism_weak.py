@@ -25,7 +25,7 @@ import numpy as np
 
 from agents.core.results import FitResult
 from agents.models.mechanism_fit import solve_joints
-from agents.models.mechanism_structure import Mechanism
+from agents.models.mechanism_structure import Mechanism, angle_base, trig_col
 
 POWER = 4  # phi = (1 - s^2)^4: phi, phi', phi'' and phi''' vanish at the support's ends
 
@@ -71,11 +71,11 @@ def trig_rate(unit: Mechanism, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     ``[0, cos q q', -sin q q']``; a central difference in that direction is exact to
     rounding for degrees up to 2 and to ``eps^2`` above.
     """
-    base = unit.angle_base(q)
+    base = angle_base(q)
     rate = np.concatenate([np.zeros(q.shape[:-1] + (1,)), np.cos(q) * v, -np.sin(q) * v], axis=-1)
     eps = 1e-4
-    hi = unit.trig_col(base + eps * rate, unit.mass_degree)
-    lo = unit.trig_col(base - eps * rate, unit.mass_degree)
+    hi = trig_col(base + eps * rate, unit.mass_degree)
+    lo = trig_col(base - eps * rate, unit.mass_degree)
     return (hi - lo) / (2 * eps)
 
 
@@ -91,8 +91,8 @@ def weak_rows(unit: Mechanism, u: np.ndarray, q: np.ndarray, width: int):
         return integrate(kernel, f, centres - (width - 1) // 2)
 
     v = unit.smooth(q, 1)
-    base = unit.angle_base(q)
-    trig = unit.trig_col(base, unit.mass_degree)
+    base = angle_base(q)
+    trig = trig_col(base, unit.mass_degree)
     trig_dt = trig_rate(unit, q, v)
     hw = weigh(phi, unit.bias_features(base, v, q))
     _, h_names = unit.term_name_lists(n)
