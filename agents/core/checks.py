@@ -49,8 +49,23 @@ def check_positive(name: str, value: Any, upper: float | None = None) -> float:
     return float(value)
 
 
+def check_optional_positive(name: str, value: Any) -> float | None:
+    """None, or ``value`` as a positive finite float (:func:`check_positive`)."""
+    return None if value is None else check_positive(name, value)
+
+
+def check_real(name: str, value: Any) -> np.ndarray:
+    """``value`` as a float array, or a ValueError if it is not real numbers (complex, text)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "biuf":
+        raise ValueError(f"{name} must be real numbers, got {arr.dtype} values")
+    return arr.astype(float)
+
+
 def check_array(name: str, value: Any, shape: tuple, dtype: Any = float) -> np.ndarray:
     """``value`` as an array of ``shape``, or a ValueError saying which condition failed."""
+    if np.iscomplexobj(value) and not np.issubdtype(np.dtype(dtype), np.complexfloating):
+        raise ValueError(f"{name} must be real numbers, got complex values")
     arr = np.asarray(value, dtype=dtype)
     if arr.shape != tuple(shape):
         raise ValueError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")

@@ -24,7 +24,15 @@ from typing import Any
 import numpy as np
 
 from agents.core.archive import load_saved, save_archive, saved_model
-from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
+from agents.core.checks import (
+    check_array,
+    check_choice,
+    check_count,
+    check_int,
+    check_optional_positive,
+    check_positive,
+    check_real,
+)
 from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
@@ -606,8 +614,9 @@ class LagrangianHONU:
         """The unit a file's metadata and arrays describe, every array checked."""
         unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
         unit.use_terms(unit.terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
-        unit.fixed = int(meta["fixed"])
-        unit.coulomb_scale, unit.lag = meta["coulomb_scale"], meta["lag"]
+        unit.fixed = check_int("fixed", meta["fixed"], 0)
+        unit.coulomb_scale = check_optional_positive("coulomb_scale", meta["coulomb_scale"])
+        unit.lag = check_optional_positive("lag", meta["lag"])
         theta = check_array("theta", arrays["theta"], (unit.terms.n_parameters,))
         if not fitting.is_consistent(unit.terms, theta):
             raise ValueError("its inertia is not positive definite or a friction is negative")
@@ -619,7 +628,7 @@ class LagrangianHONU:
             ("angle_scale", unit.n_joints),
             ("velocity_scale", unit.n_joints),
         ):
-            a = np.asarray(arrays[name], dtype=float)
+            a = check_real(name, arrays[name])
             if a.shape != (size,) or not np.all(np.isfinite(a)) or np.any(a < 0):
                 raise ValueError(f"{name} must be ({size},) finite and >= 0, got {a.shape}")
             setattr(unit, name, a)

@@ -32,7 +32,15 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from agents.core.archive import load_saved, save_archive, saved_model
-from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
+from agents.core.checks import (
+    check_array,
+    check_choice,
+    check_count,
+    check_int,
+    check_optional_positive,
+    check_positive,
+    check_real,
+)
 from agents.core.integrators import rk4_step
 from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
@@ -211,8 +219,9 @@ class MechanismHONU:
     def from_archive(cls, meta: dict, arrays: dict) -> MechanismHONU:
         """The unit a file's metadata and arrays describe, every array checked."""
         unit = cls(**{k: meta[k] for k in cls._SETTINGS[:-2] if k in meta})
-        unit.coulomb_scale, unit.lag = meta.get("coulomb_scale"), meta.get("lag")
-        gain = np.asarray(arrays["gain"], dtype=float)
+        unit.coulomb_scale = check_optional_positive("coulomb_scale", meta.get("coulomb_scale"))
+        unit.lag = check_optional_positive("lag", meta.get("lag"))
+        gain = check_real("gain", arrays["gain"])
         if gain.ndim != 2 or not (1 <= gain.shape[0] <= 100 and 1 <= gain.shape[1] <= 1000):
             raise ValueError(f"gain must be (joints, inputs), got shape {gain.shape}")
         n, n_in = gain.shape

@@ -1,0 +1,98 @@
+"""Crafted model files of every class: load gives a sound model or the one ValueError.
+
+Hypothesis rewrites one setting of a saved file's metadata (any JSON value) or one of
+its arrays (any small shape, dtype and values, NaN and inf included) and writes a
+well-formed archive; ``load_model`` must then raise ``ValueError`` naming the path or
+return a model whose short free run raises nothing but ``ValueError``.
+"""
+
+import numpy as np
+import pytest
+
+from agents import CNU, RLS, LagrangianHONU, MechanismHONU, TankCascadeHONU
+from agents.core.archive import load_archive, save_archive
+from agents.data.saved import load_model
+from tests.agents.plants_for_tests import plant_steps, record
+
+hypothesis = pytest.importorskip("hypothesis")
+st = hypothesis.strategies
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("crafted")
+    u = plant_steps(0, 600, -2.0, 2.0)
+    y = record("honu_gym/TorsionalPendulum-v0", u)
+    models = {
+        "cnu": CNU(2, 2, normalize=True),
+        "mechanism": MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0),
+        "consistent": LagrangianHONU(0.05),
+    }
+    models["cnu"].fit(u, y, learner=RLS())
+    for key in ("mechanism", "consistent"):
+        models[key].fit(u, y)
+    tanks = TankCascadeHONU(4.0, n_tanks=2)
+    tanks.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
+    tanks.n_inputs = 1
+    models["tanks"] = tanks
+    out = {}
+    for key, model in models.items():
+        path = model.save(directory / f"{key}.honu")
+        out[key] = load_archive(path), np.abs(u[:40]) if key == "tanks" else u[:40], y[:6]
+    return directory, out
+
+
+EXAMPLES = int(__import__("os").environ.get("HONU_FUZZ_EXAMPLES", 60))
+JSON = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**12), 10**12)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=3),
+    max_leaves=4,
+)
+ARRAYS = st.tuples(
+    st.lists(st.integers(0, 4), max_size=3),
+    st.sampled_from(["float64", "int64", "complex128", "bool"]),
+    st.sampled_from([0.0, 1.0, -1.0, 1e300, np.nan, np.inf]),
+)
+
+
+def _check(directory, meta, arrays, u, y_head):
+    path = directory / "crafted.honu"
+    meta = {k: v for k, v in meta.items() if k not in ("format", "format_version")}
+    save_archive(path, meta, arrays)
+    try:
+        model = load_model(path)
+    except ValueError as exc:
+        assert str(path) in str(exc)
+        return
+    try:
+        with np.errstate(all="ignore"):
+            model.simulate(u, y_head)
+    except ValueError:
+        pass
+
+
+@pytest.mark.parametrize("kind", ["cnu", "mechanism", "consistent", "tanks"])
+def test_a_crafted_setting_or_array_never_escapes_as_another_error(saved, kind):
+    directory, files = saved
+    (meta, arrays), u, y_head = files[kind]
+    settings = sorted(k for k in meta if k not in ("class", "format", "format_version"))
+    names = sorted(arrays)
+
+    @hypothesis.settings(max_examples=EXAMPLES, deadline=None)
+    @hypothesis.given(
+        st.sampled_from(settings), JSON, st.sampled_from(names), ARRAYS, st.booleans()
+    )
+    def check(key, value, name, spec, on_meta):
+        if on_meta:
+            _check(directory, {**meta, key: value}, arrays, u, y_head)
+        else:
+            shape, dtype, fill = spec
+            with np.errstate(all="ignore"):
+                array = np.full(shape, fill).astype(dtype)
+            _check(directory, meta, {**arrays, name: array}, u, y_head)
+
+    check()
