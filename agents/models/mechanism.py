@@ -524,6 +524,10 @@ class MechanismHONU:
         """
         if weights is not None:
             return self._advance_sets(q, v, u, weights)
+        if _is_rows(q) and _is_rows(v) and _is_rows(u) and q.shape == v.shape:
+            if u.shape[0] == q.shape[0]:  # the stream's path: rows already, no copies
+                _, q_end, v_end = self._runs(q, v, u[:, None, :], np.inf)
+                return q_end, v_end
         shape = np.shape(q)
         q2 = np.array(q, dtype=float, ndmin=2)
         v2 = np.array(np.broadcast_to(np.reshape(v, q2.shape), q2.shape), dtype=float)
@@ -771,6 +775,13 @@ class MechanismHONU:
             out = stream.runs(self, ua, ya, steps_ahead)
             outs.append(out[:, 0] if one_d else out)
         return outs if many else outs[0]
+
+
+def _is_rows(a: Any) -> bool:
+    """A C-contiguous float64 array (B, k): what the compiled run takes as it is."""
+    return (
+        isinstance(a, np.ndarray) and a.ndim == 2 and a.dtype == np.float64 and a.flags.c_contiguous
+    )
 
 
 def _check_option(name: str, value: Any, words: tuple) -> Any:

@@ -70,8 +70,7 @@ def step(unit: Mechanism, state: MechanismState, u: Any) -> np.ndarray | None:
         state.provisional = False
         return None
     state.q_prev = state.q
-    with np.errstate(all="ignore"):
-        state.q, state.v = unit.advance(state.q, state.v, ua)
+    state.q, state.v = unit.advance(state.q, state.v, ua)  # compiled: no numpy warnings
     state.provisional = True
     if unit.outputs == "state":
         return np.concatenate([state.q[0], state.v[0]])

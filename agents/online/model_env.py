@@ -14,6 +14,7 @@ it), in the same action representation the agent uses.
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any, Callable
 
@@ -148,17 +149,15 @@ class ModelEnv(gym.Env):
         if raw.dtype.kind not in "biuf":  # as the plants: no parsing, no truncation
             raise ValueError(f"action must hold real numbers, got {raw.dtype.name} {action!r}")
         a = raw.astype(float).reshape(self.action_space.shape)
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a.sum()):  # one float test a step (a NaN or inf sums to one)
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, self.action_space.low, self.action_space.high)
         with np.errstate(all="ignore"):
             pred = np.asarray(self.unit.step(self._state, a), dtype=float).reshape(-1)
         obs_space = self.observation_space
-        diverged = not (
-            np.all(np.isfinite(pred))
-            and np.all(pred >= obs_space.low)
-            and np.all(pred <= obs_space.high)
-        )
+        # NaN fails both comparisons; an inf inside infinite bounds fails the float test
+        inside = bool(((pred >= obs_space.low) & (pred <= obs_space.high)).all())
+        diverged = not (inside and math.isfinite(pred.sum()))
         prev = self._obs
         next_obs = prev if diverged else pred
         if diverged:
