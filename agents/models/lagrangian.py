@@ -613,7 +613,8 @@ class LagrangianHONU:
     def from_archive(cls, meta: dict, arrays: dict) -> LagrangianHONU:
         """The unit a file's metadata and arrays describe, every array checked."""
         unit = cls(**{k: meta[k] for k in cls._SETTINGS if k in meta})
-        unit.use_terms(unit.terms_for(int(meta["n_joints"]), int(meta["n_inputs"])))
+        n_joints = check_int("n_joints", meta["n_joints"], 1, 100)
+        unit.use_terms(unit.terms_for(n_joints, check_int("n_inputs", meta["n_inputs"], 1, 1000)))
         unit.fixed = check_int("fixed", meta["fixed"], 0)
         unit.coulomb_scale = check_optional_positive("coulomb_scale", meta["coulomb_scale"])
         unit.lag = check_optional_positive("lag", meta["lag"])

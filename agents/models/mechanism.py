@@ -147,8 +147,9 @@ class MechanismHONU:
         self.dt = check_positive("dt", dt)
         self.mass_degree = check_int("mass_degree", mass_degree, 0, 6)
         self.gravity_degree = check_int("gravity_degree", gravity_degree, 0, 8)
-        self.velocity_degree = check_int("velocity_degree", velocity_degree, 1)
-        self.velocity_trig_degree = check_int("velocity_trig_degree", velocity_trig_degree, 0)
+        # bounded as mass and gravity are: a file's degree of 10**9 would take minutes
+        self.velocity_degree = check_int("velocity_degree", velocity_degree, 1, 6)
+        self.velocity_trig_degree = check_int("velocity_trig_degree", velocity_trig_degree, 0, 6)
         self.stencil = check_int("stencil", stencil, 3)
         if self.stencil % 2 == 0:
             raise ValueError(f"stencil must be odd, got {stencil}")

@@ -475,9 +475,7 @@ class TankCascadeHONU:
     def from_archive(cls, meta: dict, arrays: dict) -> TankCascadeHONU:
         """The unit a file's metadata and arrays describe, every array checked."""
         unit = cls(**{k: meta[k] for k in cls._SETTINGS}, starts=tuple(meta["starts"]))
-        unit.n_inputs = int(meta["n_inputs"])
-        if not 1 <= unit.n_inputs <= 1000:
-            raise ValueError(f"n_inputs {unit.n_inputs} is not a count of inputs")
+        unit.n_inputs = check_int("n_inputs", meta["n_inputs"], 1, 1000)
         n_w = sum(unit._sizes(unit.n_inputs))
         unit.weights = check_array("weights", arrays["weights"], (n_w,))
         unit.spill = check_array("spill", arrays["spill"], (unit.n_tanks - 1,))

@@ -6,6 +6,8 @@ well-formed archive; ``load_model`` must then raise ``ValueError`` naming the pa
 return a model whose short free run raises nothing but ``ValueError``.
 """
 
+import os
+
 import numpy as np
 import pytest
 
@@ -42,7 +44,9 @@ def saved(tmp_path_factory):
     return directory, out
 
 
-EXAMPLES = int(__import__("os").environ.get("HONU_FUZZ_EXAMPLES", 60))
+# CI runs a fixed draw (derandomized); HONU_FUZZ_RANDOM=1 and HONU_FUZZ_EXAMPLES=400 hunt
+EXAMPLES = int(os.environ.get("HONU_FUZZ_EXAMPLES", 60))
+RANDOM = bool(os.environ.get("HONU_FUZZ_RANDOM"))
 JSON = st.recursive(
     st.none()
     | st.booleans()
@@ -82,7 +86,7 @@ def test_a_crafted_setting_or_array_never_escapes_as_another_error(saved, kind):
     settings = sorted(k for k in meta if k not in ("class", "format", "format_version"))
     names = sorted(arrays)
 
-    @hypothesis.settings(max_examples=EXAMPLES, deadline=None)
+    @hypothesis.settings(max_examples=EXAMPLES, deadline=None, derandomize=not RANDOM)
     @hypothesis.given(
         st.sampled_from(settings), JSON, st.sampled_from(names), ARRAYS, st.booleans()
     )
