@@ -153,6 +153,7 @@ VERDICTS: dict[str, tuple[str, str, list[Clause]]] = {
     ),
 }
 
+
 def verdict(name: str, measured: dict[str, Any]) -> dict[str, Any]:
     """The record of one experiment: thesis reference, claim, clauses, holds or not.
 
