@@ -41,6 +41,19 @@ def _markdown_sections(app, what, name, obj, options, lines):
     lines[:] = out
 
 
+def _plain_signature(app, what, name, obj, options, signature, return_annotation):
+    """A dataclass's generated signature as a reader writes it.
+
+    Its ``__init__`` has no source, so autodoc prints ``=<factory>`` for a
+    ``default_factory`` field and ``~typing.Any`` for postponed annotations.
+    """
+    if signature:
+        signature = signature.replace("~typing.", "").replace("=<factory>", " = ...")
+        signature = signature.replace(" = <factory>", " = ...")
+    return signature, return_annotation
+
+
 def setup(app):
     """Register the markdown-section conversion before numpydoc reads the docstrings."""
     app.connect("autodoc-process-docstring", _markdown_sections, priority=400)
+    app.connect("autodoc-process-signature", _plain_signature)
