@@ -234,11 +234,6 @@ class GD(OnlineLearner):
         g = self.gain(E, norm2)
         return g[:, :, None] * cc, g * norm2, state
 
-    def _increment(self, C, e):  # noqa: N803
-        cc = _conj(C)
-        norm2 = np.einsum("ij,ij->i", C, cc).real
-        return self.gain(e, norm2)[:, None] * cc, self.state
-
     def _shared_increment(self, C, e):  # noqa: N803
         # dw = gain(1, sum_i ||c_i||^2) sum_i e_i conj(c_i)
         g = (e[:, None] * _conj(C)).sum(axis=0)
@@ -251,7 +246,7 @@ class GD(OnlineLearner):
 
         ``dw = g c`` with ``g = gain(e, ||c||^2)``, so ``dw . c = g ||c||^2``
         (:func:`agents.learners.kernels.descent_step`: the NGD update on 286 weights
-        10.7 -> about 3 us, where padasip's ``FilterNLMS`` takes 5).
+        10.3 -> 5.5 us, beside padasip's ``FilterNLMS`` at 4.7, measured side by side).
         """
         if len(e) != 1 or C.shape[0] != 1 or W.dtype.kind != "f" or C.dtype.kind != "f":
             return super().update(W, C, e)
@@ -365,6 +360,8 @@ class RLS(OnlineLearner):
     def forgetting(self, trace, n_w: int):
         """The factor R of ``n_w`` weights grows by: ``1 / lam``, cut so trace(R) <= the bound."""
         bound = n_w / self.delta if self.max_trace is None else self.max_trace
+        if isinstance(trace, float):  # one stream's update: builtins, not three ufunc calls
+            return max(min(1.0 / self.lam, bound / max(trace, 1e-300)), 1.0)
         return np.maximum(np.minimum(1.0 / self.lam, bound / np.maximum(trace, 1e-300)), 1.0)
 
     def stack_state(self, k):

@@ -41,14 +41,9 @@ class LearnerStack:
         ``P`` (m, l) is each stream's direction (one for all its outputs: a HONU's
         ``col^r(x)``), ``E`` (m, n_out) its errors; ``rows`` the streams (None: all ``k``).
         """
-        lrn = self.learner
         sel = slice(None) if rows is None else rows
         state = {key: v[sel] for key, v in self.state.items()}
-        dw, change, nxt = lrn.stack_increment(state, P[:, None, :], E)
-        size = np.max(np.abs(E), axis=1)
-        e_post = np.max(np.abs(E - change), axis=1)
-        total = W[sel].sum(axis=(1, 2)) + dw.sum(axis=(1, 2))
-        ok = accepted(size, e_post, total, self.err_scale[sel], lrn.descends, lrn.explode)
+        dw, nxt, size, ok = self._guarded(state, W[sel].sum(axis=(1, 2)), P, E, self.err_scale[sel])
         self.err_scale[sel] = tracked(self.err_scale[sel], size)
         if ok.all():  # the common step: no gathered copies
             W[sel] += dw
@@ -71,13 +66,8 @@ class LearnerStack:
         Each sample is guarded against the same weights; the error scale moves as if the
         samples came one after the other, ``s_m = 0.99^m s_0 + sum_j 0.01 0.99^(m-1-j) |e_j|``.
         """
-        lrn = self.learner
         m = P.shape[0]
-        dw, change, _ = lrn.stack_increment(self.stack_rows(m), P[:, None, :], E)
-        size = np.max(np.abs(E), axis=1)
-        e_post = np.max(np.abs(E - change), axis=1)
-        total = W.sum() + dw.sum(axis=(1, 2))
-        ok = accepted(size, e_post, total, self.err_scale[0], lrn.descends, lrn.explode)
+        dw, _, size, ok = self._guarded(self.stack_rows(m), W.sum(), P, E, self.err_scale[0])
         sizes = size[size == size]
         decay = 0.99 ** np.arange(sizes.size - 1, -1, -1)
         self.err_scale[0] = 0.99**sizes.size * self.err_scale[0] + 0.01 * decay @ sizes
@@ -87,6 +77,19 @@ class LearnerStack:
         if n_ok:
             W = W + (dw if n_ok == m else dw[ok]).mean(axis=0)  # noqa: N806
         return W, ok
+
+    def _guarded(self, state, weight_sums, P, E, err_scale):  # noqa: N803
+        """The rule's increments on ``m`` samples and the guard's verdict on each.
+
+        ``(dW, next_state, |e|, accepted)``; ``weight_sums`` the sums of the weights each
+        increment is added to (the guard's finiteness test).
+        """
+        lrn = self.learner
+        dw, change, nxt = lrn.stack_increment(state, P[:, None, :], E)
+        size = np.max(np.abs(E), axis=1)
+        e_post = np.max(np.abs(E - change), axis=1)
+        total = weight_sums + dw.sum(axis=(1, 2))
+        return dw, nxt, size, accepted(size, e_post, total, err_scale, lrn.descends, lrn.explode)
 
     def stack_rows(self, m: int) -> dict[str, np.ndarray]:
         """The shared row's state seen by ``m`` samples at once (stateless learners only)."""
