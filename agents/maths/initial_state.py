@@ -26,22 +26,16 @@ def fit_starts(
 ) -> tuple[np.ndarray, np.ndarray, Any]:
     """The starts ``theta`` (B, p) whose runs best fit the heads ``y`` (B, h, n_out).
 
-    ``run`` maps starts (K, p) to trajectories (K, h, n_out) for any K (the heads'
-    rows repeated: row ``k`` of a call belongs to head ``k // (K // B)``), or to
-    ``(trajectories, extra)`` with ``extra`` (K, ...) anything else the run gives (the
-    end state). Returns the best starts, their trajectories and extras (None without);
-    a run that diverges is never better (NaN cost).
+    ``run`` maps starts (K, p) to ``(trajectories (K, h, n_out), extra)`` for any K (the
+    heads' rows repeated: row ``k`` of a call belongs to head ``k // (K // B)``);
+    ``extra`` (K, ...) is anything else the run gives (the end state), or None. Returns
+    the best starts, their trajectories and extras; a run that diverges is never better
+    (NaN cost).
     """
-
-    def call(th: np.ndarray):
-        out = run(th)
-        return out if isinstance(out, tuple) else (out, None)
-
     n_b, p = theta.shape
     best = theta.copy()
-    traj, best_extra = call(best)
-    cost = np.sum((traj - y) ** 2, axis=(1, 2))
-    best_traj = traj
+    best_traj, best_extra = run(best)
+    cost = np.sum((best_traj - y) ** 2, axis=(1, 2))
     active = np.isfinite(cost)
     eye = np.eye(p)
     for _ in range(iterations):
@@ -49,7 +43,7 @@ def fit_starts(
             break
         step = rel_step * np.maximum(1.0, np.abs(best))  # (B, p)
         nudged = (best[:, None, :] + step[:, :, None] * eye).reshape(n_b * p, p)
-        moved = call(nudged)[0].reshape(n_b, p, -1)
+        moved = run(nudged)[0].reshape(n_b, p, -1)
         jac = (moved - best_traj.reshape(n_b, 1, -1)) / step[:, :, None]  # (B, p, h n)
         r = (best_traj - y).reshape(n_b, -1)
         ok = active & np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(r), axis=1)
@@ -58,7 +52,7 @@ def fit_starts(
         jt = np.where(ok[:, None, None], jac, 0.0).transpose(0, 2, 1)  # (B, h n, p)
         delta = np.einsum("bph,bh->bp", np.linalg.pinv(jt), np.where(ok[:, None], r, 0.0))
         trial = best - delta
-        trial_traj, trial_extra = call(trial)
+        trial_traj, trial_extra = run(trial)
         new = np.sum((trial_traj - y) ** 2, axis=(1, 2))
         better = ok & (new < cost)  # NaN (a divergence) is never better
         best = np.where(better[:, None], trial, best)

@@ -246,10 +246,10 @@ def fit_initial(
         return best
     uh = u[None, :h]
 
-    def runs(starts: np.ndarray) -> np.ndarray:  # (K, m n_out) -> (K, h, n_out)
+    def runs(starts: np.ndarray):  # (K, m n_out) -> (K, h, n_out), no extra
         k = starts.shape[0]
         out = free_run_batch(basis, P, lags, np.repeat(uh, k, axis=0), starts.reshape(k, m, n_out))
-        return out.y
+        return out.y, None
 
     with np.errstate(all="ignore"):  # a diverging unit's head cost is inf: nothing fitted
         theta = fit_starts(runs, best.reshape(1, -1), y_head[None], iterations)[0]

@@ -525,10 +525,10 @@ class MechanismHONU:
         """
         if weights is not None:
             return self._advance_sets(q, v, u, weights)
-        if _is_rows(q) and _is_rows(v) and _is_rows(u) and q.shape == v.shape:
-            if u.shape[0] == q.shape[0]:  # the stream's path: rows already, no copies
-                _, q_end, v_end = self._runs(q, v, u[:, None, :], np.inf)
-                return q_end, v_end
+        rows = _is_rows(q) and _is_rows(v) and _is_rows(u)
+        if rows and q.shape == v.shape and u.shape[0] == q.shape[0]:
+            _, q_end, v_end = self._runs(q, v, u[:, None, :], np.inf)  # the stream's path
+            return q_end, v_end
         shape = np.shape(q)
         q2 = np.array(q, dtype=float, ndmin=2)
         v2 = np.array(np.broadcast_to(np.reshape(v, q2.shape), q2.shape), dtype=float)

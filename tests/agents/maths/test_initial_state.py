@@ -12,10 +12,10 @@ def test_every_head_recovers_its_start_of_a_nonlinear_run():
         for k in range(30):
             out[:, k, 0] = x + theta[:, 1] * k / 30
             x = 0.9 * x + 0.2 * np.sin(x)
-        return out
+        return out, None
 
     truth = np.array([[1.5, -0.3], [-0.7, 0.8], [0.2, 0.0]])
-    y = run(truth)
+    y = run(truth)[0]
     start = truth + np.array([[0.3, 0.2], [-0.2, 0.1], [0.1, -0.3]])
     best, traj, extra = fit_starts(run, start, y, iterations=10)
     assert extra is None
@@ -26,10 +26,10 @@ def test_every_head_recovers_its_start_of_a_nonlinear_run():
 def test_a_diverging_head_keeps_its_start_and_the_others_still_fit():
     def run(theta):
         k = np.arange(5)[None, :, None]
-        return theta[:, None, :1] * np.exp(theta[:, None, 1:] * k)
+        return theta[:, None, :1] * np.exp(theta[:, None, 1:] * k), None
 
     truth = np.array([[1.0, 0.1], [2.0, -0.2]])
-    y = run(truth)
+    y = run(truth)[0]
     y[1] = np.nan  # a head the fit cannot score: nothing is better than its start
     start = truth + 0.05
     best, _, _ = fit_starts(run, start, y)
