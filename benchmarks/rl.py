@@ -21,23 +21,34 @@ import honu_gym
 from agents import MechanismHONU, SinusoidalHONU
 
 PLANT = "honu_gym/TorsionalPendulum-v0"
-PLANT_KWARGS = {"observe": "state", "normalize_actions": True}
+# random starts, angle and velocity uniform in +-pi: training and evaluation from
+# anywhere, not one episode repeated
+START_SPREAD = float(np.pi)
+PLANT_KWARGS = {"observe": "state", "normalize_actions": True, "initial_spread": START_SPREAD}
+TEST_SEED = 100  # the plant evaluation's start states: the same for every agent
+MODEL_SCORE_SEED = 1000  # the model's own scoring: other start states than the test's
 
 
-def evaluate(policy, n_episodes: int = 5, seed: int = 100, env: Any = None) -> float:
-    """Mean return of a deterministic ``policy`` on the real plant (or on ``env``)."""
+def evaluate(policy, n_episodes: int = 10, seed: int = TEST_SEED, env: Any = None) -> dict:
+    """A deterministic ``policy``'s returns on the real plant (or on ``env``).
+
+    Episode ``i`` starts from the reset of seed ``seed + i``: every policy evaluated
+    with the same ``seed`` meets the same start states. Returns ``return`` (the mean),
+    ``returns`` and ``starts`` (the reset observations).
+    """
     env = gymnasium.make(PLANT, **PLANT_KWARGS) if env is None else env
-    returns = []
+    returns, starts = [], []
     for ep in range(n_episodes):
         obs, _ = env.reset(seed=seed + ep)
+        starts.append(np.asarray(obs, dtype=float).tolist())
         total, done = 0.0, False
         while not done:
             action, _ = policy.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, _ = env.step(action)
             total += reward
             done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
+        returns.append(float(total))
+    return {"return": float(np.mean(returns)), "returns": returns, "starts": starts}
 
 
 # the models the suite can learn, each with the random-step holds of its excitation (samples)
@@ -64,7 +75,7 @@ def identify(real_steps: int, seed: int, model: str = "MECH") -> tuple[Any, floa
     if model not in MODELS:
         raise ValueError(f"model must be one of {sorted(MODELS)}, got {model!r}")
     make, hold = MODELS[model]
-    env = gymnasium.make(PLANT, max_episode_steps=None, initial_spread=np.pi, **PLANT_KWARGS)
+    env = gymnasium.make(PLANT, max_episode_steps=None, **PLANT_KWARGS)
     a = honu_gym.random_steps(np.random.default_rng(seed), real_steps, -1.0, 1.0, *hold)
     obs, _ = env.reset(seed=seed)
     xs = [obs]
@@ -77,7 +88,7 @@ def identify(real_steps: int, seed: int, model: str = "MECH") -> tuple[Any, floa
 
 
 def model_vs_plant(
-    real_steps: int = 2000,
+    real_steps: int = 1000,
     agent_steps: int = 15000,
     checkpoints: int = 5,
     seed: int = 0,
@@ -85,17 +96,24 @@ def model_vs_plant(
     model: str = "MECH",
     model_steps: int | None = None,
     model_checkpoints: int = 1,
+    candidates: int = 1,
+    n_episodes: int = 10,
 ) -> dict[str, Any]:
     """Real-plant return of an agent trained on the model vs one trained on the plant.
 
     The plant-trained agent takes ``agent_steps`` real steps (evaluated after each of
-    ``checkpoints`` chunks); the model-trained one ``model_steps`` steps of the model
-    (default ``agent_steps``: model steps cost no real step) after ``real_steps`` real
-    steps identified it. Both agents have the same hyperparameters and seed. With
-    ``model_checkpoints`` > 1 the model-trained agent is scored on the model after each
-    chunk (10 episodes of other seeds than the real test's: no real step) and the best
-    checkpoint is the one tested on the plant. ``model``: a key of :data:`MODELS`
-    (default the mechanism unit, its state observed).
+    ``checkpoints`` chunks). The model-trained one: the plant identified from
+    ``real_steps`` real steps, then ``candidates`` agents (seeds ``seed + 1000 j``)
+    trained ``model_steps`` model steps each (default ``agent_steps``: model steps cost
+    no real step), each scored on the model after each of ``model_checkpoints`` chunks
+    (``n_episodes`` random starts of other seeds than the test's); the best of those
+    on the model is the one tested on the plant (:func:`choose_on_model`). Every agent is
+    tested from the same ``n_episodes`` random starts. ``model``: a key of
+    :data:`MODELS` (default the mechanism unit, its state observed).
+
+    Returns the plant agent's curve, the model agent's return, ``gap`` (the model
+    agent's shortfall as a fraction of the plant agent's final return, > 0: worse) and,
+    as diagnostics the choice never sees, every model candidate's plant return.
     """
     import stable_baselines3 as sb3
     import torch
@@ -105,29 +123,56 @@ def model_vs_plant(
     # two shared cores), and runs on both cores then do not fight over them
     torch.set_num_threads(1)
     agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
-    on_model = train_on_model(agent_cls, real_steps, model_steps, model_checkpoints, seed, model)
+    on_model = train_on_model(
+        agent_cls, real_steps, model_steps, model_checkpoints, seed, model, candidates, n_episodes
+    )
     on_plant = agent_cls("MlpPolicy", gymnasium.make(PLANT, **PLANT_KWARGS), seed=seed, verbose=0)
     curve = []
     chunk = agent_steps // checkpoints
     start = time.perf_counter()
     for i in range(checkpoints):
         on_plant.learn(total_timesteps=chunk, reset_num_timesteps=False)
-        curve.append({"real_steps": (i + 1) * chunk, "return": evaluate(on_plant)})
+        test = evaluate(on_plant, n_episodes)
+        curve.append({"real_steps": (i + 1) * chunk, "return": test["return"]})
     plant_train_seconds = time.perf_counter() - start
+    final = curve[-1]["return"]
     return {
         "algo": algo,
         "model": model,
         "seed": seed,
         "on_model": on_model,
-        "on_plant": {"curve": curve, "train_seconds": plant_train_seconds},
-        "random_policy_return": evaluate(_RandomPolicy(seed)),
+        "on_plant": {
+            "curve": curve,
+            "returns": test["returns"],
+            "starts": test["starts"],
+            "train_seconds": plant_train_seconds,
+        },
+        "gap": (final - on_model["return"]) / abs(final),
+        "random_policy_return": evaluate(_RandomPolicy(seed), n_episodes)["return"],
     }
 
 
+def choose_on_model(policies: list[Any], model_env: Any, n_episodes: int = 10) -> dict:
+    """The policy that scores best on the model: ``n_episodes`` starts of seed 1000 on.
+
+    Uses no real step (the model environment only resets its plant for the starts).
+    Returns ``index`` and ``scores`` (each policy's mean return on the model).
+    """
+    scores = [evaluate(p, n_episodes, MODEL_SCORE_SEED, model_env)["return"] for p in policies]
+    return {"index": int(np.argmax(scores)), "scores": scores}
+
+
 def train_on_model(
-    agent_cls: Any, real_steps: int, model_steps: int, model_checkpoints: int, seed: int, model: str
+    agent_cls: Any,
+    real_steps: int,
+    model_steps: int,
+    model_checkpoints: int,
+    seed: int,
+    model: str,
+    candidates: int = 1,
+    n_episodes: int = 10,
 ) -> dict[str, Any]:
-    """Identify the plant, train an agent on the model, test it on the plant."""
+    """Identify the plant, train agents on the model, test the model's choice on the plant."""
     unit, fit_seconds = identify(real_steps, seed, model)
     with tempfile.TemporaryDirectory() as tmp:
         path = unit.save(Path(tmp) / "pendulum.honu")
@@ -135,23 +180,30 @@ def train_on_model(
             "agents/HonuModel-v0", unit=str(path), plant=PLANT, plant_kwargs=PLANT_KWARGS
         )
         start = time.perf_counter()
-        agent = agent_cls("MlpPolicy", model_env, seed=seed, verbose=0)
-        chunk, scores, best = model_steps // model_checkpoints, [], None
-        for _ in range(model_checkpoints):
-            agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
-            if model_checkpoints > 1:  # scored on the model: seeds apart from the test's
-                scores.append(evaluate(agent, n_episodes=10, seed=1000, env=model_env))
-                if scores[-1] == max(scores):
-                    best = copy.deepcopy(agent.policy.state_dict())
-        if best is not None:
-            agent.policy.load_state_dict(best)
+        chunk = model_steps // model_checkpoints
+        policies, labels = [], []
+        for j in range(candidates):
+            agent = agent_cls("MlpPolicy", model_env, seed=seed + 1000 * j, verbose=0)
+            for c in range(model_checkpoints):
+                agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
+                policies.append(copy.deepcopy(agent.policy))  # this checkpoint, frozen
+                labels.append({"candidate": j, "model_steps": chunk * (c + 1)})
+        choice = choose_on_model(policies, model_env, n_episodes)
         train_seconds = time.perf_counter() - start
+        # every checkpoint on the plant: for the note, never for the choice
+        diagnostics = [evaluate(p, n_episodes)["return"] for p in policies]
+        test = evaluate(policies[choice["index"]], n_episodes)
     return {
         "real_steps": real_steps,
-        "return": evaluate(agent),
+        "return": test["return"],
+        "returns": test["returns"],
+        "starts": test["starts"],
         "agent_steps": model_steps,
-        "checkpoint_returns_on_model": scores,
-        "chosen_checkpoint_steps": chunk * (1 + int(np.argmax(scores))) if scores else model_steps,
+        "candidates": candidates,
+        "checkpoints": labels,
+        "checkpoint_returns_on_model": choice["scores"],
+        "checkpoint_returns_on_plant": diagnostics,
+        "chosen": labels[choice["index"]],
         "identify_seconds": fit_seconds,
         "train_seconds": train_seconds,
     }

@@ -352,13 +352,15 @@ def data(size: str = "full", figures: str | None = None) -> list[Task]:
 
 def rl(size: str = "full") -> list[Task]:
     """SB3 on the learned model against SB3 on the plant (needs the ``rl`` extra)."""
-    kwargs = {"real_steps": 2000, "agent_steps": 15000, "checkpoints": 5}
-    # model steps cost no real step: twice the plant agent's, the best of 6 checkpoints
-    # on the model (scored there, on other episodes than the real test's)
-    kwargs.update(model_steps=30000, model_checkpoints=6)
+    # identified from 1,000 real steps; model steps cost no real step: 3 agents of
+    # other seeds, each scored on the model after 5,000 and 10,000 steps (other start
+    # states than the test's), the best of the 6 tested on the plant
+    kwargs = {"real_steps": 1000, "agent_steps": 15000, "checkpoints": 5}
+    kwargs.update(model_steps=10000, model_checkpoints=2, candidates=3)
     if size != "full":
         kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
-    seeds = (0, 1, 2) if size == "full" else (0,)
+        kwargs.update(candidates=2, n_episodes=2)
+    seeds = (0, 1, 2, 3, 4) if size == "full" else (0,)
     return [
         Task(
             "rl",
