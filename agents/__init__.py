@@ -42,7 +42,11 @@ from agents.units.sinusoidal import SinusoidalHONU
 _tell_first_compile()  # a fresh install: say that the first calls compile, once
 
 if "agents/HonuModel-v0" not in _gymnasium.registry:
-    _gymnasium.register(id="agents/HonuModel-v0", entry_point="agents.online.model_env:ModelEnv")
+    _gymnasium.register(
+        id="agents/HonuModel-v0",
+        entry_point="agents.online.model_env:ModelEnv",
+        vector_entry_point="agents.online.model_vector_env:ModelVectorEnv",
+    )
 
 __all__ = [
     "CNU",

@@ -370,15 +370,28 @@ class PlantEnv(gym.Env):
         """
         u = self._stepper.physical_action(action, batch=None)
         obs = np.asarray(obs, dtype=np.float64).reshape(1, -1)
+        return float(self._observed_reward()(obs, u, task[None, :])[0])
+
+    def rewards_from_observations(
+        self, obs: np.ndarray, actions: Any, tasks: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`reward_from_observation` of a batch: ``obs`` (B, n_obs), ``actions`` (B, ...),
+        ``tasks`` (B, n_task); one vectorized call (a batched model environment's)."""
+        obs = np.asarray(obs, dtype=np.float64)
+        u = self._stepper.physical_action(actions, batch=obs.shape[0])
+        return np.asarray(self._observed_reward()(obs, u, np.asarray(tasks)), dtype=np.float64)
+
+    def _observed_reward(self) -> Callable[..., np.ndarray]:
+        """The plant's reward as a function of what this environment observes."""
         if self._stepper.observe == "state":
-            return float(self.plant.reward(obs, u, task[None, :])[0])
+            return self.plant.reward
         output_reward = getattr(self.plant, "output_reward", None)
         if output_reward is None:
             raise ValueError(
                 f"{type(self.plant).__name__}'s reward needs its full state: make the plant "
                 "with observe='state', or pass a reward function"
             )
-        return float(output_reward(obs, u, task[None, :])[0])
+        return output_reward
 
     def render(self) -> np.ndarray | None:
         """Return an RGB frame (``"rgb_array"``) or show it in a window (``"human"``)."""

@@ -124,6 +124,29 @@ class LinearInParameters(Model, Protocol):
         ...
 
 
+class RowStepping(Model, Protocol):
+    """A model that steps a stack of free runs in one call (the batched model environment).
+
+    ``state_row(state)`` is a :meth:`Model.start` state as one flat row; ``step_rows(rows,
+    u)`` advances a stack of rows (B, d) under inputs (B, n_in) and returns the next rows
+    and the outputs (B, n_out), row for row what :meth:`Model.step` gives.
+    """
+
+    def state_row(self, state: Any) -> np.ndarray:
+        """The state as one row."""
+        ...
+
+    def step_rows(self, rows: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The next rows and outputs of a stack of states."""
+        ...
+
+
+def steps_rows(model: Any) -> bool:
+    """Whether ``model`` steps a stack of states in one call (:class:`RowStepping`)."""
+    cls = type(model)
+    return callable(getattr(cls, "state_row", None)) and callable(getattr(cls, "step_rows", None))
+
+
 MEMBERS = (
     "max_lag",
     "n_parameters",

@@ -729,6 +729,14 @@ class MechanismHONU:
         """Advance angle and (hidden) velocity one sample under torque ``u`` (held)."""
         return stream.step(self, state, u)
 
+    def state_row(self, state: MechanismState) -> np.ndarray:
+        """The state as one row ``[q, v]``: a stack of them is what :meth:`step_rows` takes."""
+        return stream.state_row(self, state)
+
+    def step_rows(self, rows: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` of a stack of states ``rows`` (B, 2n) under ``u`` (B, m): one call."""
+        return stream.step_rows(self, rows, u)
+
     def observe(self, state: MechanismState, y: Any) -> None:
         """The measured angles replace the prediction; the velocity is shot anew to reach them."""
         stream.observe(self, state, y)

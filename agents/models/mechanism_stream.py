@@ -77,6 +77,30 @@ def step(unit: Mechanism, state: MechanismState, u: Any) -> np.ndarray | None:
     return state.q[0].copy()
 
 
+def state_row(unit: Mechanism, state: MechanismState) -> np.ndarray:
+    """The free run's state as one row ``[q, v]`` (2n,): what :func:`step_rows` advances."""
+    if state.v is None:
+        raise ValueError("the state has no velocity yet: start it from two samples")
+    return np.concatenate([state.q[0], state.v[0]])
+
+
+def step_rows(unit: Mechanism, rows: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`step` of B free runs at once: ``rows`` (B, 2n) ``[q, v]``, ``u`` (B, m) held.
+
+    One compiled call over the stack (``unit.advance``), row for row what :func:`step`
+    gives. Returns the next rows and the outputs (B, n_out): the rows themselves with
+    ``outputs="state"``, the angles otherwise.
+    """
+    n = rows.shape[1] // 2
+    q, v = unit.advance(
+        np.ascontiguousarray(rows[:, :n]),
+        np.ascontiguousarray(rows[:, n:]),
+        np.ascontiguousarray(u, dtype=float),
+    )
+    nxt = np.concatenate([q, v], axis=1)
+    return nxt, (nxt if unit.outputs == "state" else q)
+
+
 def observe(unit: Mechanism, state: MechanismState, y: Any) -> None:
     """The measured angles replace the prediction; the velocity is shot anew to reach them.
 

@@ -24,6 +24,8 @@ is the tests' reference.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from agents.core.jit import njit
@@ -79,6 +81,16 @@ def col_terms(z, dz, rows, out, dout):
             m = rows[p, t]
             for k in range(n_var):
                 dout[t, k] += other * dz[m, k]
+
+
+@njit
+def col_values(z, rows, out):
+    """``col`` terms of ``z`` into ``out``: :func:`col_terms` without the derivatives."""
+    for t in range(rows.shape[1]):
+        prod = 1.0
+        for p in range(rows.shape[0]):
+            prod *= z[rows[p, t]]
+        out[t] = prod
 
 
 @njit
@@ -150,50 +162,63 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
         r,
         dr,
     ) = buf
+    # without ``jac`` (a free run, the model environment's step) no derivative is formed:
+    # a third of the stage's cost
     base[0] = 1.0
-    dbase[:, :] = 0.0
     for k in range(n):
         base[1 + k] = np.sin(q[k])
         base[1 + n + k] = np.cos(q[k])
-        dbase[1 + k, k] = np.cos(q[k])
-        dbase[1 + n + k, k] = -np.sin(q[k])
     vz[0] = 1.0
-    dvz[:, :] = 0.0
     for k in range(n):
         vz[1 + k] = v[k]
-        dvz[1 + k, k] = 1.0
-    col_terms(base, dbase, mass_rows, mv, dmv)
-    col_terms(base, dbase, grav_rows, grav, dgrav)
-    col_terms(base, dbase, trig_rows, trig, dtrig)
-    col_terms(vz, dvz, vel_rows, vel, dvel)
-    n_h = 0  # h's features and their derivatives in q and q'
+    if jac:
+        dbase[:, :] = 0.0
+        dvz[:, :] = 0.0
+        for k in range(n):
+            dbase[1 + k, k] = base[1 + n + k]
+            dbase[1 + n + k, k] = -base[1 + k]
+            dvz[1 + k, k] = 1.0
+        col_terms(base, dbase, mass_rows, mv, dmv)
+        col_terms(base, dbase, grav_rows, grav, dgrav)
+        col_terms(base, dbase, trig_rows, trig, dtrig)
+        col_terms(vz, dvz, vel_rows, vel, dvel)
+    else:
+        col_values(base, mass_rows, mv)
+        col_values(base, grav_rows, grav)
+        col_values(base, trig_rows, trig)
+        col_values(vz, vel_rows, vel)
+    n_h = 0  # h's features and (jac) their derivatives in q and q'
     for t in range(grav_rows.shape[1]):
         hf[n_h] = grav[t]
-        for k in range(n):
-            dhf_q[n_h, k] = dgrav[t, k]
-            dhf_v[n_h, k] = 0.0
+        if jac:
+            for k in range(n):
+                dhf_q[n_h, k] = dgrav[t, k]
+                dhf_v[n_h, k] = 0.0
         n_h += 1
     for t in range(trig_rows.shape[1]):
         for j in range(1, vel_rows.shape[1]):
             hf[n_h] = trig[t] * vel[j]
-            for k in range(n):
-                dhf_q[n_h, k] = dtrig[t, k] * vel[j]
-                dhf_v[n_h, k] = trig[t] * dvel[j, k]
+            if jac:
+                for k in range(n):
+                    dhf_q[n_h, k] = dtrig[t, k] * vel[j]
+                    dhf_v[n_h, k] = trig[t] * dvel[j, k]
             n_h += 1
     if spring:
         for i in range(n):
             hf[n_h] = q[i]
-            for k in range(n):
-                dhf_q[n_h, k] = 1.0 if k == i else 0.0
-                dhf_v[n_h, k] = 0.0
+            if jac:
+                for k in range(n):
+                    dhf_q[n_h, k] = 1.0 if k == i else 0.0
+                    dhf_v[n_h, k] = 0.0
             n_h += 1
     if scale > 0.0:
         for i in range(n):
             th = np.tanh(v[i] / scale)
             hf[n_h] = th
-            for k in range(n):
-                dhf_q[n_h, k] = 0.0
-                dhf_v[n_h, k] = (1.0 - th * th) / scale if k == i else 0.0
+            if jac:
+                for k in range(n):
+                    dhf_q[n_h, k] = 0.0
+                    dhf_v[n_h, k] = (1.0 - th * th) / scale if k == i else 0.0
             n_h += 1
     for i in range(n):
         acc = 0.0
@@ -269,6 +294,126 @@ def _rates(q, v, u, model, S, a, dk):  # noqa: N803
 
 
 @njit
+def forward(
+    q0, v0, inputs, mass, bias, gain, tables, options, h, substeps, limit, trajectory, q_end,
+    v_end,
+):  # fmt: skip
+    """:func:`run` without the sensitivity: the free runs' angles and last states only.
+
+    The accelerations are :func:`_stage`'s values, written out in this one function on
+    rows of ``work`` (0 the trigonometric base, 1 ``[1, q']``, 2-5 the mass, gravity,
+    trigonometric and velocity terms, 6 h's features then the right-hand side): a call
+    a stage with its arrays costs their reference counts, 30x the arithmetic on one
+    joint (measured 9.4 -> 0.3 us a sample).
+    """
+    n_win, n = q0.shape
+    spring, scale = options
+    mass_rows, grav_rows, trig_rows, vel_rows = tables
+    width = max(1 + 2 * n, mass_rows.shape[1], grav_rows.shape[1], trig_rows.shape[1])
+    width = max(width, vel_rows.shape[1], bias.shape[1] + n)
+    work = np.zeros((7, width))
+    m, minv, mwork = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    qs, vs, acc = np.empty((4, n)), np.empty((4, n)), np.empty((4, n))
+    for w in range(n_win):
+        for i in range(n):
+            qs[0, i], vs[0, i] = q0[w, i], v0[w, i]
+        alive = True
+        for k in range(inputs.shape[1]):
+            if alive:
+                for _ in range(substeps):
+                    ok = True
+                    for st in range(4):
+                        if st:
+                            cst = 1.0 if st == 3 else 0.5  # stage i starts at s + c_i h k_(i-1)
+                            for i in range(n):
+                                qs[st, i] = qs[0, i] + cst * h * vs[st - 1, i]
+                                vs[st, i] = vs[0, i] + cst * h * acc[st - 1, i]
+                        work[0, 0] = 1.0
+                        work[1, 0] = 1.0
+                        for j in range(n):
+                            work[0, 1 + j] = math.sin(qs[st, j])
+                            work[0, 1 + n + j] = math.cos(qs[st, j])
+                            work[1, 1 + j] = vs[st, j]
+                        # the col terms (col_values), each table written out: numba
+                        # iterates no tuple of arrays of several layouts
+                        for t in range(mass_rows.shape[1]):
+                            prod = 1.0
+                            for p in range(mass_rows.shape[0]):
+                                prod *= work[0, mass_rows[p, t]]
+                            work[2, t] = prod
+                        for t in range(grav_rows.shape[1]):
+                            prod = 1.0
+                            for p in range(grav_rows.shape[0]):
+                                prod *= work[0, grav_rows[p, t]]
+                            work[3, t] = prod
+                        for t in range(trig_rows.shape[1]):
+                            prod = 1.0
+                            for p in range(trig_rows.shape[0]):
+                                prod *= work[0, trig_rows[p, t]]
+                            work[4, t] = prod
+                        for t in range(vel_rows.shape[1]):
+                            prod = 1.0
+                            for p in range(vel_rows.shape[0]):
+                                prod *= work[1, vel_rows[p, t]]
+                            work[5, t] = prod
+                        n_h = 0
+                        for t in range(grav_rows.shape[1]):
+                            work[6, n_h] = work[3, t]
+                            n_h += 1
+                        for t in range(trig_rows.shape[1]):
+                            for j in range(1, vel_rows.shape[1]):
+                                work[6, n_h] = work[4, t] * work[5, j]
+                                n_h += 1
+                        if spring:
+                            for i in range(n):
+                                work[6, n_h] = qs[st, i]
+                                n_h += 1
+                        if scale > 0.0:
+                            for i in range(n):
+                                work[6, n_h] = math.tanh(vs[st, i] / scale)
+                                n_h += 1
+                        for i in range(n):
+                            s = 0.0
+                            for j in range(gain.shape[1]):
+                                s += gain[i, j] * inputs[w, k, j]
+                            for j in range(n_h):
+                                s -= bias[i, j] * work[6, j]
+                            work[6, n_h + i] = s
+                            for j in range(n):
+                                s = 0.0
+                                for t in range(mass_rows.shape[1]):
+                                    s += mass[i, j, t] * work[2, t]
+                                m[i, j] = s
+                        if n == 1:  # one joint: a division
+                            ok &= m[0, 0] != 0.0
+                            acc[st, 0] = work[6, n_h] / m[0, 0] if ok else np.nan
+                        elif _inverse(m, minv, mwork):
+                            for i in range(n):
+                                s = 0.0
+                                for j in range(n):
+                                    s += minv[i, j] * work[6, n_h + j]
+                                acc[st, i] = s
+                        else:
+                            ok = False
+                            acc[st, :] = np.nan
+                    for i in range(n):
+                        dq = vs[0, i] + 2.0 * vs[1, i] + 2.0 * vs[2, i] + vs[3, i]
+                        dv = acc[0, i] + 2.0 * acc[1, i] + 2.0 * acc[2, i] + acc[3, i]
+                        qs[0, i] = qs[0, i] + h / 6 * dq
+                        vs[0, i] = vs[0, i] + h / 6 * dv
+                    if not ok:
+                        alive = False
+                for i in range(n):
+                    if not abs(qs[0, i]) < limit:
+                        alive = False
+            for i in range(n):
+                trajectory[w, k, i] = qs[0, i] if alive else np.nan
+        for i in range(n):
+            q_end[w, i] = qs[0, i] if alive else np.nan
+            v_end[w, i] = vs[0, i] if alive else np.nan
+
+
+@njit
 def run(
     q0,
     v0,
@@ -295,9 +440,27 @@ def run(
     ``[q0, v0]``. A window that leaves ``limit`` (or meets a singular mass matrix) is NaN
     from there on.
     """
+    jac = sensitivity.shape[0] > 0
+    if not jac:
+        forward(
+            q0,
+            v0,
+            inputs,
+            mass,
+            bias,
+            gain,
+            tables,
+            options,
+            h,
+            substeps,
+            limit,
+            trajectory,
+            q_end,
+            v_end,
+        )
+        return
     n_win, n = q0.shape
     n_steps = inputs.shape[1]
-    jac = sensitivity.shape[0] > 0
     n_w = cols.shape[1]
     n_par = n_w + 2 * n
     mass_rows, grav_rows, trig_rows, vel_rows = tables

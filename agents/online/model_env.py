@@ -52,7 +52,12 @@ class ModelEnv(gym.Env):
     space ends the episode: ``truncated=True``, ``info["model_diverged"] = True`` (the
     observation returned is the last one inside the space), counted in
     :attr:`n_diverged`, with one warning per environment. ``info["model"]`` is True;
-    ``info["task"]`` is the plant's task.
+    ``info["task"]`` is the plant's task. :attr:`state` is the model's state of the
+    running episode (None before the first reset).
+
+    ``gymnasium.make_vec("agents/HonuModel-v0", num_envs=N, vectorization_mode=
+    "vector_entry_point", ...)`` steps N copies in one call
+    (:class:`agents.online.model_vector_env.ModelVectorEnv`).
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
@@ -87,7 +92,7 @@ class ModelEnv(gym.Env):
         self.reward_fn = reward_fn
         spec = self.plant_env.spec
         self.max_episode_steps = max_episode_steps or (spec.max_episode_steps if spec else None)
-        self._state: Any = None
+        self.state: Any = None  # the model's, of the running episode
         self._obs: np.ndarray | None = None
         self._task = np.zeros(0)
         self._steps = 0
@@ -135,7 +140,7 @@ class ModelEnv(gym.Env):
         obs, info = self.plant_env.reset(seed=seed, options=options)
         m = self.unit.max_lag
         head = np.repeat(np.asarray(obs, dtype=float)[None], m, axis=0)
-        self._state = self.unit.start(head, np.zeros((m - 1, self.action_space.shape[0])))
+        self.state = self.unit.start(head, np.zeros((m - 1, self.action_space.shape[0])))
         self._obs = np.asarray(obs, dtype=float)
         self._task = np.asarray(getattr(self.plant_env.unwrapped, "task", np.zeros(0)))
         self._steps = 0
@@ -143,7 +148,7 @@ class ModelEnv(gym.Env):
 
     def step(self, action: Any):
         """Predict the next observation with the unit; reward it as the plant would."""
-        if self._state is None:
+        if self.state is None:
             raise RuntimeError("call reset() before step()")
         raw = np.asarray(action)
         if raw.dtype.kind not in "biuf":  # as the plants: no parsing, no truncation
@@ -153,7 +158,7 @@ class ModelEnv(gym.Env):
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, self.action_space.low, self.action_space.high)
         with np.errstate(all="ignore"):
-            pred = np.asarray(self.unit.step(self._state, a), dtype=float).reshape(-1)
+            pred = np.asarray(self.unit.step(self.state, a), dtype=float).reshape(-1)
         obs_space = self.observation_space
         # NaN fails both comparisons; an inf inside infinite bounds fails the float test
         inside = bool(((pred >= obs_space.low) & (pred <= obs_space.high)).all())

@@ -64,6 +64,27 @@ def test_the_compiled_free_run_is_advance_sample_by_sample(arm):
     assert np.isnan(unit.free_run(q, 1e3 * np.ones(2), u[:50], limit=10.0)[-1]).all()
 
 
+@pytest.mark.parametrize("options", [{}, {"spring": True, "coulomb": 0.5}])
+def test_the_compiled_step_equals_the_numpy_rk4_of_the_accelerations(arm, options):
+    """The compiled free run (values only) against RK4 on ``accelerations`` in numpy.
+
+    Two joints (the mass matrix inverted), and the spring and Coulomb terms: each branch
+    of the compiled stage, on random states and torques.
+    """
+    unit = arm[0]
+    if options:  # the arm's fit with a spring and a Coulomb term of a given scale
+        unit = MechanismHONU(0.01, **options)
+        unit.fit(*arm[1])
+    rng = np.random.default_rng(4)
+    q, v = rng.uniform(-np.pi, np.pi, (50, 2)), rng.uniform(-3, 3, (50, 2))
+    u = rng.uniform(-4, 4, (50, 1))
+    q1, v1 = unit.advance(q, v, u)
+    per_state = tuple(np.repeat(w[None], 50, axis=0) for w in (unit.mass, unit.bias, unit.gain))
+    q_ref, v_ref = unit.advance(q, v, u, weights=per_state)
+    np.testing.assert_allclose(q1, q_ref, rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(v1, v_ref, rtol=1e-11, atol=1e-11)
+
+
 def test_predictions_ahead_run_from_measured_states(arm):
     unit, _, (u_test, y_test) = arm
     u_test, y_test = u_test[:300], y_test[:300]

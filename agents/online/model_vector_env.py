@@ -1,0 +1,213 @@
+"""N copies of the model environment stepped in one call: train on many model runs at once.
+
+``gymnasium.make_vec("agents/HonuModel-v0", num_envs=N, vectorization_mode=
+"vector_entry_point", unit=..., plant=...)`` makes a :class:`ModelVectorEnv`. Each
+sub-environment is a :class:`agents.online.model_env.ModelEnv` for its resets (its own
+plant gives its start and task, seeded as a ``SyncVectorEnv`` of N model environments
+seeds them); the steps of all N go through one call of the model
+(:class:`agents.core.protocol.RowStepping`, the mechanism's compiled step over a stack of
+states) and one vectorized call of the plant's reward.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import warnings
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from agents.core.protocol import Model, steps_rows
+from agents.data.saved import load_model
+from agents.online.model_env import ModelEnv, RewardFn
+
+
+class ModelVectorEnv(gym.vector.VectorEnv):
+    """Step ``num_envs`` free runs of one model, reward them as the plant would.
+
+    Parameters
+    ----------
+    unit, plant, plant_kwargs, reward_fn, max_episode_steps
+        As :class:`agents.online.model_env.ModelEnv` (a plant given as an environment is
+        copied for every sub-environment).
+    num_envs : int
+        Sub-environments.
+
+    Notes
+    -----
+    Step for step what N :class:`ModelEnv` in a ``SyncVectorEnv`` give (tested), with
+    the next-step autoreset: a sub-environment that ended on the previous step is reset
+    instead of stepped (reward 0, not ended). ``reset(seed=s)`` seeds sub-environment i
+    with ``s + i``. A model of :class:`agents.core.protocol.RowStepping` steps all N in
+    one call; any other model steps its N states in turn (correct, not fast).
+    ``info``: ``model_diverged`` (N,) as the single environment's, ``task`` (N, k).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        unit: Model | str,
+        plant: str | gym.Env,
+        plant_kwargs: dict[str, Any] | None = None,
+        reward_fn: RewardFn | None = None,
+        max_episode_steps: int | None = None,
+        num_envs: int = 1,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        model = (
+            load_model(unit)
+            if isinstance(unit, (str, bytes)) or hasattr(unit, "__fspath__")
+            else unit
+        )  # read once, shared: the sub-environments differ only in their plants
+
+        def plant_copy(i: int) -> str | gym.Env:
+            return plant if isinstance(plant, str) or i == 0 else copy.deepcopy(plant)
+
+        self.envs = [
+            ModelEnv(model, plant_copy(i), plant_kwargs, reward_fn, max_episode_steps)
+            for i in range(int(num_envs))
+        ]
+        first = self.envs[0]
+        self.unit, self.reward_fn = model, reward_fn
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = first.max_episode_steps
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rows: np.ndarray | None = None  # the states as rows (a RowStepping model)
+        self._states: list[Any] = [None] * self.num_envs  # or as the model's objects
+        self._obs = np.zeros((self.num_envs, *self.single_observation_space.shape))
+        self._task = np.zeros((self.num_envs, 0))
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._done = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+        plant_env = first.plant_env.unwrapped
+        self._batched_reward = reward_fn is None and hasattr(plant_env, "rewards_from_observations")
+        self.n_diverged = 0
+
+    def _start(self, i: int, seed: int | None, options: dict[str, Any] | None) -> None:
+        """Reset sub-environment ``i``'s plant and start its model run there."""
+        obs, info = self.envs[i].reset(seed=seed, options=options)
+        state = self.envs[i].state
+        if steps_rows(self.unit):
+            row = self.unit.state_row(state)
+            if self._rows is None:
+                self._rows = np.zeros((self.num_envs, row.size))
+            self._rows[i] = row
+        else:
+            self._states[i] = state
+        task = np.asarray(info["task"], dtype=float).reshape(-1)
+        if self._task.shape[1] != task.size:
+            self._task = np.zeros((self.num_envs, task.size))
+        self._obs[i], self._task[i], self._steps[i] = obs, task, 0
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options=None):
+        """Reset every sub-environment; an int ``seed`` seeds sub-environment i with ``seed + i``."""
+        if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+        elif isinstance(seed, (list, tuple)) and len(seed) == self.num_envs:
+            seeds = list(seed)
+        else:
+            raise ValueError(
+                f"seed must be an int, None or a list of {self.num_envs} ints or None, got {seed!r}"
+            )
+        for i in range(self.num_envs):
+            self._start(i, seeds[i], options)
+        self._done[:] = False
+        self._started = True
+        return self._obs.copy(), self._info(np.zeros(self.num_envs, dtype=bool))
+
+    def step(self, actions: Any):
+        """Step every model run; runs that ended on the previous step are reset instead."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "biuf":
+            raise ValueError(f"actions must hold real numbers, got {raw.dtype.name}")
+        space = self.single_action_space
+        a = raw.astype(float).reshape(self.num_envs, *space.shape)
+        if not math.isfinite(a.sum()):
+            raise ValueError("actions must be finite")
+        a = np.clip(a, space.low, space.high)
+        with np.errstate(all="ignore"):
+            pred = self._advance(a.reshape(self.num_envs, -1))
+        obs_space = self.single_observation_space
+        inside = ((pred >= obs_space.low) & (pred <= obs_space.high)).all(axis=1)
+        diverged = ~(inside & np.isfinite(pred).all(axis=1)) & ~self._done
+        prev = self._obs
+        next_obs = np.where(diverged[:, None], prev, pred)
+        self._obs = next_obs
+        self._steps += 1
+        reward = self._rewards(prev, a, next_obs)
+        if diverged.any():
+            self._warn(int(self._steps[np.flatnonzero(diverged)[0]]))
+            self.n_diverged += int(diverged.sum())
+        if self.max_episode_steps is None:
+            truncated = diverged.copy()
+        else:
+            truncated = diverged | (self._steps >= self.max_episode_steps)
+        for i in np.flatnonzero(self._done):  # the next-step autoreset
+            self._start(i, None, None)
+        reward[self._done] = 0.0
+        truncated[self._done] = False
+        self._done = truncated.copy()
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        return self._obs.copy(), reward, terminated, truncated, self._info(diverged)
+
+    def _advance(self, u: np.ndarray) -> np.ndarray:
+        """Every run's next observation under its action: one call for a RowStepping model."""
+        if self._rows is not None:
+            self._rows, y = self.unit.step_rows(self._rows, u)
+            return np.asarray(y, dtype=float)
+        return np.stack(
+            [np.asarray(self.unit.step(s, a), dtype=float).reshape(-1) for s, a in zip(self._states, u)]
+        )
+
+    def _rewards(self, prev: np.ndarray, a: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        """The plant's rewards of the predictions: one vectorized call where the plant has it."""
+        if self._batched_reward:
+            plant = self.envs[0].plant_env.unwrapped
+            return plant.rewards_from_observations(next_obs, a, self._task).astype(np.float64)
+        if self.reward_fn is not None:
+            values = [self.reward_fn(p, x, n, t) for p, x, n, t in zip(prev, a, next_obs, self._task)]
+        else:
+            values = [
+                env.plant_env.unwrapped.reward_from_observation(n, x, t)
+                for env, x, n, t in zip(self.envs, a, next_obs, self._task)
+            ]
+        return np.asarray(values, dtype=np.float64)
+
+    def _warn(self, step: int) -> None:
+        if self.n_diverged == 0:
+            warnings.warn(
+                f"a model run left the observation space at step {step} (truncated; "
+                "info['model_diverged'] is True): a model that diverges is no place to train "
+                "an agent",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+
+    def _info(self, diverged: np.ndarray) -> dict[str, Any]:
+        every = np.ones(self.num_envs, dtype=bool)
+        return {
+            "model": every.copy(),
+            "_model": every.copy(),
+            "model_diverged": diverged.copy(),
+            "_model_diverged": every.copy(),
+            "task": self._task.copy(),
+            "_task": every.copy(),
+        }
+
+    def close(self, **kwargs: Any) -> None:
+        """Close every sub-environment's plant."""
+        for env in self.envs:
+            env.close()
