@@ -375,8 +375,11 @@ class PlantEnv(gym.Env):
     def rewards_from_observations(
         self, obs: np.ndarray, actions: Any, tasks: np.ndarray
     ) -> np.ndarray:
-        """:meth:`reward_from_observation` of a batch: ``obs`` (B, n_obs), ``actions`` (B, ...),
-        ``tasks`` (B, n_task); one vectorized call (a batched model environment's)."""
+        """:meth:`reward_from_observation` of a batch, in one vectorized call.
+
+        ``obs`` (B, n_obs), ``actions`` (B, ...), ``tasks`` (B, n_task): a batched model
+        environment's.
+        """
         obs = np.asarray(obs, dtype=np.float64)
         u = self._stepper.physical_action(actions, batch=obs.shape[0])
         return np.asarray(self._observed_reward()(obs, u, np.asarray(tasks)), dtype=np.float64)

@@ -111,7 +111,7 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         self._obs[i], self._task[i], self._steps[i] = obs, task, 0
 
     def reset(self, *, seed: int | list[int | None] | None = None, options=None):
-        """Reset every sub-environment; an int ``seed`` seeds sub-environment i with ``seed + i``."""
+        """Reset every sub-environment; an int ``seed`` seeds sub-environment i with seed + i."""
         if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
         elif isinstance(seed, (list, tuple)) and len(seed) == self.num_envs:
@@ -168,9 +168,8 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         if self._rows is not None:
             self._rows, y = self.unit.step_rows(self._rows, u)
             return np.asarray(y, dtype=float)
-        return np.stack(
-            [np.asarray(self.unit.step(s, a), dtype=float).reshape(-1) for s, a in zip(self._states, u)]
-        )
+        steps = zip(self._states, u, strict=True)
+        return np.stack([np.asarray(self.unit.step(s, a), float).reshape(-1) for s, a in steps])
 
     def _rewards(self, prev: np.ndarray, a: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The plant's rewards of the predictions: one vectorized call where the plant has it."""
@@ -178,11 +177,12 @@ class ModelVectorEnv(gym.vector.VectorEnv):
             plant = self.envs[0].plant_env.unwrapped
             return plant.rewards_from_observations(next_obs, a, self._task).astype(np.float64)
         if self.reward_fn is not None:
-            values = [self.reward_fn(p, x, n, t) for p, x, n, t in zip(prev, a, next_obs, self._task)]
+            rows = zip(prev, a, next_obs, self._task, strict=True)
+            values = [self.reward_fn(p, x, n, t) for p, x, n, t in rows]
         else:
             values = [
                 env.plant_env.unwrapped.reward_from_observation(n, x, t)
-                for env, x, n, t in zip(self.envs, a, next_obs, self._task)
+                for env, x, n, t in zip(self.envs, a, next_obs, self._task, strict=True)
             ]
         return np.asarray(values, dtype=np.float64)
 
