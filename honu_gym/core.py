@@ -185,7 +185,7 @@ class _PlantStepper:
         low, high = self.plant.action_low, self.plant.action_high
         if self.normalize_actions:
             # u = low + (a + 1) / 2 (high - low), a clipped to [-1, 1]
-            a = low + 0.5 * (np.clip(a, -1.0, 1.0) + 1.0) * (high - low)
+            a = low + 0.5 * (np.minimum(np.maximum(a, -1.0), 1.0) + 1.0) * (high - low)
         # np.clip's own result, at a third of its cost on small arrays
         return np.minimum(np.maximum(a, low), high)
 

@@ -156,7 +156,8 @@ class ModelEnv(gym.Env):
         a = raw.astype(float).reshape(self.action_space.shape)
         if not math.isfinite(a.sum()):  # one float test a step (a NaN or inf sums to one)
             raise ValueError(f"action must be finite, got {action!r}")
-        a = np.clip(a, self.action_space.low, self.action_space.high)
+        space = self.action_space  # np.clip's result at a third of its cost
+        a = np.minimum(np.maximum(a, space.low), space.high)
         with np.errstate(all="ignore"):
             pred = np.asarray(self.unit.step(self.state, a), dtype=float).reshape(-1)
         obs_space = self.observation_space

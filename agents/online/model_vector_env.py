@@ -137,7 +137,7 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         a = raw.astype(float).reshape(self.num_envs, *space.shape)
         if not math.isfinite(a.sum()):
             raise ValueError("actions must be finite")
-        a = np.clip(a, space.low, space.high)
+        a = np.minimum(np.maximum(a, space.low), space.high)
         with np.errstate(all="ignore"):
             pred = self._advance(a.reshape(self.num_envs, -1))
         obs_space = self.single_observation_space

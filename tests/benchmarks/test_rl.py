@@ -1,0 +1,65 @@
+"""The rl suite's evaluation and its choice on the model, without training an agent."""
+
+import tempfile
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+
+from benchmarks import rl
+from honu_gym.pendulum import TorsionalPendulumEnv
+
+
+class Constant:
+    """A policy of one constant action (normalized), ``predict`` as SB3's."""
+
+    def __init__(self, a: float) -> None:
+        self.a = np.array([a], dtype=np.float32)
+
+    def predict(self, obs, deterministic=True):
+        return self.a, None
+
+
+class Damping:
+    """Torque against the velocity: a different policy from the same start states."""
+
+    def predict(self, obs, deterministic=True):
+        return np.clip([-0.5 * obs[1]], -1, 1).astype(np.float32), None
+
+
+def test_random_start_evaluation_gives_every_policy_the_same_start_states():
+    first = rl.evaluate(Constant(0.5), n_episodes=4)
+    second = rl.evaluate(Damping(), n_episodes=4)
+    assert first["starts"] == second["starts"]  # the same episodes for both agents
+    starts = np.array(first["starts"])
+    assert len({tuple(s) for s in first["starts"]}) == 4  # four starts, not one repeated
+    assert np.all(np.abs(starts) <= rl.START_SPREAD) and np.abs(starts).max() > 0.5
+    assert first["returns"] != second["returns"]
+    assert np.isclose(first["return"], np.mean(first["returns"]))
+
+
+def test_the_choice_on_the_model_uses_no_real_step(monkeypatch):
+    unit, _ = rl.identify(400, seed=3)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = unit.save(Path(tmp) / "pendulum.honu")
+        model_env = gymnasium.make(
+            "agents/HonuModel-v0", unit=str(path), plant=rl.PLANT, plant_kwargs=rl.PLANT_KWARGS
+        )
+        steps = []
+        original = TorsionalPendulumEnv.step
+
+        def counted(self, action):
+            steps.append(1)
+            return original(self, action)
+
+        monkeypatch.setattr(TorsionalPendulumEnv, "step", counted)
+        policies = [Constant(-1.0), Constant(0.0), Damping(), Constant(1.0)]
+        choice = rl.choose_on_model(policies, model_env, n_episodes=3)
+        assert steps == []  # the model's scores cost no plant step
+        # the choice is the best of each policy's own return on the model
+        own = [rl.evaluate(p, 3, rl.MODEL_SCORE_SEED, model_env)["return"] for p in policies]
+        np.testing.assert_allclose(choice["scores"], own)
+        assert choice["index"] == int(np.argmax(own))
+        # the same policies on the plant do take steps: the counter counts
+        rl.evaluate(policies[0], n_episodes=1)
+        assert len(steps) == 200
