@@ -36,14 +36,19 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         copied for every sub-environment).
     num_envs : int
         Sub-environments.
+    autoreset_mode : {"next_step", "same_step"}
+        Gymnasium's autoreset modes. ``"next_step"`` (default, as ``SyncVectorEnv``): a
+        sub-environment that ended on the previous step is reset instead of stepped
+        (reward 0, not ended). ``"same_step"``: it is reset on the step it ends, that step
+        returning the reset observation and ``info["final_obs"]`` (as SB3's vector
+        environments do; :class:`agents.online.sb3.SB3VectorEnv` trains SB3 on it).
 
     Notes
     -----
-    Step for step what N :class:`ModelEnv` in a ``SyncVectorEnv`` give (tested), with
-    the next-step autoreset: a sub-environment that ended on the previous step is reset
-    instead of stepped (reward 0, not ended). ``reset(seed=s)`` seeds sub-environment i
-    with ``s + i``. A model of :class:`agents.core.protocol.RowStepping` steps all N in
-    one call; any other model steps its N states in turn (correct, not fast).
+    Step for step what N :class:`ModelEnv` in a ``SyncVectorEnv`` give (tested).
+    ``reset(seed=s)`` seeds sub-environment i with ``s + i``. A model of
+    :class:`agents.core.protocol.RowStepping` steps all N in one call; any other model
+    steps its N states in turn (correct, not fast).
     ``info``: ``model_diverged`` (N,) as the single environment's, ``task`` (N, k).
     """
 
@@ -57,7 +62,17 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         reward_fn: RewardFn | None = None,
         max_episode_steps: int | None = None,
         num_envs: int = 1,
+        autoreset_mode: str | AutoresetMode = "next_step",
     ) -> None:
+        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        # a name or gymnasium's enum
+        mode = modes.get(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if mode not in modes.values():
+            raise ValueError(
+                f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}"
+            )
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if num_envs < 1:
@@ -155,12 +170,22 @@ class ModelVectorEnv(gym.vector.VectorEnv):
             truncated = diverged.copy()
         else:
             truncated = diverged | (self._steps >= self.max_episode_steps)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            info = self._info(diverged)
+            ended = np.flatnonzero(truncated)
+            if ended.size:
+                final = np.empty(self.num_envs, dtype=object)
+                final[ended] = list(self._obs[ended].copy())
+                info["final_obs"], info["_final_obs"] = final, truncated.copy()
+            for i in ended:
+                self._start(i, None, None)
+            return self._obs.copy(), reward, terminated, truncated, info
         for i in np.flatnonzero(self._done):  # the next-step autoreset
             self._start(i, None, None)
         reward[self._done] = 0.0
         truncated[self._done] = False
         self._done = truncated.copy()
-        terminated = np.zeros(self.num_envs, dtype=bool)
         return self._obs.copy(), reward, terminated, truncated, self._info(diverged)
 
     def _advance(self, u: np.ndarray) -> np.ndarray:

@@ -1,8 +1,10 @@
-"""Stable-Baselines3 callback: identify the plant from the agent's own rollouts.
+"""Stable-Baselines3 glue: identify the plant from the agent's rollouts; train on a batched model.
 
-Needs the ``rl`` extra (stable-baselines3). Observations must be the environment's raw
-ones (no ``VecNormalize``); the inputs are the actions the environment received
-(``clipped_actions`` for on-policy agents, ``actions`` for off-policy ones).
+Needs the ``rl`` extra (stable-baselines3). :class:`IdentifierCallback`: observations
+must be the environment's raw ones (no ``VecNormalize``); the inputs are the actions the
+environment received (``clipped_actions`` for on-policy agents, ``actions`` for
+off-policy ones). :class:`SB3VectorEnv`: a Gymnasium vector environment (the batched
+model environment) as SB3's ``VecEnv``.
 """
 
 from __future__ import annotations
@@ -10,7 +12,9 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
 
 from agents.core.protocol import Model
 from agents.learners.online import OnlineLearner
@@ -90,3 +94,67 @@ class IdentifierCallback(BaseCallback):
             self.logger.record_mean("identifier/abs_error", self.errors[-1])
             self.logger.record_mean("identifier/nrmse", self.nrmse[-1])
         return True
+
+
+class SB3VectorEnv(VecEnv):
+    """A Gymnasium vector environment of same-step autoreset as an SB3 ``VecEnv``.
+
+    ``SB3VectorEnv(gymnasium.make_vec("agents/HonuModel-v0", num_envs=N,
+    vectorization_mode="vector_entry_point", autoreset_mode="same_step", ...))``: SB3
+    then trains on N model runs stepped in one call. SB3's conventions: ``dones =
+    terminated | truncated``, ``infos[i]["terminal_observation"]`` the final observation
+    and ``infos[i]["TimeLimit.truncated"]`` for a truncation (the critic bootstraps).
+    """
+
+    def __init__(self, venv: VectorEnv) -> None:
+        if venv.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP:
+            raise ValueError(
+                "SB3VectorEnv takes a vector environment of autoreset_mode='same_step' (SB3 "
+                f"resets on the step an episode ends); got {venv.metadata.get('autoreset_mode')}"
+            )
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        """Reset every sub-environment (with the seeds given to :meth:`seed`, if any)."""
+        seeds = None if self._seeds[0] is None else list(self._seeds)
+        obs, _ = self.venv.reset(seed=seeds)
+        self._reset_seeds()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Keep the actions for :meth:`step_wait`."""
+        self._actions = actions
+
+    def step_wait(self):
+        """Step every sub-environment; SB3's ``(obs, rewards, dones, infos)``."""
+        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+        dones = terminated | truncated
+        infos: list[dict] = [{} for _ in range(self.num_envs)]
+        final = info.get("final_obs")
+        for i in np.flatnonzero(dones):
+            infos[i]["terminal_observation"] = final[i]
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        """Close the vector environment."""
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        """The vector environment's attribute, once per index."""
+        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        """Set the vector environment's attribute (shared by every index)."""
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
+        """Call the vector environment's method once; its result per index."""
+        method = getattr(self.venv, method_name)
+        return [method(*args, **kwargs)] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        """No sub-environment is wrapped (one vector environment)."""
+        return [False] * len(self._get_indices(indices))

@@ -101,3 +101,39 @@ def test_batched_env_refuses_bad_input(pendulum_mechanism):
         vec.step(np.array([[0.0], [np.nan]]))
     with pytest.raises(ValueError, match="seed must be"):
         vec.reset(seed=[1])
+
+
+def test_sb3_sees_the_same_step_batched_env_as_its_own_vector_of_model_envs(pendulum_mechanism):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.online.sb3 import SB3VectorEnv
+
+    kw = {"unit": pendulum_mechanism, "plant": PLANT, "plant_kwargs": KWARGS}
+    ours = SB3VectorEnv(
+        ModelVectorEnv(num_envs=3, max_episode_steps=40, autoreset_mode="same_step", **kw)
+    )
+    theirs = DummyVecEnv([lambda: ModelEnv(max_episode_steps=40, **kw) for _ in range(3)])
+    ours.seed(11)
+    theirs.seed(11)
+    np.testing.assert_array_equal(ours.reset(), theirs.reset())
+    actions = np.random.default_rng(3).uniform(-1, 1, (100, 3, 1))
+    ended = 0
+    for a in actions:
+        obs, rew, done, infos = ours.step(a)
+        obs2, rew2, done2, infos2 = theirs.step(a)
+        np.testing.assert_allclose(obs, obs2, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(rew, rew2, rtol=1e-6)
+        np.testing.assert_array_equal(done, done2)
+        for i in np.flatnonzero(done):
+            ended += 1
+            np.testing.assert_allclose(
+                infos[i]["terminal_observation"], infos2[i]["terminal_observation"], atol=1e-12
+            )
+            assert infos[i]["TimeLimit.truncated"] == infos2[i]["TimeLimit.truncated"]
+    assert ended == 6  # two episode ends in each of the three
+    with pytest.raises(ValueError, match="autoreset_mode='same_step'"):
+        SB3VectorEnv(ModelVectorEnv(num_envs=2, **kw))
+    agent = sb3.PPO("MlpPolicy", ours, n_steps=32, batch_size=48, n_epochs=1, seed=0, verbose=0)
+    agent.learn(total_timesteps=96)
+    assert agent.num_timesteps >= 96
