@@ -133,6 +133,11 @@ def markdown(records: list[dict]) -> str:
                     f"{_fmt(row['ratio'])} | {row['goal']} |"
                 )
             lines.append("")
+        rl_runs = [r for r in rows if "on_model" in r["metrics"] and r["status"] == "ok"]
+        if rl_runs:
+            from benchmarks.rl import table
+
+            lines += table([r["metrics"] for r in rl_runs]) + [""]
         other = [
             r
             for r in rows

@@ -162,6 +162,19 @@ def choose_on_model(policies: list[Any], model_env: Any, n_episodes: int = 10) -
     return {"index": int(np.argmax(scores)), "scores": scores}
 
 
+def frozen_policy(agent: Any) -> Any:
+    """A copy of ``agent``'s policy at this checkpoint (a new policy, its weights loaded).
+
+    Not ``deepcopy``: a PPO policy holds tensors torch refuses to deep-copy.
+    """
+    policy = type(agent.policy)(
+        agent.observation_space, agent.action_space, agent.lr_schedule, **agent.policy_kwargs
+    )
+    policy.load_state_dict(copy.deepcopy(agent.policy.state_dict()))
+    policy.set_training_mode(False)
+    return policy
+
+
 def train_on_model(
     agent_cls: Any,
     real_steps: int,
@@ -186,7 +199,7 @@ def train_on_model(
             agent = agent_cls("MlpPolicy", model_env, seed=seed + 1000 * j, verbose=0)
             for c in range(model_checkpoints):
                 agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
-                policies.append(copy.deepcopy(agent.policy))  # this checkpoint, frozen
+                policies.append(frozen_policy(agent))
                 labels.append({"candidate": j, "model_steps": chunk * (c + 1)})
         choice = choose_on_model(policies, model_env, n_episodes)
         train_seconds = time.perf_counter() - start
@@ -217,6 +230,37 @@ class _RandomPolicy:
 
     def predict(self, obs, deterministic: bool = True):
         return self.rng.uniform(-1, 1, 1), None
+
+
+def table(runs: list[dict[str, Any]]) -> list[str]:
+    """Markdown rows: per seed the two agents' returns on the same random starts, the gap.
+
+    The summary line gives the mean and the worst seed's gap (the goal: within 10 %).
+    """
+    lines = [
+        "| seed | trained on the plant | real steps | trained on the model | real steps "
+        "| gap | chosen on the model | random policy |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        plant, model = r["on_plant"], r["on_model"]
+        chosen = model.get("chosen", {})
+        lines.append(
+            f"| {r['seed']} | {plant['curve'][-1]['return']:.0f} | "
+            f"{plant['curve'][-1]['real_steps']} | {model['return']:.0f} | {model['real_steps']} "
+            f"| {100 * r['gap']:+.1f} % | agent {chosen.get('candidate', 0)} after "
+            f"{chosen.get('model_steps', model['agent_steps'])} model steps | "
+            f"{r['random_policy_return']:.0f} |"
+        )
+    gaps = [r["gap"] for r in runs]
+    worst = runs[int(np.argmax(gaps))]["seed"]
+    lines += [
+        "",
+        f"Gap (shortfall of the model-trained agent, % of the plant-trained return; > 0 worse): "
+        f"mean {100 * np.mean(gaps):+.1f} %, worst {100 * max(gaps):+.1f} % (seed {worst}); "
+        f"within 10 % on {sum(g <= 0.1 for g in gaps)} of {len(gaps)} seeds.",
+    ]
+    return lines
 
 
 def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path | None:
@@ -253,8 +297,8 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
             color=color,
             ms=16,
             mec="k",
-            label=f"trained on the {run.get('model', 'HONU')} model, "
-            f"{model['agent_steps']} model steps (seed {seed})",
+            label=f"trained on the {run.get('model', 'HONU')} model (seed {seed}): the best "
+            f"of {model.get('candidates', 1)} agents x {model['agent_steps']} model steps",
         )
     ax.axhline(
         float(np.mean([r["random_policy_return"] for r in runs])),
@@ -263,7 +307,8 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
         label="random policy",
     )
     ax.set_xlabel("real plant steps used")
-    ax.set_ylabel("mean return on the real plant (5 episodes)")
+    n_episodes = len(runs[0]["on_plant"].get("returns", [])) or 5
+    ax.set_ylabel(f"mean return on the real plant ({n_episodes} random starts)")
     ax.set_title(f"{runs[0]['algo']} on the torsional pendulum: model-trained vs plant-trained")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")

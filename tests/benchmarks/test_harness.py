@@ -38,6 +38,15 @@ def test_every_suite_runs_reduced_and_validates(tmp_path, suite):
         "records": json.loads(json.dumps(records, default=str)),
     }
     validate(doc)
+    if suite == "rl":  # the table of both agents on the same starts, and the figure
+        from benchmarks.report import markdown
+        from benchmarks.rl import figure
+
+        text = markdown(records)
+        assert "| seed | trained on the plant |" in text and "within 10 % on" in text
+        run = records[0]["metrics"]
+        assert run["on_model"]["starts"] == run["on_plant"]["starts"]
+        assert figure([run], tmp_path / "rl.png").stat().st_size > 10_000
 
 
 def test_data_suite_reduced(tmp_path):

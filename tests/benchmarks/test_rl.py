@@ -5,6 +5,7 @@ from pathlib import Path
 
 import gymnasium
 import numpy as np
+import pytest
 
 from benchmarks import rl
 from honu_gym.pendulum import TorsionalPendulumEnv
@@ -63,3 +64,17 @@ def test_the_choice_on_the_model_uses_no_real_step(monkeypatch):
         # the same policies on the plant do take steps: the counter counts
         rl.evaluate(policies[0], n_episodes=1)
         assert len(steps) == 200
+
+
+def test_a_frozen_checkpoint_predicts_as_the_agent_did_and_stays():
+    sb3 = pytest.importorskip("stable_baselines3")
+    env = gymnasium.make(rl.PLANT, **rl.PLANT_KWARGS)
+    obs = np.random.default_rng(0).uniform(-3, 3, (20, 2)).astype(np.float32)
+    for cls in (sb3.SAC, sb3.PPO):
+        agent = cls("MlpPolicy", env, seed=0, verbose=0)
+        frozen = rl.frozen_policy(agent)
+        before = agent.policy.predict(obs, deterministic=True)[0]
+        np.testing.assert_array_equal(frozen.predict(obs, deterministic=True)[0], before)
+        for p in agent.policy.parameters():  # the agent trains on: the checkpoint stays
+            p.data.add_(1.0)
+        np.testing.assert_array_equal(frozen.predict(obs, deterministic=True)[0], before)
