@@ -3,7 +3,9 @@
 Identify the torsional pendulum (its state observed, actions normalized) from a budget of
 real steps, train an SB3 agent on the learned model (``agents/HonuModel-v0``), evaluate
 it on the real plant; compare with the same agent trained on the plant, evaluated as it
-learns (return against real steps used). Needs the ``rl`` extra.
+learns (return against real steps used). :func:`motor_swing_up`: the same on the motor
+rig (a voltage-driven DC motor turning an off-centre mass, angle and velocity observed),
+scored by how often the agent swings up and holds the top. Needs the ``rl`` extra.
 """
 
 from __future__ import annotations
@@ -25,30 +27,66 @@ PLANT = "honu_gym/TorsionalPendulum-v0"
 # anywhere, not one episode repeated
 START_SPREAD = float(np.pi)
 PLANT_KWARGS = {"observe": "state", "normalize_actions": True, "initial_spread": START_SPREAD}
+MOTOR = "honu_gym/MotorPendulum-v0"
 TEST_SEED = 100  # the plant evaluation's start states: the same for every agent
 MODEL_SCORE_SEED = 1000  # the model's own scoring: other start states than the test's
+HOLD_STEPS, HOLD_ANGLE = 80, 0.5  # "at the top": the last 80 steps within 0.5 rad of it
 
 
-def evaluate(policy, n_episodes: int = 10, seed: int = TEST_SEED, env: Any = None) -> dict:
+def angle_and_velocity(env: gymnasium.Env) -> gymnasium.Env:
+    """The motor rig observed as a rig is (encoder angle and its velocity): no current.
+
+    The plant's reward reads the angle and the velocity only, so a model predicting
+    these two gives it.
+    """
+    space = env.observation_space
+    low, high = space.low[:2], space.high[:2]
+    box = gymnasium.spaces.Box(low, high, dtype=space.dtype)
+    return gymnasium.wrappers.TransformObservation(env, lambda obs: obs[:2], box)
+
+
+def make_plant(plant: str = "pendulum", **options: Any) -> gymnasium.Env:
+    """The real plant of a task: ``"pendulum"`` or ``"motor"`` (random starts)."""
+    if plant == "pendulum":
+        return gymnasium.make(PLANT, **PLANT_KWARGS, **options)
+    if plant == "motor":
+        return angle_and_velocity(gymnasium.make(MOTOR, **PLANT_KWARGS, **options))
+    raise ValueError(f"plant must be 'pendulum' or 'motor', got {plant!r}")
+
+
+def evaluate(
+    policy, n_episodes: int = 10, seed: int = TEST_SEED, env: Any = None, plant: str = "pendulum"
+) -> dict:
     """A deterministic ``policy``'s returns on the real plant (or on ``env``).
 
     Episode ``i`` starts from the reset of seed ``seed + i``: every policy evaluated
     with the same ``seed`` meets the same start states. Returns ``return`` (the mean),
-    ``returns`` and ``starts`` (the reset observations).
+    ``returns``, ``starts`` (the reset observations) and ``held`` (the fraction of
+    episodes whose last :data:`HOLD_STEPS` angles are all within :data:`HOLD_ANGLE` of
+    the top: swung up and held).
     """
-    env = gymnasium.make(PLANT, **PLANT_KWARGS) if env is None else env
-    returns, starts = [], []
+    env = make_plant(plant) if env is None else env
+    returns, starts, held = [], [], []
     for ep in range(n_episodes):
         obs, _ = env.reset(seed=seed + ep)
         starts.append(np.asarray(obs, dtype=float).tolist())
-        total, done = 0.0, False
+        total, done, angles = 0.0, False, []
         while not done:
             action, _ = policy.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, _ = env.step(action)
             total += reward
+            angles.append(float(obs[0]))
             done = terminated or truncated
         returns.append(float(total))
-    return {"return": float(np.mean(returns)), "returns": returns, "starts": starts}
+        tail = np.asarray(angles[-HOLD_STEPS:])
+        off = np.abs((tail - np.pi + np.pi) % (2 * np.pi) - np.pi)  # from the top, wrapped
+        held.append(bool(off.max() < HOLD_ANGLE))
+    return {
+        "return": float(np.mean(returns)),
+        "returns": returns,
+        "starts": starts,
+        "held": float(np.mean(held)),
+    }
 
 
 # the models the suite can learn, each with the random-step holds of its excitation (samples)
@@ -65,17 +103,32 @@ MODELS = {
         ),
         (10, 30),
     ),
+    # the motor rig: the same, with Coulomb friction (its offset torque is the constant)
+    "MECH-COULOMB": (
+        lambda dt: MechanismHONU(
+            dt,
+            mass_degree=0,
+            gravity_degree=1,
+            velocity_trig_degree=0,
+            stencil=7,
+            outputs="state",
+            coulomb=True,
+        ),
+        (10, 30),
+    ),
     # a sinusoidal state model x(k+1) = W col^2([1, x(k), a(k), sin theta(k), cos theta(k)])
     "SIN-QNU": (lambda dt: SinusoidalHONU(order=2, ny=1, nu=1, sin_entries=[1]), (1, 10)),
 }
 
 
-def identify(real_steps: int, seed: int, model: str = "MECH") -> tuple[Any, float]:
-    """Fit a state model of the pendulum from ``real_steps`` random-step transitions."""
+def identify(
+    real_steps: int, seed: int, model: str = "MECH", plant: str = "pendulum"
+) -> tuple[Any, float]:
+    """Fit a state model of the plant from ``real_steps`` random-step transitions."""
     if model not in MODELS:
         raise ValueError(f"model must be one of {sorted(MODELS)}, got {model!r}")
     make, hold = MODELS[model]
-    env = gymnasium.make(PLANT, max_episode_steps=None, **PLANT_KWARGS)
+    env = make_plant(plant, max_episode_steps=None)
     a = honu_gym.random_steps(np.random.default_rng(seed), real_steps, -1.0, 1.0, *hold)
     obs, _ = env.reset(seed=seed)
     xs = [obs]
@@ -126,14 +179,15 @@ def model_vs_plant(
     on_model = train_on_model(
         agent_cls, real_steps, model_steps, model_checkpoints, seed, model, candidates, n_episodes
     )
-    on_plant = agent_cls("MlpPolicy", gymnasium.make(PLANT, **PLANT_KWARGS), seed=seed, verbose=0)
+    on_plant = agent_cls("MlpPolicy", make_plant(), seed=seed, verbose=0)
     curve = []
     chunk = agent_steps // checkpoints
     start = time.perf_counter()
     for i in range(checkpoints):
         on_plant.learn(total_timesteps=chunk, reset_num_timesteps=False)
         test = evaluate(on_plant, n_episodes)
-        curve.append({"real_steps": (i + 1) * chunk, "return": test["return"]})
+        step = {"real_steps": (i + 1) * chunk, "return": test["return"], "held": test["held"]}
+        curve.append(step)
     plant_train_seconds = time.perf_counter() - start
     final = curve[-1]["return"]
     return {
@@ -184,14 +238,13 @@ def train_on_model(
     model: str,
     candidates: int = 1,
     n_episodes: int = 10,
+    plant: str = "pendulum",
 ) -> dict[str, Any]:
     """Identify the plant, train agents on the model, test the model's choice on the plant."""
-    unit, fit_seconds = identify(real_steps, seed, model)
+    unit, fit_seconds = identify(real_steps, seed, model, plant)
     with tempfile.TemporaryDirectory() as tmp:
-        path = unit.save(Path(tmp) / "pendulum.honu")
-        model_env = gymnasium.make(
-            "agents/HonuModel-v0", unit=str(path), plant=PLANT, plant_kwargs=PLANT_KWARGS
-        )
+        path = unit.save(Path(tmp) / f"{plant}.honu")
+        model_env = gymnasium.make("agents/HonuModel-v0", unit=str(path), plant=make_plant(plant))
         start = time.perf_counter()
         chunk = model_steps // model_checkpoints
         policies, labels = [], []
@@ -204,21 +257,69 @@ def train_on_model(
         choice = choose_on_model(policies, model_env, n_episodes)
         train_seconds = time.perf_counter() - start
         # every checkpoint on the plant: for the note, never for the choice
-        diagnostics = [evaluate(p, n_episodes)["return"] for p in policies]
-        test = evaluate(policies[choice["index"]], n_episodes)
+        diagnostics = [evaluate(p, n_episodes, plant=plant) for p in policies]
+        test = evaluate(policies[choice["index"]], n_episodes, plant=plant)
     return {
         "real_steps": real_steps,
         "return": test["return"],
         "returns": test["returns"],
         "starts": test["starts"],
+        "held": test["held"],
         "agent_steps": model_steps,
         "candidates": candidates,
         "checkpoints": labels,
         "checkpoint_returns_on_model": choice["scores"],
-        "checkpoint_returns_on_plant": diagnostics,
+        "checkpoint_returns_on_plant": [d["return"] for d in diagnostics],
+        "checkpoint_held_on_plant": [d["held"] for d in diagnostics],
         "chosen": labels[choice["index"]],
         "identify_seconds": fit_seconds,
         "train_seconds": train_seconds,
+    }
+
+
+def motor_swing_up(
+    real_steps: int = 1000,
+    model_steps: int = 20000,
+    model_checkpoints: int = 2,
+    candidates: int = 2,
+    seed: int = 0,
+    algo: str = "SAC",
+    n_episodes: int = 10,
+) -> dict[str, Any]:
+    """Swing up the motor rig with an agent trained on its model only.
+
+    The rig (voltage-driven DC motor, off-centre mass, Coulomb friction, offset torque;
+    the stall torque below ``m g r``: swinging up takes pumping) is identified from
+    ``real_steps`` random voltage steps by the mechanism unit with Coulomb friction;
+    ``candidates`` agents train on the model, the best on the model is tested on the
+    rig from ``n_episodes`` random starts. ``held``: the fraction of those episodes that
+    end at the top and stay there (the goal: 90 %).
+    """
+    import stable_baselines3 as sb3
+    import torch
+
+    torch.set_num_threads(1)
+    agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
+    on_model = train_on_model(
+        agent_cls,
+        real_steps,
+        model_steps,
+        model_checkpoints,
+        seed,
+        "MECH-COULOMB",
+        candidates,
+        n_episodes,
+        plant="motor",
+    )
+    random = evaluate(_RandomPolicy(seed), n_episodes, plant="motor")
+    return {
+        "algo": algo,
+        "model": "MECH-COULOMB",
+        "plant": "motor",
+        "seed": seed,
+        "on_model": on_model,
+        "random_policy_return": random["return"],
+        "random_policy_held": random["held"],
     }
 
 
