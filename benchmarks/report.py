@@ -133,11 +133,11 @@ def markdown(records: list[dict]) -> str:
                     f"{_fmt(row['ratio'])} | {row['goal']} |"
                 )
             lines.append("")
-        rl_runs = [r for r in rows if "on_model" in r["metrics"] and r["status"] == "ok"]
+        rl_runs = [r["metrics"] for r in rows if "on_model" in r["metrics"] and r["status"] == "ok"]
         if rl_runs:
             from benchmarks.rl import table
 
-            lines += table([r["metrics"] for r in rl_runs]) + [""]
+            lines += table(rl_runs) + [""]
         other = [
             r
             for r in rows
@@ -211,7 +211,11 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
-    rl_runs = [r["metrics"] for r in records if r["suite"] == "rl" and r["status"] == "ok"]
+    rl_runs = [
+        r["metrics"]
+        for r in records
+        if r["suite"] == "rl" and r["status"] == "ok" and "on_plant" in r["metrics"]
+    ]
     if rl_runs:
         from benchmarks.rl import figure
 

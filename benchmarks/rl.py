@@ -334,33 +334,53 @@ class _RandomPolicy:
 
 
 def table(runs: list[dict[str, Any]]) -> list[str]:
-    """Markdown rows: per seed the two agents' returns on the same random starts, the gap.
+    """Markdown rows of the pendulum runs and of the motor swing-ups.
 
-    The summary line gives the mean and the worst seed's gap (the goal: within 10 %).
+    Pendulum, per seed: the two agents' returns on the same random starts and the gap;
+    the summary line gives the mean and the worst seed's gap (the goal: within 10 %).
+    Motor: the fraction of test episodes swung up and held (the goal: 90 %).
     """
-    lines = [
-        "| seed | trained on the plant | real steps | trained on the model | real steps "
-        "| gap | chosen on the model | random policy |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in runs:
-        plant, model = r["on_plant"], r["on_model"]
-        chosen = model.get("chosen", {})
-        lines.append(
-            f"| {r['seed']} | {plant['curve'][-1]['return']:.0f} | "
-            f"{plant['curve'][-1]['real_steps']} | {model['return']:.0f} | {model['real_steps']} "
-            f"| {100 * r['gap']:+.1f} % | agent {chosen.get('candidate', 0)} after "
-            f"{chosen.get('model_steps', model['agent_steps'])} model steps | "
-            f"{r['random_policy_return']:.0f} |"
-        )
-    gaps = [r["gap"] for r in runs]
-    worst = runs[int(np.argmax(gaps))]["seed"]
-    lines += [
-        "",
-        f"Gap (shortfall of the model-trained agent, % of the plant-trained return; > 0 worse): "
-        f"mean {100 * np.mean(gaps):+.1f} %, worst {100 * max(gaps):+.1f} % (seed {worst}); "
-        f"within 10 % on {sum(g <= 0.1 for g in gaps)} of {len(gaps)} seeds.",
-    ]
+    lines: list[str] = []
+    pendulum = [r for r in runs if "on_plant" in r]
+    if pendulum:
+        lines += [
+            "| seed | trained on the plant | real steps | trained on the model | real steps "
+            "| gap | chosen on the model | random policy |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in pendulum:
+            plant, model = r["on_plant"], r["on_model"]
+            chosen = model.get("chosen", {})
+            lines.append(
+                f"| {r['seed']} | {plant['curve'][-1]['return']:.0f} | "
+                f"{plant['curve'][-1]['real_steps']} | {model['return']:.0f} | "
+                f"{model['real_steps']} | {100 * r['gap']:+.1f} % | agent "
+                f"{chosen.get('candidate', 0)} after "
+                f"{chosen.get('model_steps', model['agent_steps'])} model steps | "
+                f"{r['random_policy_return']:.0f} |"
+            )
+        gaps = [r["gap"] for r in pendulum]
+        worst = pendulum[int(np.argmax(gaps))]["seed"]
+        lines += [
+            "",
+            "Gap (shortfall of the model-trained agent, % of the plant-trained return; > 0 "
+            f"worse): mean {100 * np.mean(gaps):+.1f} %, worst {100 * max(gaps):+.1f} % (seed "
+            f"{worst}); within 10 % on {sum(g <= 0.1 for g in gaps)} of {len(gaps)} seeds.",
+            "",
+        ]
+    motor = [r for r in runs if r.get("plant") == "motor"]
+    if motor:
+        lines += [
+            "| motor seed | held at the top (model-trained) | return | real steps "
+            "| random policy held |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['seed']} | {100 * r['on_model']['held']:.0f} % | "
+            f"{r['on_model']['return']:.0f} | {r['on_model']['real_steps']} | "
+            f"{100 * r['random_policy_held']:.0f} % |"
+            for r in motor
+        ]
     return lines
 
 

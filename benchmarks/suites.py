@@ -361,7 +361,7 @@ def rl(size: str = "full") -> list[Task]:
         kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
         kwargs.update(candidates=2, n_episodes=2)
     seeds = (0, 1, 2, 3, 4) if size == "full" else (0,)
-    return [
+    pendulum = [
         Task(
             "rl",
             f"agent on the mechanism model vs on the plant (seed {seed})",
@@ -369,6 +369,19 @@ def rl(size: str = "full") -> list[Task]:
             {**kwargs, "seed": seed},
         )
         for seed in seeds
+    ]
+    # the motor rig's swing-up, trained on its model only: 2 agents x 20,000 model steps
+    motor = {"real_steps": 1000, "model_steps": 20000, "model_checkpoints": 2, "candidates": 2}
+    if size != "full":
+        motor = {"real_steps": 500, "model_steps": 300, "algo": "PPO", "n_episodes": 2}
+    return pendulum + [
+        Task(
+            "rl",
+            f"swing-up of the motor rig, trained on its model (seed {seed})",
+            "benchmarks.rl:motor_swing_up",
+            {**motor, "seed": seed},
+        )
+        for seed in ((0, 1, 2) if size == "full" else (0,))
     ]
 
 
