@@ -90,6 +90,10 @@ class ModelEnv(gym.Env):
             self._check_reward()
         self._check_period()
         self.reward_fn = reward_fn
+        # looked up once: ``unwrapped`` walks the wrappers at every call
+        self._plant_reward = getattr(self.plant_env.unwrapped, "reward_from_observation", None)
+        space = self.observation_space
+        self._bounds = list(zip(space.low.tolist(), space.high.tolist(), strict=True))
         spec = self.plant_env.spec
         self.max_episode_steps = max_episode_steps or (spec.max_episode_steps if spec else None)
         self.state: Any = None  # the model's, of the running episode
@@ -161,9 +165,12 @@ class ModelEnv(gym.Env):
         with np.errstate(all="ignore"):
             pred = np.asarray(self.unit.step(self.state, a), dtype=float).reshape(-1)
         obs_space = self.observation_space
-        # NaN fails both comparisons; an inf inside infinite bounds fails the float test
-        inside = bool(((pred >= obs_space.low) & (pred <= obs_space.high)).all())
-        diverged = not (inside and math.isfinite(pred.sum()))
+        # on floats (a few entries: a third of numpy's cost); NaN fails the comparisons,
+        # an inf inside infinite bounds fails v - v == 0
+        values = pred.tolist()
+        diverged = len(values) != len(self._bounds) or not all(
+            lo <= v <= hi and v - v == 0.0 for v, (lo, hi) in zip(values, self._bounds, strict=True)
+        )
         prev = self._obs
         next_obs = prev if diverged else pred
         if diverged:
@@ -181,7 +188,7 @@ class ModelEnv(gym.Env):
         if self.reward_fn is not None:
             reward = float(self.reward_fn(prev, a, next_obs, self._task))
         else:
-            reward = self.plant_env.unwrapped.reward_from_observation(next_obs, a, self._task)
+            reward = self._plant_reward(next_obs, a, self._task)
         truncated = diverged or (
             self.max_episode_steps is not None and self._steps >= self.max_episode_steps
         )
