@@ -406,6 +406,49 @@ def bench_mechanism_step(n_steps: int = 2000) -> list[Row]:
     ]
 
 
+def bench_model_env(
+    n_steps: int = 2000, num_envs: int = 1024, n_vector_steps: int = 400
+) -> list[Row]:
+    """The model environment's step against its plant's, single and batched.
+
+    The pendulum's mechanism model (state observed, identified from 1,000 real steps as
+    the rl suite does) in ``agents/HonuModel-v0`` against ``TorsionalPendulum-v0`` with
+    the same options (episodes of 200 steps, resets included), and the same two made
+    with ``make_vec(..., num_envs=1024, vectorization_mode="vector_entry_point")``: the
+    goal there is 2 us per sub-environment step.
+    """
+    from benchmarks.rl import PLANT, PLANT_KWARGS, identify
+
+    unit, _ = identify(1000, seed=0)
+    rng = np.random.default_rng(8)
+    actions = rng.uniform(-1, 1, (n_steps, 1)).astype(np.float32)
+    model = gymnasium.make("agents/HonuModel-v0", unit=unit, plant=PLANT, plant_kwargs=PLANT_KWARGS)
+    plant = gymnasium.make(PLANT, **PLANT_KWARGS)
+    single = per_step(_env_loop(model, actions), n_steps)
+    ref = per_step(_env_loop(plant, actions), n_steps)
+    batch = rng.uniform(-1, 1, (n_vector_steps, num_envs, 1))
+    kw = {"num_envs": num_envs, "vectorization_mode": "vector_entry_point"}
+    model_vec = gymnasium.make_vec(
+        "agents/HonuModel-v0", unit=unit, plant=PLANT, plant_kwargs=PLANT_KWARGS, **kw
+    )
+    plant_vec = gymnasium.make_vec(PLANT, **PLANT_KWARGS, **kw)
+    total = n_vector_steps * num_envs
+    vec = per_step(_env_loop(model_vec, batch), total, 3)
+    vec_ref = per_step(_env_loop(plant_vec, batch), total, 3)
+    return [
+        _row(
+            "model env step (us) / its plant's step, pendulum MechanismHONU", single, ref, "<= 1.2"
+        ),
+        (
+            f"batched model env, N={num_envs} (us per sub-env step) / plant's make_vec",
+            vec,
+            vec_ref,
+            vec / vec_ref,
+            f"ours <= 2 us: {'met' if vec <= 2.0 else 'missed'}",
+        ),
+    ]
+
+
 BENCHES = (
     bench_plant_step,
     bench_identifier,
@@ -416,6 +459,7 @@ BENCHES = (
     bench_ecv,
     bench_refine_jacobian,
     bench_mechanism_step,
+    bench_model_env,
 )
 
 
