@@ -14,7 +14,7 @@ import copy
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium
 import numpy as np
@@ -151,6 +151,7 @@ def model_vs_plant(
     model_checkpoints: int = 1,
     candidates: int = 1,
     n_episodes: int = 10,
+    say: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Real-plant return of an agent trained on the model vs one trained on the plant.
 
@@ -166,7 +167,8 @@ def model_vs_plant(
 
     Returns the plant agent's curve, the model agent's return, ``gap`` (the model
     agent's shortfall as a fraction of the plant agent's final return, > 0: worse) and,
-    as diagnostics the choice never sees, every model candidate's plant return.
+    as diagnostics the choice never sees, every model candidate's plant return. ``say``
+    (e.g. ``print``) hears a line after each phase: the minutes are not silent.
     """
     import stable_baselines3 as sb3
     import torch
@@ -177,7 +179,15 @@ def model_vs_plant(
     torch.set_num_threads(1)
     agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
     on_model = train_on_model(
-        agent_cls, real_steps, model_steps, model_checkpoints, seed, model, candidates, n_episodes
+        agent_cls,
+        real_steps,
+        model_steps,
+        model_checkpoints,
+        seed,
+        model,
+        candidates,
+        n_episodes,
+        say=say,
     )
     on_plant = agent_cls("MlpPolicy", make_plant(), seed=seed, verbose=0)
     curve = []
@@ -188,6 +198,9 @@ def model_vs_plant(
         test = evaluate(on_plant, n_episodes)
         step = {"real_steps": (i + 1) * chunk, "return": test["return"], "held": test["held"]}
         curve.append(step)
+        _tell(
+            say, f"agent on the plant: {step['real_steps']} real steps, return {test['return']:.0f}"
+        )
     plant_train_seconds = time.perf_counter() - start
     final = curve[-1]["return"]
     return {
@@ -239,9 +252,11 @@ def train_on_model(
     candidates: int = 1,
     n_episodes: int = 10,
     plant: str = "pendulum",
+    say: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Identify the plant, train agents on the model, test the model's choice on the plant."""
     unit, fit_seconds = identify(real_steps, seed, model, plant)
+    _tell(say, f"identified from {real_steps} real steps in {fit_seconds:.1f} s")
     with tempfile.TemporaryDirectory() as tmp:
         path = unit.save(Path(tmp) / f"{plant}.honu")
         model_env = gymnasium.make("agents/HonuModel-v0", unit=str(path), plant=make_plant(plant))
@@ -254,8 +269,10 @@ def train_on_model(
                 agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
                 policies.append(frozen_policy(agent))
                 labels.append({"candidate": j, "model_steps": chunk * (c + 1)})
+                _tell(say, f"agent {j + 1} of {candidates} on the model: {chunk * (c + 1)} steps")
         choice = choose_on_model(policies, model_env, n_episodes)
         train_seconds = time.perf_counter() - start
+        _tell(say, f"chosen on the model: {labels[choice['index']]}; testing on the plant")
         # every checkpoint on the plant: for the note, never for the choice
         diagnostics = [evaluate(p, n_episodes, plant=plant) for p in policies]
         test = evaluate(policies[choice["index"]], n_episodes, plant=plant)
@@ -321,6 +338,11 @@ def motor_swing_up(
         "random_policy_return": random["return"],
         "random_policy_held": random["held"],
     }
+
+
+def _tell(say: Callable[[str], None] | None, line: str) -> None:
+    if say is not None:
+        say(line)
 
 
 class _RandomPolicy:

@@ -30,6 +30,9 @@ parser.add_argument(
 parser.add_argument(
     "--model-checkpoints", type=int, default=1, help="keep the best of these, scored on the model"
 )
+parser.add_argument(
+    "--candidates", type=int, default=1, help="agents trained on the model; the best on it is kept"
+)
 parser.add_argument("--algo", choices=("SAC", "PPO"), default="SAC")
 args = parser.parse_args()
 
@@ -42,6 +45,8 @@ metrics = model_vs_plant(
     algo=args.algo,
     model_steps=args.model_steps,
     model_checkpoints=args.model_checkpoints,
+    candidates=args.candidates,
+    say=lambda line: print(line, flush=True),  # a line after each phase
 )
 print(json.dumps(metrics, indent=1))
 print(

@@ -45,6 +45,7 @@ def test_rl_on_model(tmp_path):
         cwd=tmp_path,
     )
     assert '"on_model"' in out and '"on_plant"' in out
+    assert "identified from 400 real steps" in out  # the phases are not silent
 
 
 def test_pendulum_free_run_over_the_top_from_noisy_angles(tmp_path):
