@@ -29,15 +29,19 @@ def is_recording_list(u: Any) -> bool:
 
 
 def as_2d(name: str, a: Any, dtype: type) -> np.ndarray:
-    """``a`` as a finite (N, channels) array of ``dtype``; a 1-D signal becomes one column."""
+    """``a`` as a finite (N, channels) array of ``dtype``; a 1-D signal becomes one column.
+
+    Strings, objects and (for a real ``dtype``) complex values are refused with a
+    ValueError, as the plants and every model's ``simulate`` refuse them.
+    """
     try:
         kind = np.asarray(a).dtype.kind
     except (TypeError, ValueError) as exc:  # ragged
-        raise TypeError(f"{name} must be a numeric array, got {type(a).__name__}") from exc
+        raise ValueError(f"{name} must be a numeric array, got {type(a).__name__}") from exc
     if kind not in "biufc":  # strings and objects are not data, even when they parse
-        raise TypeError(f"{name} must be a numeric array, got {np.asarray(a).dtype} entries")
+        raise ValueError(f"{name} must be a numeric array, got {np.asarray(a).dtype} entries")
     if kind == "c" and not np.issubdtype(dtype, np.complexfloating):
-        raise TypeError(f"{name} is complex: complex data belongs to CVHONU or ECVHONU")
+        raise ValueError(f"{name} is complex: complex data belongs to CVHONU or ECVHONU")
     arr = np.asarray(a, dtype=dtype)
     if arr.ndim == 1:
         arr = arr[:, None]
@@ -46,6 +50,23 @@ def as_2d(name: str, a: Any, dtype: type) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite; it holds NaN or inf")
     return arr
+
+
+def step_sample(name: str, value: Any, size: int, dtype: type) -> np.ndarray:
+    """One sample of a step call as ``size`` numbers of ``dtype`` (a ValueError names why).
+
+    Strings and objects are refused, complex values unless ``dtype`` is complex, and a
+    sample of another size; finiteness is the caller's (a step refuses it, an
+    observation skips it).
+    """
+    a = np.asarray(value)
+    kinds = "biufc" if np.issubdtype(dtype, np.complexfloating) else "biuf"
+    if a.dtype.kind not in kinds:
+        what = "complex" if a.dtype.kind == "c" else a.dtype.name
+        raise ValueError(f"{name} must hold {size} number(s) of the unit's kind, got {what}")
+    if a.size != size:
+        raise ValueError(f"{name} must hold {size} number(s), got shape {a.shape}")
+    return a.astype(dtype).reshape(size)
 
 
 def as_head(

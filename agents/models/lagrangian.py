@@ -37,7 +37,7 @@ from agents.core.protocol import check_channels, check_fit_records, run_signals
 from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
-from agents.maths.regressors import as_head, as_recordings, is_recording_list
+from agents.maths.regressors import as_head, as_recordings, is_recording_list, step_sample
 from agents.models import lagrangian_fit as fitting
 from agents.models import lagrangian_kernel as kernel
 from agents.models import lagrangian_observer as observer
@@ -517,11 +517,11 @@ class LagrangianHONU:
 
     def step(self, state: observer.ObserverState, u: Any) -> np.ndarray:
         """The filter's prediction of the next output under input ``u`` (held)."""
-        return observer.stream_step(self, state, np.asarray(u, dtype=float).reshape(-1))
+        return observer.stream_step(self, state, step_sample("step: u", u, self.n_inputs, float))
 
     def observe(self, state: observer.ObserverState, y: Any) -> None:
         """The measured output corrects the state (the filter's update)."""
-        observer.stream_observe(self, state, np.asarray(y, dtype=float).reshape(-1))
+        observer.stream_observe(self, state, step_sample("observe: y", y, self.n_outputs, float))
 
     def adaptation(self, state: observer.ObserverState, y: Any):
         """``(C, e)`` of the momentum balance over the last sample, from the filter's states.

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.signal import savgol_coeffs
 
 from agents.maths.initial_state import fit_starts
-from agents.maths.regressors import as_head
+from agents.maths.regressors import as_head, step_sample
 from agents.models.mechanism_structure import Mechanism
 
 
@@ -58,8 +58,8 @@ def step(unit: Mechanism, state: MechanismState, u: Any) -> np.ndarray | None:
     An input that is not finite (or of the wrong size) is refused with a ValueError and
     the state kept: one NaN would otherwise stay in the state for good.
     """
-    ua = np.asarray(u, dtype=float).reshape(1, -1)
-    if ua.shape[1] != unit.gain.shape[1] or not math.isfinite(ua.sum()):  # one test a step
+    ua = step_sample("step: u", u, unit.gain.shape[1], float).reshape(1, -1)
+    if not math.isfinite(ua.sum()):  # one test a step
         raise ValueError(
             f"step: the input must be {unit.gain.shape[1]} finite value(s), got "
             f"{ua[0].tolist()}; the state is kept"
@@ -109,7 +109,8 @@ def observe(unit: Mechanism, state: MechanismState, y: Any) -> None:
     that is not finite is skipped (the prediction stands); a state a divergence left
     non-finite restarts from the next finite one (as a head of one sample).
     """
-    y2 = np.asarray(y, dtype=float).reshape(1, -1)
+    n_out = unit.mass.shape[0] * (2 if unit.outputs == "state" else 1)
+    y2 = step_sample("observe: y", y, n_out, float).reshape(1, -1)
     if not np.all(np.isfinite(y2)):  # a lost measurement: the prediction stands
         state.provisional = False
         return

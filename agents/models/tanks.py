@@ -28,6 +28,7 @@ alone (the corrections at zero), then every weight. Motivated by the Cascaded Ta
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -39,7 +40,7 @@ from agents.core.reprs import settings_repr
 from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.maths.polynomial import col, n_features, term_names
-from agents.maths.regressors import as_2d, as_head, as_recordings, is_recording_list
+from agents.maths.regressors import as_2d, as_head, as_recordings, is_recording_list, step_sample
 from agents.models import tank_fit, tank_run
 
 
@@ -325,8 +326,14 @@ class TankCascadeHONU:
         state["levels"] = self.run(u_pad, start[None], self.params(), full=True)[1][:, -1]
 
     def step(self, state: dict[str, Any], u: Any) -> np.ndarray | None:
-        """Advance the levels one sample under ``u`` (held); return the measured level."""
-        ua = np.asarray(u, dtype=float).reshape(1, self.n_inputs)
+        """Advance the levels one sample under ``u`` (held); return the measured level.
+
+        An input that is not finite (or not real, or of another size) is refused with a
+        ValueError and the state kept.
+        """
+        ua = step_sample("step: u", u, self.n_inputs, float).reshape(1, self.n_inputs)
+        if not math.isfinite(ua.sum()):  # one NaN would stay in the levels for good
+            raise ValueError(f"step: u must be finite, got {ua[0].tolist()}; the state is kept")
         if state["levels"] is None:
             state["u"].append(ua[0])
             return None
@@ -336,8 +343,13 @@ class TankCascadeHONU:
         return state["levels"][0, -1:].copy()
 
     def observe(self, state: dict[str, Any], y: Any) -> None:
-        """The measured level replaces the last tank's; the hidden levels stay the model's."""
-        level = float(np.ravel(y)[0])
+        """The measured level replaces the last tank's; the hidden levels stay the model's.
+
+        A level that is not finite is skipped (a lost sample: the prediction stands).
+        """
+        level = float(step_sample("observe: y", y, 1, float)[0])
+        if not math.isfinite(level):
+            return
         if state["levels"] is None:
             state["y"].append(level)
             self._complete(state)

@@ -28,6 +28,7 @@ from agents.maths.regressors import (
     as_head,
     as_recordings,
     is_recording_list,
+    step_sample,
 )
 from agents.units.honu_archive import check_counts, restore_arrays, unit_arrays, unit_meta
 from agents.units.honu_fit import fit_unit, static_least_squares
@@ -403,8 +404,10 @@ class HONU:
         None while the history is shorter than the lags (the state is then only fed).
         """
         lags = self._lags  # the per-step path: no property calls
-        u = np.asarray(u, dtype=self.dtype)
-        state.push_u(u if self.scaling is None else self.inward_u(u.reshape(lags.n_in)))
+        u = step_sample("step: u", u, lags.n_in, self.dtype)
+        if not np.isfinite(u).all():  # one NaN would stay in the history for good
+            raise ValueError(f"step: u must be finite, got {u.tolist()}; the state is kept")
+        state.push_u(u if self.scaling is None else self.inward_u(u))
         if state.n_y < lags.ny or state.n_u < lags.nu:
             state.pending = None
             return None
@@ -417,10 +420,16 @@ class HONU:
         return self.outward(yhat)  # a new array: the buffer holds a copy of yhat
 
     def observe(self, state: StepState, y: Any) -> None:
-        """The measured ``y`` replaces the last prediction in the history (or extends it)."""
-        z = np.asarray(y, dtype=self.dtype)
+        """The measured ``y`` replaces the last prediction in the history (or extends it).
+
+        A measurement that is not finite is skipped (a lost sample: the prediction stands).
+        """
+        z = step_sample("observe: y", y, self._lags.n_out, self.dtype)
+        if not np.isfinite(z).all():
+            state.provisional = False
+            return
         if self.scaling is not None:
-            z = self.inward_y(z.reshape(self._lags.n_out))
+            z = self.inward_y(z)
         if state.provisional:
             state.y_buf[0] = z
             state.provisional = False

@@ -309,9 +309,9 @@ def test_a_nested_list_is_one_recording_and_mixed_lists_are_refused():
 
 def test_complex_or_string_data_into_a_real_unit_is_refused():
     u = np.random.default_rng(0).normal(size=50)
-    with pytest.raises(TypeError, match="complex data belongs to CVHONU"):
+    with pytest.raises(ValueError, match="complex data belongs to CVHONU"):
         LNU(2, 2).fit(u, u * (1 + 1j))
-    with pytest.raises(TypeError, match="numeric array"):
+    with pytest.raises(ValueError, match="numeric array"):
         LNU(2, 2).fit(u, [str(v) for v in u])
 
 
