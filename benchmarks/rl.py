@@ -421,7 +421,7 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
     except ImportError:
         return None
     runs = [metrics] if isinstance(metrics, dict) else list(metrics)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(9.5, 5))
     for i, run in enumerate(runs):
         color, seed = f"C{i}", run.get("seed", i)
         curve = run["on_plant"]["curve"]
@@ -430,7 +430,7 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
             [c["return"] for c in curve],
             "o-",
             color=color,
-            label=f"trained on the plant (seed {seed})",
+            label=f"seed {seed}: trained on the plant",
         )
         model = run["on_model"]
         ax.plot(
@@ -440,8 +440,7 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
             color=color,
             ms=16,
             mec="k",
-            label=f"trained on the {run.get('model', 'HONU')} model (seed {seed}): the best "
-            f"of {model.get('candidates', 1)} agents x {model['agent_steps']} model steps",
+            label=f"seed {seed}: trained on the model",
         )
     ax.axhline(
         float(np.mean([r["random_policy_return"] for r in runs])),
@@ -452,9 +451,16 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
     ax.set_xlabel("real plant steps used")
     n_episodes = len(runs[0]["on_plant"].get("returns", [])) or 5
     ax.set_ylabel(f"mean return on the real plant ({n_episodes} random starts)")
-    ax.set_title(f"{runs[0]['algo']} on the torsional pendulum: model-trained vs plant-trained")
+    first = runs[0]["on_model"]
+    ax.set_title(
+        f"{runs[0]['algo']} on the torsional pendulum. Stars: trained on the "
+        f"{runs[0].get('model', 'HONU')} model only (the best on it of "
+        f"{first.get('candidates', 1)} agents x {first['agent_steps']} model steps)",
+        fontsize=9,
+    )
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    # beside the axes: inside, the legend covered the stars (the model-trained agents)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
