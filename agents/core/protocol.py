@@ -127,13 +127,18 @@ class LinearInParameters(Model, Protocol):
 class RowStepping(Model, Protocol):
     """A model that steps a stack of free runs in one call (the batched model environment).
 
-    ``state_row(state)`` is a :meth:`Model.start` state as one flat row; ``step_rows(rows,
-    u)`` advances a stack of rows (B, d) under inputs (B, n_in) and returns the next rows
-    and the outputs (B, n_out), row for row what :meth:`Model.step` gives.
+    ``state_row(state)`` is a :meth:`Model.start` state as one flat row, ``start_row(y_head,
+    u_head)`` the row of ``start(y_head, u_head)`` (without the state object); ``step_rows(
+    rows, u)`` advances a stack of rows (B, d) under inputs (B, n_in) and returns the next
+    rows and the outputs (B, n_out), row for row what :meth:`Model.step` gives.
     """
 
     def state_row(self, state: Any) -> np.ndarray:
         """The state as one row."""
+        ...
+
+    def start_row(self, y_head: Any, u_head: Any = None) -> np.ndarray:
+        """``state_row(start(y_head, u_head))``."""
         ...
 
     def step_rows(self, rows: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +149,8 @@ class RowStepping(Model, Protocol):
 def steps_rows(model: Any) -> bool:
     """Whether ``model`` steps a stack of states in one call (:class:`RowStepping`)."""
     cls = type(model)
-    return callable(getattr(cls, "state_row", None)) and callable(getattr(cls, "step_rows", None))
+    names = ("state_row", "start_row", "step_rows")
+    return all(callable(getattr(cls, name, None)) for name in names)
 
 
 MEMBERS = (

@@ -733,6 +733,10 @@ class MechanismHONU:
         """The state as one row ``[q, v]``: a stack of them is what :meth:`step_rows` takes."""
         return stream.state_row(self, state)
 
+    def start_row(self, y_head: Any, u_head: Any = None) -> np.ndarray:
+        """``state_row(start(y_head, u_head))``, without the state object."""
+        return stream.start_row(self, y_head, u_head)
+
     def step_rows(self, rows: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`step` of a stack of states ``rows`` (B, 2n) under ``u`` (B, m): one call."""
         return stream.step_rows(self, rows, u)

@@ -84,6 +84,26 @@ def state_row(unit: Mechanism, state: MechanismState) -> np.ndarray:
     return np.concatenate([state.q[0], state.v[0]])
 
 
+def start_row(unit: Mechanism, y_head: Any, u_head: Any = None) -> np.ndarray:
+    """``state_row(start(y_head, u_head))``; with ``outputs="state"`` the head's last sample.
+
+    A measured state needs no shooting: the row is the last measured angles and
+    velocities (what :func:`start` ends with), at a tenth of its cost.
+    """
+    if unit.outputs != "state":
+        return state_row(unit, start(unit, y_head, u_head))
+    if unit.mass is None:
+        raise RuntimeError("the unit is not fitted yet: call fit() first")
+    y = np.asarray(y_head)
+    n_out = 2 * unit.mass.shape[0]
+    if y.dtype.kind not in "biuf" or y.ndim != 2 or y.shape[0] == 0 or y.shape[1] != n_out:
+        return state_row(unit, start(unit, y_head, u_head))  # start names what is wrong
+    y = y.astype(float)
+    if not np.isfinite(y).all():
+        return state_row(unit, start(unit, y_head, u_head))
+    return y[-1].copy()
+
+
 def step_rows(unit: Mechanism, rows: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`step` of B free runs at once: ``rows`` (B, 2n) ``[q, v]``, ``u`` (B, m) held.
 

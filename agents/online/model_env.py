@@ -138,15 +138,24 @@ class ModelEnv(gym.Env):
         except Exception:  # noqa: BLE001 - anything else needs a reset first; step will tell
             pass
 
+    def reset_plant(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset the plant; return its observation, the model's head from it and the task.
+
+        The head is the observation held for ``max_lag`` samples under zero action (a
+        plant at rest): ``(obs, y_head, u_head, task)``.
+        """
+        obs, _ = self.plant_env.reset(seed=seed, options=options)
+        m = self.unit.max_lag
+        head = np.repeat(np.asarray(obs, dtype=float)[None], m, axis=0)
+        task = np.asarray(getattr(self.plant_env.unwrapped, "task", np.zeros(0)))
+        return obs, head, np.zeros((m - 1, self.action_space.shape[0])), task
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset the plant for its start and task; start the model's history there."""
         super().reset(seed=seed)
-        obs, info = self.plant_env.reset(seed=seed, options=options)
-        m = self.unit.max_lag
-        head = np.repeat(np.asarray(obs, dtype=float)[None], m, axis=0)
-        self.state = self.unit.start(head, np.zeros((m - 1, self.action_space.shape[0])))
+        obs, head, u_head, self._task = self.reset_plant(seed, options)
+        self.state = self.unit.start(head, u_head)
         self._obs = np.asarray(obs, dtype=float)
-        self._task = np.asarray(getattr(self.plant_env.unwrapped, "task", np.zeros(0)))
         self._steps = 0
         return obs.astype(self.observation_space.dtype), {"model": True, "task": self._task.copy()}
 

@@ -137,3 +137,13 @@ def test_sb3_sees_the_same_step_batched_env_as_its_own_vector_of_model_envs(pend
     agent = sb3.PPO("MlpPolicy", ours, n_steps=32, batch_size=48, n_epochs=1, seed=0, verbose=0)
     agent.learn(total_timesteps=96)
     assert agent.num_timesteps >= 96
+
+
+def test_a_start_row_is_the_row_of_the_start(pendulum_mechanism):
+    unit = pendulum_mechanism
+    head = np.array([[0.3, -1.0], [0.35, -0.8], [0.4, -0.5]])
+    u_head = np.array([[0.2], [0.1]])
+    want = unit.state_row(unit.start(head, u_head))
+    np.testing.assert_array_equal(unit.start_row(head, u_head), want)
+    with pytest.raises(ValueError):  # the start's own checks name a bad head
+        unit.start_row(np.array([[np.nan, 0.0], [0.1, 0.0]]), u_head[:1])
