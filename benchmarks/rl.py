@@ -253,8 +253,13 @@ def train_on_model(
     n_episodes: int = 10,
     plant: str = "pendulum",
     say: Callable[[str], None] | None = None,
+    score_episodes: int | None = None,
 ) -> dict[str, Any]:
-    """Identify the plant, train agents on the model, test the model's choice on the plant."""
+    """Identify the plant, train agents on the model, test the model's choice on the plant.
+
+    Each checkpoint is scored on the model over ``score_episodes`` starts (default
+    ``n_episodes``; model episodes cost no real step).
+    """
     unit, fit_seconds = identify(real_steps, seed, model, plant)
     _tell(say, f"identified from {real_steps} real steps in {fit_seconds:.1f} s")
     with tempfile.TemporaryDirectory() as tmp:
@@ -270,7 +275,7 @@ def train_on_model(
                 policies.append(frozen_policy(agent))
                 labels.append({"candidate": j, "model_steps": chunk * (c + 1)})
                 _tell(say, f"agent {j + 1} of {candidates} on the model: {chunk * (c + 1)} steps")
-        choice = choose_on_model(policies, model_env, n_episodes)
+        choice = choose_on_model(policies, model_env, score_episodes or n_episodes)
         train_seconds = time.perf_counter() - start
         _tell(say, f"chosen on the model: {labels[choice['index']]}; testing on the plant")
         # every checkpoint on the plant: for the note, never for the choice
