@@ -242,6 +242,25 @@ def frozen_policy(agent: Any) -> Any:
     return policy
 
 
+def acceleration_error(unit: Any, plant: str = "pendulum", n: int = 4000) -> float | None:
+    """The model's largest acceleration error against the pendulum's equations (rad/s^2).
+
+    Over ``n`` random states (angle in +-pi, velocity in +-10 rad/s) and actions: a
+    diagnostic of the identified model (None for other plants).
+    """
+    if plant != "pendulum":
+        return None
+    from honu_gym.pendulum import pendulum_acceleration
+
+    env = make_plant()
+    rng = np.random.default_rng(0)
+    q, v = rng.uniform(-np.pi, np.pi, (n, 1)), rng.uniform(-10, 10, (n, 1))
+    a = rng.uniform(-1, 1, (n, 1))
+    torque = env.unwrapped.plant.action_high[0] * a[:, 0]  # normalized actions
+    true = pendulum_acceleration(q[:, 0], v[:, 0], torque, env.unwrapped.plant.params, np.sin)
+    return float(np.max(np.abs(unit.accelerations(q, v, a)[:, 0] - true)))
+
+
 def train_on_model(
     agent_cls: Any,
     real_steps: int,
@@ -296,6 +315,8 @@ def train_on_model(
         "chosen": labels[choice["index"]],
         "identify_seconds": fit_seconds,
         "train_seconds": train_seconds,
+        "model_equation": unit.equation(),
+        "model_acceleration_error": acceleration_error(unit, plant),
     }
 
 

@@ -5,11 +5,12 @@ Run: ``python examples/rl_on_model.py [--real-steps 1000] [--agent-steps 3000]
 ``MechanismHONU`` of the torsional pendulum (its state observed) identified from
 ``--real-steps`` plant steps; prints the real-plant return of a SAC agent trained on it
 for ``--model-steps`` model steps, of one trained on the plant for ``--agent-steps`` real
-steps and of the random policy, and writes ``rl_return_vs_real_steps.png``. The defaults
-take about 2 minutes on 2 cores (measured on seed 0 only: model-trained -992,
-plant-trained -1041 after 3000 real steps, random -1770); the benchmark's setting is
-``--real-steps 2000 --agent-steps 15000 --model-steps 30000 --model-checkpoints 6``
-(about 25 minutes).
+steps and of the random policy (10 episodes from random starts, the same for every
+agent), with a line after each phase, and writes ``rl_return_vs_real_steps.png``. The
+defaults take about 3 minutes on 2 busy cores (measured on seed 0 only, December 2026:
+model-trained -835 from 1,000 real steps, plant-trained -752 after 3,000, random -1665);
+the benchmark's setting (``honu-bench rl``) is ``--agent-steps 15000 --model-steps 10000
+--model-checkpoints 2 --candidates 3`` (about 16 minutes a seed).
 """
 
 import argparse

@@ -78,3 +78,11 @@ def test_a_frozen_checkpoint_predicts_as_the_agent_did_and_stays():
         for p in agent.policy.parameters():  # the agent trains on: the checkpoint stays
             p.data.add_(1.0)
         np.testing.assert_array_equal(frozen.predict(obs, deterministic=True)[0], before)
+
+
+def test_the_acceleration_error_of_the_identified_pendulum_is_small_and_sees_a_wrong_model():
+    unit, _ = rl.identify(600, seed=2)
+    assert rl.acceleration_error(unit) < 1e-3  # measured 4e-5 from 1,000 steps
+    unit.gain = unit.gain * 1.01  # a 1 % wrong motor gain: 0.15 rad/s^2 at full torque
+    assert rl.acceleration_error(unit) > 0.1
+    assert rl.acceleration_error(unit, plant="motor") is None
