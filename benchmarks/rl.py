@@ -89,33 +89,25 @@ def evaluate(
     }
 
 
+def mechanism_state_model(dt: float, **options: Any) -> MechanismHONU:
+    """The pendulum-like rigs' inverse dynamics, the state observed: J q'' + h(q, q') = B a."""
+    return MechanismHONU(
+        dt,
+        mass_degree=0,
+        gravity_degree=1,
+        velocity_trig_degree=0,
+        stencil=7,
+        outputs="state",
+        **options,
+    )
+
+
 # the models the suite can learn, each with the random-step holds of its excitation (samples)
 MODELS = {
-    # the pendulum's inverse dynamics, its state observed: J q'' + fd q' + m g l sin q = B a
-    "MECH": (
-        lambda dt: MechanismHONU(
-            dt,
-            mass_degree=0,
-            gravity_degree=1,
-            velocity_trig_degree=0,
-            stencil=7,
-            outputs="state",
-        ),
-        (10, 30),
-    ),
-    # the motor rig: the same, with Coulomb friction (its offset torque is the constant)
-    "MECH-COULOMB": (
-        lambda dt: MechanismHONU(
-            dt,
-            mass_degree=0,
-            gravity_degree=1,
-            velocity_trig_degree=0,
-            stencil=7,
-            outputs="state",
-            coulomb=True,
-        ),
-        (10, 30),
-    ),
+    # the pendulum: J q'' + fd q' + m g l sin q = B a
+    "MECH": (mechanism_state_model, (10, 30)),
+    # the motor rig: the same with Coulomb friction (its offset torque is the constant)
+    "MECH-COULOMB": (lambda dt: mechanism_state_model(dt, coulomb=True), (10, 30)),
     # a sinusoidal state model x(k+1) = W col^2([1, x(k), a(k), sin theta(k), cos theta(k)])
     "SIN-QNU": (lambda dt: SinusoidalHONU(order=2, ny=1, nu=1, sin_entries=[1]), (1, 10)),
 }

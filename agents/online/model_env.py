@@ -27,6 +27,13 @@ from agents.data.saved import load_model
 RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], float]
 
 
+def model_of(unit: Model | str) -> Model:
+    """``unit`` itself, or the model a path names (any class's file, read once)."""
+    if isinstance(unit, (str, bytes)) or hasattr(unit, "__fspath__"):
+        return load_model(unit)
+    return unit
+
+
 class ModelEnv(gym.Env):
     """Step a dynamic unit in place of the plant.
 
@@ -70,11 +77,7 @@ class ModelEnv(gym.Env):
         reward_fn: RewardFn | None = None,
         max_episode_steps: int | None = None,
     ) -> None:
-        self.unit = (
-            load_model(unit)
-            if isinstance(unit, (str, bytes)) or hasattr(unit, "__fspath__")
-            else unit
-        )
+        self.unit = model_of(unit)
         check_model(self.unit, "ModelEnv")
         self.plant_env = (
             plant if isinstance(plant, gym.Env) else gym.make(plant, **(plant_kwargs or {}))

@@ -22,8 +22,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from agents.core.protocol import Model, steps_rows
-from agents.data.saved import load_model
-from agents.online.model_env import ModelEnv, RewardFn
+from agents.online.model_env import ModelEnv, RewardFn, model_of
 
 
 class ModelVectorEnv(gym.vector.VectorEnv):
@@ -77,11 +76,7 @@ class ModelVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        model = (
-            load_model(unit)
-            if isinstance(unit, (str, bytes)) or hasattr(unit, "__fspath__")
-            else unit
-        )  # read once, shared: the sub-environments differ only in their plants
+        model = model_of(unit)  # read once, shared: the sub-environments differ only in plants
 
         def plant_copy(i: int) -> str | gym.Env:
             return plant if isinstance(plant, str) or i == 0 else copy.deepcopy(plant)

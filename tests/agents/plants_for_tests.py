@@ -51,3 +51,28 @@ def plant_record(plant, seed, n):
     env_id, kwargs, (low, high) = PLANT_RECORDS[plant]
     u = plant_steps(seed, n, low, high)
     return u, record(env_id, u, **kwargs)
+
+
+def one_model_of_every_class():
+    """A fitted model of each class (kind -> (model, u, y)) on one pendulum record.
+
+    CNU (normalized, RLS), mechanism, consistent mechanism and a two-tank cascade with
+    weights set (its input kept non-negative); for the crafted-input and crafted-file tests.
+    """
+    from agents import CNU, RLS, LagrangianHONU, MechanismHONU, TankCascadeHONU
+
+    u = plant_steps(0, 600, -2.0, 2.0)
+    y = record("honu_gym/TorsionalPendulum-v0", u)
+    models = {
+        "cnu": CNU(2, 2, normalize=True),
+        "mechanism": MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0),
+        "consistent": LagrangianHONU(0.05),
+    }
+    models["cnu"].fit(u, y, learner=RLS())
+    for key in ("mechanism", "consistent"):
+        models[key].fit(u, y)
+    tanks = TankCascadeHONU(4.0, n_tanks=2)
+    tanks.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
+    tanks.n_inputs = 1
+    models["tanks"] = tanks
+    return {key: (m, np.abs(u) if key == "tanks" else u, y) for key, m in models.items()}

@@ -12,8 +12,7 @@ import os
 import numpy as np
 import pytest
 
-from agents import CNU, RLS, LagrangianHONU, MechanismHONU, TankCascadeHONU
-from tests.agents.plants_for_tests import plant_steps, record
+from tests.agents.plants_for_tests import one_model_of_every_class
 
 hypothesis = pytest.importorskip("hypothesis")
 st = hypothesis.strategies
@@ -36,21 +35,7 @@ def crafted(spec) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def models():
-    u = plant_steps(0, 600, -2.0, 2.0)
-    y = record("honu_gym/TorsionalPendulum-v0", u)
-    out = {
-        "cnu": CNU(2, 2, normalize=True),
-        "mechanism": MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0),
-        "consistent": LagrangianHONU(0.05),
-    }
-    out["cnu"].fit(u, y, learner=RLS())
-    for key in ("mechanism", "consistent"):
-        out[key].fit(u, y)
-    tanks = TankCascadeHONU(4.0, n_tanks=2)
-    tanks.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
-    tanks.n_inputs = 1
-    out["tanks"] = tanks
-    return {key: (model, np.abs(u) if key == "tanks" else u, y) for key, model in out.items()}
+    return one_model_of_every_class()
 
 
 def _calls(model, u, y, call, first, second):

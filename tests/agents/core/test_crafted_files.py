@@ -11,10 +11,9 @@ import os
 import numpy as np
 import pytest
 
-from agents import CNU, RLS, LagrangianHONU, MechanismHONU, TankCascadeHONU
 from agents.core.archive import load_archive, save_archive
 from agents.data.saved import load_model
-from tests.agents.plants_for_tests import plant_steps, record
+from tests.agents.plants_for_tests import one_model_of_every_class
 
 hypothesis = pytest.importorskip("hypothesis")
 st = hypothesis.strategies
@@ -23,24 +22,11 @@ st = hypothesis.strategies
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     directory = tmp_path_factory.mktemp("crafted")
-    u = plant_steps(0, 600, -2.0, 2.0)
-    y = record("honu_gym/TorsionalPendulum-v0", u)
-    models = {
-        "cnu": CNU(2, 2, normalize=True),
-        "mechanism": MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0),
-        "consistent": LagrangianHONU(0.05),
-    }
-    models["cnu"].fit(u, y, learner=RLS())
-    for key in ("mechanism", "consistent"):
-        models[key].fit(u, y)
-    tanks = TankCascadeHONU(4.0, n_tanks=2)
-    tanks.set_weights([[0.1, 0.2, -0.3, 0.0], [0.0, 0.3, -0.3, 0.0]], [0.0])
-    tanks.n_inputs = 1
-    models["tanks"] = tanks
+    models = one_model_of_every_class()
     out = {}
-    for key, model in models.items():
+    for key, (model, u, y) in models.items():
         path = model.save(directory / f"{key}.honu")
-        out[key] = load_archive(path), np.abs(u[:40]) if key == "tanks" else u[:40], y[:6]
+        out[key] = load_archive(path), u[:40], y[:6]
     return directory, out
 
 
