@@ -28,7 +28,7 @@ SUITE_HELP = {
     "peers": "SysIdentPy FROLS, PySINDy and padasip on the same splits (the peers extra)",
     "data": "the measured benchmarks (EMPS, Cascaded Tanks, Silverbox, coupled drives); "
     "needs --data-dir or HONU_DATA",
-    "rl": "Stable-Baselines3 on the learned model against on the plant (the rl extra)",
+    "rl": "SB3 on the learned model vs on the plant; the motor rig from its model (rl extra)",
 }
 
 
