@@ -144,6 +144,7 @@ def model_vs_plant(
     candidates: int = 1,
     n_episodes: int = 10,
     say: Callable[[str], None] | None = None,
+    score_episodes: int | None = None,
 ) -> dict[str, Any]:
     """Real-plant return of an agent trained on the model vs one trained on the plant.
 
@@ -152,9 +153,10 @@ def model_vs_plant(
     ``real_steps`` real steps, then ``candidates`` agents (seeds ``seed + 1000 j``)
     trained ``model_steps`` model steps each (default ``agent_steps``: model steps cost
     no real step), each scored on the model after each of ``model_checkpoints`` chunks
-    (``n_episodes`` random starts of other seeds than the test's); the best of those
-    on the model is the one tested on the plant (:func:`choose_on_model`). Every agent is
-    tested from the same ``n_episodes`` random starts. ``model``: a key of
+    (``score_episodes`` random starts, default ``n_episodes``, of other seeds than the
+    test's); the best of those on the model is the one tested on the plant
+    (:func:`choose_on_model`). Every agent is tested from the same ``n_episodes`` random
+    starts. ``model``: a key of
     :data:`MODELS` (default the mechanism unit, its state observed).
 
     Returns the plant agent's curve, the model agent's return, ``gap`` (the model
@@ -180,6 +182,7 @@ def model_vs_plant(
         candidates,
         n_episodes,
         say=say,
+        score_episodes=score_episodes,
     )
     on_plant = agent_cls("MlpPolicy", make_plant(), seed=seed, verbose=0)
     curve = []

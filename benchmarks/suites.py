@@ -352,11 +352,11 @@ def data(size: str = "full", figures: str | None = None) -> list[Task]:
 
 def rl(size: str = "full") -> list[Task]:
     """SB3 on the learned model against SB3 on the plant (needs the ``rl`` extra)."""
-    # identified from 1,000 real steps; model steps cost no real step: 3 agents of
-    # other seeds, each scored on the model after 5,000 and 10,000 steps (other start
-    # states than the test's), the best of the 6 tested on the plant
+    # identified from 1,000 real steps; model steps cost no real step: 2 agents of
+    # other seeds x 20,000 model steps, each scored on 30 model episodes (other start
+    # states than the test's) after every 5,000, the best of the 8 tested on the plant
     kwargs = {"real_steps": 1000, "agent_steps": 15000, "checkpoints": 5}
-    kwargs.update(model_steps=10000, model_checkpoints=2, candidates=3)
+    kwargs.update(model_steps=20000, model_checkpoints=4, candidates=2, score_episodes=30)
     if size != "full":
         kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
         kwargs.update(candidates=2, n_episodes=2)

@@ -9,8 +9,8 @@ steps and of the random policy (10 episodes from random starts, the same for eve
 agent), with a line after each phase, and writes ``rl_return_vs_real_steps.png``. The
 defaults take about 3 minutes on 2 busy cores (measured on seed 0 only, December 2026:
 model-trained -835 from 1,000 real steps, plant-trained -752 after 3,000, random -1665);
-the benchmark's setting (``honu-bench rl``) is ``--agent-steps 15000 --model-steps 10000
---model-checkpoints 2 --candidates 3`` (about 16 minutes a seed).
+the benchmark's setting (``honu-bench rl``) is ``--agent-steps 15000 --model-steps 20000
+--model-checkpoints 4 --candidates 2 --score-episodes 30`` (about 20 minutes a seed).
 """
 
 import argparse
@@ -34,6 +34,9 @@ parser.add_argument(
 parser.add_argument(
     "--candidates", type=int, default=1, help="agents trained on the model; the best on it is kept"
 )
+parser.add_argument(
+    "--score-episodes", type=int, default=10, help="model episodes that score each checkpoint"
+)
 parser.add_argument("--algo", choices=("SAC", "PPO"), default="SAC")
 args = parser.parse_args()
 
@@ -47,6 +50,7 @@ metrics = model_vs_plant(
     model_steps=args.model_steps,
     model_checkpoints=args.model_checkpoints,
     candidates=args.candidates,
+    score_episodes=args.score_episodes,
     say=lambda line: print(line, flush=True),  # a line after each phase
 )
 print(json.dumps(metrics, indent=1))
