@@ -454,8 +454,9 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
             label=f"seed {seed}: trained on the plant",
         )
         model = run["on_model"]
+        spread = 0.06 * model["real_steps"] * (i - (len(runs) - 1) / 2)  # stars side by side
         ax.plot(
-            [model["real_steps"]],
+            [model["real_steps"] + spread],
             [model["return"]],
             "*",
             color=color,
