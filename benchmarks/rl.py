@@ -21,6 +21,7 @@ import numpy as np
 
 import honu_gym
 from agents import MechanismHONU, SinusoidalHONU
+from honu_gym.pendulum import angle_normalize
 
 PLANT = "honu_gym/TorsionalPendulum-v0"
 # random starts, angle and velocity uniform in +-pi: training and evaluation from
@@ -79,7 +80,7 @@ def evaluate(
             done = terminated or truncated
         returns.append(float(total))
         tail = np.asarray(angles[-HOLD_STEPS:])
-        off = np.abs((tail - np.pi + np.pi) % (2 * np.pi) - np.pi)  # from the top, wrapped
+        off = np.abs(angle_normalize(tail - np.pi))  # from the top, wrapped
         held.append(bool(off.max() < HOLD_ANGLE))
     return {
         "return": float(np.mean(returns)),

@@ -84,16 +84,6 @@ def col_terms(z, dz, rows, out, dout):
 
 
 @njit
-def col_values(z, rows, out):
-    """``col`` terms of ``z`` into ``out``: :func:`col_terms` without the derivatives."""
-    for t in range(rows.shape[1]):
-        prod = 1.0
-        for p in range(rows.shape[0]):
-            prod *= z[rows[p, t]]
-        out[t] = prod
-
-
-@njit
 def _inverse(m, inv, work):
     """``inv = m^-1`` by Gauss-Jordan with partial pivoting; False if singular."""
     n = m.shape[0]
@@ -162,63 +152,50 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
         r,
         dr,
     ) = buf
-    # without ``jac`` (a free run, the model environment's step) no derivative is formed:
-    # a third of the stage's cost
     base[0] = 1.0
+    dbase[:, :] = 0.0
     for k in range(n):
         base[1 + k] = np.sin(q[k])
         base[1 + n + k] = np.cos(q[k])
+        dbase[1 + k, k] = np.cos(q[k])
+        dbase[1 + n + k, k] = -np.sin(q[k])
     vz[0] = 1.0
+    dvz[:, :] = 0.0
     for k in range(n):
         vz[1 + k] = v[k]
-    if jac:
-        dbase[:, :] = 0.0
-        dvz[:, :] = 0.0
-        for k in range(n):
-            dbase[1 + k, k] = base[1 + n + k]
-            dbase[1 + n + k, k] = -base[1 + k]
-            dvz[1 + k, k] = 1.0
-        col_terms(base, dbase, mass_rows, mv, dmv)
-        col_terms(base, dbase, grav_rows, grav, dgrav)
-        col_terms(base, dbase, trig_rows, trig, dtrig)
-        col_terms(vz, dvz, vel_rows, vel, dvel)
-    else:
-        col_values(base, mass_rows, mv)
-        col_values(base, grav_rows, grav)
-        col_values(base, trig_rows, trig)
-        col_values(vz, vel_rows, vel)
-    n_h = 0  # h's features and (jac) their derivatives in q and q'
+        dvz[1 + k, k] = 1.0
+    col_terms(base, dbase, mass_rows, mv, dmv)
+    col_terms(base, dbase, grav_rows, grav, dgrav)
+    col_terms(base, dbase, trig_rows, trig, dtrig)
+    col_terms(vz, dvz, vel_rows, vel, dvel)
+    n_h = 0  # h's features and their derivatives in q and q'
     for t in range(grav_rows.shape[1]):
         hf[n_h] = grav[t]
-        if jac:
-            for k in range(n):
-                dhf_q[n_h, k] = dgrav[t, k]
-                dhf_v[n_h, k] = 0.0
+        for k in range(n):
+            dhf_q[n_h, k] = dgrav[t, k]
+            dhf_v[n_h, k] = 0.0
         n_h += 1
     for t in range(trig_rows.shape[1]):
         for j in range(1, vel_rows.shape[1]):
             hf[n_h] = trig[t] * vel[j]
-            if jac:
-                for k in range(n):
-                    dhf_q[n_h, k] = dtrig[t, k] * vel[j]
-                    dhf_v[n_h, k] = trig[t] * dvel[j, k]
+            for k in range(n):
+                dhf_q[n_h, k] = dtrig[t, k] * vel[j]
+                dhf_v[n_h, k] = trig[t] * dvel[j, k]
             n_h += 1
     if spring:
         for i in range(n):
             hf[n_h] = q[i]
-            if jac:
-                for k in range(n):
-                    dhf_q[n_h, k] = 1.0 if k == i else 0.0
-                    dhf_v[n_h, k] = 0.0
+            for k in range(n):
+                dhf_q[n_h, k] = 1.0 if k == i else 0.0
+                dhf_v[n_h, k] = 0.0
             n_h += 1
     if scale > 0.0:
         for i in range(n):
             th = np.tanh(v[i] / scale)
             hf[n_h] = th
-            if jac:
-                for k in range(n):
-                    dhf_q[n_h, k] = 0.0
-                    dhf_v[n_h, k] = (1.0 - th * th) / scale if k == i else 0.0
+            for k in range(n):
+                dhf_q[n_h, k] = 0.0
+                dhf_v[n_h, k] = (1.0 - th * th) / scale if k == i else 0.0
             n_h += 1
     for i in range(n):
         acc = 0.0
@@ -334,7 +311,7 @@ def forward(
                             work[0, 1 + j] = math.sin(qs[st, j])
                             work[0, 1 + n + j] = math.cos(qs[st, j])
                             work[1, 1 + j] = vs[st, j]
-                        # the col terms (col_values), each table written out: numba
+                        # the col terms (col_terms' values), each table written out: numba
                         # iterates no tuple of arrays of several layouts
                         for t in range(mass_rows.shape[1]):
                             prod = 1.0

@@ -100,13 +100,22 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._done = np.zeros(self.num_envs, dtype=bool)
         self._started = False
-        plant_env = first.plant_env.unwrapped
-        self._batched_reward = reward_fn is None and hasattr(plant_env, "rewards_from_observations")
+        # looked up once, off the per-step path (``unwrapped`` walks the wrappers)
+        self._row_stepping = steps_rows(model)
+        plant = first.plant_env.unwrapped
+        self._batched_reward = (
+            getattr(plant, "rewards_from_observations", None) if reward_fn is None else None
+        )
+        self._plant_rewards = (
+            [env.plant_env.unwrapped.reward_from_observation for env in self.envs]
+            if reward_fn is None and self._batched_reward is None
+            else []
+        )
         self.n_diverged = 0
 
     def _start(self, i: int, seed: int | None, options: dict[str, Any] | None) -> None:
         """Reset sub-environment ``i``'s plant and start its model run there."""
-        if steps_rows(self.unit):  # the start as a row: no state object (10x cheaper)
+        if self._row_stepping:  # the start as a row: no state object (10x cheaper)
             obs, head, u_head, task = self.envs[i].reset_plant(seed, options)
             row = self.unit.start_row(head, u_head)
             if self._rows is None:
@@ -193,17 +202,14 @@ class ModelVectorEnv(gym.vector.VectorEnv):
 
     def _rewards(self, prev: np.ndarray, a: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The plant's rewards of the predictions: one vectorized call where the plant has it."""
-        if self._batched_reward:
-            plant = self.envs[0].plant_env.unwrapped
-            return plant.rewards_from_observations(next_obs, a, self._task).astype(np.float64)
+        if self._batched_reward is not None:
+            return self._batched_reward(next_obs, a, self._task).astype(np.float64)
         if self.reward_fn is not None:
             rows = zip(prev, a, next_obs, self._task, strict=True)
             values = [self.reward_fn(p, x, n, t) for p, x, n, t in rows]
         else:
-            values = [
-                env.plant_env.unwrapped.reward_from_observation(n, x, t)
-                for env, x, n, t in zip(self.envs, a, next_obs, self._task, strict=True)
-            ]
+            rows = zip(self._plant_rewards, a, next_obs, self._task, strict=True)
+            values = [reward(n, x, t) for reward, x, n, t in rows]
         return np.asarray(values, dtype=np.float64)
 
     def _warn(self, step: int) -> None:
