@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Callable
 
@@ -215,14 +216,29 @@ def model_vs_plant(
     }
 
 
-def choose_on_model(policies: list[Any], model_env: Any, n_episodes: int = 10) -> dict:
+def choose_on_model(
+    policies: list[Any], model_env: Any, n_episodes: int = 10, floor: Any = None
+) -> dict:
     """The policy that scores best on the model: ``n_episodes`` starts of seed 1000 on.
 
     Uses no real step (the model environment only resets its plant for the starts).
-    Returns ``index`` and ``scores`` (each policy's mean return on the model).
+    Returns ``index``, ``scores`` (each policy's mean return on the model) and, with a
+    ``floor`` policy (the random one), ``floor_score``: a RuntimeWarning says when the
+    best scores no better than it (a poor choice is not returned silently).
     """
     scores = [evaluate(p, n_episodes, MODEL_SCORE_SEED, model_env)["return"] for p in policies]
-    return {"index": int(np.argmax(scores)), "scores": scores}
+    out = {"index": int(np.argmax(scores)), "scores": scores}
+    if floor is not None:
+        out["floor_score"] = evaluate(floor, n_episodes, MODEL_SCORE_SEED, model_env)["return"]
+        if max(scores) <= out["floor_score"]:
+            warnings.warn(
+                f"the best of {len(policies)} policies scores {max(scores):.4g} on the model, "
+                f"no better than the floor policy's {out['floor_score']:.4g}: train longer or "
+                "on more agents",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+    return out
 
 
 def frozen_policy(agent: Any) -> Any:
@@ -290,7 +306,9 @@ def train_on_model(
                 policies.append(frozen_policy(agent))
                 labels.append({"candidate": j, "model_steps": chunk * (c + 1)})
                 _tell(say, f"agent {j + 1} of {candidates} on the model: {chunk * (c + 1)} steps")
-        choice = choose_on_model(policies, model_env, score_episodes or n_episodes)
+        choice = choose_on_model(
+            policies, model_env, score_episodes or n_episodes, floor=_RandomPolicy(seed)
+        )
         train_seconds = time.perf_counter() - start
         _tell(say, f"chosen on the model: {labels[choice['index']]}; testing on the plant")
         # every checkpoint on the plant: for the note, never for the choice
@@ -306,6 +324,7 @@ def train_on_model(
         "candidates": candidates,
         "checkpoints": labels,
         "checkpoint_returns_on_model": choice["scores"],
+        "random_policy_return_on_model": choice["floor_score"],
         "checkpoint_returns_on_plant": [d["return"] for d in diagnostics],
         "checkpoint_held_on_plant": [d["held"] for d in diagnostics],
         "chosen": labels[choice["index"]],

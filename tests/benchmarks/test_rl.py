@@ -61,6 +61,9 @@ def test_the_choice_on_the_model_uses_no_real_step(monkeypatch):
         own = [rl.evaluate(p, 3, rl.MODEL_SCORE_SEED, model_env)["return"] for p in policies]
         np.testing.assert_allclose(choice["scores"], own)
         assert choice["index"] == int(np.argmax(own))
+        # a choice no better than a floor policy is said, not returned silently
+        with pytest.warns(RuntimeWarning, match="no better than the floor policy"):
+            rl.choose_on_model(policies[:1], model_env, n_episodes=2, floor=policies[0])
         # the same policies on the plant do take steps: the counter counts
         rl.evaluate(policies[0], n_episodes=1)
         assert len(steps) == 200
