@@ -17,7 +17,8 @@ from benchmarks.suites import SUITES, build
 
 SUITE_HELP = {
     "quick": "LNU and CNU by L-M on two plants and two thesis checks (under 2 min)",
-    "thesis": "every experiment of the thesis (SPEC section 6) with its verdict and figure",
+    "thesis": "every experiment of the thesis (docs/equations.md section 6), its verdict, "
+    "its figure",
     "units": "unit type x learner x mode x plant x seed; the noise recipes (worst case); "
     "payload novelty",
     "consistent": "the consistent mechanism (LagrangianHONU): noise recipes (worst case), "
@@ -27,7 +28,7 @@ SUITE_HELP = {
     "speed": "micro-benchmarks against their anchors; cost against size (log-log slopes)",
     "peers": "SysIdentPy FROLS, PySINDy and padasip on the same splits (the peers extra)",
     "data": "the measured benchmarks (EMPS, Cascaded Tanks, Silverbox, coupled drives); "
-    "needs --data-dir or HONU_DATA",
+    "get them once with --download (or name a copy with --data-dir)",
     "rl": "SB3 on the learned model vs on the plant; the motor rig from its model (rl extra)",
 }
 
@@ -67,35 +68,57 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="Dask scheduler address (dask backend; default: start a local cluster)",
     )
-    parser.add_argument("--data-dir", default=None, help="directory of the measured benchmarks")
+    parser.add_argument(
+        "--data-dir",
+        default=None,
+        help="directory of the measured benchmarks (default: $HONU_DATA, else the cache "
+        "--download fills)",
+    )
+    parser.add_argument(
+        "--download",
+        action="store_true",
+        help="first download the measured benchmarks into --data-dir or the cache "
+        "(the data extra: pip install 'honu-gym[data]')",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit code (1 if a run failed, 2 if nothing ran)."""
+    """Entry point; returns the process exit code (1 if a run failed, 2 if nothing ran).
+
+    A suite with nothing to run (the data suite without the data) is skipped with the
+    reason; the others run.
+    """
     parser = _parser()
     args = parser.parse_args(argv)
     if args.data_dir:
         import os
 
         os.environ["HONU_DATA"] = args.data_dir
+    if args.download:
+        from benchmarks.download import download
+
+        try:
+            download(args.data_dir)
+        except (ImportError, OSError, RuntimeError) as exc:
+            print(f"honu-bench: download failed: {exc}", file=sys.stderr)
+            return 2
     figures = str(args.out / "figures")
-    tasks = []
+    tasks, skipped = [], []
     for suite in args.suites:
         built = build(suite, args.size, figures)
         if not built:
+            skipped.append(suite)
             print(
-                f"honu-bench: the {suite} suite has nothing to run"
-                + (
-                    " (no measured data: pass --data-dir DIR or set HONU_DATA)"
-                    if suite == "data"
-                    else ""
-                ),
+                f"honu-bench: skipping the {suite} suite: nothing to run"
+                + (" (no measured data: see above)" if suite == "data" else ""),
                 file=sys.stderr,
             )
-            return 2
         tasks += built
+    if not tasks:
+        print(f"honu-bench: nothing ran (skipped: {', '.join(skipped)})", file=sys.stderr)
+        return 2
     done: list[dict] = []
     partial = args.out / "results.partial.jsonl"
     args.out.mkdir(parents=True, exist_ok=True)
@@ -126,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     failed = [r for r in records if r["status"] == "error"]
     print(
         f"{len(records)} runs, {len(failed)} failed: {path}, {args.out / 'results.md'}, "
-        f"{len(figs)} figure(s)"
+        f"{len(figs)} figure(s)" + (f"; skipped: {', '.join(skipped)}" if skipped else "")
     )
     for r in failed:
         print(f"  error in {r['name']}: {r['error'].splitlines()[0]}")

@@ -2,7 +2,7 @@
 
 - :func:`noise_recipe`: output noise of 1 % or 5 % of ``std(y)`` on training and test,
   worst case over 2 data seeds x 5 noise realizations: the free run from the first 6
-  noisy test samples (beside the SPEC's true parameters run from the same samples: what
+  noisy test samples (beside the documented true parameters run from the same samples: what
   the head allows), the 100-step prediction (scored after its start-up, where it is a
   prediction from measured outputs), the one-step prediction beside a linear ARX model's
   fitted to the same noisy record, divergences (10x the test's range) and non-finite
@@ -67,7 +67,7 @@ def arx_one_step(u, y, u_test, y_test, na: int = 4, nb: int = 4) -> np.ndarray:
 
 
 def true_theta(plant: str, unit: LagrangianHONU) -> np.ndarray:
-    """The SPEC's parameters in ``unit``'s terms (its torque unit: the input gain 1).
+    """The documented parameters in ``unit``'s terms (its torque unit: the input gain 1).
 
     The pendulum: ``J q'' + fd q' + m g l sin q = u``; the P-controlled one divides by
     kp = 2 (``u`` its reference); the arm: uniform rods, ``M11 = 5/12 + 1/4 cos q2``,

@@ -1,9 +1,11 @@
 """Loaders for measured benchmarks (nonlinearbenchmark.org) and the ``data`` suite.
 
-The data are third-party and not shipped: every loader reads from a directory the user
-names (``HONU_DATA`` or ``--data-dir``; tests use ``../shared/data``). Splits and
-initialization windows follow ``shared/data/README.md``; the score is the free-run RMSE
-on the test record after the initialization samples, in the output's unit.
+The data are third-party and not shipped: ``honu-bench data --download`` fetches them
+through the benchmarks' official loader (:mod:`benchmarks.download`) into
+:data:`DEFAULT_DIR`; a directory the user names (``--data-dir`` or ``HONU_DATA``) overrides
+it, for offline machines and CI. Splits and initialization windows are the official ones
+(as the loader package gives them); the score is the free-run RMSE on the test record
+after the initialization samples, in the output's unit.
 
 Cite: Janot, Gautier, Brunot (2019) EMPS; Schoukens, Mattsson, Wigren, Noel (2016)
 Cascaded Tanks; Wigren, Schoukens (2013) Silverbox; Wigren, Schoukens (2017) Coupled
@@ -59,46 +61,86 @@ class Benchmark:
     capacity: float | None = None
 
 
+# where ``honu-bench data --download`` puts the data (the user's cache, XDG's rule)
+DEFAULT_DIR = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "honu-gym" / "data"
+
+HOW_TO_GET = (
+    "download them with `honu-bench data --download` (needs internet and the data extra: "
+    "pip install 'honu-gym[data]'), or pass --data-dir DIR (or set HONU_DATA) to a copy"
+)
+
+# the files each benchmark is read from: the first present of each alternative (the
+# official loader's .mat files, or the .csv copies the benchmarks also publish)
+FILES = {
+    "emps": [("EMPS/DATA_EMPS.mat",), ("EMPS/DATA_EMPS_PULSES.mat",)],
+    "cascaded_tanks": [("CascadedTanks/dataBenchmark.mat",)],
+    "silverbox": [("Silverbox/SNLS80mV.csv", "Silverbox/SNLS80mV.mat")],
+    "coupled_drives": [
+        ("CoupledElectricDrives/DATAUNIF.csv", "CoupledElectricDrives/DATAUNIF.MAT")
+    ],
+}
+
+
 def data_dir(path: str | os.PathLike | None = None) -> Path:
-    """The data directory: ``path``, else ``$HONU_DATA``, else ``../shared/data``."""
-    candidate = Path(path or os.environ.get("HONU_DATA", "../shared/data"))
+    """The data directory: ``path``, else ``$HONU_DATA``, else :data:`DEFAULT_DIR`."""
+    candidate = Path(path or os.environ.get("HONU_DATA") or DEFAULT_DIR)
     if not candidate.is_dir():
-        raise FileNotFoundError(
-            f"no data directory at {str(candidate)!r}: pass --data-dir or set HONU_DATA"
-        )
+        raise FileNotFoundError(f"no measured data at {str(candidate)!r}: {HOW_TO_GET}")
     return candidate
 
 
-def _need(path: Path) -> Path:
-    if not path.is_file():
-        raise FileNotFoundError(f"benchmark file missing: {str(path)!r}")
-    return path
+def files_of(name: str, root: Path) -> list[Path] | None:
+    """The files benchmark ``name`` is read from under ``root``; None if one is missing."""
+    found = []
+    for alternatives in FILES[name]:
+        present = [root / f for f in alternatives if (root / f).is_file()]
+        if not present:
+            return None
+        found.append(present[0])
+    return found
+
+
+def present(root: Path) -> list[str]:
+    """The benchmarks of :data:`DATASETS` whose files are all under ``root``."""
+    return [name for name in DATASETS if files_of(name, root) is not None]
+
+
+def _files(name: str, root: Path) -> list[Path]:
+    found = files_of(name, root)
+    if found is None:
+        wanted = " and ".join(" or ".join(alt) for alt in FILES[name])
+        raise FileNotFoundError(f"benchmark {name} missing under {str(root)!r}: {wanted}")
+    return found
+
+
+def _columns(path: Path, names: list[str]) -> list[np.ndarray]:
+    """Columns ``names`` of a benchmark's .csv or .mat file, as float vectors."""
+    table = _mat(path) if path.suffix.lower() == ".mat" else _csv(path)
+    return [np.asarray(table[n], dtype=float).ravel() for n in names]
 
 
 def _mat(path: Path) -> dict[str, np.ndarray]:
     import scipy.io
 
-    return scipy.io.loadmat(_need(path))
+    return scipy.io.loadmat(path)
 
 
 def _csv(path: Path) -> np.ndarray:
     # rows end with a comma: genfromtxt makes an empty last column, dropped here
-    table = np.genfromtxt(_need(path), delimiter=",", names=True)
+    table = np.genfromtxt(path, delimiter=",", names=True)
     return table
 
 
 def load(name: str, directory: str | os.PathLike | None = None) -> Benchmark:
     """Load benchmark ``name`` (one of :data:`DATASETS`) with its official split."""
-    root = data_dir(directory)
+    if name not in DATASETS:
+        raise ValueError(f"dataset must be one of {DATASETS}, got {name!r}")
+    files = _files(name, data_dir(directory))
     if name == "emps":
-        est, val = (
-            _mat(root / "EMPS" / "DATA_EMPS.mat"),
-            _mat(root / "EMPS" / "DATA_EMPS_PULSES.mat"),
-        )
-        pair = lambda m: (m["vir"].ravel().astype(float), m["qm"].ravel().astype(float))  # noqa: E731
-        return Benchmark("emps", [pair(est)], [pair(val)], 20, "m", 1.0, 1e-3)
+        est, val = (_columns(f, ["vir", "qm"]) for f in files)
+        return Benchmark("emps", [tuple(est)], [tuple(val)], 20, "m", 1.0, 1e-3)
     if name == "cascaded_tanks":
-        m = _mat(root / "CascadedTanks" / "dataBenchmark.mat")
+        m = _mat(files[0])
         return Benchmark(
             "cascaded_tanks",
             [(m["uEst"].ravel(), m["yEst"].ravel())],
@@ -110,8 +152,7 @@ def load(name: str, directory: str | os.PathLike | None = None) -> Benchmark:
             capacity=10.0,
         )
     if name == "silverbox":
-        t = _csv(root / "Silverbox" / "SNLS80mV.csv")
-        u, y = np.asarray(t["V1"], float), np.asarray(t["V2"], float)
+        u, y = _columns(files[0], ["V1", "V2"])
         multi_u, multi_y = u[40650:127400], y[40650:127400]
         cut = int(0.75 * multi_u.size)
         arrow = (u[100:40575], y[100:40575])
@@ -126,8 +167,8 @@ def load(name: str, directory: str | os.PathLike | None = None) -> Benchmark:
             1 / 610.35,
         )
     if name == "coupled_drives":
-        t = _csv(root / "CoupledElectricDrives" / "DATAUNIF.csv")
-        recs = [(np.asarray(t[f"u1{i}"], float), np.asarray(t[f"z1{i}"], float)) for i in (1, 2)]
+        u11, u12, z11, z12 = _columns(files[0], ["u11", "u12", "z11", "z12"])
+        recs = [(u11, z11), (u12, z12)]
         return Benchmark(
             "coupled_drives",
             [(u[:400], y[:400]) for u, y in recs],
@@ -137,7 +178,7 @@ def load(name: str, directory: str | os.PathLike | None = None) -> Benchmark:
             1.0,
             0.02,
         )
-    raise ValueError(f"dataset must be one of {DATASETS}, got {name!r}")
+    raise AssertionError(name)  # every name of DATASETS is read above
 
 
 TEST_NAMES = {
@@ -285,7 +326,10 @@ def score_on(
 
 
 def tasks(size: str = "full", figures: str | None = None):
-    """The data suite: every model on every benchmark present (absent data: no task)."""
+    """The data suite: every model on every benchmark present (absent data: no task).
+
+    Each missing benchmark is named on stderr, with how to get it.
+    """
     from benchmarks.runner import Task
 
     try:
@@ -293,13 +337,20 @@ def tasks(size: str = "full", figures: str | None = None):
     except FileNotFoundError as exc:  # the other suites still run; say why this one is empty
         print(f"data suite: no tasks, {exc}", file=sys.stderr)
         return []
+    wanted = DATASETS if size == "full" else ("cascaded_tanks",)
+    names = [n for n in wanted if n in present(root)]
+    missing = [n for n in wanted if n not in names]
+    if missing:
+        print(
+            f"data suite: {', '.join(missing)} not under {str(root)!r}: {HOW_TO_GET}",
+            file=sys.stderr,
+        )
     out = []
-    names = DATASETS if size == "full" else ("cascaded_tanks",)
     models = list(MODELS) if size == "full" else ["ARX (LNU, static)"]
     pairs = [(n, m) for n in names for m in models]
     if size == "full":
-        pairs += [("cascaded_tanks", m) for m in TANK_MODELS]
-        pairs += [("emps", m) for m in AXIS_MODELS]
+        pairs += [("cascaded_tanks", m) for m in TANK_MODELS if "cascaded_tanks" in names]
+        pairs += [("emps", m) for m in AXIS_MODELS if "emps" in names]
         pairs += [(n, m) for n in names for m in PEER_MODELS]
     for name, model in pairs:
         kwargs: dict[str, Any] = {

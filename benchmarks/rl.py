@@ -47,6 +47,44 @@ def angle_and_velocity(env: gymnasium.Env) -> gymnasium.Env:
     return gymnasium.wrappers.TransformObservation(env, lambda obs: obs[:2], box)
 
 
+def angle_features(obs: np.ndarray) -> np.ndarray:
+    """``[theta, omega] -> [cos theta, sin theta, omega]``: one input per arm position.
+
+    A raw angle gives the same arm position as many inputs (theta, theta + 2 pi, ...) and
+    the top as two (+-pi): on the motor rig, SAC trained on the plant itself held the top
+    in 0 of 10 test episodes after 10,000 steps from the raw angle and in 9 of 10 from
+    these features (seed 0, the same starts).
+    """
+    obs = np.asarray(obs, dtype=np.float64)
+    return np.concatenate([np.cos(obs[..., :1]), np.sin(obs[..., :1]), obs[..., 1:]], axis=-1)
+
+
+def with_angle_features(env: gymnasium.Env) -> gymnasium.Env:
+    """``env`` observed through :func:`angle_features` (what the motor task's agents see)."""
+    high = np.array([1.0, 1.0, *env.observation_space.high[1:]])
+    box = gymnasium.spaces.Box(-high, high, dtype=np.float64)
+    return gymnasium.wrappers.TransformObservation(env, angle_features, box)
+
+
+class OnFeatures:
+    """A policy of feature observations, asked with the environment's own observations."""
+
+    def __init__(self, policy: Any, features: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.policy, self.features = policy, features
+
+    def predict(self, obs, deterministic: bool = True):
+        """The policy's action for the features of ``obs``."""
+        return self.policy.predict(self.features(obs), deterministic=deterministic)
+
+
+# what each task's agents observe: the pendulum's raw state (its results were measured so),
+# the motor rig's angle as cos and sin
+FEATURES: dict[str, Callable[[np.ndarray], np.ndarray] | None] = {
+    "pendulum": None,
+    "motor": angle_features,
+}
+
+
 def make_plant(plant: str = "pendulum", **options: Any) -> gymnasium.Env:
     """The real plant of a task: ``"pendulum"`` or ``"motor"`` (random starts)."""
     if plant == "pendulum":
@@ -296,14 +334,17 @@ def train_on_model(
     with tempfile.TemporaryDirectory() as tmp:
         path = unit.save(Path(tmp) / f"{plant}.honu")
         model_env = gymnasium.make("agents/HonuModel-v0", unit=str(path), plant=make_plant(plant))
+        features = FEATURES[plant]
+        train_env = model_env if features is None else with_angle_features(model_env)
         start = time.perf_counter()
         chunk = model_steps // model_checkpoints
         policies, labels = [], []
         for j in range(candidates):
-            agent = agent_cls("MlpPolicy", model_env, seed=seed + 1000 * j, verbose=0)
+            agent = agent_cls("MlpPolicy", train_env, seed=seed + 1000 * j, verbose=0)
             for c in range(model_checkpoints):
                 agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
-                policies.append(frozen_policy(agent))
+                frozen = frozen_policy(agent)
+                policies.append(frozen if features is None else OnFeatures(frozen, features))
                 labels.append({"candidate": j, "model_steps": chunk * (c + 1)})
                 _tell(say, f"agent {j + 1} of {candidates} on the model: {chunk * (c + 1)} steps")
         choice = choose_on_model(
@@ -349,9 +390,9 @@ def motor_swing_up(
     The rig (voltage-driven DC motor, off-centre mass, Coulomb friction, offset torque;
     the stall torque below ``m g r``: swinging up takes pumping) is identified from
     ``real_steps`` random voltage steps by the mechanism unit with Coulomb friction;
-    ``candidates`` agents train on the model, the best on the model is tested on the
-    rig from ``n_episodes`` random starts. ``held``: the fraction of those episodes that
-    end at the top and stay there (the goal: 90 %).
+    ``candidates`` agents train on the model, observing :func:`angle_features`; the best
+    on the model is tested on the rig from ``n_episodes`` random starts. ``held``: the
+    fraction of those episodes that end at the top and stay there (the goal: 90 %).
     """
     import stable_baselines3 as sb3
     import torch

@@ -56,7 +56,7 @@ def quick(size: str = "full", figures: str | None = None) -> list[Task]:
 
 
 def thesis_suite(size: str = "full", figures: str | None = None) -> list[Task]:
-    """Every experiment of SPEC section 6, with its verdict (and figure, given a folder)."""
+    """Every thesis experiment (docs/equations.md section 6), its verdict (and figure)."""
     return [
         Task(
             "thesis",

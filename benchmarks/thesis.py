@@ -1,4 +1,4 @@
-"""The thesis's experiments (SPEC section 6), each reproduced with its claim checked.
+"""The thesis's experiments (docs/equations.md section 6), each reproduced with its claim checked.
 
 Every experiment returns a record: what the thesis claims, the figures measured here and
 whether the claim holds, judged from the measured numbers only by the clauses of

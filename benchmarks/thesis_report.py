@@ -146,7 +146,7 @@ def markdown(records: list[dict[str, Any]], figures: str = "figures") -> str:
         "# The thesis, figure by figure",
         "",
         f"{holds} of {len(records)} claims hold. Source: the 2018 thesis on HONUs for "
-        "systems with sinusoidal nonlinearity (`shared/seed`, SPEC section 6); each claim "
+        "systems with sinusoidal nonlinearity (docs/equations.md section 6); each claim "
         "is split into clauses judged from the measured numbers only.",
         "",
         "| thesis | claim | verdict |",

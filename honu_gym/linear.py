@@ -150,7 +150,7 @@ def _rows_times(x: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ImpedanceParams:
-    """Constants of the temperature-dependent impedance (eq 39-40, SPEC defaults).
+    """Constants of the temperature-dependent impedance (eq 39-40, default, docs/equations.mds).
 
     ``z = z_nom + alpha (k1 / (tau1 s + 1) + j k2 / (tau2 s + 1)) [T - T_ref]`` with
     z_nom = 10 + 2j ohm, alpha = 0.004 1/K, k1 = 10 ohm, k2 = 5 ohm, tau1 = 60 s,

@@ -18,7 +18,7 @@ DRIVES = ("both", "joint1")
 
 @dataclass(frozen=True)
 class ManipulatorParams:
-    """Physical constants of the two-link arm (SPEC section 5 defaults).
+    """Physical constants of the two-link arm (docs/equations.md section 5 defaults).
 
     Links are uniform rods of mass ``m_i`` and length ``l_i``; ``I_i`` is the inertia
     about the link's centre (None: ``m_i l_i^2 / 12``). ``friction_i`` is joint viscous
@@ -115,7 +115,7 @@ def _link2_with_payload(p: ManipulatorParams, mp: np.ndarray):
 def mass_matrix(q2: np.ndarray, p: ManipulatorParams, mp: np.ndarray | float = 0.0):
     """Inertia matrix of eq 32 plus the reflected motor inertia of eq 38.
 
-    With ``lc_i = l_i / 2`` and no payload (``mp = 0``) this is the SPEC's
+    With ``lc_i = l_i / 2`` and no payload (``mp = 0``) this is the documented
     ``M11 = 0.25 m1 l1^2 + m2 l1^2 + m2 l1 l2 cos q2 + I1 + I2 + 0.25 m2 l2^2``,
     ``M12 = I2 + 0.25 m2 l2 (2 l1 cos q2 + l2)``, ``M22 = 0.25 m2 l2^2 + I2``; a payload
     moves link 2's centre ``lc2`` and inertia. Returns (M11, M12, M22), each shape of q2.
@@ -133,7 +133,7 @@ def manipulator_dynamics(t: np.ndarray, x: np.ndarray, u: np.ndarray, params: tu
 
     ``V = [[-h q2', -h (q1' + q2')], [h q1', 0]]`` with ``h = m2 l1 lc2 sin q2`` (eq 33),
     ``G = [g (0.5 m1 l1 + m2 l1) sin q1 + g m2 lc2 sin(q1+q2), g m2 lc2 sin(q1+q2)]``
-    (eq 34 with the SPEC erratum), ``F = diag(friction_i + fm_i eta_i^2)``.
+    (eq 34 with the erratum, docs/equations.md), ``F = diag(friction_i + fm_i eta_i^2)``.
 
     Parameters
     ----------
@@ -315,7 +315,7 @@ class PlanarManipulatorEnv(PlantEnv):
 
     ## Dynamics
     ``(M(q) + diag(Im_i eta_i^2)) q'' + V(q, q') q' + diag(f_i + fm_i eta_i^2) q' + G(q)
-    = eta tau_m`` with M, V, G of SPEC section 5 (uniform rods, c12 erratum), defaults
+    = eta tau_m`` with M, V, G of docs/equations.md section 5 (uniform rods, c12 erratum), defaults
     m1 = m2 = 1 kg, l1 = l2 = 0.5 m, I_i = m_i l_i^2 / 12, joint friction 0.1 N m s,
     no gearbox (eta = 1, Im = fm = 0). q1 is measured from straight down, q2 relative to
     link 1. RK4, 4 substeps of dt = 0.01 s. Without friction the energy is conserved.

@@ -15,7 +15,7 @@ from honu_gym.rendering import draw_chain
 
 @dataclass(frozen=True)
 class PendulumParams:
-    """Physical constants of the torsional pendulum (SPEC section 5).
+    """Physical constants of the torsional pendulum (docs/equations.md section 5).
 
     Attributes
     ----------

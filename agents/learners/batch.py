@@ -1,4 +1,4 @@
-"""Batch learners: Levenberg-Marquardt and conjugate gradient (SPEC section 3).
+"""Batch learners: Levenberg-Marquardt and conjugate gradient (docs/equations.md section 3).
 
 One front door, :func:`agents.learners.front.fit_batch`, validates the problem and runs
 the learners in order (the thesis runs L-M for some epochs, then CG); every learner returns the same
@@ -247,7 +247,7 @@ class LevenbergMarquardt:
 class ConjugateGradient:
     """Conjugate gradient on the normal equations ``A w = b`` (thesis eq 55-58).
 
-    ``A = colX^H colX``, ``b = colX^H y`` (SPEC erratum: eq 58 drops y). One epoch is
+    ``A = colX^H colX``, ``b = colX^H y`` (erratum, docs/equations.md: eq 58 drops y). One epoch is
     one CG iteration: ``alpha = r.r / p.Ap``, ``w += alpha p``, ``r -= alpha A p``,
     ``beta = r'.r' / r.r``, ``p = r' + beta p``. Only for units linear in their weights
     fitted on one-step errors (static mode).

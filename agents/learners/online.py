@@ -1,4 +1,4 @@
-"""Online (sample-by-sample) learners: GD, NGD, RLS, Adam (SPEC section 2).
+"""Online (sample-by-sample) learners: GD, NGD, RLS, Adam (docs/equations.md section 2).
 
 Each learner states its rule once, on a *stack* of ``m`` streams:
 :meth:`OnlineLearner.stack_increment` takes the directions ``C`` (m, n_out, l) and errors

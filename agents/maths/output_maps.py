@@ -60,9 +60,9 @@ class PolynomialBasis:
 class ExponentialBasis(PolynomialBasis):
     """ECV-HONU, thesis eq 75-78: ``y = w col^r(x) + sum_i (exp(omega_i x_i) - 1)``.
 
-    The sum runs over the non-constant entries ``x_1 .. x_{n-1}`` (SPEC default), each
+    The sum runs over the non-constant entries ``x_1 .. x_{n-1}`` (default, docs/equations.md), each
     output with its own ``omega``; ``P = [W | Omega]``, (n_out, l + n - 1). Derivatives,
-    per element (SPEC erratum for eq 84/86): ``dy/domega_i = x_i exp(omega_i x_i)`` and
+    per element (eq 84/86 erratum): ``dy/domega_i = x_i exp(omega_i x_i)`` and
     ``dy/dx_i = (W dcol/dx)_i + omega_i exp(omega_i x_i)``. The map is holomorphic in P
     and x, so complex Gauss-Newton (``J^H J``) and Wirtinger gradients apply.
     """

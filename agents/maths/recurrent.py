@@ -3,7 +3,7 @@
 A dynamic (parallel, NOE) unit feeds its own outputs back:
 ``yhat_{k+1} = f(xhat_k; P)`` with ``xhat_k = [1, yhat_k, ..., yhat_{k-ny+1}, u_k, ...]``
 (``f = W col^r`` for a HONU; any output map of :mod:`agents.maths.output_maps`). Its sensitivity to
-the parameters ``theta = P.ravel()`` is recurrent (real-time recurrent learning, SPEC
+the parameters ``theta = P.ravel()`` is recurrent (real-time recurrent learning, docs/equations.md
 section 1)::
 
     S_{k+1} = dyhat_{k+1}/dtheta = blockdiag_o(df_o/dP_o (xhat_k))

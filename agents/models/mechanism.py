@@ -20,7 +20,7 @@ is simulated in continuous time (RK4 with the input held, like the plants), solv
 
 Because every term is periodic in the angles and the velocity and torque dependence is
 that of rigid-body dynamics, the unit does not extrapolate when a test swings farther,
-faster or harder than its training (the thesis's open problem, SPEC section 6).
+faster or harder than its training (the thesis's open problem, docs/equations.md section 6).
 """
 
 from __future__ import annotations

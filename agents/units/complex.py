@@ -1,11 +1,11 @@
-"""Complex-valued units: CV-HONU and ECV-HONU (thesis chapter 5, SPEC section 4).
+"""Complex-valued units: CV-HONU and ECV-HONU (thesis chapter 5; docs/equations.md section 4).
 
 Both run the same machinery as :class:`agents.HONU` in complex arithmetic: complex
 regressors and weights, ``y = w . col^r(x)`` with no conjugation inside ``col``. The cost
 is ``1/2 |y_r - y|^2`` (eq 67); gradients follow Wirtinger calculus, the descent being
 along the conjugate weights: ``dw = mu e conj(c)`` for GD (NGD, Adam alike, Adam's second
 moment on ``|g|^2``), complex RLS with a Hermitian covariance, and L-M / CG with conjugate
-transposes (``J^H J``, ``colX^H y``, the SPEC erratum).
+transposes (``J^H J``, ``colX^H y``, the erratum, docs/equations.md).
 
 Real plants: a complex unit takes real inputs and outputs as complex numbers with zero
 imaginary part. It minimizes ``|e|^2 = (Re e)^2 + (Im e)^2``, so the imaginary part of its

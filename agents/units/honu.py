@@ -1,4 +1,4 @@
-"""Higher-order neural units (HONU) of any order, static and dynamic (SPEC section 1).
+"""Higher-order neural units (HONU) of any order, static and dynamic (docs/equations.md section 1).
 
 ``y_{k+1} = W col^r(x_k)``, ``x_k = [1, y_k, ..., y_{k-ny+1}, u_k, ..., u_{k-nu+1}]``:
 one weight row per output over a shared regressor (MIMO as one unit per output in one

@@ -1,9 +1,13 @@
+import shutil
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from benchmarks import datasets
+from benchmarks.download import download
 
 DATA = Path("../shared/data")
 needs_data = pytest.mark.skipif(
@@ -43,12 +47,81 @@ def test_split_sizes_match_the_readme():
 
 
 def test_missing_directory_and_unknown_dataset_are_named(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no data directory at"):
+    with pytest.raises(FileNotFoundError, match="no measured data at .*--download"):
         datasets.load("emps", tmp_path / "nowhere")
-    with pytest.raises(FileNotFoundError, match="benchmark file missing"):
+    with pytest.raises(FileNotFoundError, match="benchmark emps missing .*DATA_EMPS.mat"):
         datasets.load("emps", tmp_path)
     with pytest.raises(ValueError, match="dataset must be one of"):
         datasets.load("mnist", tmp_path)
+
+
+def _official_loader_files(csv_root, root):
+    """The .mat files of the official loader package, in its shapes, from the .csv copies."""
+    import scipy.io
+
+    for folder in ("EMPS", "CascadedTanks"):
+        shutil.copytree(csv_root / folder, root / folder)
+    silver = np.genfromtxt(csv_root / "Silverbox" / "SNLS80mV.csv", delimiter=",", names=True)
+    (root / "Silverbox").mkdir()
+    rows = {k: np.asarray(silver[k])[None, :] for k in ("V1", "V2")}  # (1, N) as shipped
+    scipy.io.savemat(root / "Silverbox" / "SNLS80mV.mat", rows)
+    drives = np.genfromtxt(
+        csv_root / "CoupledElectricDrives" / "DATAUNIF.csv", delimiter=",", names=True
+    )
+    (root / "CoupledElectricDrives").mkdir()
+    cols = {k: np.asarray(drives[k])[:, None] for k in ("u11", "u12", "z11", "z12")}
+    scipy.io.savemat(root / "CoupledElectricDrives" / "DATAUNIF.MAT", cols)
+
+
+@needs_data
+def test_the_official_loaders_mat_files_give_the_same_records_as_the_csv(tmp_path):
+    _official_loader_files(DATA, tmp_path)
+    for name in datasets.DATASETS:
+        a, b = datasets.load(name, DATA), datasets.load(name, tmp_path)
+        for (ua, ya), (ub, yb) in zip(a.train + a.test, b.train + b.test, strict=True):
+            np.testing.assert_array_equal(ua, ub)
+            np.testing.assert_array_equal(ya, yb)
+
+
+@needs_data
+def test_download_lays_out_what_the_loader_package_fetches(tmp_path, monkeypatch):
+    # the package's functions, offline: each returns the paths of its downloaded files
+    fetched = tmp_path / "fetched"
+    fetched.mkdir()
+    _official_loader_files(DATA, fetched)
+    calls = []
+
+    def loader(*paths):
+        def locate(data_file_locations, dir_placement):
+            assert data_file_locations and Path(dir_placement) == tmp_path / "out" / "downloads"
+            calls.append(paths)
+            found = [str(fetched / p) for p in paths]
+            return found[0] if len(found) == 1 else found
+
+        return locate
+
+    package = types.SimpleNamespace(
+        EMPS=loader("EMPS/DATA_EMPS.mat", "EMPS/DATA_EMPS_PULSES.mat"),
+        Cascaded_Tanks=loader("CascadedTanks/dataBenchmark.mat"),
+        Silverbox=loader("Silverbox/SNLS80mV.mat"),
+        CED=loader("CoupledElectricDrives/DATAUNIF.MAT"),
+    )
+    monkeypatch.setitem(sys.modules, "nonlinear_benchmarks", package)
+    lines = []
+    root = download(tmp_path / "out", say=lines.append)
+    assert datasets.present(root) == list(datasets.DATASETS) and len(calls) == 4
+    tanks = datasets.load("cascaded_tanks", root)
+    assert tanks.train[0][0].size == 1024
+    download(tmp_path / "out", say=lines.append)  # present: nothing fetched again
+    assert len(calls) == 4 and sum("already in" in line for line in lines) == 4
+
+
+def test_download_without_the_loader_package_says_how_to_get_it(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "nonlinear_benchmarks", None)
+    with pytest.raises(ImportError, match=r"honu-gym\[data\]"):
+        download(tmp_path)
+    with pytest.raises(ValueError, match="benchmarks must be among"):
+        download(tmp_path, names=("mnist",))
 
 
 @needs_data

@@ -49,10 +49,11 @@ def test_every_suite_runs_reduced_and_validates(tmp_path, suite):
         assert figure([run], tmp_path / "rl.png").stat().st_size > 10_000
 
 
-def test_data_suite_reduced(tmp_path):
+def test_data_suite_reduced(tmp_path, monkeypatch):
     data = Path("../shared/data")
     if not (data / "CascadedTanks" / "dataBenchmark.mat").is_file():
         pytest.skip("measured data not present at ../shared/data")
+    monkeypatch.setenv("HONU_DATA", str(data))
     (rec,) = run_tasks(suites.build("data", "reduced"), progress=False)
     assert rec["status"] == "ok", rec["error"]
     score = rec["metrics"]["scores"][0]
@@ -137,7 +138,19 @@ def test_the_cli_describes_its_suites_and_refuses_an_empty_run(tmp_path, capsys,
     assert "default: honu-bench-results" in text and "reduced:" in text
     monkeypatch.setenv("HONU_DATA", str(tmp_path / "none"))
     assert cli.main(["data", "--out", str(tmp_path / "out")]) == 2
-    assert "pass --data-dir DIR or set HONU_DATA" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "honu-bench data --download" in err and "--data-dir DIR" in err
+    assert "nothing ran (skipped: data)" in err
+
+
+def test_a_list_of_suites_runs_those_it_can_and_names_the_skipped(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("HONU_DATA", str(tmp_path / "none"))
+    argv = ["speed", "data", "--size", "reduced", "--out", str(tmp_path), "--no-progress"]
+    assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    assert "skipping the data suite" in captured.err and "skipped: data" in captured.out
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert {r["suite"] for r in doc["records"]} == {"speed"}
 
 
 def test_thesis_experiments_draw_their_figures(tmp_path):
