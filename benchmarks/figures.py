@@ -5,12 +5,14 @@ A figure is a list of panels; a panel is ``(title, curves, options)`` with curve
 label starts with ``"plant"`` or ``"measured"`` is the reference, drawn solid black under
 the others; every other curve is dashed in its own colour, so a model lying on the plant
 stays visible. Options: ``ylabel`` and ``xlabel`` (with units), ``log``, ``ylim``, ``xlim``,
-``logx`` (with markers), ``note`` (a second title line). Needs matplotlib (the
+``logx`` (with markers), ``note`` (a second title line, wrapped), ``legend`` (its
+``loc``) and ``legend_columns``. Needs matplotlib (the
 ``plot`` extra); without it nothing is drawn and None is returned.
 """
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -81,6 +83,8 @@ def _panel(ax, title: str, curves: Sequence[Curve], options: dict) -> None:
             line.set_marker("o")
     # a note (a divergence, what is drawn) is the title's second line: it never covers data
     note = options.get("note")
+    if note:  # wrapped: a long note ran past the panel's edges
+        note = "\n".join(textwrap.wrap(note, 70))
     ax.set_title(title + (f"\n{note}" if note else ""), fontsize=10)
     ax.set_xlabel(options.get("xlabel", "sample k"), fontsize=9)
     if "ylabel" in options:
@@ -88,7 +92,12 @@ def _panel(ax, title: str, curves: Sequence[Curve], options: dict) -> None:
     ax.tick_params(labelsize=8)
     ax.grid(alpha=0.3)
     if any(label for *_, label in curves):
-        ax.legend(fontsize=8, loc=options.get("legend", "best"), framealpha=0.85)
+        ax.legend(
+            fontsize=8,
+            loc=options.get("legend", "best"),
+            ncol=options.get("legend_columns", 1),
+            framealpha=0.85,
+        )
     if "ylim" in options:
         ax.set_ylim(*options["ylim"])
     if "xlim" in options:

@@ -161,6 +161,7 @@ def figures(records: list[dict], out: Path) -> list[Path]:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
     except ImportError:
         return []
     out.mkdir(parents=True, exist_ok=True)
@@ -200,10 +201,15 @@ def figures(records: list[dict], out: Path) -> list[Path]:
             ax.loglog(r["metrics"][xkey], r["metrics"][ykey], "o-", label=labels.get(ykey, ykey))
         ax.set_ylabel(ylabels.get(r["name"], "seconds"), fontsize=9)
         slopes = {k: v for k, v in r["metrics"].items() if "exponent" in k}
-        fitted = f" (log-log slope: {', '.join(f'{k}={v:.2f}' for k, v in slopes.items())})"
+        # the slopes on a line of their own: one long line was cut off at the edges
+        fitted = f"\nlog-log slope: {', '.join(f'{k}={v:.2f}' for k, v in slopes.items())}"
         ax.set_title(r["name"] + (fitted if slopes else ""), fontsize=10)
         ax.set_xlabel(axis_names.get(xkey, xkey), fontsize=9)
         ax.tick_params(labelsize=8)
+        for axis in (ax.xaxis, ax.yaxis):  # plain numbers at 1, 2, 5: no labels run together
+            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            axis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
         path = out / f"speed_{r['name'].replace(' ', '_')}.png"

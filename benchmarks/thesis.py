@@ -410,6 +410,13 @@ def _joint_runs(units, u: np.ndarray, y: np.ndarray) -> dict[str, Any]:
     return out
 
 
+def _room_above(y: np.ndarray) -> tuple[float, float]:
+    """Limits around ``y`` with a third of the panel free above it (for a legend row)."""
+    lo, hi = float(np.min(y)), float(np.max(y))
+    span = hi - lo + 1e-12
+    return lo - 0.05 * span, hi + 0.5 * span
+
+
 def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Fig 20-24: the 2-DOF arm, joint 1 driven; a CNU per joint (eq 63-66).
 
@@ -492,7 +499,13 @@ def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any
                     (None, ys["large"][:, 1], "plant q2"),
                     (None, mech_sim[:, 1], "q2 mechanism"),
                 ],
-                {"ylabel": "rad"},
+                # the legend in a row above the signals: it covered q1's peak
+                {
+                    "ylabel": "rad",
+                    "legend": "upper center",
+                    "legend_columns": 4,
+                    "ylim": _room_above(ys["large"]),
+                },
             )
         )
         draw(
