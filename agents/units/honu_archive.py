@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.core.checks import check_array
 from agents.core.version import __version__
 from agents.learners.online import ONLINE_LEARNERS
 
@@ -77,9 +78,13 @@ def restore_arrays(unit: Any, meta: dict[str, Any], arrays: dict[str, np.ndarray
         widths = {"u": unit.lags.n_in, "y": unit.lags.n_out}
         for key in ("u_mean", "u_std", "y_mean", "y_std"):
             a = scaling.get(key)
-            if a is None or a.shape != (widths[key[0]],) or not np.all(np.isfinite(a)):
-                raise ValueError(f"scaling {key} must be {widths[key[0]]} finite numbers")
-            if key.endswith("std") and np.any(a <= 0):
+            if a is None:
+                raise ValueError(f"scaling {key} is missing")
+            # a real unit's scaling is real: a complex one made its free run complex
+            scaling[key] = a = check_array(
+                f"scaling {key}", a, (widths[key[0]],), unit.weights.dtype
+            )
+            if key.endswith("std") and np.any(np.real(a) <= 0):
                 raise ValueError(f"scaling {key} must be positive, got {a}")
         unit.scaling = scaling
     if "learner" in meta:

@@ -86,3 +86,21 @@ def test_a_crafted_setting_or_array_never_escapes_as_another_error(saved, kind):
             _check(directory, meta, {**arrays, name: array}, u, y_head)
 
     check()
+
+
+def test_a_real_units_complex_scaling_is_a_damaged_file(tmp_path):
+    # it loaded, and the real unit's free run came out complex
+    from agents import HONU
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(300, 1))
+    y = 0.1 * np.cumsum(u)[:, None]
+    unit = HONU(2, 2, 2, normalize=True)
+    unit.fit(u, y)
+    meta, arrays = load_archive(unit.save(tmp_path / "unit.honu"))
+    meta = {k: v for k, v in meta.items() if k not in ("format", "format_version")}
+    arrays["scaling_u_std"] = arrays["scaling_u_std"] + 1j
+    save_archive(tmp_path / "complex.honu", meta, arrays)
+    with pytest.raises(ValueError, match="scaling u_std must be real numbers"):
+        load_model(tmp_path / "complex.honu")
+    assert np.isrealobj(load_model(tmp_path / "unit.honu").simulate(u[:50], y[:2]))
