@@ -89,3 +89,27 @@ def test_the_acceleration_error_of_the_identified_pendulum_is_small_and_sees_a_w
     unit.gain = unit.gain * 1.01  # a 1 % wrong motor gain: 0.15 rad/s^2 at full torque
     assert rl.acceleration_error(unit) > 0.1
     assert rl.acceleration_error(unit, plant="motor") is None
+
+
+def test_angle_features_give_one_input_per_arm_position():
+    theta = np.array([0.3, -2.0, np.pi])
+    a = rl.angle_features(np.stack([theta, np.ones(3)], axis=1))
+    b = rl.angle_features(np.stack([theta + 2 * np.pi, np.ones(3)], axis=1))
+    np.testing.assert_allclose(a, b, atol=1e-12)  # a turn more: the same input
+    np.testing.assert_allclose(
+        rl.angle_features(np.array([np.pi, 0.5])),
+        rl.angle_features(np.array([-np.pi, 0.5])),
+        atol=1e-12,
+    )  # the top is one input, not two
+    env = rl.with_angle_features(rl.make_plant("motor"))
+    obs, _ = env.reset(seed=3)
+    raw, _ = rl.make_plant("motor").reset(seed=3)
+    assert env.observation_space.shape == (3,) and env.observation_space.contains(obs)
+    np.testing.assert_allclose(obs, [np.cos(raw[0]), np.sin(raw[0]), raw[1]])
+
+    class Echo:  # a policy that returns what it was asked with
+        def predict(self, obs, deterministic=True):
+            return obs, None
+
+    asked, _ = rl.OnFeatures(Echo(), rl.angle_features).predict(raw)
+    np.testing.assert_allclose(asked, obs)
