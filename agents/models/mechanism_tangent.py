@@ -125,8 +125,8 @@ def _solved(minv, r, out):
 
 
 @njit
-def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq, da_dv, da_dw):
-    """Accelerations ``a`` of one state and (``jac``) their derivatives; False if singular."""
+def _stage(q, v, u, mass, bias, gain, tables, options, cols, buf, a, da_dq, da_dv, da_dw):
+    """Accelerations ``a`` of one state and their derivatives; False if singular."""
     mass_rows, grav_rows, trig_rows, vel_rows = tables
     spring, scale = options
     n = q.shape[0]
@@ -212,8 +212,6 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
     if not _inverse(m, minv, mwork):
         return False
     _solved(minv, r, a)
-    if not jac:
-        return True
     # da/dq_k = M^-1 (dr/dq_k - dM/dq_k a),  da/dv_k = M^-1 dr/dv_k
     for k in range(n):
         for i in range(n):
@@ -248,25 +246,22 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq,
 
 @njit
 def _rates(q, v, u, model, S, a, dk):  # noqa: N803
-    """The stage's ``a`` and, with ``jac``, ``dk = J S + B`` (2n, P); False if singular.
+    """The stage's ``a`` and ``dk = J S + B`` (2n, P); False if singular.
 
     ``model``: the run's constants and work arrays (see :func:`run`).
     """
-    mass, bias, gain, tables, options, cols, jac, buf, da_dq, da_dv, da_dw = model
+    mass, bias, gain, tables, options, cols, buf, da_dq, da_dv, da_dw = model
     n = q.shape[0]
-    if not _stage(
-        q, v, u, mass, bias, gain, tables, options, cols, jac, buf, a, da_dq, da_dv, da_dw
-    ):
+    if not _stage(q, v, u, mass, bias, gain, tables, options, cols, buf, a, da_dq, da_dv, da_dw):
         return False
-    if jac:
-        n_w = cols.shape[1]
-        for c in range(S.shape[1]):
-            for i in range(n):
-                dk[i, c] = S[n + i, c]  # d q'/dtheta = d v/dtheta
-                s = da_dw[i, c] if c < n_w else 0.0
-                for k in range(n):
-                    s += da_dq[i, k] * S[k, c] + da_dv[i, k] * S[n + k, c]
-                dk[n + i, c] = s
+    n_w = cols.shape[1]
+    for c in range(S.shape[1]):
+        for i in range(n):
+            dk[i, c] = S[n + i, c]  # d q'/dtheta = d v/dtheta
+            s = da_dw[i, c] if c < n_w else 0.0
+            for k in range(n):
+                s += da_dq[i, k] * S[k, c] + da_dv[i, k] * S[n + k, c]
+            dk[n + i, c] = s
     return True
 
 
@@ -417,8 +412,7 @@ def run(
     ``[q0, v0]``. A window that leaves ``limit`` (or meets a singular mass matrix) is NaN
     from there on.
     """
-    jac = sensitivity.shape[0] > 0
-    if not jac:
+    if sensitivity.shape[0] == 0:  # values only: the kernel without tangents
         forward(
             q0,
             v0,
@@ -469,18 +463,17 @@ def run(
     da_dw = np.empty((n, max(n_w, 1)))
     # the RK4 stages: states (4, n), accelerations (4, n), their tangents (4, 2n, P)
     qs, vs, acc = np.empty((4, n)), np.empty((4, n)), np.empty((4, n))
-    shape = (2 * n, n_par) if jac else (0, 0)
+    shape = (2 * n, n_par)
     S, Ss = np.zeros(shape), np.zeros(shape)
     dk = np.zeros((4, *shape))
     c = (0.0, 0.5, 0.5, 1.0)  # stage i starts at s + c_i h k_(i-1)
     b = (1.0, 2.0, 2.0, 1.0)  # s <- s + h/6 sum_i b_i k_i
-    model = (mass, bias, gain, tables, options, cols, jac, buf, da_dq, da_dv, da_dw)
+    model = (mass, bias, gain, tables, options, cols, buf, da_dq, da_dv, da_dw)
     for w in range(n_win):
         q, v = q0[w].copy(), v0[w].copy()
-        if jac:
-            S[:, :] = 0.0
-            for i in range(2 * n):
-                S[i, n_w + i] = 1.0  # d s / d start
+        S[:, :] = 0.0
+        for i in range(2 * n):
+            S[i, n_w + i] = 1.0  # d s / d start
         alive = True
         for k in range(n_steps):
             uk = inputs[w, k]
@@ -492,8 +485,7 @@ def run(
                         for i in range(n):
                             qs[st, i] = q[i] + c[st] * h * vs[st - 1, i]
                             vs[st, i] = v[i] + c[st] * h * acc[st - 1, i]
-                        if jac:
-                            Ss[:, :] = S + c[st] * h * dk[st - 1]
+                        Ss[:, :] = S + c[st] * h * dk[st - 1]
                         ok &= _rates(qs[st], vs[st], uk, model, Ss, acc[st], dk[st])
                     for i in range(n):
                         q[i] = q[i] + h / 6 * (
@@ -505,10 +497,9 @@ def run(
                             + b[2] * acc[2, i]
                             + b[3] * acc[3, i]
                         )
-                    if jac:
-                        S[:, :] = S + h / 6 * (
-                            b[0] * dk[0] + b[1] * dk[1] + b[2] * dk[2] + b[3] * dk[3]
-                        )
+                    S[:, :] = S + h / 6 * (
+                        b[0] * dk[0] + b[1] * dk[1] + b[2] * dk[2] + b[3] * dk[3]
+                    )
                     if not ok:
                         alive = False
                 for i in range(n):
@@ -516,12 +507,10 @@ def run(
                         alive = False
             if not alive:
                 trajectory[w, k, :] = np.nan
-                if jac:
-                    sensitivity[w, k] = np.nan
+                sensitivity[w, k] = np.nan
                 continue
             trajectory[w, k, :] = q
-            if jac:
-                sensitivity[w, k] = S[:n]
+            sensitivity[w, k] = S[:n]
         for i in range(n):
             q_end[w, i] = q[i] if alive else np.nan
             v_end[w, i] = v[i] if alive else np.nan
