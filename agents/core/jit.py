@@ -49,10 +49,14 @@ def tell_first_compile() -> None:
     """
     if UNCOMPILED and not _COMPILE_TOLD[0]:
         _COMPILE_TOLD[0] = True
+        if _WARNED[0]:  # no writable cache: nothing is kept, the warning said how to mend it
+            kept = "at every start: no cache is writable here, see the warning"
+        else:
+            kept = "once: numba keeps them on disk"
         print(
             f"honu-gym: {len(UNCOMPILED)} numba kernels are not compiled yet; the first fits "
-            "and runs compile what they use (1-3 minutes in all, once: numba keeps them "
-            "on disk). `python -m agents.warmup` compiles them all now, with a bar.",
+            f"and runs compile what they use (1-3 minutes in all, {kept}). "
+            "`python -m agents.warmup` compiles them all now, with a bar.",
             file=sys.stderr,
             flush=True,
         )
