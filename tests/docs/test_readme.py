@@ -7,28 +7,32 @@ from pathlib import Path
 import pytest
 
 README = Path(__file__).resolve().parents[2] / "README.md"
-SKIP = "<!-- readme-test: skip"
+NEEDS_DATA = "<!-- readme-test: needs-data"
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"  # the team's local copy
 
 
 def snippets():
-    """The README's ```python blocks, each with whether a skip marker precedes it."""
+    """The README's ```python blocks, each with whether it needs the measured data."""
     text = README.read_text()
     out = []
     for match in re.finditer(r"```python\n(.*?)```", text, flags=re.S):
         before = text[: match.start()].rstrip().splitlines()[-1] if match.start() else ""
-        out.append((match.group(1), before.startswith(SKIP)))
+        out.append((match.group(1), before.startswith(NEEDS_DATA)))
     return out
 
 
 def test_every_readme_snippet_runs(tmp_path, monkeypatch):
     blocks = snippets()
     assert len(blocks) >= 8
-    assert sum(skipped for _, skipped in blocks) <= 1  # only the tank fit on the measured data
+    assert sum(needs for _, needs in blocks) <= 1  # only the tank fit on the measured data
+    have_data = (DATA / "CascadedTanks" / "dataBenchmark.mat").is_file()
+    if have_data:  # where the download would have put them
+        monkeypatch.setenv("HONU_DATA", str(DATA.resolve()))
     monkeypatch.chdir(tmp_path)  # snippets write files (pendulum.honu, episodes/)
     os.environ.setdefault("MPLBACKEND", "Agg")
     namespace: dict = {}
-    for i, (code, skipped) in enumerate(blocks):
-        if skipped:
+    for i, (code, needs_data) in enumerate(blocks):
+        if needs_data and not have_data:
             compile(code, f"README snippet {i}", "exec")  # still valid Python
             continue
         try:
