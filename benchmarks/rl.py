@@ -485,6 +485,12 @@ def table(runs: list[dict[str, Any]]) -> list[str]:
             f"{100 * r['random_policy_held']:.0f} % |"
             for r in motor
         ]
+        held = [r["on_model"]["held"] for r in motor]
+        lines += [
+            "",
+            f"Held at the top in >= 90 % of the test episodes on {sum(h >= 0.9 for h in held)} "
+            f"of {len(held)} seeds; worst {100 * min(held):.0f} %.",
+        ]
     return lines
 
 
