@@ -3,9 +3,10 @@
 The data are third-party and not shipped: ``honu-bench data --download`` fetches them
 through the benchmarks' official loader (:mod:`benchmarks.download`) into
 :data:`DEFAULT_DIR`; a directory the user names (``--data-dir`` or ``HONU_DATA``) overrides
-it, for offline machines and CI. Splits and initialization windows are the official ones
-(as the loader package gives them); the score is the free-run RMSE on the test record
-after the initialization samples, in the output's unit.
+it, for offline machines and CI. The splits are the official ones (the loader package's);
+the initialization windows are the benchmark papers' (Cascaded Tanks 5 samples, CED 4),
+shorter than the loader package allows (50 and 10): a stricter test. The score is the
+free-run RMSE on the test record after the initialization samples, in the output's unit.
 
 Cite: Janot, Gautier, Brunot (2019) EMPS; Schoukens, Mattsson, Wigren, Noel (2016)
 Cascaded Tanks; Wigren, Schoukens (2013) Silverbox; Wigren, Schoukens (2017) Coupled
@@ -338,7 +339,8 @@ def tasks(size: str = "full", figures: str | None = None):
         print(f"data suite: no tasks, {exc}", file=sys.stderr)
         return []
     wanted = DATASETS if size == "full" else ("cascaded_tanks",)
-    names = [n for n in wanted if n in present(root)]
+    here = present(root)
+    names = [n for n in wanted if n in here]
     missing = [n for n in wanted if n not in names]
     if missing:
         print(

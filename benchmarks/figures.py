@@ -129,8 +129,12 @@ def loss_panel(results: dict[str, Any], title: str = "convergence") -> Panel:
     )
 
 
-def ylim_of(y: np.ndarray, margin: float = 0.5) -> tuple[float, float]:
-    """Limits around a measured signal, so a diverging model stays readable."""
+def ylim_of(y: np.ndarray, margin: float = 0.5, above: float | None = None) -> tuple[float, float]:
+    """Limits around a measured signal, so a diverging model stays readable.
+
+    ``margin`` of the signal's span below it and (unless ``above`` says otherwise, e.g.
+    room for a legend row) above it.
+    """
     lo, hi = float(np.nanmin(y)), float(np.nanmax(y))
-    pad = margin * (hi - lo + 1e-12)
-    return lo - pad, hi + pad
+    span = hi - lo + 1e-12
+    return lo - margin * span, hi + (margin if above is None else above) * span

@@ -168,7 +168,15 @@ def identify(
         xs.append(env.step(a[k : k + 1])[0])
     unit = make(env.unwrapped.plant.dt)
     start = time.perf_counter()
-    unit.fit(a[:, None], np.array(xs))
+    result = unit.fit(a[:, None], np.array(xs))
+    status = getattr(result, "status", "converged")
+    if status == "diverged":  # agents trained on it would learn a simulator's failure
+        warnings.warn(
+            f"the {model} model of the {plant} diverges on its own {real_steps} training "
+            "steps: agents trained on it are not to be trusted",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     return unit, time.perf_counter() - start
 
 
@@ -371,6 +379,7 @@ def train_on_model(
         "chosen": labels[choice["index"]],
         "identify_seconds": fit_seconds,
         "train_seconds": train_seconds,
+        "model_status": getattr(getattr(unit, "result", None), "status", None),
         "model_equation": unit.equation(),
         "model_acceleration_error": acceleration_error(unit, plant),
     }

@@ -410,13 +410,6 @@ def _joint_runs(units, u: np.ndarray, y: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def _room_above(y: np.ndarray) -> tuple[float, float]:
-    """Limits around ``y`` with a third of the panel free above it (for a legend row)."""
-    lo, hi = float(np.min(y)), float(np.max(y))
-    span = hi - lo + 1e-12
-    return lo - 0.05 * span, hi + 0.5 * span
-
-
 def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any]:
     """Fig 20-24: the 2-DOF arm, joint 1 driven; a CNU per joint (eq 63-66).
 
@@ -504,7 +497,7 @@ def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any
                     "ylabel": "rad",
                     "legend": "upper center",
                     "legend_columns": 4,
-                    "ylim": _room_above(ys["large"]),
+                    "ylim": ylim_of(ys["large"], margin=0.05, above=0.5),
                 },
             )
         )

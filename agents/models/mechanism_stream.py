@@ -96,12 +96,10 @@ def start_row(unit: Mechanism, y_head: Any, u_head: Any = None) -> np.ndarray:
         raise RuntimeError("the unit is not fitted yet: call fit() first")
     y = np.asarray(y_head)
     n_out = 2 * unit.mass.shape[0]
-    if y.dtype.kind not in "biuf" or y.ndim != 2 or y.shape[0] == 0 or y.shape[1] != n_out:
+    well_formed = y.dtype.kind in "biuf" and y.ndim == 2 and y.shape[0] > 0
+    if not (well_formed and y.shape[1] == n_out and np.isfinite(y).all()):
         return state_row(unit, start(unit, y_head, u_head))  # start names what is wrong
-    y = y.astype(float)
-    if not np.isfinite(y).all():
-        return state_row(unit, start(unit, y_head, u_head))
-    return y[-1].copy()
+    return y[-1].astype(float)
 
 
 def step_rows(unit: Mechanism, rows: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

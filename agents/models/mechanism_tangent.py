@@ -157,8 +157,8 @@ def _stage(q, v, u, mass, bias, gain, tables, options, cols, buf, a, da_dq, da_d
     for k in range(n):
         base[1 + k] = np.sin(q[k])
         base[1 + n + k] = np.cos(q[k])
-        dbase[1 + k, k] = np.cos(q[k])
-        dbase[1 + n + k, k] = -np.sin(q[k])
+        dbase[1 + k, k] = base[1 + n + k]  # d sin/dq = cos, d cos/dq = -sin: computed once
+        dbase[1 + n + k, k] = -base[1 + k]
     vz[0] = 1.0
     dvz[:, :] = 0.0
     for k in range(n):

@@ -113,3 +113,18 @@ def test_angle_features_give_one_input_per_arm_position():
 
     asked, _ = rl.OnFeatures(Echo(), rl.angle_features).predict(raw)
     np.testing.assert_allclose(asked, obs)
+
+
+def test_a_model_that_diverges_on_its_training_steps_is_said(monkeypatch):
+    class Diverging:  # a fit that reports its free run diverged on the training record
+        def __init__(self, dt):
+            self.dt = dt
+
+        def fit(self, u, y):
+            import types
+
+            return types.SimpleNamespace(status="diverged")
+
+    monkeypatch.setitem(rl.MODELS, "MECH", (Diverging, (10, 30)))
+    with pytest.warns(RuntimeWarning, match="diverges on its own 50 training steps"):
+        rl.identify(50, seed=0)
