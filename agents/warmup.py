@@ -35,13 +35,13 @@ def _pendulum(n: int = 600) -> tuple[np.ndarray, np.ndarray]:
 
 def steps() -> list[tuple[str, object]]:
     """``(label, callable)`` for every kernel family."""
-    from agents import CNU, LagrangianHONU, MechanismHONU, TankCascadeHONU
+    from agents import CNU, MechanismHONU, TankCascadeHONU
 
     u, y = _pendulum()
 
     def consistent() -> None:
         for options in ({}, {"coulomb": True, "actuator_lag": "fit"}):
-            unit = LagrangianHONU(0.05, **options)
+            unit = MechanismHONU(0.05, **options)
             unit.fit(u, y, mode="dynamic", horizon=50)
             unit.predict(u, y, steps_ahead=5)
             state = unit.start(y[:2, None], u[:1, None])
@@ -49,7 +49,9 @@ def steps() -> list[tuple[str, object]]:
             unit.adaptation(state, y[3:4])
 
     def mechanism() -> None:
-        unit = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+        unit = MechanismHONU(
+            0.05, structure="free", mass_degree=0, gravity_degree=1, velocity_trig_degree=0
+        )
         unit.fit(u, y, mode="dynamic", horizon=100)
         unit.simulate(u, y[:6])
 
@@ -71,8 +73,8 @@ def steps() -> list[tuple[str, object]]:
         unit.predict(np.abs(u[:100]), np.full(100, 0.5), steps_ahead=3)  # the step kernel
 
     return [
-        ("consistent mechanism (filter, smoother, runs)", consistent),
-        ("mechanism (compiled runs)", mechanism),
+        ("mechanism, consistent (filter, smoother, runs)", consistent),
+        ("mechanism, free", mechanism),
         ("HONU free runs", honu),
         ("online learners (GD, NGD, RLS updates)", online),
         ("tank cascade", tanks),

@@ -21,7 +21,7 @@ SUITE_HELP = {
     "its figure",
     "units": "unit type x learner x mode x plant x seed; the noise recipes (worst case); "
     "payload novelty",
-    "consistent": "the consistent mechanism (LagrangianHONU): noise recipes (worst case), "
+    "consistent": "the mechanism (MechanismHONU): noise recipes (worst case), "
     "the motor rig, its costs against the plants, payload novelty",
     "selection": "agents.select against the best candidate in hindsight on every plant and "
     "noise level and the motor rig; its time for 20,000 samples",

@@ -1,4 +1,4 @@
-"""The consistent mechanism (:class:`agents.LagrangianHONU`) against its goals.
+"""The mechanism (:class:`agents.MechanismHONU`, consistent by default) against its goals.
 
 - :func:`noise_recipe`: output noise of 1 % or 5 % of ``std(y)`` on training and test,
   worst case over 2 data seeds x 5 noise realizations: the free run from the first 6
@@ -24,7 +24,7 @@ import gymnasium
 import numpy as np
 
 import honu_gym
-from agents import NGD, RLS, HonuIdentifier, LagrangianHONU
+from agents import NGD, RLS, HonuIdentifier, MechanismHONU
 from benchmarks.figures import draw
 from benchmarks.metrics import free_run_score, nrmse
 from benchmarks.scoring import plant_data, plant_dt
@@ -66,7 +66,7 @@ def arx_one_step(u, y, u_test, y_test, na: int = 4, nb: int = 4) -> np.ndarray:
     return out
 
 
-def true_theta(plant: str, unit: LagrangianHONU) -> np.ndarray:
+def true_theta(plant: str, unit: MechanismHONU) -> np.ndarray:
     """The documented parameters in ``unit``'s terms (its torque unit: the input gain 1).
 
     The pendulum: ``J q'' + fd q' + m g l sin q = u``; the P-controlled one divides by
@@ -115,7 +115,7 @@ def recipe_run(
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test, excitation)
     rng = np.random.default_rng(seed + 7 + 1000 * noise_seed)
     y_noisy, seen = _noisy(y, noise, rng), _noisy(y_test, noise, rng)
-    model = LagrangianHONU(plant_dt(plant), **model_options)
+    model = MechanismHONU(plant_dt(plant), **model_options)
     start = time.perf_counter()
     result = model.fit(u, y_noisy, **fit_options)
     fit_seconds = time.perf_counter() - start
@@ -127,7 +127,7 @@ def recipe_run(
     k0 = 4
     # the same free run with the true parameters: what the head of noisy samples allows
     truth = copy.deepcopy(model)
-    truth.fixed = truth.terms.slices["gain"].start
+    truth.fixed = np.array([truth.terms.slices["gain"].start])
     truth.set_theta(true_theta(plant, truth))
     reference = free_run_score(truth.simulate(u_test, seen[:head]), y_test, head)
     out = {
@@ -170,7 +170,7 @@ def recipe_run(
         out["figure"] = str(
             draw(
                 f"{figures}/consistent_{plant}_noise{noise:g}_seed{seed}_{noise_seed}.png",
-                f"LagrangianHONU on the {plant}, {noise:.0%} output noise (test record)",
+                f"MechanismHONU on the {plant}, {noise:.0%} output noise (test record)",
                 panels,
             )
         )
@@ -198,7 +198,7 @@ def noise_recipe(
     ratio = [max(np.divide(r["one_step_nrmse"], r["arx_one_step_nrmse"])) for r in runs]
     worst = runs[int(np.argmax(h100))]
     out = {
-        "recipe": f"LagrangianHONU {RECIPES[plant]}",
+        "recipe": f"MechanismHONU {RECIPES[plant]}",
         "worst_free_run_nrmse": float(np.max(free)),
         "median_free_run_nrmse": float(np.median(free)),
         "worst_h100_nrmse": float(np.max(h100)),
@@ -266,7 +266,7 @@ def motor_rig(
         rec = honu_gym.record(env, u, seed=1000 * real + seed, noise_std=noise_std)
         inband = honu_gym.record(env, u_in, seed=1000 * real + seed + 1, noise_std=noise_std)
         wide = honu_gym.record(env, u_wide, seed=1000 * real + seed + 2, noise_std=noise_std)
-        model = LagrangianHONU(0.025, **MOTOR)
+        model = MechanismHONU(0.025, **MOTOR)
         start = time.perf_counter()
         result = model.fit(rec.u, rec.y, mode="dynamic")
         seconds = time.perf_counter() - start
@@ -292,7 +292,7 @@ def motor_rig(
             runs[-1]["figure"] = str(
                 draw(
                     f"{figures}/consistent_motor_rig.png",
-                    "LagrangianHONU on the motor rig: free runs from 6 measured samples",
+                    "MechanismHONU on the motor rig: free runs from 6 measured samples",
                     [
                         (
                             f"in band (to {f_train:g} Hz)",
@@ -339,7 +339,7 @@ def costs(n_samples: int = 2000, repeats: int = 5) -> dict[str, Any]:
     ):
         rec = honu_gym.record(env_id, "steps", 3000, seed=0, amplitude=0.3, **kw)
         test = honu_gym.record(env_id, "steps", n_samples, seed=1, amplitude=0.3, **kw)
-        model = LagrangianHONU(rec.dt)
+        model = MechanismHONU(rec.dt)
         model.fit(rec.u, rec.y, **options)
         env = gymnasium.make(env_id, max_episode_steps=None, **kw)
 
@@ -439,7 +439,7 @@ def closed_loop_arm(
             "subspace_deg": np.degrees(_joint_rms(linear, q_test, head)).tolist(),
         }
         for name, options in (("static", {}), ("dynamic", {"mode": "dynamic"})):
-            model = LagrangianHONU(dt)
+            model = MechanismHONU(dt)
             result = model.fit(u, y, sparsity=0.01, **options)
             run = model.simulate(u_test, y_test[:head])
             row[f"lagrangian_{name}_deg"] = np.degrees(_joint_rms(run, q_test, head)).tolist()

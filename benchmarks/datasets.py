@@ -235,6 +235,7 @@ def _axis(bench: Benchmark, **options: Any) -> MechanismHONU:
     """A prismatic axis (no angles): ``q'' + c0 + c1 q' + c2 tanh(q' / s) = b u``."""
     return MechanismHONU(
         bench.ts,
+        structure="free",
         mass_degree=0,
         gravity_degree=0,
         velocity_degree=1,

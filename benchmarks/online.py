@@ -13,7 +13,6 @@ from agents import (
     NGD,
     RLS,
     HonuIdentifier,
-    LagrangianHONU,
     LearningEntropy,
     MechanismHONU,
     VectorHonuIdentifier,
@@ -93,12 +92,12 @@ def payload_novelty(
     if model == "CNU":
         unit, learner = CNU(ny=2, nu=2), NGD(mu=0.1)
     elif model == "MECH":
-        unit, learner = MechanismHONU(plant.unwrapped.plant.dt), RLS(lam=0.999)
+        unit, learner = MechanismHONU(plant.unwrapped.plant.dt, structure="free"), RLS(lam=0.999)
     elif model == "LAG":
         # RLS started confident in the fit (R_0 = 0.01 I): with the uninformed default
         # (R_0 = 1000 I) its first steps wander along directions the data barely excite,
         # and learning entropy fires before the switch (14 false alarms in seed 2, 11 in 3)
-        unit = LagrangianHONU(plant.unwrapped.plant.dt)
+        unit = MechanismHONU(plant.unwrapped.plant.dt)
         learner = RLS(lam=0.999, delta=100.0)
     else:
         raise ValueError(f"model must be 'CNU', 'MECH' or 'LAG', got {model!r}")

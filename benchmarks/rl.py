@@ -133,6 +133,7 @@ def mechanism_state_model(dt: float, **options: Any) -> MechanismHONU:
     """The pendulum-like rigs' inverse dynamics, the state observed: J q'' + h(q, q') = B a."""
     return MechanismHONU(
         dt,
+        structure="free",
         mass_degree=0,
         gravity_degree=1,
         velocity_trig_degree=0,

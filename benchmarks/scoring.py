@@ -126,10 +126,10 @@ UNITS: dict[str, Callable[..., Any]] = {
         3, 3, 3, angle_outputs=True, input_degree=1, increment_degree=2
     ),
     # inverse dynamics of a torque-driven mechanism, from the plant's sampling period
-    "MECH": lambda p, **kw: MechanismHONU(p.dt, **kw),
+    "MECH": lambda p, **kw: MechanismHONU(p.dt, structure="free", **kw),
     # one joint of constant inertia: h = [1, sin, cos] and [q', q'^2] terms, 6 weights
     "MECH minimal": lambda p, **kw: MechanismHONU(
-        p.dt, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **kw
+        p.dt, structure="free", mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **kw
     ),
 }
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 import honu_gym
-from agents import LagrangianHONU, select
+from agents import MechanismHONU, select
 from agents.core.progress import quiet
 from agents.data.candidates import candidates_for
 from agents.data.selection import SelectionWarning
@@ -79,7 +79,7 @@ def hindsight(u, y, dt, u_test, y_test, seen, head: int) -> tuple[str, float]:
 def recipe(plant: str, u, y, dt, u_test, y_test, seen, head: int) -> float:
     """The README's recipe for ``plant`` (``benchmarks.consistent``), scored the same way."""
     options, fit_options = (MOTOR, {"mode": "dynamic"}) if plant == "motor" else RECIPES[plant]
-    model = LagrangianHONU(dt, **options)
+    model = MechanismHONU(dt, **options)
     with np.errstate(all="ignore"), warnings.catch_warnings(), quiet():
         warnings.simplefilter("ignore")
         model.fit(u, y, **fit_options)

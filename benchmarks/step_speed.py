@@ -352,34 +352,6 @@ def bench_ecv(n_samples: int = 4000) -> list[Row]:
     ]
 
 
-def bench_refine_jacobian(n_samples: int = 4000, horizon: int = 1000) -> list[Row]:
-    """One L-M epoch's Jacobian of the arm's refinement against forward differences.
-
-    The compiled tangent against forward differences of numpy runs (what the refinement
-    used before).
-    """
-    from agents import MechanismHONU
-    from agents.models.mechanism_windows import window_problem
-    from benchmarks.scoring import plant_data
-
-    (u, y), _ = plant_data("manipulator", 0, n_samples, 100)
-    unit = MechanismHONU(0.05, stencil=21, stencil_order=6)
-    unit.fit(u, y)
-    problem = window_problem(unit, [(u.reshape(len(u), -1), y)], horizon)
-    theta = np.concatenate([unit.pack_weights(), problem.starts0])
-    ours = best_of(lambda: problem.normal_equations_at(theta), 3)
-    ref = best_of(lambda: problem.finite_difference_normal_equations(theta), 1)
-    return [
-        _row(
-            f"arm refine: one Jacobian, {problem.n_windows} windows of {horizon} (s) / "
-            "forward differences of numpy runs",
-            ours,
-            ref,
-            "",
-        )
-    ]
-
-
 def bench_mechanism_step(n_steps: int = 2000) -> list[Row]:
     """One step of a fitted pendulum ``MechanismHONU`` against one step of its plant.
 
@@ -389,7 +361,7 @@ def bench_mechanism_step(n_steps: int = 2000) -> list[Row]:
     from benchmarks.scoring import plant_data
 
     (u, y), _ = plant_data("pendulum", 0, 2000, 100)
-    unit = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    unit = MechanismHONU(0.05)
     unit.fit(u, y)
     state = unit.start(y[:10], u[:9, None])
     torques = [np.array([a]) for a in np.random.default_rng(7).uniform(-2, 2, n_steps)]
@@ -457,7 +429,6 @@ BENCHES = (
     bench_vector_identifier,
     bench_vector_reset,
     bench_ecv,
-    bench_refine_jacobian,
     bench_mechanism_step,
     bench_model_env,
 )

@@ -193,7 +193,7 @@ def consistent(size: str = "full", figures: str | None = None) -> list[Task]:
         tasks.append(
             Task(
                 "consistent",
-                f"LagrangianHONU noise recipe on {plant}, output noise {noise:g} (worst case)",
+                f"MechanismHONU noise recipe on {plant}, output noise {noise:g} (worst case)",
                 "benchmarks.consistent:noise_recipe",
                 kwargs,
             )
@@ -202,14 +202,12 @@ def consistent(size: str = "full", figures: str | None = None) -> list[Task]:
     if not full:
         rig.update(seeds=(0,), realizations=1, n_train=1200, n_test=400)
     tasks.append(
-        Task(
-            "consistent", "LagrangianHONU on the motor rig", "benchmarks.consistent:motor_rig", rig
-        )
+        Task("consistent", "MechanismHONU on the motor rig", "benchmarks.consistent:motor_rig", rig)
     )
     tasks.append(
         Task(
             "consistent",
-            "LagrangianHONU against a subspace model on the PD-controlled arm",
+            "MechanismHONU against a subspace model on the PD-controlled arm",
             "benchmarks.consistent:closed_loop_arm",
             {} if full else {"seeds": (0,), "n_train": 1500, "n_test": 500},
         )
@@ -217,7 +215,7 @@ def consistent(size: str = "full", figures: str | None = None) -> list[Task]:
     tasks.append(
         Task(
             "consistent",
-            "LagrangianHONU costs against the plants' steps",
+            "MechanismHONU costs against the plants' steps",
             "benchmarks.consistent:costs",
             {} if full else {"n_samples": 300, "repeats": 1},
         )

@@ -308,7 +308,9 @@ def torsional_pendulum(size: str = "full", figures: str | None = None) -> dict[s
     # beyond the thesis: a unit periodic in the angle, one least-squares solve
     angle = SinusoidalHONU(3, 3, 3, angle_outputs=True)
     angle.fit(u, y)
-    mechanism = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    mechanism = MechanismHONU(
+        0.05, structure="free", mass_degree=0, gravity_degree=1, velocity_trig_degree=0
+    )
     mechanism.fit(u, y)
     with np.errstate(all="ignore"):
         sims = {
@@ -436,7 +438,7 @@ def manipulator(size: str = "full", figures: str | None = None) -> dict[str, Any
         for level in tests
     }
     # beyond the thesis: the arm's inverse dynamics as HONUs, run free on the larger torques
-    mechanism = MechanismHONU(0.01)
+    mechanism = MechanismHONU(0.01, structure="free")
     mechanism.fit(u, y)
     mech_sim = mechanism.simulate(tests["large"], ys["large"][:2])
     if figures:

@@ -52,7 +52,9 @@ if args.noise:
 # the weak form with a wide low-order velocity fit, then the free-run refinement with one
 # RK4 step per sample (the README's recipe)
 smooth = {"stencil": 21, "stencil_order": 3, "substeps": 1} if args.noise else {}
-unit = MechanismHONU(dt, mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **smooth)
+unit = MechanismHONU(
+    dt, structure="free", mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **smooth
+)
 start = time.perf_counter()
 if args.noise:
     unit.fit(u_train, y_train, mode="dynamic", estimator="weak", horizon=1000)

@@ -25,6 +25,13 @@ def check_int(name: str, value: Any, low: int = 1, high: int | None = None) -> i
     return int(value)
 
 
+def check_bool(name: str, value: Any) -> bool:
+    """``value`` as a bool, or a ValueError unless it is True or False (a file's "false" is not)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def check_count(name: str, value: Any) -> int:
     """``value`` as an int, or a ValueError unless it is a positive integer (a count)."""
     if not is_int(value) or value < 1:

@@ -5,12 +5,12 @@ screening fit and, where the model has one, of its refinement. :func:`candidates
 them for a kind of data as the product of each family's option grid (:data:`FAMILIES`),
 so a new option of a model becomes a candidate by adding it to one grid:
 
-- ``CONS``: the physically consistent mechanism (:class:`agents.LagrangianHONU`),
+- ``CONS``: the mechanism's consistent structure (:class:`agents.MechanismHONU`),
   Coulomb friction x actuator lag x offset torque (x sparsity for several joints); for a
   closed loop a spring or the P loop's ``reference`` structure x Coulomb. Screened by
-  its weak form on every fold at once (:meth:`agents.LagrangianHONU.screen`), refined
+  its weak form on every fold at once (:meth:`agents.MechanismHONU.screen`), refined
   by output error.
-- ``MECH``: the inverse-dynamics mechanism (:class:`agents.MechanismHONU`), estimator x
+- ``MECH``: the mechanism's free structure (``structure="free"``), estimator x
   Coulomb x actuator lag (a spring x Coulomb for a closed loop; x sparsity for several
   joints), the minimal structure for one joint, screened static, refined by output
   error.
@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from itertools import product
 from typing import Any, Callable
 
-from agents.models.lagrangian import LagrangianHONU
 from agents.models.mechanism import MechanismHONU
 from agents.units.honu import HONU
 from agents.units.sinusoidal import SinusoidalHONU
@@ -64,12 +63,12 @@ class Candidate:
 
 
 def _consistent(dt, n_in, n_out, outputs, **options):
-    return LagrangianHONU(dt, outputs=outputs, **options)
+    return MechanismHONU(dt, outputs=outputs, **options)
 
 
 def _mechanism(dt, n_in, n_out, outputs, **options):
     base = dict(SMOOTH, **(MINIMAL if n_out // (2 if outputs == "state" else 1) == 1 else {}))
-    return MechanismHONU(dt, outputs=outputs, **base, **options)
+    return MechanismHONU(dt, structure="free", outputs=outputs, **base, **options)
 
 
 def _angles(dt, n_in, n_out, outputs, order, lags):

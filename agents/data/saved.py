@@ -10,7 +10,6 @@ import os
 from typing import Any
 
 # the model modules: importing them registers their classes
-import agents.models.lagrangian  # noqa: F401
 import agents.models.mechanism  # noqa: F401
 import agents.models.tanks  # noqa: F401
 import agents.units.complex  # noqa: F401

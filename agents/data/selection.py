@@ -35,7 +35,7 @@ from agents.data.candidates import KINDS, Candidate, candidates_for
 from agents.data.folds import blocked_folds, noise_floor_nrmse, persistence_nrmse
 from agents.estimation.kalman import noise_floor
 from agents.maths.regressors import as_recordings
-from agents.models.lagrangian_training import kinematic
+from agents.models.mechanism.observer import kinematic
 
 TIE = 0.05  # excess errors this close (relative) cannot tell candidates apart
 EXACT = 1e-6  # nor below this: both are exact to rounding and noise-free data

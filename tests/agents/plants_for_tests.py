@@ -59,14 +59,16 @@ def one_model_of_every_class():
     CNU (normalized, RLS), mechanism, consistent mechanism and a two-tank cascade with
     weights set (its input kept non-negative); for the crafted-input and crafted-file tests.
     """
-    from agents import CNU, RLS, LagrangianHONU, MechanismHONU, TankCascadeHONU
+    from agents import CNU, RLS, MechanismHONU, TankCascadeHONU
 
     u = plant_steps(0, 600, -2.0, 2.0)
     y = record("honu_gym/TorsionalPendulum-v0", u)
     models = {
         "cnu": CNU(2, 2, normalize=True),
-        "mechanism": MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0),
-        "consistent": LagrangianHONU(0.05),
+        "mechanism": MechanismHONU(
+            0.05, structure="free", mass_degree=0, gravity_degree=1, velocity_trig_degree=0
+        ),
+        "consistent": MechanismHONU(0.05),
     }
     models["cnu"].fit(u, y, learner=RLS())
     for key in ("mechanism", "consistent"):

@@ -20,7 +20,6 @@ from agents import (
     RLS,
     FitResult,
     HonuIdentifier,
-    LagrangianHONU,
     MechanismHONU,
     SinusoidalHONU,
     TankCascadeHONU,
@@ -72,13 +71,15 @@ CASES = {
         1e-3,
         True,
     ),
-    "MechanismHONU": (
-        lambda: MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0),
+    "MechanismHONU free": (
+        lambda: MechanismHONU(
+            0.05, structure="free", mass_degree=0, gravity_degree=1, velocity_trig_degree=0
+        ),
         pendulum,
         1e-4,
         True,
     ),
-    "LagrangianHONU": (lambda: LagrangianHONU(0.05, substeps=4), pendulum, 1e-4, True),
+    "MechanismHONU": (lambda: MechanismHONU(0.05, substeps=4), pendulum, 1e-4, True),
     "TankCascadeHONU": (
         lambda: TankCascadeHONU(dt=2.0, n_tanks=2, capacity=8.0, starts=(0.4,)),
         tanks,

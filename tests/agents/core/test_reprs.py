@@ -2,13 +2,13 @@
 
 import numpy as np
 
-from agents import LagrangianHONU, MechanismHONU, TankCascadeHONU
+from agents import MechanismHONU, TankCascadeHONU
 
 
 def test_models_print_their_non_default_settings_and_size_on_one_line():
     assert (
-        repr(LagrangianHONU(0.05, coulomb=True))
-        == "LagrangianHONU(dt=0.05, coulomb=True; not fitted)"
+        repr(MechanismHONU(0.05, coulomb=True))
+        == "MechanismHONU(dt=0.05, coulomb=True; not fitted)"
     )
     assert repr(TankCascadeHONU(4.0)) == "TankCascadeHONU(dt=4.0; not fitted)"
     assert repr(MechanismHONU(0.01)) == "MechanismHONU(dt=0.01; not fitted)"
@@ -18,9 +18,7 @@ def test_models_print_their_non_default_settings_and_size_on_one_line():
         for _ in range(20):
             s = s + 0.0025 * np.array([s[1], (u[k, 0] - 2 * np.sin(s[0]) - 0.5 * s[1]) / 0.2])
         y[k + 1] = s[0]
-    unit = LagrangianHONU(0.05)
+    unit = MechanismHONU(0.05)
     unit.fit(u, y)
     text = repr(unit)
-    assert (
-        text == f"LagrangianHONU(dt=0.05; 1 joint(s), 1 input(s), {unit.n_parameters} parameters)"
-    )
+    assert text == f"MechanismHONU(dt=0.05; 1 joint(s), 1 input(s), {unit.n_parameters} parameters)"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import honu_gym
-from agents import LNU, LagrangianHONU, select
+from agents import LNU, MechanismHONU, select
 from agents.data import selection
 from agents.data.candidates import Candidate, candidates_for
 from agents.data.folds import blocked_folds
@@ -163,7 +163,7 @@ def test_the_refit_winner_equals_a_direct_fit_with_its_options():
     chosen = select(u, y, dt=0.05, candidates=["CONS", "CONS Coulomb", "LNU(4,4)"], progress=False)
     assert chosen.name.startswith("CONS") and chosen.kind == "mechanism"
     assert chosen.row["nrmse"] < 1e-3 and np.isfinite(chosen.row["refit_nrmse"])
-    direct = LagrangianHONU(0.05, outputs="angles", **chosen.options)
+    direct = MechanismHONU(0.05, outputs="angles", **chosen.options)
     direct.fit(u, y, **chosen.fit_options)
     np.testing.assert_allclose(chosen.model.theta, direct.theta, rtol=1e-9, atol=1e-12)
 
@@ -204,7 +204,7 @@ def test_candidates_come_from_the_option_grids():
 def test_the_state_output_winner_steps_in_the_model_env_with_a_state_reward():
     u, x = pendulum_records(observe="state")
     chosen = select(u, x, dt=0.05, outputs="state", candidates=["CONS"], progress=False)
-    assert isinstance(chosen.model, LagrangianHONU) and chosen.model.n_outputs == 2
+    assert isinstance(chosen.model, MechanismHONU) and chosen.model.n_outputs == 2
     kwargs = {"observe": "state"}
     model_env = gymnasium.make(
         "agents/HonuModel-v0",

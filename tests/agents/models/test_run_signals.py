@@ -1,9 +1,11 @@
-"""Both mechanism models check their run's signals up front, with the same errors."""
+"""Both mechanism structures check their run's signals up front, with the same errors."""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from agents import LagrangianHONU, MechanismHONU
+from agents import MechanismHONU
 
 
 def pendulum(n=900):
@@ -16,13 +18,16 @@ def pendulum(n=900):
     return u, y
 
 
-@pytest.fixture(scope="module", params=["lagrangian", "mechanism"])
+def free(**options):
+    return MechanismHONU(
+        0.05, structure="free", mass_degree=0, gravity_degree=1, velocity_trig_degree=0, **options
+    )
+
+
+@pytest.fixture(scope="module", params=["consistent", "free"])
 def fitted(request):
     u, y = pendulum()
-    if request.param == "lagrangian":
-        model = LagrangianHONU(0.05)
-    else:
-        model = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
+    model = MechanismHONU(0.05) if request.param == "consistent" else free()
     model.fit(u, y)
     return model, u, y
 
@@ -75,10 +80,7 @@ def test_a_diverged_stream_state_recovers_at_the_next_good_measurement(fitted):
     for k in range(m, 60):
         model.step(state, u2[k - 1])
         model.observe(state, y2[k])
-    if isinstance(model, LagrangianHONU):  # as a divergence leaves it
-        state.x = np.full_like(state.x, np.nan)
-    else:
-        state.q = np.full_like(state.q, np.nan)
+    state.x = np.full_like(state.x, np.nan)  # as a divergence leaves it
     outs = []
     for k in range(60, 120):
         outs.append(model.step(state, u2[k - 1]))
@@ -86,15 +88,14 @@ def test_a_diverged_stream_state_recovers_at_the_next_good_measurement(fitted):
     assert outs[-1] is not None and abs(outs[-1][0] - y2[119, 0]) < 0.05
 
 
-@pytest.mark.parametrize("cls", ["lagrangian", "mechanism"])
+@pytest.mark.parametrize("cls", ["consistent", "free"])
 def test_degenerate_fits_teach_instead_of_reporting_converged(cls):
     u, y = pendulum()
 
     def fit(u, y):
-        if cls == "lagrangian":
-            return LagrangianHONU(0.05).fit(u, y)
-        unit = MechanismHONU(0.05, mass_degree=0, gravity_degree=1, velocity_trig_degree=0)
-        return unit.fit(u, y, estimator="weak")
+        if cls == "consistent":
+            return MechanismHONU(0.05).fit(u, y)
+        return free().fit(u, y, estimator="weak")
 
     with pytest.raises(ValueError, match="the input never changes.*does not excite"):
         fit(np.zeros_like(u), y)
@@ -108,11 +109,10 @@ def test_crafted_mechanism_and_tank_files_never_reach_compiled_code(tmp_path):
     from agents import TankCascadeHONU
     from agents.core.archive import load_archive, save_archive
 
-    u, y = pendulum()
-    unit = MechanismHONU(0.05)  # mass_degree 1: mass (1, 1, 3)
-    unit.fit(u, y)
-    meta, arrays = load_archive(unit.save(tmp_path / "m.honu"))
-    for key, bad in (("mass", np.zeros((1, 1, 1))), ("bias", np.zeros((1, 1)))):
+    # a file of the former inverse-dynamics class: mass (1, 1, 1), bias (1, 4), gain (1, 1)
+    meta, arrays = load_archive(Path(__file__).parent / "mechanism/old_files/free_pendulum.honu")
+    meta = {k: v for k, v in meta.items() if "format" not in k}
+    for key, bad in (("mass", np.zeros((1, 1, 3))), ("bias", np.zeros((1, 1)))):
         save_archive(tmp_path / "bad.honu", meta, {**arrays, key: bad})
         with pytest.raises(ValueError, match=f"damaged unit file: {key} must have shape"):
             MechanismHONU.load(tmp_path / "bad.honu")
@@ -140,9 +140,9 @@ def test_absurd_counts_in_a_file_are_refused_at_load(tmp_path):
         with pytest.raises(ValueError, match=f"damaged unit file: {key} must be an integer <="):
             TankCascadeHONU.load(tmp_path / "bad.honu")
     u, y = pendulum()
-    unit = LagrangianHONU(0.05)
+    unit = MechanismHONU(0.05)
     unit.fit(u, y)
     meta, arrays = load_archive(unit.save(tmp_path / "l.honu"))
     save_archive(tmp_path / "bad.honu", {**meta, "substeps": 10**9}, arrays)
     with pytest.raises(ValueError, match="substeps must be an integer <= 10000"):
-        LagrangianHONU.load(tmp_path / "bad.honu")
+        MechanismHONU.load(tmp_path / "bad.honu")

@@ -1,7 +1,7 @@
-"""Screening the consistent mechanism on held-out blocks: one set of weak rows, a solve per fold.
+"""Screening a mechanism on held-out blocks: one set of weak rows, a solve per fold.
 
 Each weak-form row belongs to one test function, whose support is ``width`` contiguous
-samples (:func:`agents.models.lagrangian_fit.weak_rows`). A fold that holds a block of a
+samples (:func:`.weak.weak_rows`). A fold that holds a block of a
 record out keeps exactly the rows whose support lies outside the block, so the rows are
 built once per record (and per Coulomb scale and lag of the grids) and every fold is
 one bounded least-squares solve on its own rows: a fold's model never saw its block.
@@ -14,23 +14,21 @@ import copy
 
 import numpy as np
 
-from agents.models import lagrangian_fit as fitting
-from agents.models import lagrangian_observer as observer
-from agents.models.lagrangian_structure import Consistent
-from agents.models.lagrangian_training import prepare, weak_grid, weak_record_rows
-from agents.models.mechanism_weak import test_functions
+import agents.models.mechanism.observer as observer
+from agents.models.mechanism.training import prepare, weak_grid, weak_record_rows
+from agents.models.mechanism.weak import test_functions
 
 NOISE_SAMPLES = 500  # samples per training part the process-noise search filters
 
 
 def fold_fits(
-    unit: Consistent,
+    unit,
     recs: list,
     smoothed: list | None,
     holdouts: list[list],
     width: int,
     sparsity: float,
-) -> list[Consistent]:
+) -> list:
     """One fitted copy of ``unit`` per fold, each from the weak rows outside its held-out blocks.
 
     ``holdouts[f][r]``: fold f's held-out ``(start, stop)`` samples of record r, or None.
@@ -46,7 +44,7 @@ def fold_fits(
     starts = [test_functions(len(ui), width, unit.dt)[0] - half for ui, _ in recs]
     grid = [
         (point, weak_record_rows(unit, recs, smoothed, width, *point))
-        for point in weak_grid(unit, smoothed, True)
+        for point in weak_grid(unit, smoothed, recs, True)
     ]
     models, sigma = [], None
     for holdout in holdouts:
@@ -59,8 +57,8 @@ def fold_fits(
                     f"a fold keeps {a.shape[0]} weak rows for {unit.terms.n_parameters} "
                     "parameters: record longer or use fewer folds"
                 )
-            fixed, sign = fitting.fixed_gain(unit.terms, a)
-            theta, loss = fitting.solve(unit.terms, a, fixed, sign, sparsity)
+            fixed, values = unit.terms.choose_fixed(a)
+            theta, loss = unit.terms.solve(a, fixed, values, sparsity)
             if best is None or loss < best[0]:
                 best = (loss, theta, fixed, scale, lag)
         model = copy.copy(unit)

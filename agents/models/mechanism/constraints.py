@@ -1,100 +1,22 @@
-"""The consistent mechanism's fit: the weak-form equation error, solved under its constraints.
+"""The consistent structure's constraints: ``P`` positive definite and ``k, d, f >= 0``.
 
-Every joint's Euler-Lagrange equation is multiplied by smooth test functions ``phi``
-(:func:`agents.models.mechanism_weak.test_functions`) and integrated by parts::
-
-    int phi dp_i/dt dt = -int phi' p_i dt          (the momentum p = dT/dq', linear in P)
-    int phi d_i q_i' dt = -int phi' d_i q_i dt     (viscous friction: exact in the angles)
-
-so no acceleration is formed, and where ``p`` has constant coefficients
-``-int phi' q'_j dt = int phi'' q_j dt`` needs no velocity either. The other terms
-(``dT/dq``, gravity, Coulomb) are evaluated on smoothed angles and velocities: the
-white-jerk RTS smoother first (no model), then, alternating with the fit (EM-like), the
-extended Kalman smoother of the model itself. All joints share one parameter vector,
-because M, the Coriolis terms and V are shared. The equation is homogeneous, so one
-input gain is fixed (the largest, at +-1: the model's torque unit). The least squares
-respect ``k, d, f >= 0`` (bounded least squares) and then the inertia ``P`` is projected
-onto the positive definite matrices (its eigenvalues floored), so every fitted model is
-consistent.
+The fit solves the weak form's homogeneous equations with one input gain fixed (the
+largest, at +-1: the model's torque unit, :func:`fixed_gain`) by bounded least squares on
+the identifiable part of ``vech(P)`` (:func:`solve`), then projects the inertia onto the
+positive definite matrices with the same mass matrix where there are any
+(:func:`project`), so every fitted model is consistent. The refinement moves the
+identifiable parameters (:func:`reduce`, :func:`full`) and accepts a trial only where a
+positive definite certificate exists (:func:`certified`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import lsq_linear
-from scipy.signal import lfilter
 
-from agents.models.lagrangian_terms import LagrangianTerms
-from agents.models.mechanism_weak import integrate, test_functions
+GAP = 1e-3  # the largest change of the mass matrix a certificate may make (relative)
 
 EIGEN_FLOOR = 1e-6  # P's smallest eigenvalue, relative to its largest
-
-
-def period_means(u: np.ndarray, lag: float | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """The actuator's torques: their mean over every sample period and their sample values.
-
-    ``tau x' = u - x`` from ``x = u[0]`` with ``u`` held over each period; the mean over
-    period k is ``u[k] + (x[k] - u[k]) (tau / dt) (1 - exp(-dt / tau))``. Without a lag
-    both are ``u``.
-    """
-    if not lag:
-        return u, u
-    a = np.exp(-dt / lag)
-    mean_factor = lag / dt * (1.0 - a)
-    # x[k+1] = a x[k] + (1 - a) u[k], x[0] = u[0]: a first-order filter
-    zi = (a * u[0])[None, :]  # the filter's state that starts x at u[0]
-    x = np.empty_like(u, dtype=float)
-    x[0] = u[0]
-    x[1:] = lfilter([1.0 - a], [1.0, -a], u[:-1], axis=0, zi=zi)[0]
-    return u + (x - u) * mean_factor, x
-
-
-def weak_rows(
-    terms: LagrangianTerms,
-    q_raw: np.ndarray,
-    q: np.ndarray,
-    v: np.ndarray,
-    torque: np.ndarray,
-    dt: float,
-    width: int,
-    scale: float,
-) -> np.ndarray:
-    """Weak-form rows (K n, p) of one recording: ``rows . theta = 0`` per test function and joint.
-
-    ``q_raw`` the measured angles (for the exact by-parts terms), ``q, v`` the smoothed
-    angles and velocities, ``torque`` (N, m) the period means of the inputs (or of the
-    actuator's torques), ``scale`` the Coulomb velocity scale.
-    """
-    n_s, n = q.shape
-    centres, (phi, d1, d2, interval) = test_functions(n_s, width, dt)
-    starts = centres - (width - 1) // 2
-
-    def weigh(kernel: np.ndarray, f: np.ndarray) -> np.ndarray:
-        flat = f.reshape(n_s, -1)
-        return integrate(kernel, flat, starts).reshape(starts.size, *f.shape[1:])
-
-    out = np.zeros((starts.size, n, terms.n_parameters))
-    inertia = -weigh(d1, terms.momentum(q, v)) - weigh(phi, terms.kinetic_gradient(q, v))
-    const = (terms.feature_of[terms.pair_a] == 0) & (terms.feature_of[terms.pair_b] == 0)
-    if const.any():  # constant coefficients: -int phi' q' = int phi'' q, exact in the angles
-        exact = terms.momentum(q, q_raw)  # psi_0 = 1: these pairs' entries are the angles
-        inertia[:, :, const] = weigh(d2, exact[:, :, const])
-    out[:, :, terms.slices["inertia"]] = inertia
-    out[:, :, terms.slices["potential"]] = weigh(phi, terms.potential_gradient(q))
-    eye = np.eye(n)
-    if terms.spring:
-        out[:, :, terms.slices["spring"]] = weigh(phi, q_raw)[:, :, None] * eye
-    out[:, :, terms.slices["viscous"]] = -weigh(d1, q_raw)[:, :, None] * eye
-    if terms.coulomb:
-        out[:, :, terms.slices["coulomb"]] = weigh(phi, np.tanh(v / scale))[:, :, None] * eye
-    held = integrate(interval, torque[:-1], starts)  # u[k] held over [t_k, t_k+1]
-    if terms.reference:  # the P loop's torque B (u - q): its angle part exact in the angles
-        held = held - weigh(phi, q_raw)
-    gain = -held[:, None, None, :] * eye[None, :, :, None]
-    out[:, :, terms.slices["gain"]] = gain.reshape(starts.size, n, n * terms.m)
-    if terms.offset:
-        out[:, :, terms.slices["offset"]] = -float(np.sum(phi)) * eye
-    return out.reshape(-1, terms.n_parameters)
 
 
 def _floored(p: np.ndarray) -> np.ndarray:
@@ -104,10 +26,10 @@ def _floored(p: np.ndarray) -> np.ndarray:
     return (vectors * np.maximum(values, EIGEN_FLOOR * top)) @ vectors.T
 
 
-def project(terms: LagrangianTerms, theta: np.ndarray, sweeps: int = 200) -> np.ndarray:
+def project(terms, theta: np.ndarray, sweeps: int = 200) -> np.ndarray:
     """Consistent parameters of the same mass matrix where there are: ``P > 0``, ``k, d, f >= 0``.
 
-    Many P give one mass matrix (:meth:`LagrangianTerms.inertia_bases`): alternating
+    Many P give one mass matrix (:meth:`.consistent.ConsistentTerms.inertia_bases`): alternating
     projections between the positive semidefinite matrices and the P of theta's mass
     matrix (its null-space moves) look for a positive one among them; where the mass
     matrix itself is not positive at some angle, they end near it. The eigenvalues are
@@ -138,13 +60,13 @@ def project(terms: LagrangianTerms, theta: np.ndarray, sweeps: int = 200) -> np.
     return out
 
 
-def _with(terms: LagrangianTerms, theta: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+def _with(terms, theta: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     out = theta.copy()
     out[terms.slices["inertia"]] = inertia
     return out
 
 
-def mass_gap(terms: LagrangianTerms, a: np.ndarray, b: np.ndarray) -> float:
+def mass_gap(terms, a: np.ndarray, b: np.ndarray) -> float:
     """How far apart two parameter vectors' mass matrices are (relative, identifiable part)."""
     basis, _ = terms.inertia_bases()
     block = terms.slices["inertia"]
@@ -152,28 +74,28 @@ def mass_gap(terms: LagrangianTerms, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(za - zb) / max(float(np.linalg.norm(zb)), 1e-300))
 
 
-def reduce(terms: LagrangianTerms, theta: np.ndarray) -> np.ndarray:
+def reduce(terms, theta: np.ndarray) -> np.ndarray:
     """Theta on :func:`identifiable`'s columns (the inverse of :func:`full`)."""
     basis, _ = terms.inertia_bases()
     block = terms.slices["inertia"]
     return np.concatenate([theta[: block.start], basis.T @ theta[block], theta[block.stop :]])
 
 
-def reduced_index(terms: LagrangianTerms, index: int) -> int:
+def reduced_index(terms, index: int) -> int:
     """Where a full-layout index lands in the reduced layout (not inside the inertia block)."""
     block = terms.slices["inertia"]
     shift = terms.size("inertia") - terms.inertia_bases()[0].shape[1]
     return index - shift if index >= block.stop else index
 
 
-def is_consistent(terms: LagrangianTerms, theta: np.ndarray) -> bool:
+def is_consistent(terms, theta: np.ndarray) -> bool:
     """Whether ``P`` is positive definite and ``k, d, f >= 0``."""
     values = np.linalg.eigvalsh(terms.inertia(theta))
     return bool(values[0] > 0 and np.all(theta[terms.nonnegative()] >= 0))
 
 
 def solve(
-    terms: LagrangianTerms,
+    terms,
     rows: np.ndarray,
     fixed: int,
     sign: float = 1.0,
@@ -230,14 +152,14 @@ def solve(
     return full(terms, theta), float(np.sqrt(np.mean(resid**2)) / ref)
 
 
-def identifiable(terms: LagrangianTerms, rows: np.ndarray) -> np.ndarray:
+def identifiable(terms, rows: np.ndarray) -> np.ndarray:
     """``rows`` with the inertia columns on vech(P)'s identifiable basis (no null space)."""
     basis, _ = terms.inertia_bases()
     block = terms.slices["inertia"]
     return np.hstack([rows[:, : block.start], rows[:, block] @ basis, rows[:, block.stop :]])
 
 
-def full(terms: LagrangianTerms, reduced: np.ndarray) -> np.ndarray:
+def full(terms, reduced: np.ndarray) -> np.ndarray:
     """Theta from parameters on :func:`identifiable`'s columns (vech(P) of least norm)."""
     basis, _ = terms.inertia_bases()
     block = terms.slices["inertia"]
@@ -251,7 +173,7 @@ def full(terms: LagrangianTerms, reduced: np.ndarray) -> np.ndarray:
     )
 
 
-def fixed_gain(terms: LagrangianTerms, rows: np.ndarray) -> tuple[int, float]:
+def fixed_gain(terms, rows: np.ndarray) -> tuple[int, float]:
     """The gain entry to fix and its sign, from the homogeneous least squares.
 
     ``min |rows theta|`` over theta with unit gain norm ``|B| = 1``: the other
@@ -282,7 +204,12 @@ def fixed_gain(terms: LagrangianTerms, rows: np.ndarray) -> tuple[int, float]:
     return fixed, sign
 
 
-def mass_trace(terms: LagrangianTerms, theta: np.ndarray) -> float:
+def mass_trace(terms, theta: np.ndarray) -> float:
     """The mean trace of ``M(q)`` over a few angles (positive for a positive mass matrix)."""
     q = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(16, terms.n))
     return float(np.mean(np.trace(terms.mass(theta, q), axis1=1, axis2=2)))
+
+
+def certified(terms, theta: np.ndarray) -> bool:
+    """Whether a positive definite P gives theta's mass matrix (within :data:`GAP`)."""
+    return mass_gap(terms, project(terms, theta), theta) < GAP

@@ -1,4 +1,4 @@
-"""The consistent mechanism's observer: an extended Kalman filter on its own RK4 step.
+"""A mechanism's observer: an extended Kalman filter on its own step, for both structures.
 
 The state is ``s = [q, q', x]`` (``x`` the actuator's torques with a lag); the measurement
 is the angles (``outputs="angles"``) or the angles and velocities (``"state"``), with
@@ -6,23 +6,26 @@ noise ``R = diag(noise_std^2)``. The model's error is a random acceleration per 
 ``Q_j = sigma_j^2 [[dt^3/3, dt^2/2], [dt^2/2, dt]]`` (white noise on q'' over a sample),
 ``sigma`` estimated by the innovations' likelihood (:func:`estimate_process_noise`). The
 filter's arithmetic is :mod:`agents.estimation.kalman`; the step and its Jacobian are
-:mod:`agents.models.lagrangian_kernel`'s. Here: the settings, the passes over records
-(filter, RTS smoother), the free runs and k-step predictions from filtered states, and
-the stream state of the step API.
+:mod:`.kernel`'s. Here: the settings, the passes over records (filter, RTS smoother), the
+start of a free run fitted to its head, the free runs and k-step predictions from
+filtered states, and the stream state of the step API.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
+from functools import lru_cache
 
 import numpy as np
+from scipy.signal import savgol_coeffs
 
-from agents.estimation.kalman import rts_smooth, update
-from agents.models import lagrangian_kernel as kernel
-from agents.models.lagrangian_structure import Consistent
+import agents.models.mechanism.kernel as kernel
+from agents.estimation.kalman import kinematic_smoother, rts_smooth, update
+from agents.maths.initial_state import fit_starts
 
 
-def measurement(unit: Consistent) -> np.ndarray:
+def measurement(unit) -> np.ndarray:
     """``H`` (n_meas, ns): the measured part of the state."""
     n_meas = unit.n_outputs
     h = np.zeros((n_meas, unit.n_states))
@@ -30,7 +33,7 @@ def measurement(unit: Consistent) -> np.ndarray:
     return h
 
 
-def process_covariance(unit: Consistent, sigma: np.ndarray | None = None) -> np.ndarray:
+def process_covariance(unit, sigma: np.ndarray | None = None) -> np.ndarray:
     """``Q`` (ns, ns): white acceleration of deviation ``sigma`` (n,) per joint over a sample."""
     sigma = unit.process_noise if sigma is None else sigma
     n, dt = unit.n_joints, unit.dt
@@ -45,7 +48,7 @@ def process_covariance(unit: Consistent, sigma: np.ndarray | None = None) -> np.
     return q
 
 
-def initial(unit: Consistent, y0: np.ndarray, u0: np.ndarray):
+def initial(unit, y0: np.ndarray, u0: np.ndarray):
     """A diffuse prior at the first sample: the measured part, zero velocity, the held input."""
     s = np.zeros(unit.n_states)
     s[: unit.n_outputs] = np.where(np.isfinite(y0), y0, 0.0)
@@ -56,7 +59,7 @@ def initial(unit: Consistent, y0: np.ndarray, u0: np.ndarray):
     return s, np.diag(np.maximum(spread, 1e-9) ** 2)
 
 
-def noise_matrix(unit: Consistent) -> np.ndarray:
+def noise_matrix(unit) -> np.ndarray:
     """``R`` (n_meas, n_meas)."""
     return np.diag(np.maximum(unit.noise_std, 1e-12) ** 2)
 
@@ -66,7 +69,7 @@ def limit_of(y: np.ndarray) -> float:
     return 1e3 * (1.0 + float(np.max(np.abs(y[np.isfinite(y)])) if np.isfinite(y).any() else 1.0))
 
 
-def filter_record(unit: Consistent, u: np.ndarray, y: np.ndarray, sigma=None):
+def filter_record(unit, u: np.ndarray, y: np.ndarray, sigma=None):
     """The filter pass over one record: posteriors, priors, Jacobians, NIS, log det S."""
     s0, p0 = initial(unit, y[0], u[0])
     return kernel.filter_pass(
@@ -95,7 +98,19 @@ def log_likelihood(passes) -> float:
     return total
 
 
-def smooth_record(unit: Consistent, u: np.ndarray, y: np.ndarray):
+def kinematic(yi: np.ndarray, dt: float, outputs: str = "angles"):
+    """Model-free smoothed angles, velocities, accelerations of one record (N, n) each.
+
+    ``yi`` holds the angles (N, n), or with ``outputs="state"`` the state (N, 2n).
+    """
+    q_meas = yi[:, : yi.shape[1] // 2] if outputs == "state" else yi
+    q, v, a = kinematic_smoother(q_meas, dt)
+    if outputs == "state":  # the velocity is measured: smooth it as a signal
+        v, a, _ = kinematic_smoother(yi[:, q_meas.shape[1] :], dt)
+    return q, v, a
+
+
+def smooth_record(unit, u: np.ndarray, y: np.ndarray):
     """RTS-smoothed states (N, ns) of one record, or None where the filter pass stopped."""
     x_post, p_post, x_prior, p_prior, fs, nis, _ = filter_record(unit, u, y)
     if not np.all(np.isfinite(x_post)):
@@ -107,7 +122,7 @@ def smooth_record(unit: Consistent, u: np.ndarray, y: np.ndarray):
 NOISE_SAMPLES = 4000  # samples per record the process-noise search filters
 
 
-def estimate_process_noise(unit: Consistent, recs, accel_scale: np.ndarray):
+def estimate_process_noise(unit, recs, accel_scale: np.ndarray):
     """``sigma`` (n,) maximizing the innovations' likelihood over the records, and that maximum.
 
     ``accel_scale`` (the recordings' typical accelerations per joint) times a factor: the
@@ -129,17 +144,39 @@ def estimate_process_noise(unit: Consistent, recs, accel_scale: np.ndarray):
     return np.maximum(accel_scale * 10.0**best, 1e-12), tried[best]
 
 
-def head_state(unit: Consistent, u: np.ndarray, y_head: np.ndarray):
-    """The filtered state at the head's last sample and the smoothed outputs over the head."""
-    x_post, p_post, x_prior, p_prior, fs, _, _ = filter_record(unit, u[: y_head.shape[0]], y_head)
+def head_state(unit, u: np.ndarray, y_head: np.ndarray):
+    """The state at the head's last sample and the fitted outputs over the head.
+
+    The filter and the RTS smoother give a first estimate of the head's first state;
+    Gauss-Newton then fits the model's own run to every head sample (least squares in
+    the measured outputs, :func:`agents.maths.initial_state.fit_starts`), so an exact head
+    gives the exact state. The output over the head is that run.
+    """
+    h = y_head.shape[0]
+    x_post, p_post, x_prior, p_prior, fs, _, _ = filter_record(unit, u[:h], y_head)
     if not np.all(np.isfinite(x_post[-1])):
-        return None, np.full((y_head.shape[0], unit.n_outputs), np.nan)
+        return None, np.full((h, unit.n_outputs), np.nan)
     xs, _ = rts_smooth(x_post, p_post, x_prior, p_prior, fs)
-    return x_post[-1], xs[:, : unit.n_outputs]
+    if h == 1:
+        return x_post[-1], xs[:, : unit.n_outputs]
+    limit = limit_of(y_head)
+    measured = np.isfinite(y_head)
+    target = np.where(measured, y_head, 0.0)[None]
+    inputs = u[None, : h - 1]
+
+    def run(starts: np.ndarray):
+        rest = runs_from(unit, starts, np.repeat(inputs, starts.shape[0], axis=0), limit)
+        states = np.concatenate([starts[:, None], rest], axis=1)
+        return np.where(measured, states[:, :, : unit.n_outputs], 0.0), states
+
+    _, _, states = fit_starts(run, xs[:1], target, iterations=6, rel_step=1e-7)
+    if not np.all(np.isfinite(states)):
+        return x_post[-1], xs[:, : unit.n_outputs]
+    return states[0, -1], states[0, :, : unit.n_outputs]
 
 
 def runs_from(
-    unit: Consistent,
+    unit,
     states: np.ndarray,
     inputs: np.ndarray,
     limit: float,
@@ -166,7 +203,7 @@ def runs_from(
     return out
 
 
-def simulate(unit: Consistent, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+def simulate(unit, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The free run over ``u`` from the state filtered over the head ``y`` (smoothed there)."""
     n_s = u.shape[0]
     head = min(y.shape[0], n_s)
@@ -180,7 +217,7 @@ def simulate(unit: Consistent, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def predict(unit: Consistent, u: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
+def predict(unit, u: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
     """``steps``-ahead predictions: one filter pass, then ``steps`` steps from every origin.
 
     ``out[t]`` runs from the filtered state at ``t - steps`` (a filter pass stopped by a
@@ -208,25 +245,76 @@ def predict(unit: Consistent, u: np.ndarray, y: np.ndarray, steps: int) -> np.nd
 
 
 class ObserverState:
-    """The step API's state: the filter's ``x, P`` and ``Q, R, H``, and the pending prediction."""
+    """The step API's state: the filter's ``x, P``, ``Q, R, H`` and the pending prediction.
 
-    def __init__(self, x: np.ndarray, P: np.ndarray, unit: Consistent) -> None:  # noqa: N803
+    ``history`` keeps the last measured samples (:func:`measured_states`).
+    """
+
+    def __init__(self, x: np.ndarray, P: np.ndarray, unit) -> None:  # noqa: N803
         self.x, self.P = x, P
         self.Q, self.R, self.H = unit.filter_matrices()
         self.x_prev: np.ndarray | None = None  # the posterior before the pending step
         self.u_last: np.ndarray | None = None
         self.pending = False  # x, P are a prediction awaiting its measurement
         self.posterior: tuple | None = None  # (y, x, P): an update already computed for y
+        # (y_j, u_(j-1), posterior_j) of the last samples, oldest first
+        self.history: deque = deque(maxlen=unit.stencil)
 
 
-def stream_start(unit: Consistent, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
+def stream_start(unit, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
     """A filter state from a head: filtered over it, ready to predict its next sample."""
     u = np.vstack([u_head, np.zeros((1, unit.n_inputs))])  # the last input is not used
     x_post, p_post = filter_record(unit, u[: y_head.shape[0]], y_head)[:2]
-    return ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
+    state = ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
+    for j in range(y_head.shape[0]):
+        before = u[j - 1] if j else np.full(unit.n_inputs, np.nan)
+        state.history.append((y_head[j], before, x_post[j]))
+    return state
 
 
-def stream_step(unit: Consistent, state: ObserverState, u: np.ndarray) -> np.ndarray:
+@lru_cache(maxsize=32)
+def _centre_weights(stencil: int, order: int, dt: float) -> np.ndarray:
+    """Savitzky-Golay weights (2, 2, stencil): angle and velocity at the two centre samples."""
+    c = stencil // 2
+    out = np.array(
+        [
+            [savgol_coeffs(stencil, order, deriv=d, delta=dt, pos=p, use="dot") for d in (0, 1)]
+            for p in (c - 1, c)
+        ]
+    )
+    out.setflags(write=False)
+    return out
+
+
+def measured_states(unit, state: ObserverState, y: np.ndarray):
+    """Two consecutive states ``s0, s1`` estimated from measurements alone, and their input.
+
+    With the state measured, the last two samples; else the two centre samples of the
+    last ``stencil`` measured angles (``y`` the newest) by the unit's Savitzky-Golay
+    weights, ``stencil // 2`` samples late. The actuator's torques (with a lag) are the
+    filter's. None while the history is too short, or holds a lost sample.
+    """
+    window = [*state.history, (y, state.u_last, None)]
+    need = 2 if unit.outputs == "state" else unit.stencil
+    if len(window) < need:
+        return None
+    window = window[-need:]
+    n = unit.n_joints
+    ys = np.array([w[0] for w in window])
+    if not np.all(np.isfinite(ys)) or not np.all(np.isfinite(window[need // 2][1])):
+        return None
+    if unit.outputs == "state":
+        q, v = ys[:, :n], ys[:, n:]
+    else:
+        weights = _centre_weights(unit.stencil, unit.savgol_order, unit.dt)
+        q, v = weights[:, 0] @ ys, weights[:, 1] @ ys
+    k = need - 2 if unit.outputs == "state" else need // 2 - 1
+    lag = [window[k][2], window[k + 1][2] if window[k + 1][2] is not None else state.x]
+    s0, s1 = (np.concatenate([q[i], v[i], lag[i][2 * n :]]) for i in range(2))
+    return s0, s1, window[k + 1][1]
+
+
+def stream_step(unit, state: ObserverState, u: np.ndarray) -> np.ndarray:
     """The filter's prediction under input ``u``; returns the predicted measurement.
 
     An input that is not finite (or of the wrong size) is refused with a ValueError and
@@ -255,7 +343,7 @@ def stream_step(unit: Consistent, state: ObserverState, u: np.ndarray) -> np.nda
     return x_out[: unit.n_outputs].copy()
 
 
-def posterior(unit: Consistent, state: ObserverState, y: np.ndarray):
+def posterior(unit, state: ObserverState, y: np.ndarray):
     """The update of the pending prediction with ``y`` (computed once, kept for observe)."""
     if state.posterior is not None and np.array_equal(state.posterior[0], y):
         return state.posterior[1], state.posterior[2]
@@ -266,7 +354,7 @@ def posterior(unit: Consistent, state: ObserverState, y: np.ndarray):
     return x_out, p_out
 
 
-def stream_observe(unit: Consistent, state: ObserverState, y: np.ndarray) -> None:
+def stream_observe(unit, state: ObserverState, y: np.ndarray) -> None:
     """The measurement update (a free run without a pending prediction restarts from ``y``).
 
     Entries of ``y`` that are not finite are skipped (the filter's update ignores them);
@@ -278,12 +366,15 @@ def stream_observe(unit: Consistent, state: ObserverState, y: np.ndarray) -> Non
     if not (np.all(np.isfinite(state.x)) and np.all(np.isfinite(state.P))):
         if finite.all():  # recover: a fresh filter state from this one sample
             fresh = stream_start(unit, y[None], np.zeros((0, unit.n_inputs)))
-            state.x, state.P = fresh.x, fresh.P
+            state.x, state.P, state.history = fresh.x, fresh.P, fresh.history
             state.pending, state.posterior, state.x_prev = False, None, None
         return
     if not state.pending:  # no prediction to correct: the measurement sets the measured part
         state.x = state.x.copy()
         state.x[: unit.n_outputs][finite] = y[finite]
+        state.history.clear()
+        state.history.append((y.copy(), np.full(unit.n_inputs, np.nan), state.x))
         return
     state.x, state.P = posterior(unit, state, y)
     state.pending, state.posterior = False, None
+    state.history.append((y.copy(), state.u_last, state.x))

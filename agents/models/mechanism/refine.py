@@ -1,4 +1,4 @@
-"""The consistent mechanism's output-error refinement: free runs of windows, fitted by L-M.
+"""A mechanism's output-error refinement: free runs of windows, fitted by L-M (both structures).
 
 The weak form's equation error is biased when the angles are noisy (the smoothed
 velocities carry errors into the nonlinear terms); the simulation error is not. Each
@@ -6,10 +6,10 @@ record is cut into windows of ``horizon`` samples, each run from the model's smo
 state at its start (multiple shooting: every start is a parameter too), and
 :class:`agents.learners.batch.LevenbergMarquardt` fits the parameters on the windows'
 errors. The parameters are the identifiable ones of the weak fit
-(:func:`agents.models.lagrangian_fit.reduce`, the fixed gain and a sparse fit's zeros
-held), and a trial is accepted only where the model stays consistent: its mass matrix
-has a positive definite certificate P and every friction is >= 0 (else its loss is
-infinite, which L-M answers with a shorter step), so the constraints hold throughout.
+(``terms.reduce``, the fixed ones and a sparse fit's zeros held), and a trial is accepted
+only where the model stays admissible (consistent: its mass matrix has a positive
+definite certificate P and every friction is >= 0; else its loss is infinite, which L-M
+answers with a shorter step), so the constraints hold throughout.
 The Jacobian is by forward differences of compiled runs: one run per parameter, and one
 per state coordinate for all windows' starts at once (a start moves only its window).
 """
@@ -18,21 +18,19 @@ from __future__ import annotations
 
 import numpy as np
 
+import agents.models.mechanism.observer as observer
 from agents.core.results import FitResult
 from agents.learners.batch import BatchedDifferences, LevenbergMarquardt
 from agents.learners.front import fit_batch
-from agents.models import lagrangian_fit as fitting
-from agents.models import lagrangian_observer as observer
-from agents.models.lagrangian_structure import Consistent
+from agents.models.mechanism.weak import period_means
 
-GAP = 1e-3  # the largest change of the mass matrix a certificate may make (relative)
 # windows a refinement fits at most, spread evenly over the records: a longer record adds
 # cost (every window's start is a parameter), not information the few parameters lack
 MAX_WINDOWS = 60
 
 
 class WindowedRuns(BatchedDifferences):
-    """Least squares on windowed free runs of a :class:`LagrangianHONU` (for L-M).
+    """Least squares on windowed free runs of a :class:`agents.MechanismHONU` (for L-M).
 
     ``phi = [free reduced parameters (p), log Coulomb scale, log lag, window starts (W, ns)]``
     (the logs where the unit fits them: ``coulomb=True``, ``actuator_lag="fit"``).
@@ -40,11 +38,11 @@ class WindowedRuns(BatchedDifferences):
 
     diverged_message = "the free run of a window diverges at the current parameters"
 
-    def __init__(self, unit: Consistent, starts, inputs, targets, free) -> None:
+    def __init__(self, unit, starts, inputs, targets, free) -> None:
         self.unit, self.terms = unit, unit.terms
         self.inputs, self.targets = inputs, targets  # (W, H, m), (W, H, n_meas)
         self.n_windows, self.ns = starts.shape
-        self.reduced0 = fitting.reduce(self.terms, unit.theta)
+        self.reduced0 = self.terms.reduce(unit.theta)
         self.free = free  # indices into the reduced layout
         self.starts0 = starts.ravel()
         self.n_residuals = targets.size
@@ -52,7 +50,7 @@ class WindowedRuns(BatchedDifferences):
         self.limit = observer.limit_of(targets)
         self.nonneg = np.zeros(self.reduced0.size, dtype=bool)
         for i in np.flatnonzero(self.terms.nonnegative()):
-            self.nonneg[fitting.reduced_index(self.terms, i)] = True
+            self.nonneg[self.terms.reduced_index(i)] = True
         self.shape0 = []  # the fitted shape parameters: log Coulomb scale, log lag
         self.fits_scale = unit.coulomb is True and bool(unit.coulomb_scale)
         self.fits_lag = unit.actuator_lag == "fit" and bool(unit.lag)
@@ -70,7 +68,7 @@ class WindowedRuns(BatchedDifferences):
         scale = next(shape) if self.fits_scale else self.unit.coulomb_scale
         lag = next(shape) if self.fits_lag else self.unit.lag
         starts = phi[self.n_free :].reshape(self.n_windows, self.ns)
-        return fitting.full(self.terms, reduced), (scale, lag), starts
+        return self.terms.full(reduced), (scale, lag), starts
 
     def start_vector(self) -> np.ndarray:
         """The refinement's start: the unit's parameters and the smoothed window starts."""
@@ -84,12 +82,10 @@ class WindowedRuns(BatchedDifferences):
         return runs[..., : self.targets.shape[2]]
 
     def consistent(self, theta: np.ndarray) -> bool:
-        """Whether a positive definite P gives theta's mass matrix and every friction is >= 0."""
-        reduced = fitting.reduce(self.terms, theta)
-        if np.any(reduced[self.nonneg] < 0):
+        """Whether theta is admissible: frictions >= 0 and (consistent) a certified P."""
+        if np.any(self.terms.reduce(theta)[self.nonneg] < 0):
             return False
-        certified = fitting.project(self.terms, theta)
-        return fitting.mass_gap(self.terms, certified, theta) < GAP
+        return self.terms.certified(theta)
 
     def normal_equations_at(self, phi: np.ndarray):
         """``(loss, J^T J, J^T e)`` at ``phi``, or None where M is not positive definite."""
@@ -132,7 +128,7 @@ class WindowedRuns(BatchedDifferences):
         return 0.5 * float(e @ e) if np.all(np.isfinite(e)) else np.inf
 
 
-def window_problem(unit: Consistent, recs: list, horizon: int) -> WindowedRuns:
+def window_problem(unit, recs: list, horizon: int) -> WindowedRuns:
     """Every record cut into windows of ``horizon`` samples, started from the smoothed state.
 
     At most :data:`MAX_WINDOWS` of them, evenly spread.
@@ -140,8 +136,10 @@ def window_problem(unit: Consistent, recs: list, horizon: int) -> WindowedRuns:
     starts, inputs, targets = [], [], []
     for ui, yi in recs:
         xs = observer.smooth_record(unit, ui, yi)
-        if xs is None:
-            continue
+        if xs is None:  # the model's own filter stops: the model-free smoother starts them
+            q, v, _ = observer.kinematic(yi, unit.dt, unit.outputs)
+            lag = period_means(ui, unit.lag, unit.dt)[1] if unit.lag else ui[:, :0]
+            xs = np.concatenate([q, v, lag], axis=1)
         for k in range(0, yi.shape[0] - horizon - 1, horizon):
             starts.append(xs[k])
             inputs.append(ui[k : k + horizon])
@@ -152,13 +150,12 @@ def window_problem(unit: Consistent, recs: list, horizon: int) -> WindowedRuns:
         keep = np.unique(np.linspace(0, len(starts) - 1, MAX_WINDOWS).round().astype(int))
         starts, inputs, targets = ([a[i] for i in keep] for a in (starts, inputs, targets))
     terms = unit.terms
-    reduced = fitting.reduce(terms, unit.theta)
-    free = np.flatnonzero(reduced != 0)
-    free = free[free != fitting.reduced_index(terms, unit.fixed)]
+    free = np.flatnonzero(terms.reduce(unit.theta) != 0)
+    free = np.setdiff1d(free, [terms.reduced_index(int(i)) for i in unit.fixed])
     return WindowedRuns(unit, np.array(starts), np.array(inputs), np.array(targets), free)
 
 
-def refine(unit: Consistent, recs: list, horizon: int, learner: LevenbergMarquardt) -> FitResult:
+def refine(unit, recs: list, horizon: int, learner: LevenbergMarquardt) -> FitResult:
     """Fit the unit's parameters on the free-run error of windows; the unit keeps the result.
 
     A start whose windows already diverge returns ``status="diverged"`` with the weights

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+import agents.models.tanks.fit as tank_fit
+import agents.models.tanks.run as tank_run
 from agents.core.archive import load_saved, save_archive, saved_model
 from agents.core.checks import check_array, check_choice, check_count, check_int, check_positive
 from agents.core.protocol import check_channels
@@ -41,7 +43,6 @@ from agents.core.results import FitResult
 from agents.learners.batch import LevenbergMarquardt
 from agents.maths.polynomial import col, n_features, term_names
 from agents.maths.regressors import as_2d, as_head, as_recordings, is_recording_list, step_sample
-from agents.models import tank_fit, tank_run
 
 
 @saved_model
@@ -223,7 +224,7 @@ class TankCascadeHONU:
         parameters (a kink, not a jump, where a tank starts to overflow), which the
         finite-difference Jacobian of the fit needs. Levels (B, n), inputs (B, m),
         parameter rows (B, .); a level beyond :attr:`divergence_limit` makes the row NaN.
-        Compiled (:mod:`agents.models.tank_run`).
+        Compiled (:mod:`agents.models.tanks.run`).
         """
         out = np.array(x, dtype=float, order="C")
         u = np.ascontiguousarray(np.broadcast_to(u, (out.shape[0], self.n_inputs)), dtype=float)
@@ -235,7 +236,7 @@ class TankCascadeHONU:
         """Outputs (P, N) from initial levels (P, n) for parameter rows (P, ...).
 
         ``full``: also the levels (P, N, n) at every sample. Compiled
-        (:mod:`agents.models.tank_run`): a fit's loss runs take milliseconds.
+        (:mod:`agents.models.tanks.run`): a fit's loss runs take milliseconds.
         """
         levels = np.ascontiguousarray(levels, dtype=float)
         params = np.ascontiguousarray(np.broadcast_to(params, (levels.shape[0], params.shape[-1])))
@@ -245,7 +246,7 @@ class TankCascadeHONU:
         out = tank_run.run(u, levels, params, *self._kernel_args(), states)
         return (out, states) if full else out
 
-    # -- fitting (agents.models.tank_fit) -----------------------------------------------
+    # -- fitting (agents.models.tanks.fit) -----------------------------------------------
     def fit(
         self,
         u: Any,

@@ -1,21 +1,23 @@
-"""The consistent mechanism's dynamics, compiled: accelerations, RK4 steps, Jacobians, filter pass.
+"""A mechanism's dynamics, compiled: accelerations, the step, its Jacobians, the filter pass.
 
-The equations are those of :mod:`agents.models.lagrangian_terms` (the numpy reference the
-tests compare against). For a state ``s = [q, q', x]`` (``x`` the actuator's lagged
-torques, present with a lag ``tau``: ``tau x' = u - x``) the accelerations solve
-``M(q) q'' = -r(q, q', x)`` with::
+Both structures (:mod:`.consistent`, :mod:`.free`) give ``M(q) q'' + r(q, q', x) = 0``
+for a state ``s = [q, q', x]`` (``x`` the actuator's lagged torques, present with a lag
+``tau``: ``tau x' = u - x``), ``r`` everything but the ``M q''`` part:
 
-    r_i = sum_t psi'_t (P w)_(i,t) + sum_t psi_t (P w')_(i,t)
-          - sum_(j,t) dpsi_t/dq_i q'_j (P w)_(j,t)
-          + dV/dq_i + d_i q'_i + f_i tanh(q'_i / s) - (B x)_i - tau0_i
+- consistent (Euler-Lagrange of ``T = 1/2 w^T P w``, ``w_(j,t) = psi_t q'_j``)::
 
-(``w_(j,t) = psi_t q'_j``, ``w'_(j,t) = psi'_t q'_j``, ``V = sum_k c_k cos(k.q) + s_k sin(k.q)``:
-the Euler-Lagrange equation without
-its ``M q''`` part). A sample is ``substeps`` RK4 steps with the input held. The step's
-Jacobian ``F = ds_(k+1)/ds_k`` is exact by the complex step, ``Im f(s + i h e_j) / h``
-(every function here is analytic; ``h = 1e-30`` leaves no truncation error), which is
-what the extended Kalman filter (:mod:`agents.estimation.kalman`) takes. Compiled with
-numba (cached on disk); every loop runs on small arrays, so nothing calls BLAS.
+      r_i = sum_t psi'_t (P w)_(i,t) + psi_t (P w')_(i,t) - sum_(j,t) dpsi_t/dq_i q'_j (P w)_(j,t)
+            + dV/dq_i + k_i q_i + d_i q'_i + f_i tanh(q'_i / s) - (B x)_i - tau0_i
+
+- free (every entry a HONU): ``M_ij = mass_ij . psi``, ``r_i = bias_i . h(q, q') - (B x)_i``.
+
+The model tuple (:func:`model_tuple`) carries both structures' arrays, the unused ones
+empty, so one compiled specialization serves both. A sample is ``substeps`` steps of the
+chosen integrator with the input held (:func:`sample_step`). The step's Jacobian is exact
+by the complex step, ``Im f(s + i h e_j) / h`` (every function here is analytic; ``h =
+1e-30`` leaves no truncation error), which the extended Kalman filter
+(:mod:`agents.estimation.kalman`) takes. Compiled with numba (cached on disk); every loop
+runs on small arrays, so nothing calls BLAS.
 """
 
 from __future__ import annotations
@@ -24,9 +26,89 @@ import numpy as np
 
 from agents.core.jit import njit
 from agents.estimation.kalman import predict_covariance, small_matmul, update
-from agents.models.mechanism_tangent import col_terms
 
 COMPLEX_STEP = 1e-30
+CONSISTENT, FREE = 0.0, 1.0  # opts[0]: which structure the tuple holds
+_EMPTY1, _EMPTY_INT = np.zeros(0), np.zeros((1, 0), dtype=np.int64)
+
+
+def model_tuple(kind: float, joints, mass_rows, gain, scale, lag, reference, **arrays) -> tuple:
+    """The compiled kernels' view of a model: one tuple type for both structures.
+
+    ``arrays``: the structure's own (consistent: ``inertia, potential, waves, spring,
+    viscous, coulomb, offset``; free: ``mass, bias, grav_rows, trig_rows, vel_rows`` and
+    the flags ``spring, coulomb``). Everything is C-contiguous float64 or int64, so no
+    second specialization is ever compiled.
+    """
+    n = gain.shape[0]
+
+    def f(name, default):
+        return np.ascontiguousarray(arrays.get(name, default), dtype=float)
+
+    def i(name):
+        return np.ascontiguousarray(arrays.get(name, _EMPTY_INT), dtype=np.int64)
+
+    opts = np.array(
+        [
+            kind,
+            scale or 1.0,
+            lag or 0.0,
+            1.0 if reference else 0.0,
+            1.0 if arrays.get("spring_flag") else 0.0,
+            1.0 if arrays.get("coulomb_flag") else 0.0,
+        ]
+    )
+    return (
+        opts,
+        np.ascontiguousarray(joints, dtype=np.int64),
+        np.ascontiguousarray(mass_rows, dtype=np.int64),
+        np.ascontiguousarray(gain, dtype=float),
+        f("inertia", np.zeros((0, 0))),
+        f("potential", _EMPTY1),
+        np.ascontiguousarray(arrays.get("waves", np.zeros((0, n))), dtype=np.int64),
+        f("spring", _EMPTY1),
+        f("viscous", _EMPTY1),
+        f("coulomb", _EMPTY1),
+        f("offset", _EMPTY1),
+        f("mass", np.zeros((0, 0, 0))),
+        f("bias", np.zeros((0, 0))),
+        i("grav_rows"),
+        i("trig_rows"),
+        i("vel_rows"),
+    )
+
+
+@njit
+def col_terms(z, dz, rows, out, dout):
+    """``col`` terms of ``z`` into ``out`` and their derivatives ``dz``-chained into ``dout``.
+
+    ``rows`` (r, l): each term's factor indices into ``z``; ``dz`` (m, v): d z_m / d var_k;
+    ``dout`` (l, v). Works for real and complex ``z``.
+    """
+    order = rows.shape[0]
+    for t in range(rows.shape[1]):
+        prod = 1.0 + 0.0 * z[0]
+        for p in range(order):
+            prod *= z[rows[p, t]]
+        out[t] = prod
+        for k in range(dz.shape[1]):
+            acc = 0.0 * z[0]
+            for p in range(order):
+                other = 1.0 + 0.0 * z[0]
+                for p2 in range(order):
+                    if p2 != p:
+                        other *= z[rows[p2, t]]
+                acc += other * dz[rows[p, t], k]
+            dout[t, k] = acc
+
+
+@njit
+def _product(z, rows, t):
+    """One term ``prod_p z[rows[p, t]]``."""
+    out = 1.0 + 0.0 * z[0]
+    for p in range(rows.shape[0]):
+        out *= z[rows[p, t]]
+    return out
 
 
 @njit
@@ -47,7 +129,7 @@ def _trig(q, joints, z, dz):
 @njit
 def workspace(n, model, dt):
     """Work arrays of :func:`accelerations` for ``n`` joints, of dtype ``dt`` (allocated once)."""
-    joints, mass_rows = model[7], model[8]
+    joints, mass_rows = model[1], model[2]
     n_l = mass_rows.shape[1]
     n_z = 1 + 2 * joints.size
     return (
@@ -62,6 +144,8 @@ def workspace(n, model, dt):
         np.empty(n * n_l, dt),
         np.empty((n, n), dt),
         np.empty(n, dt),
+        np.empty(1 + 2 * n, dt),
+        np.empty(1 + n, dt),
     )
 
 
@@ -74,15 +158,29 @@ def _tanh(z):
 
 
 @njit
+def _drive(q, x, model, i):
+    """``(B x)_i``, or with reference inputs the P loop's ``(B (x - q))_i``."""
+    gain, opts = model[3], model[0]
+    acc = 0.0 * x[0] + 0.0 * q[0]
+    for k in range(gain.shape[1]):
+        if opts[3] > 0:
+            acc += gain[i, k] * (x[k] - q[k])
+        else:
+            acc += gain[i, k] * x[k]
+    return acc
+
+
+@njit
 def accelerations(q, v, x, model, a, work):
     """``a = -M(q)^-1 r(q, q', x)`` into ``a`` (any float or complex dtype); False if singular.
 
     ``work``: :func:`workspace` of the same dtype.
     """
-    inertia, potential, spring, viscous, coulomb, gain, offset, joints, mass_rows, waves, opts = (
-        model
-    )
-    z, dz, psi, dpsi, psi_dot, w, w_dot, pw, pw_dot, m, r = work
+    if model[0][0] == FREE:
+        return _free_accelerations(q, v, x, model, a, work)
+    opts, joints, mass_rows = model[0], model[1], model[2]
+    inertia, potential, waves, spring, viscous, coulomb, offset = model[4:11]
+    z, dz, psi, dpsi, psi_dot, w, w_dot, pw, pw_dot, m, r = work[:11]
     n = q.shape[0]
     n_l = mass_rows.shape[1]
     n_k = n * n_l
@@ -125,12 +223,8 @@ def accelerations(q, v, x, model, a, work):
             r[i] += spring[i] * q[i]
         r[i] += viscous[i] * v[i]
         if coulomb.size:
-            r[i] += coulomb[i] * _tanh(v[i] / opts[0])
-        for k in range(gain.shape[1]):
-            if opts[2] > 0:  # reference inputs: the torque B (u - q) of a P loop
-                r[i] -= gain[i, k] * (x[k] - q[k])
-            else:
-                r[i] -= gain[i, k] * x[k]
+            r[i] += coulomb[i] * _tanh(v[i] / opts[1])
+        r[i] -= _drive(q, x, model, i)
         if offset.size:
             r[i] -= offset[i]
     for i in range(n):
@@ -139,6 +233,62 @@ def accelerations(q, v, x, model, a, work):
             for t in range(n_l):
                 for s in range(n_l):
                     acc += psi[t] * inertia[i * n_l + t, j * n_l + s] * psi[s]
+            m[i, j] = acc
+    return _solve(m, r, a)
+
+
+@njit
+def _free_accelerations(q, v, x, model, a, work):
+    """The free structure's ``a``: ``M_ij = mass_ij . psi``, ``r_i = bias_i . h - (B x)_i``.
+
+    ``h = [col^rg(b), col^rc(b) (x) col^rv([1, q'])_(>0), q (spring), tanh(q'/s) (Coulomb)]``
+    with ``b = [1, sin q, cos q]`` over every joint.
+    """
+    opts, joints, mass_rows = model[0], model[1], model[2]
+    mass, bias, grav_rows, trig_rows, vel_rows = model[11:16]
+    z, dz, psi = work[0], work[1], work[2]
+    m, r, zall, zv = work[9], work[10], work[11], work[12]
+    n = q.shape[0]
+    _trig(q, joints, z, dz)
+    for t in range(mass_rows.shape[1]):
+        psi[t] = _product(z, mass_rows, t)
+    zall[0] = 1.0
+    zv[0] = 1.0
+    for k in range(n):
+        zall[1 + k] = np.sin(q[k])
+        zall[1 + n + k] = np.cos(q[k])
+        zv[1 + k] = v[k]
+    for i in range(n):
+        r[i] = -_drive(q, x, model, i)
+    col = 0
+    for t in range(grav_rows.shape[1]):
+        f = _product(zall, grav_rows, t)
+        for i in range(n):
+            r[i] += bias[i, col] * f
+        col += 1
+    for tc in range(trig_rows.shape[1]):
+        c = _product(zall, trig_rows, tc)
+        for tv in range(1, vel_rows.shape[1]):
+            f = c * _product(zv, vel_rows, tv)
+            for i in range(n):
+                r[i] += bias[i, col] * f
+            col += 1
+    if opts[4] > 0:
+        for j in range(n):
+            for i in range(n):
+                r[i] += bias[i, col] * q[j]
+            col += 1
+    if opts[5] > 0:
+        for j in range(n):
+            f = _tanh(v[j] / opts[1])
+            for i in range(n):
+                r[i] += bias[i, col] * f
+            col += 1
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0 * psi[0]
+            for t in range(mass_rows.shape[1]):
+                acc += mass[i, j, t] * psi[t]
             m[i, j] = acc
     return _solve(m, r, a)
 
@@ -176,6 +326,18 @@ def _solve(m, r, out):
 
 
 @njit
+def batch_accelerations(q, v, x, model, out):
+    """``q''`` (B, n) of states ``q, v`` (B, n) under torques ``x`` (B, m); NaN where singular."""
+    work = workspace(q.shape[1], model, np.float64)
+    a = np.empty(q.shape[1])
+    for b in range(q.shape[0]):
+        if accelerations(q[b], v[b], x[b], model, a, work):
+            out[b] = a
+        else:
+            out[b] = np.nan
+
+
+@njit
 def _rates(s, x, model, n, ds, work):
     """``ds[:2n] = [q', q'']`` of state ``s`` under torque inputs ``x``; False if M is singular."""
     q, v = s[:n], s[n : 2 * n]
@@ -194,7 +356,7 @@ def sample_step(s, u, model, n, h, substeps, work, stages):
     (0, h/2, h/2, h), so a fast actuator makes the step no stiffer. ``work``:
     :func:`workspace`; ``stages``: (5, ns) of the state's dtype.
     """
-    lag = model[10][1]
+    lag = model[0][2]
     ns, m = s.shape[0], u.shape[0]
     out = s.copy()
     k1, k2, k3, k4, tmp = stages[0], stages[1], stages[2], stages[3], stages[4]
@@ -268,27 +430,23 @@ def step_jacobian(s, u, model, n, h, substeps, jac, buffers):
 def linearized_step(s, u, model, n, h, substeps, jac, buffers):
     """The next state and the Jacobian of RK4 on the rates linearized at ``s``.
 
-    ``A = d(rates)/ds`` at ``s`` (complex step: ``2n`` and the lag's evaluations), then
-    ``jac = R(h A)^substeps`` with RK4's polynomial ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``:
-    the step's exact Jacobian for a linear model, and the usual EKF linearization for a
+    ``A = d(rates)/ds`` at ``s`` (complex step: ``2n`` evaluations), then ``jac = R(h
+    A)^substeps`` with RK4's polynomial ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``: the
+    step's exact Jacobian for a linear model, and the usual EKF linearization for a
     nonlinear one, at a fraction of :func:`step_jacobian`'s cost. With an actuator lag
     (integrated exactly, not by RK4) it is :func:`step_jacobian`.
     """
     ns = s.shape[0]
     work, stages, cwork, cstages, sc = buffers
-    lag = model[10][1]
-    if lag > 0:  # the actuator is integrated exactly: so is its part of the Jacobian
+    if model[0][2] > 0:  # the actuator is integrated exactly: so is its part of the Jacobian
         return step_jacobian(s, u, model, n, h, substeps, jac, buffers)
-    m = u.shape[0]
     rates = cstages[0]
-    xc = np.empty(m, np.complex128)
+    xc = u.astype(np.complex128)
     a_mat = np.zeros((ns, ns))
     for j in range(ns):
         for i in range(ns):
             sc[i] = s[i]
         sc[j] += 1j * COMPLEX_STEP
-        for k in range(m):
-            xc[k] = sc[2 * n + k] if lag > 0 else u[k]
         _rates(sc, xc, model, n, rates, cwork)
         for i in range(2 * n):
             a_mat[i, j] = rates[i].imag / COMPLEX_STEP
@@ -380,17 +538,14 @@ def predict_step(x, P, u, model, n, h, substeps, Q, x_out, P_out):  # noqa: N803
 
 @njit
 def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
-    """One sample's momentum, ``dT/dq`` and other features (``LagrangianTerms.rows``'s parts).
+    """One sample's momentum, ``dT/dq`` and other features (the consistent rows' parts).
 
     ``pi`` (n, pairs) the momentum features, ``gamma`` (n, pairs) those of ``dT/dq``, ``rest``
-    (n, p) the other blocks' columns (the inertia block left 0).
-
-    ``offsets``: where each block starts in theta: inertia, potential, spring, viscous,
-    coulomb, gain, offset, and the end.
+    (n, p) the other blocks' columns (the inertia block left 0). ``offsets``: where each
+    block starts in theta: inertia, potential, spring, viscous, coulomb, gain, offset, end.
     """
-    inertia, potential, spring, viscous, coulomb, gain, offset, joints, mass_rows, waves, opts = (
-        model
-    )
+    opts, joints, mass_rows, gain = model[0], model[1], model[2], model[3]
+    waves, spring, coulomb, offset = model[6], model[7], model[9], model[10]
     n = q.shape[0]
     n_l = mass_rows.shape[1]
     z = np.empty(1 + 2 * joints.size)
@@ -399,8 +554,7 @@ def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
     psi = np.empty(n_l)
     dpsi = np.empty((n_l, n))
     col_terms(z, dz, mass_rows, psi, dpsi)
-    n_k = n * n_l
-    w = np.empty(n_k)
+    w = np.empty(n * n_l)
     for j in range(n):
         for t in range(n_l):
             w[j * n_l + t] = psi[t] * v[j]
@@ -431,21 +585,21 @@ def _sample_terms(q, v, x, model, pair_a, pair_b, offsets, pi, gamma, rest):
             rest[i, offsets[2] + i] = q[i]
         rest[i, offsets[3] + i] = v[i]
         if coulomb.size:
-            rest[i, offsets[4] + i] = np.tanh(v[i] / opts[0])
+            rest[i, offsets[4] + i] = np.tanh(v[i] / opts[1])
         for k in range(m):
-            rest[i, offsets[5] + i * m + k] = -(x[k] - q[k]) if opts[2] > 0 else -x[k]
+            rest[i, offsets[5] + i * m + k] = -(x[k] - q[k]) if opts[3] > 0 else -x[k]
         if offset.size:
             rest[i, offsets[6] + i] = -1.0
 
 
 @njit
 def balance_rows(s0, s1, u, model, n, dt, pair_a, pair_b, offsets):
-    """Rows (n, p) of the momentum balance over one sample between states ``s0`` and ``s1``.
+    """Rows (n, p) of the consistent momentum balance over one sample from ``s0`` to ``s1``.
 
     ``p(t1) - p(t0) + dt/2 [(-dT/dq + dV/dq + k q + d q' + f tanh - B x - tau0)(t0) + (t1)]``
     for every parameter (the trapezoid rule; ``x`` the lag states, or ``u`` held).
     """
-    lag = model[10][1]
+    lag = model[0][2]
     n_p = offsets[7]
     n_pairs = pair_a.size
     pi0, pi1 = np.empty((n, n_pairs)), np.empty((n, n_pairs))

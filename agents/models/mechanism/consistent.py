@@ -1,4 +1,4 @@
-"""The terms of a physically consistent mechanism: features, names and parameter layout.
+"""The consistent structure's terms: features, names and parameter layout.
 
 A mechanism of ``n`` joints with angles ``q`` is written as a Lagrangian system::
 
@@ -19,9 +19,9 @@ Euler-Lagrange equation (the Christoffel symbols of M), so ``dM/dt - 2C`` is ske
 zero input, ``dE/dt = -d q'^2 - f q' tanh(q'/s) <= 0`` for ``E = T + V``.
 
 The equation is linear in ``theta = [vech(P), g, k, d, f, vec(B), tau0]``: row ``i`` of
-:meth:`LagrangianTerms.rows` times theta is joint i's residual. The momentum
+:func:`agents.models.mechanism.weak.equation_rows` times theta is joint i's residual. The momentum
 ``p = dT/dq' = Phi^T P w`` is linear in theta too, so the weak form integrates
-``d/dt p`` by parts without an acceleration (:mod:`agents.models.lagrangian_fit`).
+``d/dt p`` by parts without an acceleration (:mod:`agents.models.mechanism.weak`).
 """
 
 from __future__ import annotations
@@ -30,8 +30,10 @@ import itertools
 
 import numpy as np
 
+import agents.models.mechanism.constraints as constraints
 from agents.maths.polynomial import term_names
-from agents.models.mechanism_tangent import rows_of
+from agents.models.mechanism.free import rows_of
+from agents.models.mechanism.kernel import CONSISTENT, model_tuple
 
 BLOCKS = ("inertia", "potential", "spring", "viscous", "coulomb", "gain", "offset")
 NONNEGATIVE = ("spring", "viscous", "coulomb")
@@ -55,13 +57,16 @@ def potential_waves(n: int, degree: int) -> np.ndarray:
     """
     if degree == 0:
         return np.zeros((0, n), dtype=np.int64)
-    ranges = [range(-degree, degree + 1)] * n
-    out = []
-    for k in itertools.product(*ranges):
-        size = sum(abs(c) for c in k)
-        first = next((c for c in k if c != 0), 0)
-        if 1 <= size <= degree and first > 0:
-            out.append(k)
+
+    def ball(j: int, left: int):  # the vectors of entries j.. with |k|_1 <= left
+        if j == n:
+            yield ()
+            return
+        for c in range(-left, left + 1):
+            for rest in ball(j + 1, left - abs(c)):
+                yield (c, *rest)
+
+    out = [k for k in ball(0, degree) if next((c for c in k if c != 0), 0) > 0]
     out.sort(key=lambda k: (sum(abs(c) for c in k), [-abs(c) for c in k], [-c for c in k]))
     return np.array(out, dtype=np.int64).reshape(-1, n)
 
@@ -89,7 +94,7 @@ def trig_base(q: np.ndarray, joints: np.ndarray):
     return z, dz
 
 
-class LagrangianTerms:
+class ConsistentTerms:
     """The stateless description of a consistent mechanism (see the module docstring).
 
     Parameters
@@ -112,7 +117,7 @@ class LagrangianTerms:
 
     Examples
     --------
-    >>> terms = LagrangianTerms(2, 1, mass_joints=(1,), mass_degree=1, gravity_degree=2)
+    >>> terms = ConsistentTerms(2, 1, mass_joints=(1,), mass_degree=1, gravity_degree=2)
     >>> terms.l, terms.size("inertia"), terms.size("potential"), terms.n_parameters
     (3, 21, 12, 37)
     >>> terms.feature_names()[1][:6]
@@ -148,7 +153,7 @@ class LagrangianTerms:
         self.mass_rows = rows_of(1 + 2 * self.mass_joints.size, self.mass_degree)
         self.l = self.mass_rows.shape[1]
         self.k = self.n * self.l
-        self.pair_a, self.pair_b = np.triu_indices(self.k)
+        self.pair_a, self.pair_b = (a.astype(np.int64) for a in np.triu_indices(self.k))
         self.waves = potential_waves(self.n, self.gravity_degree)
         self.joint_of = np.arange(self.k) // self.l  # the joint j of w_(j,t) ...
         self.feature_of = np.arange(self.k) % self.l  # ... and its feature t
@@ -246,32 +251,106 @@ class LagrangianTerms:
         w_dot = w_dot + psi[:, self.feature_of] * a[:, self.joint_of]
         return self._pairs(self._selector(psi_dot), w) + self._pairs(self._selector(psi), w_dot)
 
-    def rows(
-        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, x: np.ndarray, scale: float = 1.0
-    ) -> np.ndarray:
-        """Regressor rows (N, n, p): ``rows[:, i] . theta`` is joint i's equation residual.
+    def inertia_rows(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """``d/dt dT/dq' - dT/dq`` per inertia parameter (N, n, pairs), at accelerations ``a``."""
+        return self.momentum_rate(q, v, a) - self.kinetic_gradient(q, v)
 
-        ``x`` (N, m): the inputs (or the actuator states) driving the joints; ``scale``:
-        the Coulomb velocity scale ``s``.
+    def correction(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """What the weak form adds to ``-int phi' p``: ``-dT/dq`` per inertia parameter."""
+        return self.kinetic_gradient(q, v)
+
+    def point_columns(self, q: np.ndarray, v: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """Columns (N, n, p) of every block but the inertia and the inputs, at ``q, v``.
+
+        Gravity ``dV/dq``, springs ``q``, viscous ``q'`` and Coulomb ``tanh(q'/s)``.
         """
         n_s, n = q.shape
         out = np.zeros((n_s, n, self.n_parameters))
         eye = np.eye(n)
-        out[:, :, self.slices["inertia"]] = self.momentum_rate(q, v, a) - self.kinetic_gradient(
-            q, v
-        )
         out[:, :, self.slices["potential"]] = self.potential_gradient(q)
         if self.spring:
             out[:, :, self.slices["spring"]] = q[:, :, None] * eye
         out[:, :, self.slices["viscous"]] = v[:, :, None] * eye
         if self.coulomb:
             out[:, :, self.slices["coulomb"]] = np.tanh(v / scale)[:, :, None] * eye
-        drive = x - q if self.reference else x  # B (u - q) or B x
-        gain = -drive[:, None, None, :] * eye[None, :, :, None]  # (N, n, n, m): row i, col (i, k)
-        out[:, :, self.slices["gain"]] = gain.reshape(n_s, n, n * self.m)
-        if self.offset:
-            out[:, :, self.slices["offset"]] = -eye
         return out
+
+    def linear_columns(self) -> np.ndarray:
+        """``(column, row, joint, kind)`` (4, c): columns that are an angle (0) or a velocity (1).
+
+        The weak form integrates these exactly in the measured angles.
+        """
+        j = np.arange(self.n)
+        parts = [np.stack([self.slices["viscous"].start + j, j, j, np.ones_like(j)])]
+        if self.spring:
+            parts.append(np.stack([self.slices["spring"].start + j, j, j, np.zeros_like(j)]))
+        return np.concatenate(parts, axis=1)
+
+    def constant_inertia(self) -> np.ndarray:
+        """Inertia parameters whose momentum has constant coefficients (both features 1)."""
+        return (self.feature_of[self.pair_a] == 0) & (self.feature_of[self.pair_b] == 0)
+
+    # -- the structure's protocol (what the shared fit, observer and refinement call) ---
+    inertia_block = "inertia"
+    has_energy = True
+    blocks = BLOCKS
+
+    def kernel(self, theta: np.ndarray, scale, lag, reference: bool) -> tuple:
+        """The compiled kernels' model tuple of ``theta`` (:func:`.kernel.model_tuple`)."""
+        th = np.ascontiguousarray(theta, dtype=float)
+        return model_tuple(
+            CONSISTENT,
+            self.mass_joints,
+            self.mass_rows,
+            th[self.slices["gain"]].reshape(self.n, self.m),
+            scale,
+            lag,
+            reference,
+            inertia=self.inertia(th),
+            potential=th[self.slices["potential"]],
+            waves=self.waves,
+            spring=th[self.slices["spring"]],
+            viscous=th[self.slices["viscous"]],
+            coulomb=th[self.slices["coulomb"]],
+            offset=th[self.slices["offset"]],
+        )
+
+    def choose_fixed(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The one gain held at +-1 (the model's torque unit): index and sign (arrays)."""
+        fixed, sign = constraints.fixed_gain(self, rows)
+        return np.array([fixed]), np.array([sign])
+
+    def solve(self, rows, fixed, values, sparsity: float = 0.0):
+        """Bounded least squares of ``rows theta = 0`` (:func:`.constraints.solve`)."""
+        return constraints.solve(self, rows, int(fixed[0]), float(values[0]), sparsity)
+
+    def project(self, theta: np.ndarray) -> np.ndarray:
+        """The nearest consistent parameters (:func:`.constraints.project`)."""
+        return constraints.project(self, theta)
+
+    def is_consistent(self, theta: np.ndarray) -> bool:
+        """Whether ``P`` is positive definite and ``k, d, f >= 0``."""
+        return constraints.is_consistent(self, theta)
+
+    def certified(self, theta: np.ndarray) -> bool:
+        """Whether a positive definite P gives theta's mass matrix (the refinement's trials)."""
+        return constraints.certified(self, theta)
+
+    def reduce(self, theta: np.ndarray) -> np.ndarray:
+        """Theta on the identifiable inertia basis (the refinement's parameters)."""
+        return constraints.reduce(self, theta)
+
+    def full(self, reduced: np.ndarray) -> np.ndarray:
+        """The inverse of :meth:`reduce` (vech(P) of least norm)."""
+        return constraints.full(self, reduced)
+
+    def reduced_index(self, index: int) -> int:
+        """Where a full-layout index lands in the reduced layout."""
+        return constraints.reduced_index(self, index)
+
+    def smallest_inertia(self, theta: np.ndarray) -> float:
+        """The smallest eigenvalue of ``M(0)``: a joint's inertia at the zero angles."""
+        return float(np.linalg.eigvalsh(self.mass(theta, np.zeros((1, self.n)))[0])[0])
 
     # -- parameters -----------------------------------------------------------------
     def inertia(self, theta: np.ndarray) -> np.ndarray:
