@@ -86,7 +86,9 @@ def test_a_frozen_checkpoint_predicts_as_the_agent_did_and_stays():
 def test_the_acceleration_error_of_the_identified_pendulum_is_small_and_sees_a_wrong_model():
     unit, _ = rl.identify(600, seed=2)
     assert rl.acceleration_error(unit) < 1e-3  # measured 4e-5 from 1,000 steps
-    unit.gain = unit.gain * 1.01  # a 1 % wrong motor gain: 0.15 rad/s^2 at full torque
+    theta = unit.theta.copy()
+    theta[unit.terms.slices["gain"]] *= 1.01  # a 1 % wrong motor gain: 0.15 rad/s^2 at full torque
+    unit.set_theta(theta)
     assert rl.acceleration_error(unit) > 0.1
     assert rl.acceleration_error(unit, plant="motor") is None
 

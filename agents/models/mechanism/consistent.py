@@ -348,11 +348,6 @@ class ConsistentTerms:
         """Where a full-layout index lands in the reduced layout."""
         return constraints.reduced_index(self, index)
 
-    def smallest_inertia(self, theta: np.ndarray) -> float:
-        """The smallest eigenvalue of ``M(0)``: a joint's inertia at the zero angles."""
-        return float(np.linalg.eigvalsh(self.mass(theta, np.zeros((1, self.n)))[0])[0])
-
-    # -- parameters -----------------------------------------------------------------
     def inertia(self, theta: np.ndarray) -> np.ndarray:
         """The symmetric ``P`` (K, K) of ``theta``."""
         p = np.zeros((self.k, self.k))

@@ -296,10 +296,6 @@ class FreeTerms:
         """The same index (no reduced layout)."""
         return index
 
-    def smallest_inertia(self, theta: np.ndarray) -> None:
-        """No bound: nothing keeps a free mass matrix positive."""
-        return None
-
     def mass(self, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``M(q)`` (N, n, n)."""
         return np.einsum("ijt,nt->nij", self.arrays(theta)[0], self.mass_features(q))

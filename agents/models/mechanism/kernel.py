@@ -427,29 +427,52 @@ def step_jacobian(s, u, model, n, h, substeps, jac, buffers):
 
 
 @njit
-def linearized_step(s, u, model, n, h, substeps, jac, buffers):
-    """The next state and the Jacobian of RK4 on the rates linearized at ``s``.
+def _rate_matrix(s, u, model, n, buffers, a_mat):
+    """``a_mat = ds'/ds`` at state ``s`` under ``u`` (complex step: ``ns`` evaluations).
 
-    ``A = d(rates)/ds`` at ``s`` (complex step: ``2n`` evaluations), then ``jac = R(h
-    A)^substeps`` with RK4's polynomial ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``: the
-    step's exact Jacobian for a linear model, and the usual EKF linearization for a
-    nonlinear one, at a fraction of :func:`step_jacobian`'s cost. With an actuator lag
-    (integrated exactly, not by RK4) it is :func:`step_jacobian`.
+    With an actuator lag the torques are the state's (``x' = (u - x) / tau``).
     """
     ns = s.shape[0]
-    work, stages, cwork, cstages, sc = buffers
-    if model[0][2] > 0:  # the actuator is integrated exactly: so is its part of the Jacobian
-        return step_jacobian(s, u, model, n, h, substeps, jac, buffers)
-    rates = cstages[0]
-    xc = u.astype(np.complex128)
-    a_mat = np.zeros((ns, ns))
+    cwork, rates, sc = buffers[2], buffers[3][0], buffers[4]
+    lag = model[0][2]
+    a_mat[:, :] = 0.0
     for j in range(ns):
         for i in range(ns):
             sc[i] = s[i]
         sc[j] += 1j * COMPLEX_STEP
+        xc = sc[2 * n :] if lag > 0 else u.astype(np.complex128)
         _rates(sc, xc, model, n, rates, cwork)
         for i in range(2 * n):
             a_mat[i, j] = rates[i].imag / COMPLEX_STEP
+    for k in range(ns - 2 * n):
+        a_mat[2 * n + k, 2 * n + k] = -1.0 / lag
+
+
+@njit
+def rate_matrices(states, inputs, model, n, out):
+    """``out[b] = d[q', q'']/d[q, q']`` (B, 2n, 2n) at states (B, ns) under inputs (B, m)."""
+    buffers = stepper(n, states.shape[1], model)
+    a_mat = np.empty((states.shape[1], states.shape[1]))
+    for b in range(states.shape[0]):
+        _rate_matrix(states[b], inputs[b], model, n, buffers, a_mat)
+        out[b] = a_mat[: 2 * n, : 2 * n]
+
+
+@njit
+def linearized_step(s, u, model, n, h, substeps, jac, buffers):
+    """The next state and the Jacobian of RK4 on the rates linearized at ``s``.
+
+    ``A = d(rates)/ds`` at ``s`` (complex step), then ``jac = R(h A)^substeps`` with RK4's
+    polynomial ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``: the step's exact Jacobian for a
+    linear model, and the usual EKF linearization for a nonlinear one, at a fraction of
+    :func:`step_jacobian`'s cost. With an actuator lag (integrated exactly, not by RK4) it
+    is :func:`step_jacobian`.
+    """
+    ns = s.shape[0]
+    if model[0][2] > 0:  # the actuator is integrated exactly: so is its part of the Jacobian
+        return step_jacobian(s, u, model, n, h, substeps, jac, buffers)
+    a_mat = np.empty((ns, ns))
+    _rate_matrix(s, u, model, n, buffers, a_mat)
     z = h * a_mat
     r = np.eye(ns)
     term = np.eye(ns)
@@ -459,7 +482,7 @@ def linearized_step(s, u, model, n, h, substeps, jac, buffers):
     jac[:, :] = r
     for _ in range(substeps - 1):
         jac[:, :] = small_matmul(jac, r)
-    return sample_step(s, u, model, n, h, substeps, work, stages)
+    return sample_step(s, u, model, n, h, substeps, buffers[0], buffers[1])
 
 
 @njit

@@ -28,10 +28,12 @@ from agents.maths.regressors import as_head, as_recordings, is_recording_list, s
 from agents.models.mechanism.consistent import ConsistentTerms
 from agents.models.mechanism.free import FreeTerms
 from agents.models.mechanism.screen import fold_fits
-from agents.models.mechanism.training import held_inputs, train
+from agents.models.mechanism.training import train
 
 STRUCTURES = ("consistent", "free")
 WIDTHS = (41, 81, 161)  # the test functions' widths a fit chooses among (samples)
+ACCURACY = 0.05  # h |lambda| of an RK4 step: accurate to about 1e-7 over thousands of samples
+MAX_STEPS = 10_000  # RK4 steps per sample at most
 
 
 @saved_model
@@ -182,6 +184,7 @@ class MechanismHONU:
         self.velocity_scale: np.ndarray | None = None
         self.result: FitResult | None = None
         self.learner: Any = None
+        self.probes: tuple | None = None  # training states and inputs (not saved): steps_for
         self._cache: dict = {}
 
     def __repr__(self) -> str:
@@ -331,28 +334,43 @@ class MechanismHONU:
 
     @property
     def steps(self) -> int:
-        """RK4 steps per sample: ``substeps``, or more where the model is stiff.
-
-        RK4 is stable for ``h lambda`` up to 2.8 but accurate only well below: each step
-        is kept at or below a fifth of the time ``s m / f`` in which the Coulomb slope
-        ``f / s`` stops a joint of the smallest inertia ``m`` (measured on the motor rig:
-        free-run error 0.0225 rad at ``h lambda`` 0.5, 0.0031 at 0.17, no better below).
-        The actuator's lag is integrated exactly.
-        """
+        """RK4 steps per sample: the accuracy's (:meth:`steps_for`), at least ``substeps``."""
         self._require()
         if "steps" not in self._cache:
             self._cache["steps"] = self.steps_for(self.theta, self.coulomb_scale, self.lag)
         return self._cache["steps"]
 
     def steps_for(self, theta: np.ndarray, scale: float | None, lag: float | None) -> int:
-        """:attr:`steps` of other parameters (the refinement's trials)."""
-        least = self.substeps or (4 if self.structure == "free" else 1)
-        friction = theta[self.terms.slices["coulomb"]] if "coulomb" in self.terms.slices else ()
-        smallest = self.terms.smallest_inertia(theta)
-        if len(friction) and scale and smallest:
-            fastest = float(np.max(friction)) / scale / max(smallest, 1e-300)
-            return max(least, int(min(np.ceil(5.0 * self.dt * fastest), 10_000)))
-        return least
+        """RK4 steps per sample that keep ``h |lambda|`` at or below :data:`ACCURACY`.
+
+        ``lambda`` the largest eigenvalue of the rates' Jacobian ``d[q', q'']/d[q, q']``
+        (exact, complex step) over the training record's states (or, for a loaded model,
+        random angles and velocities of its training spread): gravity's and the springs'
+        stiffness, the damping, the Coulomb slope and the Coriolis terms at those
+        velocities, all in the model's own inertia. RK4 is stable to ``h lambda`` 2.8 but
+        accurate only well below (clean pendulum free run: NRMSE 5.6e-7 at ``h lambda``
+        0.083, 6.1e-8 at 0.042). The actuator's lag is integrated exactly.
+        """
+        least = self.substeps or 1
+        states, inputs = self.probes if self.probes is not None else self._spread_probes()
+        if lag:  # the actuator at rest at its input
+            states = np.hstack([states, inputs])
+        states, inputs = np.ascontiguousarray(states), np.ascontiguousarray(inputs)
+        a = np.empty((states.shape[0], 2 * self.terms.n, 2 * self.terms.n))
+        model = self.terms.kernel(theta, scale, lag, self.reference)
+        kernel.rate_matrices(states, inputs, model, self.terms.n, a)
+        if not np.all(np.isfinite(a)):
+            return MAX_STEPS
+        fastest = float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
+        return int(np.clip(np.ceil(self.dt * fastest / ACCURACY), least, MAX_STEPS))
+
+    def _spread_probes(self) -> tuple[np.ndarray, np.ndarray]:
+        """States of the training spread where no record gave any: random, reproducible."""
+        rng = np.random.default_rng(0)
+        n, m = self.terms.n, self.terms.m
+        q = rng.uniform(-np.pi, np.pi, (16, n))
+        v = rng.uniform(-1.0, 1.0, (16, n)) * self.velocity_scale
+        return np.hstack([q, v]), np.zeros((16, m))
 
     def filter_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The observer's ``Q`` (process), ``R`` (measurement) and ``H`` (measured part)."""
@@ -437,7 +455,8 @@ class MechanismHONU:
         estimator : {"auto", "weak", "differences"}
             The equation error: the weak form (any input, noisy angles) or central
             differences where the inputs are held (exact on clean held-step data); auto:
-            weak for the consistent structure, differences for the free one on held steps.
+            whichever's first fit the filter's innovations prefer (differences only where
+            the inputs are held steps). ``result.learners`` says which.
 
         Returns
         -------
@@ -461,10 +480,6 @@ class MechanismHONU:
         recs = self._recordings(u, y)
         if smoothed is not None and len(smoothed) != len(recs):
             raise ValueError(f"smoothed has {len(smoothed)} records, the data {len(recs)}")
-        if estimator == "auto":
-            held = sum(int(held_inputs(ui, 1).sum()) for ui, _ in recs)
-            steps = held > 0.8 * sum(len(ui) for ui, _ in recs)
-            estimator = "differences" if free and steps else "weak"
         self.result = train(
             self, recs, mode, init, widths, iterations, sparsity, horizon, learner, smoothed,
             estimator,

@@ -119,7 +119,7 @@ def smooth_record(unit, u: np.ndarray, y: np.ndarray):
     return xs
 
 
-NOISE_SAMPLES = 4000  # samples per record the process-noise search filters
+NOISE_SAMPLES = 2000  # samples per record the process-noise search filters
 
 
 def estimate_process_noise(unit, recs, accel_scale: np.ndarray):

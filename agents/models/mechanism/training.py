@@ -25,6 +25,8 @@ from agents.learners.batch import LevenbergMarquardt
 from agents.models.mechanism.refine import refine
 from agents.models.mechanism.weak import equation_rows, period_means, weak_rows
 
+DIFFERENCES = 0  # the "width" of the central-difference estimator among the choices
+
 
 def train(
     unit,
@@ -50,35 +52,31 @@ def train(
     losses, width = [], None
     if warm and mode == "dynamic":  # the refinement alone, from the current parameters
         iterations = -1
-    elif estimator == "differences":
-        losses.append(solve_rows(unit, difference_rows, recs, None, sparsity, not warm))
-        iterations, width = 0, None
-        unit.process_noise, _ = observer.estimate_process_noise(unit, recs, accel_scale)
     else:
-        widths = usable_widths(unit, recs, widths)
+        choices = [] if estimator == "differences" else usable_widths(unit, recs, widths)
+        total = sum(len(ui) for ui, _ in recs)
+        held = sum(int(held_inputs(ui, 1).sum()) for ui, _ in recs) > 0.8 * total
+        if estimator == "differences" or (estimator == "auto" and held):
+            choices.append(DIFFERENCES)
         if warm:
-            width = widths[0]
+            width = choices[0]
+            losses.append(solve(unit, recs, smoothed, width, sparsity, choose=False))
         else:
-            width, loss = choose_width(unit, recs, smoothed, widths, sparsity, accel_scale)
+            width, loss = choose(unit, recs, smoothed, choices, sparsity, accel_scale)
             losses.append(loss)
-    for it in range(iterations + 1):
-        if width is None:
-            break
-        if it or warm:  # the smoother keeps the last noise estimate until the end
-            losses.append(solve_weak(unit, recs, smoothed, width, sparsity, choose=False))
-        if it == iterations:
-            if it or warm:
-                unit.process_noise, _ = observer.estimate_process_noise(unit, recs, accel_scale)
-            break
+    for _ in range(iterations if width != DIFFERENCES else 0):
         again = model_smoothed(unit, recs)
         if again is None:
             break
         smoothed = again
+        losses.append(solve(unit, recs, smoothed, width, sparsity, choose=False))
+    if len(losses) > 1 or (warm and width is not None):  # the noise of the final parameters
+        unit.process_noise, _ = observer.estimate_process_noise(unit, recs, accel_scale)
     learners = [
         "the current parameters"
-        if iterations < 0
-        else "least squares on central differences (inputs held over the stencil)"
         if width is None
+        else "least squares on central differences (inputs held over the stencil)"
+        if width == DIFFERENCES
         else f"weak-form least squares (test functions of {width} samples), "
         f"{len(losses)} smoother passes"
     ]
@@ -141,20 +139,24 @@ def prepare(unit, recs, smoothed) -> tuple[list, np.ndarray]:
     velocities = np.vstack([s[1] for s in smoothed])
     unit.angle_scale = np.std(angles, axis=0) + np.ptp(angles, axis=0)
     unit.velocity_scale = 2.0 * np.std(velocities, axis=0) + 1e-9
+    pick = np.linspace(0, len(angles) - 1, 32).astype(int)  # states the records visit
+    inputs = np.vstack([ui for ui, _ in recs])[pick]
+    unit.probes = (np.hstack([angles, velocities])[pick], inputs)
     accel_scale = np.sqrt(np.mean(np.vstack([s[2] for s in smoothed]) ** 2, axis=0)) + 1e-9
     return smoothed, accel_scale
 
 
-def choose_width(unit, recs, smoothed, widths, sparsity, accel_scale) -> tuple[int, float]:
-    """The test functions' width whose first fit the innovations' likelihood prefers.
+def choose(unit, recs, smoothed, choices, sparsity, accel_scale) -> tuple[int, float]:
+    """The weak form's width (or central differences) whose first fit predicts best.
 
-    Each width is one least-squares solve on the model-free smoothed states and a
-    search of the process noise; the model that predicts the records best (largest
-    likelihood of its filter's innovations) keeps its parameters.
+    Each choice is one least-squares solve (on the model-free smoothed states) and a
+    search of the process noise; the model whose filter's innovations are likeliest on
+    the records keeps its parameters (on clean held steps the differences win, on noisy
+    ones the weak form).
     """
     best = None
-    for width in widths:
-        loss = solve_weak(unit, recs, smoothed, width, sparsity, choose=True)
+    for width in choices:
+        loss = solve(unit, recs, smoothed, width, sparsity, choose=True)
         sigma, ll = observer.estimate_process_noise(unit, recs, accel_scale)
         if best is None or ll > best[0]:
             kept = (unit.theta, unit.fixed, unit.coulomb_scale, unit.lag)
@@ -162,6 +164,13 @@ def choose_width(unit, recs, smoothed, widths, sparsity, accel_scale) -> tuple[i
     _, width, loss, unit.process_noise, (theta, unit.fixed, unit.coulomb_scale, unit.lag) = best
     unit.set_theta(theta)  # admissible already: kept as it is
     return width, loss
+
+
+def solve(unit, recs, smoothed, width, sparsity, choose: bool) -> float:
+    """One least-squares solve: the weak form of ``width``, or central differences."""
+    if width == DIFFERENCES:
+        return solve_rows(unit, difference_rows, recs, None, sparsity, choose)
+    return solve_weak(unit, recs, smoothed, width, sparsity, choose)
 
 
 def model_smoothed(unit, recs):
