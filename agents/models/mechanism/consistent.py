@@ -172,6 +172,8 @@ class ConsistentTerms:
             self.slices[name] = slice(pos, pos + sizes[name])
             pos += sizes[name]
         self.n_parameters = pos
+        offsets = [self.slices[b].start for b in BLOCKS] + [pos]  # the compiled balance's
+        self.offsets = np.array(offsets, dtype=np.int64)
 
     def size(self, block: str) -> int:
         """Parameters in ``block`` (one of :data:`BLOCKS`)."""
@@ -293,9 +295,8 @@ class ConsistentTerms:
     # -- the structure's protocol (what the shared fit, observer and refinement call) ---
     inertia_block = "inertia"
     has_energy = True
-    blocks = BLOCKS
 
-    def kernel(self, theta: np.ndarray, scale, lag, reference: bool) -> tuple:
+    def kernel(self, theta: np.ndarray, scale, lag, reference: bool, implicit=False) -> tuple:
         """The compiled kernels' model tuple of ``theta`` (:func:`.kernel.model_tuple`)."""
         th = np.ascontiguousarray(theta, dtype=float)
         return model_tuple(
@@ -313,6 +314,7 @@ class ConsistentTerms:
             viscous=th[self.slices["viscous"]],
             coulomb=th[self.slices["coulomb"]],
             offset=th[self.slices["offset"]],
+            implicit=implicit,
         )
 
     def choose_fixed(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

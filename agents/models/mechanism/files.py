@@ -92,8 +92,11 @@ def meta_of(unit: Any) -> dict:
 
 
 def arrays_of(unit: Any) -> dict:
-    """The file's arrays of a fitted unit."""
-    return {"theta": unit.theta, **{k: getattr(unit, k) for k in ARRAYS}}
+    """The file's arrays of a fitted unit (with the training states its steps came from)."""
+    out = {"theta": unit.theta, **{k: getattr(unit, k) for k in ARRAYS}}
+    if unit.probes is not None:
+        out["probe_states"], out["probe_inputs"] = unit.probes
+    return out
 
 
 def restore(cls: type, meta: dict, arrays: dict) -> Any:
@@ -132,6 +135,12 @@ def restore(cls: type, meta: dict, arrays: dict) -> Any:
         if np.any(a > 1e150):
             raise ValueError(f"{name} holds values over 1e150: no physical scale is that large")
         setattr(unit, name, a)
+    if "probe_states" in arrays:
+        states = check_real("probe_states", arrays["probe_states"])
+        count = states.shape[0] if states.ndim == 2 else 0
+        states = check_array("probe_states", states, (min(max(count, 1), 1000), 2 * n))
+        inputs = check_array("probe_inputs", arrays["probe_inputs"], (states.shape[0], m))
+        unit.probes = (states, inputs)
     return unit
 
 

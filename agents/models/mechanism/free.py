@@ -226,7 +226,7 @@ class FreeTerms:
         return np.tile(np.arange(self.l) == 0, self.n * self.n)
 
     # -- the structure's protocol ------------------------------------------------------
-    def kernel(self, theta: np.ndarray, scale, lag, reference: bool) -> tuple:
+    def kernel(self, theta: np.ndarray, scale, lag, reference: bool, implicit=False) -> tuple:
         """The compiled kernels' model tuple of ``theta``."""
         mass, bias, gain = self.arrays(np.ascontiguousarray(theta, dtype=float))
         return model_tuple(
@@ -244,6 +244,7 @@ class FreeTerms:
             vel_rows=self.vel_rows,
             spring_flag=self.spring,
             coulomb_flag=self.coulomb,
+            implicit=implicit,
         )
 
     def choose_fixed(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -29,6 +29,8 @@ from agents.estimation.kalman import predict_covariance, small_matmul, update
 
 COMPLEX_STEP = 1e-30
 CONSISTENT, FREE = 0.0, 1.0  # opts[0]: which structure the tuple holds
+RK4, IMPLICIT = 0.0, 1.0  # opts[6]: the integrator
+GAMMA = 1.0 + 1.0 / np.sqrt(2.0)  # ROS2's: L-stable, second order
 _EMPTY1, _EMPTY_INT = np.zeros(0), np.zeros((1, 0), dtype=np.int64)
 
 
@@ -56,6 +58,7 @@ def model_tuple(kind: float, joints, mass_rows, gain, scale, lag, reference, **a
             1.0 if reference else 0.0,
             1.0 if arrays.get("spring_flag") else 0.0,
             1.0 if arrays.get("coulomb_flag") else 0.0,
+            IMPLICIT if arrays.get("implicit") else RK4,
         ]
     )
     return (
@@ -406,13 +409,101 @@ def stepper(n, ns, model):
 
 @njit
 def step(s, u, model, n, h, substeps, buffers):
-    """:func:`sample_step` with the buffers of :func:`stepper`."""
+    """The state one sample later: RK4 (:func:`sample_step`) or ROS2 (:func:`implicit_step`)."""
+    if model[0][6] == IMPLICIT:
+        return implicit_step(s, u, model, n, h, substeps, buffers)
     return sample_step(s, u, model, n, h, substeps, buffers[0], buffers[1])
 
 
 @njit
+def _full_rates(s, u, model, n, ds, work):
+    """``ds = s'`` of the whole state: ``[q', q'', (u - x) / tau]``; False if M is singular."""
+    lag = model[0][2]
+    x = s[2 * n :] if lag > 0 else u
+    ok = _rates(s, x, model, n, ds, work)
+    for k in range(s.shape[0] - 2 * n):
+        ds[2 * n + k] = (u[k] - s[2 * n + k]) / lag
+    return ok
+
+
+@njit
+def _linear_solve(a, b):
+    """``a^-1 b`` (b a vector or the columns of a matrix) by Gaussian elimination, pivoting."""
+    n = a.shape[0]
+    m = a.copy()
+    x = b.copy()
+    for c in range(n):
+        p = c
+        for k in range(c + 1, n):
+            if abs(m[k, c]) > abs(m[p, c]):
+                p = k
+        for k in range(n):
+            m[c, k], m[p, k] = m[p, k], m[c, k]
+        for k in range(x.shape[1]):
+            x[c, k], x[p, k] = x[p, k], x[c, k]
+        for k in range(c + 1, n):
+            f = m[k, c] / m[c, c]
+            for j in range(c, n):
+                m[k, j] -= f * m[c, j]
+            for j in range(x.shape[1]):
+                x[k, j] -= f * x[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(x.shape[1]):
+            acc = x[c, j]
+            for k in range(c + 1, n):
+                acc -= m[c, k] * x[k, j]
+            x[c, j] = acc / m[c, c]
+    return x
+
+
+@njit
+def implicit_step(s, u, model, n, h, substeps, buffers, jac=None):
+    """``substeps`` ROS2 steps of ``h`` (Verwer et al. 1999), ``u`` held; NaN if singular.
+
+    ``W = I - gamma h A`` with ``A = ds'/ds`` at the step's start (complex step, exact),
+    ``W k1 = f(s)``, ``W k2 = f(s + h k1) - 2 k1``, ``s+ = s + 3/2 h k1 + 1/2 h k2``: linearly
+    implicit (one solve, no iteration), L-stable (a stiff mode's factor goes to 0, not
+    -1), second order. Where RK4 would need thousands of steps a sample (a tiny mass
+    behind a damper), this stays stable at any ``h``. ``jac`` (ns, ns): if given, the
+    product of the steps' linearized factors ``R(h A) = I + 3/2 h W^-1 A + 1/2 h W^-1 (A +
+    h A W^-1 A - 2 W^-1 A)``, the EKF's Jacobian.
+    """
+    ns = s.shape[0]
+    work = buffers[0]
+    f0, f1, tmp = buffers[1][0], buffers[1][1], buffers[1][2]
+    a_mat = np.empty((ns, ns))
+    out = s.copy()
+    if jac is not None:
+        jac[:, :] = np.eye(ns)
+    for _ in range(substeps):
+        _rate_matrix(out, u, model, n, buffers, a_mat)
+        w = np.eye(ns) - GAMMA * h * a_mat
+        ok = _full_rates(out, u, model, n, f0, work)
+        k1 = _linear_solve(w, f0.reshape(ns, 1))[:, 0]
+        for i in range(ns):
+            tmp[i] = out[i] + h * k1[i]
+        ok &= _full_rates(tmp, u, model, n, f1, work)
+        for i in range(ns):
+            f1[i] -= 2.0 * k1[i]
+        k2 = _linear_solve(w, f1.reshape(ns, 1))[:, 0]
+        for i in range(ns):
+            out[i] = out[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
+        if jac is not None:
+            wa = _linear_solve(w, a_mat)  # W^-1 A
+            inner = a_mat + h * small_matmul(a_mat, wa) - 2.0 * wa
+            factor = np.eye(ns) + 1.5 * h * wa + 0.5 * h * _linear_solve(w, inner)
+            jac[:, :] = small_matmul(factor, jac)
+        if not (ok and np.isfinite(out).all()):
+            out[:] = np.nan
+            break
+    return out
+
+
+@njit
 def step_jacobian(s, u, model, n, h, substeps, jac, buffers):
-    """The next state and ``jac = d(next)/ds`` (complex step: exact to rounding)."""
+    """The next state and ``jac = d(next)/ds`` (RK4: the complex step, exact to rounding)."""
+    if model[0][6] == IMPLICIT:  # its own linearized factors: no complex step through a solve
+        return implicit_step(s, u, model, n, h, substeps, buffers, jac)
     ns = s.shape[0]
     work, stages, cwork, cstages, sc = buffers
     uc = u.astype(np.complex128)

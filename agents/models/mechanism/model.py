@@ -32,8 +32,6 @@ from agents.models.mechanism.training import train
 
 STRUCTURES = ("consistent", "free")
 WIDTHS = (41, 81, 161)  # the test functions' widths a fit chooses among (samples)
-ACCURACY = 0.05  # h |lambda| of an RK4 step: accurate to about 1e-7 over thousands of samples
-MAX_STEPS = 10_000  # RK4 steps per sample at most
 
 
 @saved_model
@@ -63,8 +61,8 @@ class MechanismHONU:
     velocity_degree, velocity_trig_degree : int
         Free only: the velocity terms ``col^rc([1, sin q, cos q]) (x) col^rv([1, q'])``.
     substeps : int or None
-        RK4 steps per sample at least (None: 1 consistent, 4 free); more where the model
-        is stiff (:attr:`steps`).
+        Steps per sample; None (default): the fewest that keep every mode of the fitted
+        model accurate (``h |lambda| <= 0.05``, :func:`.observer.step_count`).
     outputs : {"angles", "state"}
         What the data and every prediction hold: ``q`` (n columns) or ``[q, q']`` (2n).
     spring : bool
@@ -78,7 +76,12 @@ class MechanismHONU:
     reference : bool
         The inputs are reference angles of P loops, one per joint: the torque is ``B (u - q)``.
     stencil, stencil_order : int
-        The Savitzky-Golay stencil of ``estimator="differences"`` (order default stencil - 1).
+        The Savitzky-Golay stencil of ``estimator="differences"`` and of the online rows
+        (order default stencil - 1: exact on clean data; 3 for noisy angles).
+    integrator : {"auto", "rk4", "implicit"}
+        The step: RK4 where it is accurate in at most 64 steps a sample (or, with
+        ``substeps`` given, stable), else the L-stable implicit ROS2 (``auto``); or either
+        always. ``auto`` is stable for every admissible parameter vector.
 
     Examples
     --------
@@ -124,6 +127,7 @@ class MechanismHONU:
         "reference",
         "stencil",
         "stencil_order",
+        "integrator",
     )
 
     def __init__(
@@ -144,6 +148,7 @@ class MechanismHONU:
         reference: bool = False,
         stencil: int = 13,
         stencil_order: int | None = None,
+        integrator: str = "auto",
     ) -> None:
         self.dt = check_positive("dt", dt, upper=1e4)
         self.structure = check_choice("structure", structure, STRUCTURES)
@@ -175,6 +180,7 @@ class MechanismHONU:
             None if stencil_order is None
             else check_int("stencil_order", stencil_order, 2, self.stencil - 1)
         )  # fmt: skip
+        self.integrator = check_choice("integrator", integrator, ("auto", "rk4", "implicit"))
         self.terms: Any = None
         self.theta: np.ndarray | None = None
         self.fixed: np.ndarray | None = None  # the parameters held at +-1 (the torque unit)
@@ -184,7 +190,7 @@ class MechanismHONU:
         self.velocity_scale: np.ndarray | None = None
         self.result: FitResult | None = None
         self.learner: Any = None
-        self.probes: tuple | None = None  # training states and inputs (not saved): steps_for
+        self.probes: tuple | None = None  # training states and inputs (not saved): the steps
         self._cache: dict = {}
 
     def __repr__(self) -> str:
@@ -275,10 +281,11 @@ class MechanismHONU:
         """Why a free run may diverge on its own data, and what to change."""
         if self.structure == "free":
             return "the free structure can create energy: try structure='consistent'"
+        steps, implicit = self.integration
         return (
-            f"the model is passive as an ODE, so this is its step ({self.steps} RK4 steps "
-            f"of {self.dt / self.steps:.3g} s a sample): pass a larger substeps, or "
-            "coulomb/actuator_lag options"
+            f"the model is passive as an ODE, so this is its step ({steps} "
+            f"{'implicit (ROS2)' if implicit else 'RK4'} steps of {self.dt / steps:.3g} s a "
+            "sample): pass integrator='implicit' or a larger substeps"
         )
 
     def use_terms(self, terms: Any) -> None:
@@ -287,14 +294,18 @@ class MechanismHONU:
         self._cache = {}
 
     # -- parameters ----------------------------------------------------------------------
-    def set_theta(self, theta: np.ndarray) -> None:
-        """Set the full parameter vector, made admissible first (projected, fixed ones +-1)."""
+    def set_theta(self, theta: np.ndarray, keep_steps: bool = False) -> None:
+        """Set the full parameter vector, made admissible first (projected, fixed ones +-1).
+
+        ``keep_steps``: keep the steps per sample (an online update's small change).
+        """
         if self.terms is None or self.fixed is None:
             raise RuntimeError("the unit has no terms yet: fit it (or load one) first")
         theta = self.terms.project(np.asarray(theta, dtype=float))
         theta[self.fixed] = np.where(theta[self.fixed] >= 0, 1.0, -1.0)
         self.theta = theta
-        self._cache = {k: v for k, v in self._cache.items() if k == "free"}
+        kept = ("free", "steps") if keep_steps else ("free",)
+        self._cache = {k: v for k, v in self._cache.items() if k in kept}
 
     @property
     def free_mask(self) -> np.ndarray:
@@ -314,7 +325,7 @@ class MechanismHONU:
         w = check_array("parameters", value, (1, self.n_parameters))
         theta = self.theta.copy()
         theta[self.free_mask] = w[0]
-        self.set_theta(theta)
+        self.set_theta(theta, keep_steps=True)  # an online update: the fit's steps stand
 
     def kernel_model(self, theta: np.ndarray | None = None, scale=None, lag=None) -> tuple:
         """The compiled kernel's model tuple of ``theta`` (default: the unit's, cached)."""
@@ -327,6 +338,7 @@ class MechanismHONU:
             self.coulomb_scale if scale is None else scale,
             self.lag if lag is None else lag,
             self.reference,
+            self.integration[1],
         )
         if own:
             self._cache["model"] = model
@@ -334,52 +346,18 @@ class MechanismHONU:
 
     @property
     def steps(self) -> int:
-        """RK4 steps per sample: the accuracy's (:meth:`steps_for`), at least ``substeps``."""
+        """Steps per sample (:func:`.observer.step_count`): ``substeps``, or derived."""
+        return self.integration[0]
+
+    @property
+    def integration(self) -> tuple[int, bool]:
+        """Steps per sample and whether they are implicit (:func:`.observer.step_count`)."""
         self._require()
         if "steps" not in self._cache:
-            self._cache["steps"] = self.steps_for(self.theta, self.coulomb_scale, self.lag)
+            self._cache["steps"] = observer.step_count(
+                self, self.theta, self.coulomb_scale, self.lag
+            )
         return self._cache["steps"]
-
-    def steps_for(self, theta: np.ndarray, scale: float | None, lag: float | None) -> int:
-        """RK4 steps per sample that keep ``h |lambda|`` at or below :data:`ACCURACY`.
-
-        ``lambda`` the largest eigenvalue of the rates' Jacobian ``d[q', q'']/d[q, q']``
-        (exact, complex step) over the training record's states (or, for a loaded model,
-        random angles and velocities of its training spread): gravity's and the springs'
-        stiffness, the damping, the Coulomb slope and the Coriolis terms at those
-        velocities, all in the model's own inertia. RK4 is stable to ``h lambda`` 2.8 but
-        accurate only well below (clean pendulum free run: NRMSE 5.6e-7 at ``h lambda``
-        0.083, 6.1e-8 at 0.042). The actuator's lag is integrated exactly.
-        """
-        least = self.substeps or 1
-        states, inputs = self.probes if self.probes is not None else self._spread_probes()
-        if lag:  # the actuator at rest at its input
-            states = np.hstack([states, inputs])
-        states, inputs = np.ascontiguousarray(states), np.ascontiguousarray(inputs)
-        a = np.empty((states.shape[0], 2 * self.terms.n, 2 * self.terms.n))
-        model = self.terms.kernel(theta, scale, lag, self.reference)
-        kernel.rate_matrices(states, inputs, model, self.terms.n, a)
-        if not np.all(np.isfinite(a)):
-            return MAX_STEPS
-        fastest = float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
-        return int(np.clip(np.ceil(self.dt * fastest / ACCURACY), least, MAX_STEPS))
-
-    def _spread_probes(self) -> tuple[np.ndarray, np.ndarray]:
-        """States of the training spread where no record gave any: random, reproducible."""
-        rng = np.random.default_rng(0)
-        n, m = self.terms.n, self.terms.m
-        q = rng.uniform(-np.pi, np.pi, (16, n))
-        v = rng.uniform(-1.0, 1.0, (16, n)) * self.velocity_scale
-        return np.hstack([q, v]), np.zeros((16, m))
-
-    def filter_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The observer's ``Q`` (process), ``R`` (measurement) and ``H`` (measured part)."""
-        self._require()
-        return (
-            observer.process_covariance(self),
-            observer.noise_matrix(self),
-            observer.measurement(self),
-        )
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``M(q)`` (N, n, n) at angles ``q`` (N, n)."""
@@ -588,18 +566,7 @@ class MechanismHONU:
 
     def balance_rows(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Rows (n, p) of the balance between states ``s0`` and ``s1`` under ``u``."""
-        t, n = self.terms, self.n_joints
-        x0, x1 = (s0[2 * n :], s1[2 * n :]) if self.lag else (u, u)
-        if t.has_energy:  # compiled: the online step's hot path
-            if "layout" not in self._cache:
-                offsets = [t.slices[b].start for b in t.blocks] + [t.n_parameters]
-                self._cache["layout"] = (t.pair_a, t.pair_b, np.array(offsets, dtype=np.int64))
-            return kernel.balance_rows(
-                np.ascontiguousarray(s0, dtype=float), np.ascontiguousarray(s1, dtype=float),
-                np.ascontiguousarray(u, dtype=float), self.kernel_model(), n, self.dt,
-                *self._cache["layout"],
-            )  # fmt: skip
-        return weak.balance_rows(t, self.dt, s0, s1, x0, x1, self.coulomb_scale or 1.0)
+        return observer.balance(self, s0, s1, u)
 
     # -- printing and files ----------------------------------------------------------------
     def equation(self, precision: int = 4) -> str:

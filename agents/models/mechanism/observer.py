@@ -21,8 +21,85 @@ import numpy as np
 from scipy.signal import savgol_coeffs
 
 import agents.models.mechanism.kernel as kernel
+import agents.models.mechanism.weak as weak
+
+ACCURACY = 0.05  # h |lambda| of a step: accurate to about 1e-7 over thousands of samples
+MAX_RK4 = 64  # RK4 steps per sample beyond which the implicit step takes over ("auto")
+MAX_STEPS = 10_000  # RK4 steps per sample at most (integrator="rk4")
+RK4_STABLE = 2.0  # h |lambda| below RK4's stability limit (2.8) with a margin
+STIFF = 20.0  # h |lambda| from which the implicit step damps a mode rather than follows it
 from agents.estimation.kalman import kinematic_smoother, rts_smooth, update
 from agents.maths.initial_state import fit_starts
+
+
+def step_count(unit, theta: np.ndarray, scale, lag) -> tuple[int, bool]:
+    """Steps per sample and whether they are implicit (ROS2) rather than RK4.
+
+    RK4 keeps ``h |lambda|`` at or below :data:`ACCURACY` for every eigenvalue ``lambda``
+    of the rates' Jacobian ``ds'/ds`` (exact, complex step) over the training record's
+    states (a loaded model: random angles and velocities of its training spread):
+    gravity's and the springs' stiffness, the damping, the Coulomb slope and the Coriolis
+    terms at those velocities, in the model's own inertia. RK4 is stable to ``h lambda``
+    2.8 but accurate only well below (the clean pendulum's free run: NRMSE 5.6e-7 at ``h
+    lambda`` 0.083, 6.1e-8 at 0.042). Where that needs more than :data:`MAX_RK4` steps
+    (a tiny inertia behind a damper or a spring) and ``integrator`` allows, the implicit
+    ROS2 step (:func:`.kernel.implicit_step`, L-stable) takes the fewest steps that keep
+    every mode either accurate or at ``h |lambda|`` >= :data:`STIFF`, where it is damped
+    as the stiff mode it is. ``unit.substeps`` given: that many steps, implicit where
+    RK4's ``h |lambda|`` would pass :data:`RK4_STABLE` (``integrator="auto"``).
+    """
+    n, m = unit.terms.n, unit.terms.m
+    if unit.probes is not None:
+        states, inputs = unit.probes
+    else:
+        rng = np.random.default_rng(0)
+        spread = 1.0 if unit.velocity_scale is None else unit.velocity_scale
+        v = rng.uniform(-1.0, 1.0, (16, n)) * spread
+        states, inputs = np.hstack([rng.uniform(-np.pi, np.pi, (16, n)), v]), np.zeros((16, m))
+    if lag:  # the actuator at rest at its input
+        states = np.hstack([states, inputs])
+    a = np.empty((states.shape[0], 2 * n, 2 * n))
+    model = unit.terms.kernel(theta, scale, lag, unit.reference)
+    kernel.rate_matrices(np.ascontiguousarray(states), np.ascontiguousarray(inputs), model, n, a)
+    finite = np.all(np.isfinite(a))
+    rates = unit.dt * np.abs(np.linalg.eigvals(a)).ravel() if finite else np.array([np.inf])
+    if unit.substeps is not None:  # the steps given: implicit where RK4 would not be stable
+        k = unit.substeps
+        stiff = unit.integrator == "auto" and np.max(rates) / k > RK4_STABLE
+        return k, unit.integrator == "implicit" or bool(stiff)
+    if not finite:
+        return (MAX_RK4, True) if unit.integrator != "rk4" else (MAX_STEPS, False)
+    least = 1
+    explicit = max(least, int(np.ceil(np.max(rates) / ACCURACY)))
+    if unit.integrator == "rk4" or (unit.integrator == "auto" and explicit <= MAX_RK4):
+        return min(explicit, MAX_STEPS), False
+    for k in range(least, MAX_RK4 + 1):
+        if np.all((rates / k <= ACCURACY) | (rates / k >= STIFF)):
+            return k, True
+    return MAX_RK4, True
+
+
+def balance(unit, s0: np.ndarray, s1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rows (n, p) of the balance between states ``s0`` and ``s1`` under ``u``.
+
+    The consistent structure's compiled (:func:`.kernel.balance_rows`: an online step's
+    hot path), the free one's in numpy (:func:`.weak.balance_rows`).
+    """
+    t, n = unit.terms, unit.terms.n
+    if not t.has_energy:
+        x0, x1 = (s0[2 * n :], s1[2 * n :]) if unit.lag else (u, u)
+        return weak.balance_rows(t, unit.dt, s0, s1, x0, x1, unit.coulomb_scale or 1.0)
+    return kernel.balance_rows(
+        np.ascontiguousarray(s0, dtype=float),
+        np.ascontiguousarray(s1, dtype=float),
+        np.ascontiguousarray(u, dtype=float),
+        unit.kernel_model(),
+        n,
+        unit.dt,
+        t.pair_a,
+        t.pair_b,
+        t.offsets,
+    )
 
 
 def measurement(unit) -> np.ndarray:
@@ -119,7 +196,7 @@ def smooth_record(unit, u: np.ndarray, y: np.ndarray):
     return xs
 
 
-NOISE_SAMPLES = 2000  # samples per record the process-noise search filters
+NOISE_SAMPLES = 4000  # samples per record the process-noise search filters
 
 
 def estimate_process_noise(unit, recs, accel_scale: np.ndarray):
@@ -252,7 +329,7 @@ class ObserverState:
 
     def __init__(self, x: np.ndarray, P: np.ndarray, unit) -> None:  # noqa: N803
         self.x, self.P = x, P
-        self.Q, self.R, self.H = unit.filter_matrices()
+        self.Q, self.R, self.H = process_covariance(unit), noise_matrix(unit), measurement(unit)
         self.x_prev: np.ndarray | None = None  # the posterior before the pending step
         self.u_last: np.ndarray | None = None
         self.pending = False  # x, P are a prediction awaiting its measurement
@@ -292,7 +369,9 @@ def measured_states(unit, state: ObserverState, y: np.ndarray):
     With the state measured, the last two samples; else the two centre samples of the
     last ``stencil`` measured angles (``y`` the newest) by the unit's Savitzky-Golay
     weights, ``stencil // 2`` samples late. The actuator's torques (with a lag) are the
-    filter's. None while the history is too short, or holds a lost sample.
+    filter's. None while the history is too short, holds a lost sample, or spans a step
+    of held inputs (where the acceleration jumps and a polynomial's velocity is biased:
+    with 11 false alarms in 1,000 samples of the arm's payload novelty, none without).
     """
     window = [*state.history, (y, state.u_last, None)]
     need = 2 if unit.outputs == "state" else unit.stencil
@@ -306,6 +385,10 @@ def measured_states(unit, state: ObserverState, y: np.ndarray):
     if unit.outputs == "state":
         q, v = ys[:, :n], ys[:, n:]
     else:
+        inputs = [w[1] for w in window[1:]]  # the inputs held between the window's samples
+        changes = sum(bool(np.any(a != b)) for a, b in zip(inputs, inputs[1:]))
+        if 0 < changes <= len(inputs) // 2:  # held steps, one inside: the acceleration jumps
+            return None
         weights = _centre_weights(unit.stencil, unit.savgol_order, unit.dt)
         q, v = weights[:, 0] @ ys, weights[:, 1] @ ys
     k = need - 2 if unit.outputs == "state" else need // 2 - 1

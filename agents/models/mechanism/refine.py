@@ -59,6 +59,9 @@ class WindowedRuns(BatchedDifferences):
         if self.fits_lag:
             self.shape0.append(np.log(unit.lag))
         self.n_free = self.free.size + len(self.shape0)
+        # the start's steps per sample, held: a loss whose integrator changed between two
+        # trials would jump under L-M (and a stiff trial would cost thousands of steps)
+        self.steps = unit.steps
 
     def split(self, phi: np.ndarray):
         """theta, ``(scale, lag)`` and the window starts (W, ns) of a parameter vector."""
@@ -77,8 +80,7 @@ class WindowedRuns(BatchedDifferences):
     def _run(self, theta: np.ndarray, shape: tuple, starts: np.ndarray) -> np.ndarray:
         scale, lag = shape
         model = self.unit.kernel_model(theta, scale, lag)
-        steps = self.unit.steps_for(theta, scale, lag)
-        runs = observer.runs_from(self.unit, starts, self.inputs, self.limit, model, steps)
+        runs = observer.runs_from(self.unit, starts, self.inputs, self.limit, model, self.steps)
         return runs[..., : self.targets.shape[2]]
 
     def consistent(self, theta: np.ndarray) -> bool:

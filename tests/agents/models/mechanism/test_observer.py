@@ -103,16 +103,18 @@ def test_the_balance_of_the_exact_states_holds_and_rls_adapts(structure):
     off = residual()
     learner = RLS(lam=0.999)
     learner.reset(unit.parameters.shape, float)
-    state = unit.start(rec.y[:2], rec.u[:1])
+    state, used = unit.start(rec.y[:2], rec.u[:1]), 0
     for k in range(2, 2900):
         unit.step(state, rec.u[k - 1])
         row = unit.adaptation(state, rec.y[k])
-        assert (row is None) == (k < unit.stencil - 1)  # a full stencil of measurements first
+        assert row is None or k >= unit.stencil - 1  # a full stencil of measurements first
         if row is not None:
+            used += 1
             w, accepted = learner.update(unit.parameters, *row)
             if accepted:
                 unit.parameters = w
         unit.observe(state, rec.y[k])
+    assert used > 0.6 * 2900  # every window but those across an input step (held 20-60)
     # measured: 0.081 (consistent), 0.20 (free: collinear terms share the correction)
     assert residual() < (0.15 if structure == "consistent" else 0.3) * off
 
