@@ -10,7 +10,6 @@ import numpy as np
 import agents.models.mechanism.files as files
 import agents.models.mechanism.kernel as kernel
 import agents.models.mechanism.observer as observer
-import agents.models.mechanism.weak as weak
 from agents.core.archive import load_saved, save_archive, saved_model
 from agents.core.checks import (
     check_array,

@@ -22,14 +22,14 @@ from scipy.signal import savgol_coeffs
 
 import agents.models.mechanism.kernel as kernel
 import agents.models.mechanism.weak as weak
+from agents.estimation.kalman import kinematic_smoother, rts_smooth, update
+from agents.maths.initial_state import fit_starts
 
 ACCURACY = 0.05  # h |lambda| of a step: accurate to about 1e-7 over thousands of samples
 MAX_RK4 = 64  # RK4 steps per sample beyond which the implicit step takes over ("auto")
 MAX_STEPS = 10_000  # RK4 steps per sample at most (integrator="rk4")
 RK4_STABLE = 2.0  # h |lambda| below RK4's stability limit (2.8) with a margin
 STIFF = 20.0  # h |lambda| from which the implicit step damps a mode rather than follows it
-from agents.estimation.kalman import kinematic_smoother, rts_smooth, update
-from agents.maths.initial_state import fit_starts
 
 
 def step_count(unit, theta: np.ndarray, scale, lag) -> tuple[int, bool]:
@@ -386,7 +386,7 @@ def measured_states(unit, state: ObserverState, y: np.ndarray):
         q, v = ys[:, :n], ys[:, n:]
     else:
         inputs = [w[1] for w in window[1:]]  # the inputs held between the window's samples
-        changes = sum(bool(np.any(a != b)) for a, b in zip(inputs, inputs[1:]))
+        changes = sum(bool(np.any(a != b)) for a, b in zip(inputs, inputs[1:], strict=False))
         if 0 < changes <= len(inputs) // 2:  # held steps, one inside: the acceleration jumps
             return None
         weights = _centre_weights(unit.stencil, unit.savgol_order, unit.dt)
