@@ -81,7 +81,7 @@ def model_tuple(kind: float, joints, mass_rows, gain, scale, lag, reference, **a
     )
 
 
-@njit
+@njit(error_model="numpy")
 def col_terms(z, dz, rows, out, dout):
     """``col`` terms of ``z`` into ``out`` and their derivatives ``dz``-chained into ``dout``.
 
@@ -105,7 +105,7 @@ def col_terms(z, dz, rows, out, dout):
             dout[t, k] = acc
 
 
-@njit
+@njit(error_model="numpy")
 def _product(z, rows, t):
     """One term ``prod_p z[rows[p, t]]``."""
     out = 1.0 + 0.0 * z[0]
@@ -114,7 +114,7 @@ def _product(z, rows, t):
     return out
 
 
-@njit
+@njit(error_model="numpy")
 def _trig(q, joints, z, dz):
     """``[1, sin q_j, cos q_j]`` over ``joints`` into ``z`` and its q-derivative into ``dz``."""
     dz[:, :] = 0.0
@@ -152,7 +152,7 @@ def workspace(n, model, dt):
     )
 
 
-@njit
+@njit(error_model="numpy")
 def _tanh(z):
     """``tanh(z)`` for a real or complex-step argument (numba's complex tanh is NaN past 355)."""
     if abs(z.real) > 20.0:  # saturated: the derivative (< 2e-17) is below every step's
@@ -160,44 +160,33 @@ def _tanh(z):
     return np.tanh(z)
 
 
-@njit
-def _drive(q, x, model, i):
-    """``(B x)_i``, or with reference inputs the P loop's ``(B (x - q))_i``."""
-    gain, opts = model[3], model[0]
-    acc = 0.0 * x[0] + 0.0 * q[0]
-    for k in range(gain.shape[1]):
-        if opts[3] > 0:
-            acc += gain[i, k] * (x[k] - q[k])
-        else:
-            acc += gain[i, k] * x[k]
-    return acc
+@njit(error_model="numpy")
+def accelerations(s, n, x, model, ds, work):
+    """``ds[n:2n] = q'' = -M(q)^-1 r(q, q', x)`` of ``s = [q, q', ...]``; False if singular.
 
-
-@njit
-def accelerations(q, v, x, model, a, work):
-    """``a = -M(q)^-1 r(q, q', x)`` into ``a`` (any float or complex dtype); False if singular.
-
-    ``work``: :func:`workspace` of the same dtype.
+    Any float or complex dtype; ``work``: :func:`workspace` of the same dtype. The state
+    is read and the result written in place (no slices: a view's layout would make the
+    loops slower).
     """
     if model[0][0] == FREE:
-        return _free_accelerations(q, v, x, model, a, work)
-    opts, joints, mass_rows = model[0], model[1], model[2]
+        return _free_accelerations(s, n, x, model, ds, work)
+    opts, joints, mass_rows, gain = model[0], model[1], model[2], model[3]
     inertia, potential, waves, spring, viscous, coulomb, offset = model[4:11]
     z, dz, psi, dpsi, psi_dot, w, w_dot, pw, pw_dot, m, r = work[:11]
-    n = q.shape[0]
+    reference = opts[3] > 0
     n_l = mass_rows.shape[1]
     n_k = n * n_l
-    _trig(q, joints, z, dz)
+    _trig(s, joints, z, dz)
     col_terms(z, dz, mass_rows, psi, dpsi)
     for t in range(n_l):
         acc = 0.0 * psi[t]
         for k in range(n):
-            acc += dpsi[t, k] * v[k]
+            acc += dpsi[t, k] * s[n + k]
         psi_dot[t] = acc
     for j in range(n):
         for t in range(n_l):
-            w[j * n_l + t] = psi[t] * v[j]
-            w_dot[j * n_l + t] = psi_dot[t] * v[j]
+            w[j * n_l + t] = psi[t] * s[n + j]
+            w_dot[j * n_l + t] = psi_dot[t] * s[n + j]
     for i in range(n_k):
         acc = 0.0 * w[0]
         acc_dot = 0.0 * w[0]
@@ -212,36 +201,37 @@ def accelerations(q, v, x, model, a, work):
             acc += psi_dot[t] * pw[i * n_l + t] + psi[t] * pw_dot[i * n_l + t]
         for j in range(n):
             for t in range(n_l):
-                acc -= dpsi[t, i] * v[j] * pw[j * n_l + t]
+                acc -= dpsi[t, i] * s[n + j] * pw[j * n_l + t]
         r[i] = acc
     for k in range(waves.shape[0]):  # dV/dq = sum_k (-c_k sin(k.q) + s_k cos(k.q)) k
-        phase = 0.0 * q[0]
+        phase = 0.0 * s[0]
         for i in range(n):
-            phase += waves[k, i] * q[i]
+            phase += waves[k, i] * s[i]
         slope = -potential[2 * k] * np.sin(phase) + potential[2 * k + 1] * np.cos(phase)
         for i in range(n):
             r[i] += slope * waves[k, i]
     for i in range(n):
         if spring.size:
-            r[i] += spring[i] * q[i]
-        r[i] += viscous[i] * v[i]
+            r[i] += spring[i] * s[i]
+        r[i] += viscous[i] * s[n + i]
         if coulomb.size:
-            r[i] += coulomb[i] * _tanh(v[i] / opts[1])
-        r[i] -= _drive(q, x, model, i)
+            r[i] += coulomb[i] * _tanh(s[n + i] / opts[1])
+        for k in range(gain.shape[1]):  # B x, or with reference inputs a P loop's B (x - q)
+            r[i] -= gain[i, k] * (x[k] - s[k] if reference else x[k])
         if offset.size:
             r[i] -= offset[i]
     for i in range(n):
         for j in range(n):
             acc = 0.0 * w[0]
             for t in range(n_l):
-                for s in range(n_l):
-                    acc += psi[t] * inertia[i * n_l + t, j * n_l + s] * psi[s]
+                for t2 in range(n_l):
+                    acc += psi[t] * inertia[i * n_l + t, j * n_l + t2] * psi[t2]
             m[i, j] = acc
-    return _solve(m, r, a)
+    return _solve(m, r, ds, n)
 
 
-@njit
-def _free_accelerations(q, v, x, model, a, work):
+@njit(error_model="numpy")
+def _free_accelerations(s, n, x, model, ds, work):
     """The free structure's ``a``: ``M_ij = mass_ij . psi``, ``r_i = bias_i . h - (B x)_i``.
 
     ``h = [col^rg(b), col^rc(b) (x) col^rv([1, q'])_(>0), q (spring), tanh(q'/s) (Coulomb)]``
@@ -251,18 +241,21 @@ def _free_accelerations(q, v, x, model, a, work):
     mass, bias, grav_rows, trig_rows, vel_rows = model[11:16]
     z, dz, psi = work[0], work[1], work[2]
     m, r, zall, zv = work[9], work[10], work[11], work[12]
-    n = q.shape[0]
-    _trig(q, joints, z, dz)
+    _trig(s, joints, z, dz)
     for t in range(mass_rows.shape[1]):
         psi[t] = _product(z, mass_rows, t)
     zall[0] = 1.0
     zv[0] = 1.0
     for k in range(n):
-        zall[1 + k] = np.sin(q[k])
-        zall[1 + n + k] = np.cos(q[k])
-        zv[1 + k] = v[k]
+        zall[1 + k] = np.sin(s[k])
+        zall[1 + n + k] = np.cos(s[k])
+        zv[1 + k] = s[n + k]
+    gain, reference = model[3], opts[3] > 0
     for i in range(n):
-        r[i] = -_drive(q, x, model, i)
+        acc = 0.0 * r[i]
+        for k in range(gain.shape[1]):  # B x, or with reference inputs a P loop's B (x - q)
+            acc -= gain[i, k] * (x[k] - s[k] if reference else x[k])
+        r[i] = acc
     col = 0
     for t in range(grav_rows.shape[1]):
         f = _product(zall, grav_rows, t)
@@ -279,11 +272,11 @@ def _free_accelerations(q, v, x, model, a, work):
     if opts[4] > 0:
         for j in range(n):
             for i in range(n):
-                r[i] += bias[i, col] * q[j]
+                r[i] += bias[i, col] * s[j]
             col += 1
     if opts[5] > 0:
         for j in range(n):
-            f = _tanh(v[j] / opts[1])
+            f = _tanh(s[n + j] / opts[1])
             for i in range(n):
                 r[i] += bias[i, col] * f
             col += 1
@@ -293,17 +286,17 @@ def _free_accelerations(q, v, x, model, a, work):
             for t in range(mass_rows.shape[1]):
                 acc += mass[i, j, t] * psi[t]
             m[i, j] = acc
-    return _solve(m, r, a)
+    return _solve(m, r, ds, n)
 
 
-@njit
-def _solve(m, r, out):
-    """``out = -m^-1 r`` by Gaussian elimination with partial pivoting (m, r overwritten)."""
+@njit(error_model="numpy")
+def _solve(m, r, out, off):
+    """``out[off:off + n] = -m^-1 r`` by Gaussian elimination, pivoting (m, r overwritten)."""
     n = r.shape[0]
     if n == 1:
         if m[0, 0] == 0:
             return False
-        out[0] = -r[0] / m[0, 0]
+        out[off] = -r[0] / m[0, 0]
         return True
     for c in range(n):
         p = c
@@ -321,36 +314,37 @@ def _solve(m, r, out):
                 m[k, j] -= f * m[c, j]
             r[k] -= f * r[c]
     for c in range(n - 1, -1, -1):
-        s = -r[c]
+        acc = -r[c]
         for j in range(c + 1, n):
-            s -= m[c, j] * out[j]
-        out[c] = s / m[c, c]
+            acc -= m[c, j] * out[off + j]
+        out[off + c] = acc / m[c, c]
     return True
 
 
 @njit
 def batch_accelerations(q, v, x, model, out):
     """``q''`` (B, n) of states ``q, v`` (B, n) under torques ``x`` (B, m); NaN where singular."""
-    work = workspace(q.shape[1], model, np.float64)
-    a = np.empty(q.shape[1])
+    n = q.shape[1]
+    work = workspace(n, model, np.float64)
+    s, ds = np.empty(2 * n), np.empty(2 * n)
     for b in range(q.shape[0]):
-        if accelerations(q[b], v[b], x[b], model, a, work):
-            out[b] = a
+        s[:n], s[n:] = q[b], v[b]
+        if accelerations(s, n, x[b], model, ds, work):
+            out[b] = ds[n:]
         else:
             out[b] = np.nan
 
 
-@njit
+@njit(error_model="numpy")
 def _rates(s, x, model, n, ds, work):
     """``ds[:2n] = [q', q'']`` of state ``s`` under torque inputs ``x``; False if M is singular."""
-    q, v = s[:n], s[n : 2 * n]
-    ok = accelerations(q, v, x, model, ds[n : 2 * n], work)
+    ok = accelerations(s, n, x, model, ds, work)
     for i in range(n):
-        ds[i] = v[i]
+        ds[i] = s[n + i]
     return ok
 
 
-@njit
+@njit(error_model="numpy")
 def sample_step(s, u, model, n, h, substeps, work, stages):
     """The state one sample later (``substeps`` RK4 steps of ``h``, ``u`` held); NaN if singular.
 
@@ -407,7 +401,7 @@ def stepper(n, ns, model):
     )
 
 
-@njit
+@njit(error_model="numpy")
 def step(s, u, model, n, h, substeps, buffers):
     """The state one sample later: RK4 (:func:`sample_step`) or ROS2 (:func:`implicit_step`)."""
     if model[0][6] == IMPLICIT:

@@ -334,8 +334,14 @@ class ObserverState:
         self.u_last: np.ndarray | None = None
         self.pending = False  # x, P are a prediction awaiting its measurement
         self.posterior: tuple | None = None  # (y, x, P): an update already computed for y
-        # (y_j, u_(j-1), posterior_j) of the last samples, oldest first
+        # (y_j, u_(j-1), posterior_j, whether u_(j-1) differs from u_(j-2)), oldest first
         self.history: deque = deque(maxlen=unit.stencil)
+
+    def remember(self, y: np.ndarray, u: np.ndarray, x: np.ndarray | None) -> None:
+        """Add a measured sample, the input that led to it and the filter's estimate."""
+        last = self.history[-1][1] if self.history else None
+        changed = last is not None and not np.array_equal(u, last)
+        self.history.append((y, u, x, changed))
 
 
 def stream_start(unit, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
@@ -345,7 +351,7 @@ def stream_start(unit, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
     state = ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
     for j in range(y_head.shape[0]):
         before = u[j - 1] if j else np.full(unit.n_inputs, np.nan)
-        state.history.append((y_head[j], before, x_post[j]))
+        state.remember(y_head[j], before, x_post[j])
     return state
 
 
@@ -373,21 +379,21 @@ def measured_states(unit, state: ObserverState, y: np.ndarray):
     of held inputs (where the acceleration jumps and a polynomial's velocity is biased:
     with 11 false alarms in 1,000 samples of the arm's payload novelty, none without).
     """
-    window = [*state.history, (y, state.u_last, None)]
     need = 2 if unit.outputs == "state" else unit.stencil
-    if len(window) < need:
+    if len(state.history) < need - 1:
         return None
+    last = state.history[-1][1]
+    window = [*state.history, (y, state.u_last, None, not np.array_equal(state.u_last, last))]
     window = window[-need:]
     n = unit.n_joints
     ys = np.array([w[0] for w in window])
-    if not np.all(np.isfinite(ys)) or not np.all(np.isfinite(window[need // 2][1])):
+    if not math.isfinite(ys.sum() + window[need // 2][1].sum()):  # one test: a lost sample
         return None
     if unit.outputs == "state":
         q, v = ys[:, :n], ys[:, n:]
     else:
-        inputs = [w[1] for w in window[1:]]  # the inputs held between the window's samples
-        changes = sum(bool(np.any(a != b)) for a, b in zip(inputs, inputs[1:], strict=False))
-        if 0 < changes <= len(inputs) // 2:  # held steps, one inside: the acceleration jumps
+        changes = sum(w[3] for w in window[2:])  # of the inputs held between its samples
+        if 0 < changes <= (need - 1) // 2:  # held steps, one inside: the acceleration jumps
             return None
         weights = _centre_weights(unit.stencil, unit.savgol_order, unit.dt)
         q, v = weights[:, 0] @ ys, weights[:, 1] @ ys
@@ -446,7 +452,7 @@ def stream_observe(unit, state: ObserverState, y: np.ndarray) -> None:
     if y.shape != (unit.n_outputs,):
         raise ValueError(f"observe: y must hold {unit.n_outputs} value(s), got shape {y.shape}")
     finite = np.isfinite(y)
-    if not (np.all(np.isfinite(state.x)) and np.all(np.isfinite(state.P))):
+    if not math.isfinite(state.x.sum() + state.P.sum()):
         if finite.all():  # recover: a fresh filter state from this one sample
             fresh = stream_start(unit, y[None], np.zeros((0, unit.n_inputs)))
             state.x, state.P, state.history = fresh.x, fresh.P, fresh.history
@@ -456,8 +462,8 @@ def stream_observe(unit, state: ObserverState, y: np.ndarray) -> None:
         state.x = state.x.copy()
         state.x[: unit.n_outputs][finite] = y[finite]
         state.history.clear()
-        state.history.append((y.copy(), np.full(unit.n_inputs, np.nan), state.x))
+        state.remember(y.copy(), np.full(unit.n_inputs, np.nan), state.x)
         return
     state.x, state.P = posterior(unit, state, y)
     state.pending, state.posterior = False, None
-    state.history.append((y.copy(), state.u_last, state.x))
+    state.remember(y.copy(), state.u_last, state.x)

@@ -65,10 +65,10 @@ def test_the_compiled_step_is_the_plants_rk4_and_its_jacobian_is_exact(arm_recor
     unit.set_theta(true_arm_theta(unit.terms))
     model = unit.kernel_model(true_arm_theta(unit.terms))  # as written, not projected
     work = kernel.workspace(2, model, np.float64)
-    a = np.empty(2)
+    ds = np.empty(4)
     for k in range(0, 600, 37):
-        kernel.accelerations(rec.state[k, :2], rec.state[k, 2:], rec.u[k], model, a, work)
-        np.testing.assert_allclose(a, acc[k], rtol=1e-10, atol=1e-10)
+        kernel.accelerations(rec.state[k], 2, rec.u[k], model, ds, work)
+        np.testing.assert_allclose(ds[2:], acc[k], rtol=1e-10, atol=1e-10)
     buffers = kernel.stepper(2, 4, model)
     jac, lin = np.empty((4, 4)), np.empty((4, 4))
     s = rec.state[100]
