@@ -31,6 +31,7 @@ from agents.learners.sparse import ForwardSelection, SequentialThreshold
 from agents.learners.varpro import VariableProjection
 from agents.maths.polynomial import col, n_features, term_names
 from agents.models.mechanism import LagrangianHONU, MechanismHONU
+from agents.models.chain import RigidChain
 from agents.models.tanks import TankCascadeHONU
 from agents.online.identifier import HonuIdentifier, VectorHonuIdentifier
 from agents.online.novelty import LearningEntropy
@@ -68,6 +69,7 @@ __all__ = [
     "SinusoidalHONU",
     "MechanismHONU",
     "LagrangianHONU",
+    "RigidChain",
     "TankCascadeHONU",
     "RLS",
     "Adam",

@@ -5,7 +5,7 @@ Importing the package registers the environment ids::
     honu_gym/TorsionalPendulum-v0     honu_gym/PControlledPendulum-v0
     honu_gym/PlanarManipulator-v0     honu_gym/Impedance-v0
     honu_gym/SecondOrder-v0           honu_gym/FirstOrder-v0
-    honu_gym/MotorPendulum-v0
+    honu_gym/MotorPendulum-v0         honu_gym/RobotArm-v0 (7 joints on MuJoCo: the extra "robot")
 
 Each has a native vectorized version: ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")``. Without importing the package, gymnasium
@@ -84,6 +84,12 @@ for _name, (_entry, _vector, _steps) in ENVIRONMENTS.items():
             vector_entry_point=f"honu_gym.{_module}:{_vector}",
             max_episode_steps=_steps,
         )
+
+# the MuJoCo robot imports mujoco only when made: the core install stays light
+if "honu_gym/RobotArm-v0" not in gymnasium.registry:
+    gymnasium.register(
+        id="honu_gym/RobotArm-v0", entry_point="honu_gym.robot:RobotArmEnv", max_episode_steps=1000
+    )
 
 __all__ = [
     "Recording",
