@@ -20,7 +20,7 @@ The free run integrates ``M(q) q'' = tau - h(q, q') - f(q')`` with ``M`` and ``h
 semi-implicit step whose friction is implicit (stable at any friction).
 
 Needs Pinocchio (``pip install "honu-gym[robot]"``). Parameter counts: ``10 n + 3 n`` before
-the reduction; for the LBR iiwa's 7 joints, 91 of which 55 are base parameters.
+the reduction; for the LBR iiwa's 7 joints, 91 of which 62 are base parameters.
 """
 
 from __future__ import annotations
