@@ -78,6 +78,37 @@ def check_sizes(unit: Any, n: int, m: int) -> None:
         )
 
 
+def memory_estimate(unit: Any, n: int, m: int, n_samples: int) -> int:
+    """Bytes a fit of ``n_samples`` samples holds at its peak: about three arrays of
+    (samples x joints x parameters) floats (the per-sample features of the weak form or
+    the refinement's Jacobian), linear in the samples."""
+    return 3 * 8 * n_samples * n * parameter_count(unit, n, m)[0]
+
+
+def memory_budget() -> int:
+    """What a fit may hold: 80 % of the memory available now (``/proc/meminfo``), at most 8 GiB."""
+    budget = 8 * 2**30
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    budget = min(budget, int(0.8 * int(line.split()[1]) * 1024))
+    except OSError:  # not Linux: the fixed budget
+        pass
+    return budget
+
+
+def check_memory(unit: Any, n: int, m: int, n_samples: int) -> None:
+    """Refuse a fit whose :func:`memory_estimate` exceeds :func:`memory_budget`, with both."""
+    need, budget = memory_estimate(unit, n, m, n_samples), memory_budget()
+    if need > budget:
+        raise MemoryError(
+            f"a fit of {n_samples} samples of {n} joints would hold about {need / 2**30:.1f} "
+            f"GiB, over the {budget / 2**30:.1f} GiB available: fit fewer samples (or "
+            f"recordings), or fewer parameters ({unit.size_hint(n, m)})"
+        )
+
+
 def meta_of(unit: Any) -> dict:
     """The file's metadata of a fitted unit."""
     meta = {"class": "MechanismHONU", **{k: getattr(unit, k) for k in unit.SETTINGS}}

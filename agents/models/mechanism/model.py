@@ -82,6 +82,13 @@ class MechanismHONU:
         ``substeps`` given, stable), else the L-stable implicit ROS2 (``auto``); or either
         always. ``auto`` is stable for every admissible parameter vector.
 
+    Parameter counts of the consistent defaults (``mass_degree=1``, one input per joint)
+    for 2 / 3 / 6 / 7 joints: 39 / 156 / 2337 / 4354 (the inertia ``P`` sets 21 / 120 /
+    2211 / 4186 of them); with ``mass_degree=0``: 21 / 42 / 147 / 196. A fit refuses
+    before building anything when its memory estimate (about ``24 N n p`` bytes for
+    ``N`` samples, ``n`` joints, ``p`` parameters) exceeds 80 % of the memory available
+    (at most 8 GiB), naming the options that set ``p``.
+
     Examples
     --------
     >>> import numpy as np

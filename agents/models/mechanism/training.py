@@ -18,6 +18,7 @@ import time
 import numpy as np
 from scipy.signal import savgol_filter
 
+import agents.models.mechanism.files as files
 import agents.models.mechanism.observer as observer
 from agents.core.results import FitResult
 from agents.estimation.kalman import noise_floor
@@ -46,6 +47,7 @@ def train(
     n = recs[0][1].shape[1] // (2 if unit.outputs == "state" else 1)
     m = recs[0][0].shape[1]
     warm = init == "current" and unit.theta is not None
+    files.check_memory(unit, n, m, sum(len(yi) for _, yi in recs))  # before anything is built
     if not warm:
         unit.use_terms(unit.terms_for(n, m))
     smoothed, accel_scale = prepare(unit, recs, smoothed)

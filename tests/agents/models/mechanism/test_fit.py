@@ -293,3 +293,19 @@ def test_bad_settings_and_short_records_are_refused():
         unit.predict(rec.u, rec.y[:10])
     with pytest.raises(ValueError, match="steps_ahead must be a positive integer"):
         unit.predict(rec.u, rec.y, steps_ahead=0)
+
+
+def test_a_fit_predicted_over_memory_refuses_before_allocating(monkeypatch):
+    import agents.models.mechanism.files as files
+
+    rng = np.random.default_rng(0)
+    u, y = rng.normal(size=(4000, 3)), rng.normal(size=(4000, 3))
+    monkeypatch.setattr(files, "memory_budget", lambda: 10 * 2**20)  # 10 MiB
+    built = []
+    monkeypatch.setattr(MechanismHONU, "use_terms", lambda self, t: built.append(t))
+    with pytest.raises(MemoryError, match=r"GiB.*mass_degree=1 over"):
+        MechanismHONU(0.01).fit(u, y)
+    assert built == []  # refused before any term was built
+    assert files.memory_estimate(MechanismHONU(0.01), 3, 3, 8000) == 2 * files.memory_estimate(
+        MechanismHONU(0.01), 3, 3, 4000
+    )  # linear in the samples
