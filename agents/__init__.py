@@ -30,8 +30,8 @@ from agents.learners.online import GD, NGD, RLS, Adam, OnlineLearner
 from agents.learners.sparse import ForwardSelection, SequentialThreshold
 from agents.learners.varpro import VariableProjection
 from agents.maths.polynomial import col, n_features, term_names
-from agents.models.mechanism import LagrangianHONU, MechanismHONU
 from agents.models.chain import RigidChain
+from agents.models.mechanism import LagrangianHONU, MechanismHONU
 from agents.models.tanks import TankCascadeHONU
 from agents.online.identifier import HonuIdentifier, VectorHonuIdentifier
 from agents.online.novelty import LearningEntropy

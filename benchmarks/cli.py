@@ -11,9 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from benchmarks import report, thesis_report
-from benchmarks.runner import BACKENDS, run_tasks
-from benchmarks.suites import SUITES, build
+from benchmarks.names import BACKENDS, SUITES  # the rest is imported after the arguments
 
 SUITE_HELP = {
     "quick": "LNU and CNU by L-M on two plants and two thesis checks (under 2 min)",
@@ -92,6 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     """
     parser = _parser()
     args = parser.parse_args(argv)
+    from benchmarks import report, thesis_report
+    from benchmarks.runner import run_tasks
+    from benchmarks.suites import build
+
     if args.data_dir:
         import os
 

@@ -17,8 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
 from agents.core.progress import Progress, quiet
-
-BACKENDS = ("serial", "joblib", "dask")
+from benchmarks.names import BACKENDS  # noqa: E402, F401
 
 
 @dataclass(frozen=True)

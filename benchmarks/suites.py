@@ -8,10 +8,9 @@ from __future__ import annotations
 from itertools import product
 
 from benchmarks import thesis
+from benchmarks.names import SUITES  # noqa: F401 - the suites build() knows
 from benchmarks.runner import Task
 from benchmarks.scoring import CLOSED_FORM
-
-SUITES = ("quick", "thesis", "units", "consistent", "selection", "speed", "peers", "data", "rl")
 
 
 def _unit_task(

@@ -53,7 +53,9 @@ def robot_description(name: str = "kuka_iiwa") -> str:
 def _per_joint(name: str, value: Any, n: int, allow_zero: bool = True) -> np.ndarray:
     out = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
     if not np.all(np.isfinite(out)) or np.any(out < 0) or (not allow_zero and np.any(out == 0)):
-        raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value!r}")
+        raise ValueError(
+            f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value!r}"
+        )
     return out
 
 
@@ -159,7 +161,7 @@ class RobotArmEnv(gym.Env):
 
     # -- the controller ----------------------------------------------------------------
     def gravity(self, q: np.ndarray) -> np.ndarray:
-        """The model's gravity torque ``g(q)`` (inverse dynamics at zero velocity and acceleration)."""
+        """The gravity torque ``g(q)``: inverse dynamics at zero velocity and acceleration."""
         g = self._gravity
         g.qpos[:] = q
         g.qvel[:] = 0.0
@@ -216,7 +218,9 @@ class RobotArmEnv(gym.Env):
             self._mujoco.mj_step(self.model, self.data)
             applied += tau
         applied /= self.frame_skip
-        state_finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+        state_finite = bool(
+            np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
+        )
         if self.control == "position":
             reward = -float(np.sum((action - self.data.qpos) ** 2))
         else:
@@ -259,7 +263,9 @@ def record_robot(
         raise ValueError("record_robot records the position controller's torques")
     env = RobotArmEnv(**env_kwargs)
     references = reference_angles(env, n_samples, seed, amplitude, f_max)
-    obs, info = env.reset(seed=seed, options={"state": np.concatenate([references[0], np.zeros(env.n)])})
+    obs, info = env.reset(
+        seed=seed, options={"state": np.concatenate([references[0], np.zeros(env.n)])}
+    )
     u, y, state = np.zeros((n_samples, env.n)), [obs], [info["state"]]
     for k in range(n_samples - 1):
         obs, _, terminated, _, info = env.step(references[k])

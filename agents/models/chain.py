@@ -144,8 +144,14 @@ class RigidChain:
         from scipy.linalg import qr, solve_triangular
 
         rng = np.random.default_rng(0)  # generic states: the column space does not depend on them
-        low = np.where(np.isfinite(self.pin_model.lowerPositionLimit), self.pin_model.lowerPositionLimit, -np.pi)
-        high = np.where(np.isfinite(self.pin_model.upperPositionLimit), self.pin_model.upperPositionLimit, np.pi)
+        low = np.where(
+            np.isfinite(self.pin_model.lowerPositionLimit),
+            self.pin_model.lowerPositionLimit,
+            -np.pi,
+        )
+        high = np.where(
+            np.isfinite(self.pin_model.upperPositionLimit), self.pin_model.upperPositionLimit, np.pi
+        )
         rows = [
             self.regressor(rng.uniform(low, high), rng.normal(size=self.n), rng.normal(size=self.n))
             for _ in range(20 * self.n)
@@ -173,7 +179,9 @@ class RigidChain:
         q = signal.savgol_filter(y, window, 3, axis=0)
         return u, q, v, a
 
-    def fit(self, u: Any, y: Any, learner: Any = None, progress: bool = False, **options: Any) -> FitResult:
+    def fit(
+        self, u: Any, y: Any, learner: Any = None, progress: bool = False, **options: Any
+    ) -> FitResult:
         """Base parameters by two-step weighted least squares on the whole record(s).
 
         ``u`` (N, n) torques, ``y`` (N, n) angles, or lists of recordings. The torque of
@@ -188,7 +196,9 @@ class RigidChain:
         for ur, yr in recordings:
             check_channels(ur.shape[1], yr.shape[1], self.n, self.n, "the record")
             if ur.shape[0] < self.window + 2:
-                raise ValueError(f"a recording needs at least {self.window + 2} samples, got {ur.shape[0]}")
+                raise ValueError(
+                    f"a recording needs at least {self.window + 2} samples, got {ur.shape[0]}"
+                )
         weights, interrupted = np.ones(self.n), False
         for _pass in range(2):
             a_mat = np.zeros((self.n_parameters, self.n_parameters))
@@ -312,7 +322,7 @@ class RigidChain:
         return check_array(name, arr, (arr.shape[0] if arr.ndim else 1, self.n))
 
     def simulate(self, u: Any, y_head: Any) -> np.ndarray:
-        """The free run from the head (its length ``h``): rows ``h ..`` driven by ``u[h - 1 ..]``."""
+        """The free run from the head (``h`` samples): row ``k + 1`` follows ``u[k]``."""
         u = self._signal("u", u)
         head = np.atleast_2d(np.asarray(y_head, dtype=float))
         state = self.start(head)

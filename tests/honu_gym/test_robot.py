@@ -49,7 +49,7 @@ def test_controller_tracks_and_logs_its_torque():
     assert 0.5e-3 < np.std(rec.y - rec.state[:, :N]) < 2e-3  # the encoder noise
     env = RobotArmEnv()
     env.reset(seed=0, options={"state": np.r_[rec.state[0, :N], np.zeros(N)]})
-    for k in range(5):  # the logged torque is the controller's own, step by step
+    for _ in range(5):  # the logged torque is the controller's own, step by step
         _, _, _, _, info = env.step(rec.state[0, :N] + 0.05)
         assert np.all(np.abs(info["torque"]) <= env.effort)
     log = robot_log(rec, cutoff=2.0, rate=10.0)
@@ -66,7 +66,9 @@ def test_regressor_times_true_parameters_is_mujocos_inverse_dynamics():
         q, v, a = rng.uniform(-1.5, 1.5, N), rng.normal(size=N), rng.normal(size=N)
         env.data.qpos[:], env.data.qvel[:], env.data.qacc[:] = q, v, a
         mujoco.mj_inverse(env.model, env.data)
-        np.testing.assert_allclose(chain.regressor(q, v, a) @ theta, env.data.qfrc_inverse, atol=1e-8)
+        np.testing.assert_allclose(
+            chain.regressor(q, v, a) @ theta, env.data.qfrc_inverse, atol=1e-8
+        )
 
 
 def test_base_parameters_give_mujocos_mass_matrix_and_bias():
@@ -94,11 +96,16 @@ def test_fit_recovers_base_parameters_from_exact_inverse_dynamics(tmp_path):
     rng = np.random.default_rng(4)
     t = np.arange(3000) * 0.01
     freqs = rng.uniform(0.2, 1.0, (3, N))
-    q = sum(0.4 * np.sin(2 * np.pi * f * t[:, None] + p) for f, p in zip(freqs, rng.uniform(0, 6, (3, N))))
+    q = sum(
+        0.4 * np.sin(2 * np.pi * f * t[:, None] + p)
+        for f, p in zip(freqs, rng.uniform(0, 6, (3, N)), strict=True)
+    )
     v, a = np.gradient(q, 0.01, axis=0), np.gradient(np.gradient(q, 0.01, axis=0), 0.01, axis=0)
     # the torque held over sample k is the inverse dynamics at its midpoint
     mid = [(x[:-1] + x[1:]) / 2 for x in (q, v, a)]
-    tau = np.array([chain.regressor(*(m[k] for m in mid))[:, chain.independent] @ truth for k in range(2999)])
+    tau = np.array(
+        [chain.regressor(*(m[k] for m in mid))[:, chain.independent] @ truth for k in range(2999)]
+    )
     tau = np.vstack([tau, tau[-1]])
     fitted = RigidChain(robot_description(), 0.01, window=7)
     result = fitted.fit(tau, q)

@@ -79,9 +79,11 @@ def check_sizes(unit: Any, n: int, m: int) -> None:
 
 
 def memory_estimate(unit: Any, n: int, m: int, n_samples: int) -> int:
-    """Bytes a fit of ``n_samples`` samples holds at its peak: about three arrays of
-    (samples x joints x parameters) floats (the per-sample features of the weak form or
-    the refinement's Jacobian), linear in the samples."""
+    """Bytes a fit of ``n_samples`` samples holds at its peak, linear in the samples.
+
+    About three arrays of (samples x joints x parameters) floats: the per-sample
+    features of the weak form, the refinement's Jacobian.
+    """
     return 3 * 8 * n_samples * n * parameter_count(unit, n, m)[0]
 
 

@@ -1,0 +1,4 @@
+"""The names ``honu-bench`` accepts, in a module that imports nothing (``--help`` stays fast)."""
+
+SUITES = ("quick", "thesis", "units", "consistent", "selection", "speed", "peers", "data", "rl")
+BACKENDS = ("serial", "joblib", "dask")
