@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # every example runs a real fit
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 

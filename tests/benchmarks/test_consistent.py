@@ -18,6 +18,7 @@ def test_arx_reference_recovers_a_linear_plant():
     assert np.all(np.isnan(pred[:2]))
 
 
+@pytest.mark.slow
 def test_reduced_suite_scores_the_recipes_the_rig_and_the_costs(tmp_path):
     pytest.importorskip("matplotlib")
     tasks = suites.build("consistent", "reduced", str(tmp_path))

@@ -17,6 +17,7 @@ def strip_timing(metrics):
 
 
 @pytest.mark.parametrize("suite", ["quick", "units", "speed", "peers", "thesis", "rl"])
+@pytest.mark.slow
 def test_every_suite_runs_reduced_and_validates(tmp_path, suite):
     if suite == "rl":
         pytest.importorskip("stable_baselines3")
@@ -83,6 +84,7 @@ def test_a_failing_run_is_recorded_not_raised():
     assert rec["status"] == "error" and "unit must be one of" in rec["error"]
 
 
+@pytest.mark.slow
 def test_dask_backend_gives_the_same_records_as_local():
     distributed = pytest.importorskip("distributed")
     tasks = suites.build("quick", "reduced")[:3]

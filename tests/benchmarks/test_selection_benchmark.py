@@ -1,10 +1,12 @@
 """benchmarks.selection: select against hindsight and the README's recipe, end to end."""
 
 import numpy as np
+import pytest
 
 from benchmarks.selection import plant_case
 
 
+@pytest.mark.slow
 def test_a_reduced_pendulum_case_scores_select_hindsight_and_the_recipe():
     row = plant_case("pendulum", 0.01, n_train=1200, n_test=400)
     assert row["chosen"].split()[0] in ("CONS", "MECH")  # a mechanism for a pendulum

@@ -21,6 +21,7 @@ def snippets():
     return out
 
 
+@pytest.mark.slow
 def test_every_readme_snippet_runs(tmp_path, monkeypatch):
     blocks = snippets()
     assert len(blocks) >= 8

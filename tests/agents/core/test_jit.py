@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 SCRIPT = """
 import warnings
 import numba.core.caching as caching
@@ -45,6 +47,7 @@ print(out, sum("damaged numba cache" in str(w.message) for w in caught))
 """
 
 
+@pytest.mark.slow
 def test_a_truncated_cache_file_is_recompiled_and_overwritten(tmp_path):
     (tmp_path / "kern.py").write_text(KERNEL)
 

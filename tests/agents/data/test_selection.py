@@ -158,6 +158,7 @@ def pendulum_records(observe=None, n=1500, seed=2):
     return u.reshape(-1, 1), np.array(y)
 
 
+@pytest.mark.slow
 def test_the_refit_winner_equals_a_direct_fit_with_its_options():
     u, y = pendulum_records()
     chosen = select(u, y, dt=0.05, candidates=["CONS", "CONS Coulomb", "LNU(4,4)"], progress=False)

@@ -116,6 +116,7 @@ def test_noise_floor_recovers_white_noise_on_a_smooth_signal():
 
 
 @pytest.mark.parametrize("noise", [0.01, 0.05])
+@pytest.mark.slow
 def test_smoothed_velocities_beat_savitzky_golay(noise):
     """The white-jerk RTS smoother against the noise recipes' Savitzky-Golay (21, order 3)."""
     for seed in range(3):

@@ -54,6 +54,7 @@ def constants(unit):
     )
 
 
+@pytest.mark.slow
 def test_the_free_pendulum_over_the_top_is_exact():
     rng = np.random.default_rng(1)
     u, u_test = steps(rng, 3000, -2.0, 2.0, (20, 60)), steps(rng, 1500, -2.5, 2.5, (20, 60))
@@ -91,6 +92,7 @@ def test_central_differences_need_held_inputs_and_the_weak_form_does_not():
     np.testing.assert_allclose(constants(unit), (J, MGL, FD), rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_on_noisy_held_steps_the_weak_form_beats_central_differences():
     errors = {"weak": [], "differences": []}
     for seed in range(3):
@@ -121,6 +123,7 @@ def test_the_consistent_fit_recovers_the_clean_arm():
     np.testing.assert_allclose(unit.terms.block(unit.theta, "viscous"), 0.1, rtol=0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_parameter_recovery_on_the_noisy_arm():
     """1 % output noise: the physical constants within 2 % (the refined fit)."""
@@ -177,6 +180,7 @@ def simulate_plant(u, tau_lag, coulomb):
 
 
 @pytest.mark.parametrize("structure", ["consistent", "free"])
+@pytest.mark.slow
 def test_coulomb_friction_and_an_actuator_lag_are_fitted_and_saved(tmp_path, structure):
     u = smooth_torque(5, 3000)
     y = simulate_plant(u, tau_lag=0.1, coulomb=0.3)
@@ -219,6 +223,7 @@ def noisy_pendulum():
 
 
 @pytest.mark.parametrize("structure", ["consistent", "free"])
+@pytest.mark.slow
 def test_refining_on_the_free_run_finds_the_output_error_optimum(noisy_pendulum, structure):
     """The constants after the refinement: those of the former classes' refinements.
 
@@ -238,6 +243,7 @@ def test_refining_on_the_free_run_finds_the_output_error_optimum(noisy_pendulum,
     assert not np.allclose(static, constants(unit), rtol=1e-6)  # it moved
 
 
+@pytest.mark.slow
 def test_refine_keeps_weights_that_diverge_and_checks_its_arguments(noisy_pendulum):
     u, y, _ = noisy_pendulum
     unit = free_pendulum()

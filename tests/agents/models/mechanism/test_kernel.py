@@ -87,6 +87,7 @@ def test_the_compiled_step_is_the_plants_rk4_and_its_jacobian_is_exact(arm_recor
     np.testing.assert_allclose(lin, jac, rtol=0, atol=0.05)
 
 
+@pytest.mark.slow
 def test_the_free_structure_holds_the_arm_beyond_its_training_range():
     """Fitted on clean joint-1 steps: its accelerations are the arm's at any state."""
     rec = honu_gym.record(
@@ -147,6 +148,7 @@ def random_consistent(terms, rng):
     return theta
 
 
+@pytest.mark.slow
 def test_passivity_energy_never_increases_and_bounded_inputs_stay_bounded():
     """1000 random consistent models: unforced energy falls, forced runs stay finite."""
     rng = np.random.default_rng(0)
