@@ -90,6 +90,7 @@ def main() -> int:
     start = time.perf_counter()
     for label, run in todo:
         t0 = time.perf_counter()
+        bar.running(label)
         run()
         bar.step(f"{label}: {time.perf_counter() - t0:.1f} s")
     print(f"compiled (or loaded from the cache) in {time.perf_counter() - start:.1f} s", flush=True)

@@ -115,6 +115,7 @@ def run_tasks(
 
     if backend == "serial":
         for i, task in enumerate(tasks):
+            bar.running(task.name)
             collect(i, execute(task))
     elif backend == "joblib":
         from joblib import Parallel, delayed

@@ -51,6 +51,11 @@ class Progress:
         if self.done == self.total:
             self.close()
 
+    def running(self, label: str) -> None:
+        """Name the item that starts now (a bar names what runs, not what finished)."""
+        if self.enabled:
+            self.bar.set_postfix_str(f"running {label}"[:60], refresh=True)
+
     def advance(self, n: int) -> None:
         """Count ``n`` items at once (a loop too hot for a call per item)."""
         self.done += n

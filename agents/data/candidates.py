@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from itertools import product
 from typing import Any, Callable
 
+import agents.models.mechanism.files as files
 from agents.models.mechanism import MechanismHONU
 from agents.units.honu import HONU
 from agents.units.sinusoidal import SinusoidalHONU
@@ -60,6 +61,31 @@ class Candidate:
     def build(self, dt: float, n_inputs: int, n_outputs: int, outputs: str) -> Any:
         """A fresh, unfitted model."""
         return self.make(dt, n_inputs, n_outputs, outputs, **self.options)
+
+    def inapplicable(
+        self, dt: float, n_inputs: int, n_outputs: int, outputs: str, n_samples: int
+    ) -> str:
+        """Why this candidate cannot fit data of this shape ("" if it can), before any fit.
+
+        A reference structure needs one reference per joint; a mechanism needs more weak-form
+        equations than weights (about one per joint every 10 samples) and a memory estimate
+        within the budget (:func:`agents.models.mechanism.files.check_memory`).
+        """
+        model = self.build(dt, n_inputs, n_outputs, outputs)
+        if not isinstance(model, MechanismHONU):
+            return ""
+        n = n_outputs // (2 if outputs == "state" else 1)
+        if model.reference and n_inputs != n:
+            return f"reference inputs are one angle per joint: {n} joints, {n_inputs} inputs"
+        weights = files.parameter_count(model, n, n_inputs)[0]
+        equations = n_samples * n // 10
+        if weights >= equations:
+            return f"{weights} weights for about {equations} weak-form equations"
+        try:
+            files.check_memory(model, n, n_inputs, n_samples)
+        except MemoryError as exc:
+            return str(exc).split(":")[0]
+        return ""
 
 
 def _consistent(dt, n_in, n_out, outputs, **options):

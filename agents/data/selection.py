@@ -22,8 +22,11 @@ accurate candidate diverged), worse than persistence or more than ten times the 
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -52,6 +55,7 @@ STRUCTURAL = ("CONS", "MECH")  # families whose refinement is always worth a try
 FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
 SPREAD = 3.0  # a fold this many times the median decides the ranking (the 5 % arm: 3.8)
 REFIT_GROWTH = 3.0  # a refit whose free run on its data exceeds its validation this much
+TIME_LIMIT = 300.0  # seconds a selection takes at most by default
 FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
 
 
@@ -63,6 +67,41 @@ class SelectionWarning(UserWarning):
 
     def __init__(self, message: str) -> None:
         super().__init__(message)
+
+
+class _OutOfTime(Exception):
+    """The selection's time limit passed while a fit ran."""
+
+
+@contextmanager
+def _alarm(deadline: float | None):
+    """Interrupt the fit running in this (main) thread when ``deadline`` passes.
+
+    Where no timer signal is available (another thread, Windows) the stage checks the
+    clock between fits only.
+    """
+    usable = (
+        deadline is not None
+        and hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield
+        return
+    remaining = deadline - time.perf_counter()
+    if remaining <= 0:
+        raise _OutOfTime
+
+    def ring(signum, frame):
+        raise _OutOfTime
+
+    previous = signal.signal(signal.SIGALRM, ring)
+    signal.setitimer(signal.ITIMER_REAL, remaining)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @dataclass(repr=False)
@@ -118,9 +157,10 @@ class Selection:
         ]
         for r in sorted(self.table, key=lambda r: (r["excess"], r["stage"] != "refined")):
             mark = " <- chosen" if r["name"] == self.name and r["final"] else ""
+            one_step = f"{r['one_step']:8.3g}" if np.isfinite(r["one_step"]) else f"{'-':>8s}"
             lines.append(
                 f"{r['name'][:44]:44s} {r['stage']:8s} {r['nrmse']:11.4g} {r['excess']:8.3g} "
-                f"{r['one_step']:8.3g} {r['seconds']:6.2f}  {r['note']}{mark}"
+                f"{one_step} {r['seconds']:6.2f}  {r['note']}{mark}"
             )
         if self.name:
             refit = (
@@ -150,6 +190,7 @@ def select(
     candidates: list[str] | None = None,
     n_jobs: int = 1,
     progress: bool = True,
+    time_limit: float | None = TIME_LIMIT,
 ) -> Selection:
     """Screen the candidates for ``kind`` by blocked folds, refine the best, refit the winner.
 
@@ -182,7 +223,17 @@ def select(
         Worker processes for the fits (joblib; -1 all cores). The same winner for any
         value: every fit is deterministic.
     progress : bool
-        A progress bar over the fits.
+        A progress bar over the fits, naming the candidate running.
+    time_limit : float or None
+        Seconds the whole selection may take (default 300; None: no limit). Every stage
+        stops when it passes (a running fit is interrupted, on the main thread; with
+        ``n_jobs > 1`` the workers' batch finishes first) and the result is partial: the
+        best candidate so far (a fold's fit if the refit did not start in time), the
+        table so far, a warning.
+
+    Candidates that cannot fit the data's shape (a reference structure without one
+    reference per joint, more weights than equations, a memory estimate over the
+    budget) are not fitted: their row's stage is ``"skipped"`` with the reason.
 
     Returns
     -------
@@ -198,6 +249,10 @@ def select(
     folds = check_int("folds", folds, 2)
     head = check_int("head", head, 2)
     refine = check_int("refine", refine, 0)
+    if time_limit is not None:
+        time_limit = check_positive("time_limit", time_limit)
+    started = time.perf_counter()
+    deadline = None if time_limit is None else started + time_limit
     recs = as_recordings(u, y)
     n_in, n_out = recs[0][0].shape[1], recs[0][1].shape[1]
     if outputs == "state" and n_out % 2:
@@ -211,37 +266,71 @@ def select(
     job = _Job(
         dt, n_in, n_out, outputs, head, splits, smoothed, [a for a, _ in recs], [b for _, b in recs]
     )
-    bar = Progress(len(pool), enabled=progress, desc="select: screen")
-    screened = _run(job, [(c, c.screen, c.screen_folds) for c in pool], n_jobs, bar)
-    rows = [_row(c, "screen", result) for c, result in zip(pool, screened, strict=True)]
-    refinable = [r for c, r in zip(pool, rows, strict=True) if c.refine is not None]
-    names = _to_refine(refinable, refine)
-    ranked = [i for i, c in enumerate(pool) if c.name in names]
+    n_samples = sum(len(a) for a, _ in recs)
+    fold_samples = min(FOLD_SAMPLES, n_samples * (folds - 1) // folds)
+    rows, usable = [], []
+    for c in pool:  # applicability first: what cannot fit this data is never fitted
+        why = c.inapplicable(dt, n_in, n_out, outputs, fold_samples)
+        if why:
+            rows.append(_skipped(c, "skipped", f"not applicable: {why}", folds))
+        else:
+            usable.append(c)
+    late: list[str] = []
+    bar = Progress(len(usable), enabled=progress, desc="select: screen", delay=0.0)
+    screened = _run(job, [(c, c.screen, c.screen_folds) for c in usable], n_jobs, bar, deadline)
+    for c, result in zip(usable, screened, strict=False):
+        rows.append(_row(c, "screen", result))
+    if len(screened) < len(usable) or _timed_out(screened):
+        late.append(f"screened {len(screened) - _timed_out(screened)} of {len(usable)} candidates")
+        note = "not run: the time limit passed"
+        rows += [_skipped(c, "screen", note, folds) for c in usable[len(screened) :]]
+    done = {r["name"]: r for r in rows if r["stage"] == "screen" and r["models"]}
+    refinable = [done[c.name] for c in usable if c.refine is not None and c.name in done]
+    names = _to_refine(refinable, refine) if not late else []
+    ranked = [c for c in usable if c.name in names]
     if ranked:
-        bar = Progress(len(ranked), enabled=progress, desc="select: refine")
-        refined = _run(job, [(pool[i], pool[i].refine, False) for i in ranked], n_jobs, bar)
-        for i, result in zip(ranked, refined, strict=True):
-            rows.append(_row(pool[i], "refined", result))
+        bar = Progress(len(ranked), enabled=progress, desc="select: refine", delay=0.0)
+        refined = _run(job, [(c, c.refine, False) for c in ranked], n_jobs, bar, deadline)
+        for c, result in zip(ranked, refined, strict=False):
+            rows.append(_row(c, "refined", result))
+        if len(refined) < len(ranked) or _timed_out(refined):
+            late.append(f"refined {len(refined) - _timed_out(refined)} of {len(ranked)}")
     final = _finals(rows)
     finite = [r for r in final if np.isfinite(r["nrmse"])]
     if not finite:
+        table = [{k: v for k, v in r.items() if k != "models"} for r in rows]
+        if late:  # partial: the table is kept, with the warning
+            text = (
+                f"the time limit of {time_limit:g} s passed ({', '.join(late)}) before any "
+                "candidate validated: pass a larger time_limit, fewer candidates or less data"
+            )
+            warnings.warn(text, SelectionWarning, stacklevel=2)
+            return Selection("", None, table=table, warnings=[text])
         raise RuntimeError(
             "every candidate failed or diverged on validation:\n"
-            + str(Selection("", None, table=rows))
+            + str(Selection("", None, table=table))
         )
+    for r in rows:  # the one-step column, for every row with fold models
+        if np.isfinite(r["nrmse"]) and (deadline is None or time.perf_counter() < deadline):
+            r["one_step"] = max(
+                _one_step(m, fold.valid, head) for m, fold in zip(r["models"], splits, strict=True)
+            )
     best = _ranked(finite)[0]
     cand = next(c for c in pool if c.name == best["name"])
-    best["one_step"] = max(
-        _one_step(m, fold.valid, head) for m, fold in zip(best["models"], splits, strict=True)
-    )
+    fit_options = cand.refine if best["stage"] == "refined" else cand.screen
+    model = None
+    if refit and not late:
+        try:
+            with _alarm(deadline):
+                model = job.fit(cand, fit_options, recs, smoothed)
+            best["refit_nrmse"] = _free_run(model, recs, head)[0]
+        except _OutOfTime:
+            model = None
+            late.append("the refit on all the data did not finish")
+    if model is None:  # a fold's fit: no new fit (refit=False, or out of time)
+        model = best["models"][0]
     for r in rows:
         del r["models"]
-    fit_options = cand.refine if best["stage"] == "refined" else cand.screen
-    if refit:
-        model = job.fit(cand, fit_options, recs, smoothed)
-        best["refit_nrmse"] = _free_run(model, recs, head)[0]
-    else:
-        model = job.fit(cand, fit_options, *job.training(0))
     chosen = Selection(
         best["name"],
         model,
@@ -254,9 +343,16 @@ def select(
         ),
         options=dict(cand.options),
         fit_options=dict(fit_options),
-        refit=refit,
+        refit=refit and not late,
     )
     chosen.warnings = _verdict(chosen, best, final)
+    if late:
+        chosen.warnings.insert(
+            0,
+            f"the time limit of {time_limit:g} s passed ({', '.join(late)}): the result is "
+            f"partial, {chosen.name} the best so far (a fold's fit). Pass a larger time_limit, "
+            "fewer candidates, or a shorter record",
+        )
     for text in chosen.warnings:
         warnings.warn(text, SelectionWarning, stacklevel=2)
     return chosen
@@ -376,22 +472,59 @@ def _task(job: _Job, cand: Candidate, options: dict, at_once: bool) -> list[dict
         return job.score(cand, options, at_once)
 
 
-def _run(job: _Job, tasks: list, n_jobs: int, bar: Progress) -> list[dict[str, Any]]:
-    """Every ``(candidate, options, at once)`` scored, serially or on joblib's workers, in order."""
-    if n_jobs == 1:
-        out = []
-        for cand, options, at_once in tasks:
-            out.append(_task(job, cand, options, at_once))
-            bar.step(cand.name)
-        return out
-    from joblib import Parallel, delayed
+def _run(
+    job: _Job, tasks: list, n_jobs: int, bar: Progress, deadline: float | None = None
+) -> list[list[dict[str, Any]]]:
+    """The ``(candidate, options, at once)`` tasks scored in order until ``deadline``.
 
-    results = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(_task)(job, *t) for t in tasks)
-    out = []
-    for (cand, _, _), result in zip(tasks, results, strict=True):
-        out.append(result)
-        bar.step(cand.name)
+    Serially (the running fit interrupted at the deadline: its row says so) or on joblib's
+    workers in batches of ``n_jobs`` (the clock checked between batches). Returns the
+    results of the tasks that ran: a prefix of ``tasks``.
+    """
+    out: list[list[dict[str, Any]]] = []
+    if n_jobs == 1:
+        for cand, options, at_once in tasks:
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
+            bar.running(cand.name)
+            start = time.perf_counter()
+            try:
+                with _alarm(deadline):
+                    out.append(_task(job, cand, options, at_once))
+            except _OutOfTime:
+                seconds = time.perf_counter() - start
+                stopped = _failed(_OutOfTime("stopped at the time limit"), seconds)
+                out.append([stopped] * len(job.splits))
+                break
+            bar.step(cand.name)
+        bar.close()
+        return out
+    from joblib import Parallel, delayed, effective_n_jobs
+
+    width = effective_n_jobs(n_jobs)
+    with Parallel(n_jobs=n_jobs) as parallel:
+        for lo in range(0, len(tasks), width):
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
+            batch = tasks[lo : lo + width]
+            bar.running(", ".join(c.name for c, _, _ in batch))
+            out += parallel(delayed(_task)(job, *t) for t in batch)
+            for cand, _, _ in batch:
+                bar.step(cand.name)
+    bar.close()
     return out
+
+
+def _timed_out(results: list[list[dict[str, Any]]]) -> int:
+    """1 if the last task was stopped at the time limit (it is the last one that ran)."""
+    return int(bool(results) and results[-1][0]["error"].startswith("_OutOfTime"))
+
+
+def _skipped(cand: Candidate, stage: str, note: str, n_folds: int) -> dict[str, Any]:
+    """The row of a candidate that was not fitted (not applicable, or out of time)."""
+    row = _row(cand, stage, [_failed(RuntimeError(note), 0.0)] * n_folds)
+    row.update(note=note, models=[])
+    return row
 
 
 def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any]:
@@ -413,7 +546,7 @@ def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any
         "excess": float(np.mean(excess)) if np.all(np.isfinite(excess)) else np.inf,
         "n_options": cand.n_options,
         "folds": scores,
-        "one_step": np.nan,  # the winner's only (a one-step pass costs more than a free run)
+        "one_step": np.nan,  # filled for every validated row once the stages are done
         "models": [r["model"] for r in fold_results],
         "refit_nrmse": np.nan,
         "seconds": float(sum(r["seconds"] for r in fold_results)),

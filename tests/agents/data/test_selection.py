@@ -242,3 +242,70 @@ def test_a_validation_one_fold_decides_is_flagged(monkeypatch):
     use(monkeypatch, fake("skewed", Skewed))
     with pytest.warns(SelectionWarning, match="validation is dominated by fold 2"):
         select(u, np.concatenate([[0.0], u[:-1]]), dt=1.0, progress=False)
+
+
+class Slow:
+    """A fit that takes ``seconds`` (a candidate a time limit must cut short)."""
+
+    max_lag = 1
+    seconds = 5.0
+
+    def fit(self, u, y, **_):
+        import time
+
+        time.sleep(self.seconds)
+
+    def simulate(self, u, y_head):
+        return np.full(len(u), float(np.mean(y_head)))
+
+    def predict(self, u, y, steps_ahead=1):
+        return np.full(len(u), float(np.mean(y)))
+
+
+def test_a_time_limit_returns_a_partial_selection_with_the_table_and_a_warning(monkeypatch, eq49):
+    import time
+
+    use(monkeypatch, fake("mean", Mean), fake("slow", Slow), fake("never", Mean))
+    start = time.perf_counter()
+    with pytest.warns(SelectionWarning, match="time limit of 1 s passed"):
+        chosen = select(*eq49, dt=1.0, kind="generic", progress=False, time_limit=1.0)
+    assert time.perf_counter() - start < 4.0  # the 5 s fit was interrupted
+    rows = {r["name"]: r for r in chosen.table}
+    assert chosen.name == "mean" and chosen.model is not None and not chosen.refit
+    assert "stopped at the time limit" in rows["slow"]["note"]
+    assert rows["never"]["note"] == "not run: the time limit passed"
+    assert "partial" in chosen.warnings[0]
+    use(monkeypatch, fake("slow", Slow))
+    with pytest.warns(SelectionWarning, match="before any candidate validated"):
+        empty = select(*eq49, dt=1.0, kind="generic", progress=False, time_limit=1.0)
+    assert empty.name == "" and empty.model is None and len(empty.table) == 1
+
+
+def test_an_inapplicable_candidate_never_reaches_its_fit(monkeypatch):
+    rec = honu_gym.record(
+        "honu_gym/PlanarManipulator-v0", "steps", 1200, seed=0, amplitude=0.3, drive="joint1"
+    )
+    fits = []
+    original = MechanismHONU.fit
+
+    def counting(self, *args, **kwargs):
+        fits.append(self.reference)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(MechanismHONU, "fit", counting)
+    monkeypatch.setattr(MechanismHONU, "screen", lambda self, *a, **k: fits.append(self.reference))
+    names = ["CONS reference", "CONS reference, Coulomb"]
+    with pytest.raises(RuntimeError, match="every candidate failed"):
+        select(rec.u, rec.y, dt=0.01, kind="closed_loop", candidates=names, progress=False)
+    assert fits == []  # neither was built into a fit
+    rows = [
+        r
+        for c in candidates_for("closed_loop", 2)
+        if c.name in names
+        for r in [c.inapplicable(0.01, 1, 2, "angles", 800)]
+    ]
+    assert all("one angle per joint: 2 joints, 1 inputs" in r for r in rows)
+    big = next(c for c in candidates_for("mechanism", 6) if c.name == "CONS")
+    assert "weights for about" in big.inapplicable(0.1, 6, 6, "angles", 2000)  # 2337 weights
+    assert "GiB available" in big.inapplicable(0.1, 6, 6, "angles", 40_000)  # 12.5 GiB
+    assert big.inapplicable(0.1, 6, 6, "angles", 5_000) == ""
