@@ -156,7 +156,12 @@ def load_archive(
         raise FileNotFoundError(f"no {kind} file at {str(path)!r}")
     with open(path, "rb") as handle:
         magic = handle.read(4)
-    if magic[:2] != b"PK" and magic != b"\x93NUM":  # numpy would take it for pickled data
+    if magic == b"\x93NUM":  # never read: its header may declare any size (a 192-byte 7 TiB)
+        raise ValueError(
+            f"{str(path)!r} is not a readable {kind} file: it is a single numpy array, not an npz "
+            "archive (a .npy file: never read); save units with their save() method"
+        )
+    if magic[:2] != b"PK":  # numpy would take it for pickled data
         raise ValueError(
             f"{str(path)!r} is not a {kind} file: it is not a zip archive (starts with "
             f"{magic!r}); save units with their save() method"

@@ -255,6 +255,8 @@ def check_fit_records(recs: list, who: str) -> None:
     an input that never changes (nothing separates its effect from a constant: the fit
     would report a gain it cannot see).
     """
+    if not recs or any(len(r[0]) == 0 for r in recs):
+        raise ValueError(f"{who}: a recording is empty (0 samples): pass recorded samples")
     for name, index in (("u", 0), ("y", 1)):
         top = max(float(np.max(np.abs(r[index]))) if r[index].size else 0.0 for r in recs)
         if not np.isfinite(top) or top > LARGEST:
@@ -262,6 +264,11 @@ def check_fit_records(recs: list, who: str) -> None:
                 f"{who}: {name} holds values up to {top:.3g}; their squares overflow "
                 "float64: rescale the data (e.g. angles in rad, torques in N m) or normalize it"
             )
+    if all(np.ptp(yi, axis=0).max(initial=0.0) == 0 for _, yi in recs):
+        raise ValueError(
+            f"{who}: the output never changes (every output column is constant): there is "
+            "no response to identify; check the sensor channel or record while it moves"
+        )
     if all(np.ptp(ui, axis=0).max(initial=0.0) == 0 for ui, _ in recs):
         raise ValueError(
             f"{who}: the input never changes (every input column is constant), so it does "

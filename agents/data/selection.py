@@ -244,6 +244,8 @@ def select(
     dt = check_positive("dt", dt)
     if isinstance(candidates, str):
         raise ValueError(f"candidates must be a list of names, got the string {candidates!r}")
+    if candidates is not None and len(candidates) == 0:
+        raise ValueError("candidates is empty: pass None for every candidate, or some names")
     check_choice("kind", kind, ("auto", *KINDS))
     check_choice("outputs", outputs, ("angles", "state"))
     folds = check_int("folds", folds, 2)

@@ -120,6 +120,8 @@ class OnlineIdentification:
             "nrmse": None,
             "n_updates": self.n_updates(i),
             "diverged": False,
+            "outlier": False,
+            "outliers": getattr(self.states[i], "outliers", 0),
         }
 
     def predict(self, i: int, u: np.ndarray) -> np.ndarray | None:
@@ -157,10 +159,16 @@ class OnlineIdentification:
                         info["novelty"] = detector.update(w_new - weights)
                         info["novel"] = detector.is_novel
                     model.parameters = w_new
+        outliers = getattr(state, "outliers", None)  # a model that gates its measurements
+        if self.mode == "static":  # dynamic: the model's own prediction stays in its state
+            model.observe(state, y)
+        glitch = outliers is not None and state.outliers > outliers
         error = y - prediction
         info["prediction"] = prediction
         info["error"] = error
-        info["nrmse"] = self.scores[k].add(error, y)
+        info["outlier"] = glitch  # refused by the model's gate: not scored, not learned
+        info["outliers"] = 0 if outliers is None else state.outliers
+        info["nrmse"] = None if glitch else self.scores[k].add(error, y)
         info["n_updates"] = 0 if learner is None else learner.n_updates
         finite = (
             math.isfinite(abs(prediction.item()))  # one output: a float test (1.5 -> 0.1 us)
@@ -168,6 +176,4 @@ class OnlineIdentification:
             else bool(np.isfinite(prediction).all())
         )
         info["diverged"] = info["refused"] or not finite
-        if self.mode == "static":  # dynamic: the model's own prediction stays in its state
-            model.observe(state, y)
         return info

@@ -562,8 +562,8 @@ class MechanismHONU:
         errors). ``C`` (n, p): every joint's row on the one parameter row; ``e`` (n,) its
         residual. None before the history is long enough.
         """
-        if not state.pending:
-            return None
+        if not state.pending or observer.is_outlier(state, np.asarray(y, dtype=float).ravel()):
+            return None  # nothing predicted, or a glitch the update will refuse
         states = observer.measured_states(self, state, np.asarray(y, dtype=float).reshape(-1))
         if states is None:
             return None

@@ -336,6 +336,11 @@ class ObserverState:
         self.posterior: tuple | None = None  # (y, x, P): an update already computed for y
         # (y_j, u_(j-1), posterior_j, whether u_(j-1) differs from u_(j-2)), oldest first
         self.history: deque = deque(maxlen=unit.stencil)
+        self.outliers = 0  # measurements the innovation gate refused (glitches)
+        self.restarts = 0  # restarts after OUTLIER_RUN refusals in a row
+        self.run = 0  # refusals in a row
+        self.nu2: np.ndarray | None = None  # running mean square of the accepted innovations
+        self.seen = 0  # innovations accepted
 
     def remember(self, y: np.ndarray, u: np.ndarray, x: np.ndarray | None) -> None:
         """Add a measured sample, the input that led to it and the filter's estimate."""
@@ -344,8 +349,19 @@ class ObserverState:
         self.history.append((y, u, x, changed))
 
 
+GATE = 6.0  # innovation standard deviations past which a measurement is a glitch
+GATE_AFTER = 20  # accepted innovations before the gate closes (their running RMS is known)
+OUTLIER_RUN = 3  # glitches in a row that mean the plant moved: restart from the measurement
+LARGEST = 1e100  # a value whose square overflows a filter's arithmetic
+
+
 def stream_start(unit, y_head: np.ndarray, u_head: np.ndarray) -> ObserverState:
     """A filter state from a head: filtered over it, ready to predict its next sample."""
+    for name, values in (("y_head", y_head), ("u_head", u_head)):
+        with np.errstate(over="ignore"):
+            big = values[np.isfinite(values)]
+            if big.size and not math.isfinite(float(big @ big)):
+                raise ValueError(f"start: {name} holds values whose squares overflow float64")
     u = np.vstack([u_head, np.zeros((1, unit.n_inputs))])  # the last input is not used
     x_post, p_post = filter_record(unit, u[: y_head.shape[0]], y_head)[:2]
     state = ObserverState(x_post[-1].copy(), p_post[-1].copy(), unit)
@@ -409,9 +425,10 @@ def stream_step(unit, state: ObserverState, u: np.ndarray) -> np.ndarray:
     An input that is not finite (or of the wrong size) is refused with a ValueError and
     the state kept: one NaN would otherwise stay in the state for good.
     """
-    if u.shape != (unit.n_inputs,) or not math.isfinite(u.sum()):  # one test per step
+    if u.shape != (unit.n_inputs,) or not math.isfinite(float(u @ u)):  # squares overflow too
         raise ValueError(
-            f"step: the input must be {unit.n_inputs} finite value(s), got {u.tolist()}; "
+            f"step: the input must be {unit.n_inputs} finite value(s) whose squares do not "
+            f"overflow, got {u.tolist()}; "
             "the state is kept"
         )
     x_out, p_out = np.empty_like(state.x), np.empty_like(state.P)
@@ -443,14 +460,49 @@ def posterior(unit, state: ObserverState, y: np.ndarray):
     return x_out, p_out
 
 
+def is_outlier(state: ObserverState, y: np.ndarray) -> bool:
+    """Whether ``y`` lies outside the gate of the pending prediction (a glitch).
+
+    An entry whose square overflows, or (after :data:`GATE_AFTER` accepted samples) whose
+    innovation exceeds :data:`GATE` standard deviations of the innovation: the larger of the
+    filter's own ``sqrt(P_ii + R_ii)`` and the running RMS of the innovations it accepted
+    (a fitted model's error is larger than its filter believes). A per-channel test of the
+    normalized innovation squared against a chi-square bound of one degree of freedom.
+    """
+    if not state.pending:
+        return False
+    m = y.shape[0]
+    with np.errstate(all="ignore"):
+        bad = np.abs(y) > LARGEST
+        if state.seen >= GATE_AFTER:
+            nu = y - state.x[:m]
+            s = np.maximum(np.diagonal(state.P)[:m] + np.diagonal(state.R), state.nu2)
+            bad |= nu * nu > GATE * GATE * s
+    return bool(np.any(bad & np.isfinite(y)))
+
+
 def stream_observe(unit, state: ObserverState, y: np.ndarray) -> None:
     """The measurement update (a free run without a pending prediction restarts from ``y``).
 
     Entries of ``y`` that are not finite are skipped (the filter's update ignores them);
-    a state that a divergence left non-finite restarts from the next finite ``y``.
+    a state that a divergence left non-finite restarts from the next finite ``y``. A
+    measurement outside the innovation gate (:func:`is_outlier`) is refused as a glitch
+    (counted in ``state.outliers``; the prediction stands, the sample counts as lost);
+    :data:`OUTLIER_RUN` refusals in a row restart the filter from the measurement (the
+    plant did move: counted in ``state.restarts``).
     """
     if y.shape != (unit.n_outputs,):
         raise ValueError(f"observe: y must hold {unit.n_outputs} value(s), got shape {y.shape}")
+    if is_outlier(state, y):
+        state.outliers += 1
+        state.run += 1
+        if state.run < OUTLIER_RUN or np.any(np.abs(y) > LARGEST):
+            state.pending, state.posterior = False, None
+            state.remember(np.full_like(y, np.nan), state.u_last, state.x)  # a lost sample
+            return
+        state.restarts += 1
+        state.x = np.full_like(state.x, np.nan)  # restart from this sample, below
+    state.run = 0
     finite = np.isfinite(y)
     if not math.isfinite(state.x.sum() + state.P.sum()):
         if finite.all():  # recover: a fresh filter state from this one sample
@@ -464,6 +516,9 @@ def stream_observe(unit, state: ObserverState, y: np.ndarray) -> None:
         state.history.clear()
         state.remember(y.copy(), np.full(unit.n_inputs, np.nan), state.x)
         return
+    nu2 = np.where(finite, (y - state.x[: unit.n_outputs]) ** 2, 0.0)
+    state.nu2 = nu2 if state.nu2 is None else 0.99 * state.nu2 + 0.01 * nu2
+    state.seen += 1
     state.x, state.P = posterior(unit, state, y)
     state.pending, state.posterior = False, None
     state.remember(y.copy(), state.u_last, state.x)

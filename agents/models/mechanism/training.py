@@ -14,6 +14,7 @@ data says so in its status.
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -26,6 +27,7 @@ from agents.learners.batch import LevenbergMarquardt
 from agents.models.mechanism.refine import refine
 from agents.models.mechanism.weak import equation_rows, period_means, weak_rows
 
+NOISE_ONLY = 0.5  # a noise floor this fraction of the outputs' spread: nothing to explain
 DIFFERENCES = 0  # the "width" of the central-difference estimator among the choices
 
 
@@ -307,6 +309,15 @@ def diagnose(unit, recs) -> tuple[str, str]:
             return "diverged", f"the free run diverges on training record {i} at sample {k}: " + (
                 unit.divergence_hint()
             )
+    spread = np.std(np.vstack([yi for _, yi in recs]), axis=0)
+    if np.all(unit.noise_std >= NOISE_ONLY * spread):  # the fit has nothing to explain
+        text = (
+            f"the outputs are mostly noise (noise floor {np.max(unit.noise_std):.3g} for a "
+            f"spread of {np.max(spread):.3g}): the fit explains little of them; check the "
+            "sensor channel, dt, and that the input drives the plant"
+        )
+        warnings.warn(text, UserWarning, stacklevel=4)
+        return "converged", text
     return "converged", (
         f"{unit.structure} structure, {unit.n_parameters} parameters; process noise "
         + ", ".join(f"{s:.3g}" for s in unit.process_noise)
