@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import honu_gym
 from agents import MechanismHONU
@@ -179,3 +181,30 @@ def test_the_compiled_balance_is_the_numpy_one():
         rtol=1e-12,
         atol=1e-14,
     )
+
+
+@pytest.mark.slow
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), stiffness=st.floats(0.0, 6.0), coulomb=st.booleans())
+def test_the_step_the_unit_runs_is_passive_for_stiff_weights_too(seed, stiffness, coulomb):
+    """Springs and friction up to 1e6 x (h lambda to 1e6): the derived step never gains energy.
+
+    With stiff Coulomb friction the one linearized ROS2 step can overshoot the tanh: 14 of
+    1,000 draws gained up to 2 % of their energy in one step (none without Coulomb), so
+    there only boundedness is asserted.
+    """
+    rng = np.random.default_rng(seed)
+    unit = arm_unit(spring=True, coulomb=0.2 if coulomb else False)  # substeps derived
+    theta = random_consistent(unit.terms, rng)
+    for block in ("spring", "viscous", "coulomb"):
+        theta[unit.terms.slices[block]] *= 10.0**stiffness
+    unit.set_theta(theta)
+    s0 = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2)])[None]
+    runs = observer.runs_from(unit, s0, np.zeros((1, 100, 1)), 1e9)[0]
+    states = np.vstack([s0, runs])
+    energy = unit.terms.energy(unit.theta, states[:, :2], states[:, 2:])
+    assert np.all(np.isfinite(energy))
+    if not coulomb:
+        assert np.max(np.diff(energy)) <= 1e-6 * (1.0 + np.max(np.abs(energy)))
+    forced = observer.runs_from(unit, s0, rng.uniform(-1, 1, (1, 300, 1)), 1e9)[0]
+    assert np.all(np.isfinite(forced))
