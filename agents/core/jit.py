@@ -47,7 +47,8 @@ def tell_first_compile() -> None:
     Called after ``import agents``: a fresh install's first fits and runs would
     otherwise be silent for a minute or more.
     """
-    if UNCOMPILED and not _COMPILE_TOLD[0]:
+    warming = "agents.warmup" in getattr(sys, "orig_argv", [])  # it says so itself, with a bar
+    if UNCOMPILED and not _COMPILE_TOLD[0] and not warming:
         _COMPILE_TOLD[0] = True
         if _WARNED[0]:  # no writable cache: nothing is kept, the warning said how to mend it
             kept = "at every start: no cache is writable here, see the warning"
