@@ -294,13 +294,15 @@ class RigidChain:
         check_channels(self.n, self.n, n_inputs, n_outputs, source)
 
     def start(self, y_head: Any, u_head: Any = None) -> dict[str, Any]:
-        """The state at the head's last sample: the angle measured, the velocity its slope."""
+        """The state at the head's last sample: a parabola through its last five samples."""
         self._require()
         y2, _ = as_head(y_head, u_head, self.n, self.n)
         if y2.shape[0] < 2:
             raise ValueError("the head needs two samples (the angle and its velocity)")
-        t = np.arange(y2.shape[0]) * self.dt
-        slope, intercept = np.polyfit(t - t[-1], y2, 1)
+        y2 = y2[-5:]
+        t = (np.arange(y2.shape[0]) - (y2.shape[0] - 1)) * self.dt
+        fit = np.polyfit(t, y2, min(2, y2.shape[0] - 1))
+        slope, intercept = fit[-2], fit[-1]
         return {"x": np.concatenate([intercept, slope])}
 
     def step(self, state: dict[str, Any], u: Any) -> np.ndarray:

@@ -19,11 +19,30 @@ GAP = 1e-3  # the largest change of the mass matrix a certificate may make (rela
 EIGEN_FLOOR = 1e-6  # P's smallest eigenvalue, relative to its largest
 
 
-def _floored(p: np.ndarray) -> np.ndarray:
-    """``p`` with its eigenvalues floored at ``EIGEN_FLOOR`` times the largest."""
+def _floored(p: np.ndarray, floor: float = 0.0) -> np.ndarray:
+    """``p`` with its eigenvalues floored at ``EIGEN_FLOOR`` times the largest (or ``floor``)."""
     values, vectors = np.linalg.eigh(p)
     top = max(float(values[-1]), 1e-300)
-    return (vectors * np.maximum(values, EIGEN_FLOOR * top)) @ vectors.T
+    return (vectors * np.maximum(values, max(EIGEN_FLOOR * top, floor))) @ vectors.T
+
+
+def mass_floor(terms, theta: np.ndarray) -> float:
+    """The smallest inertia eigenvalue the sampling period carries: ``c (dt / pi)^2``.
+
+    ``c`` bounds the stiffness of the potential (``sum_k |k|^2 (|a_k| + |b_k|)`` over its
+    waves, plus the largest spring): with inertias above this floor every mode of the
+    unforced model is slower than the Nyquist rate, which a record sampled at ``dt`` can
+    neither show nor identify (a fit on a 7-joint robot at 10 Hz put three inertias at
+    1e-6 of the largest: modes of 1e3 rad/s). Zero where the terms know no ``dt``.
+    """
+    dt = getattr(terms, "dt", None)
+    if not dt:
+        return 0.0
+    a = np.abs(theta[terms.slices["potential"]])
+    curvature = float(np.sum((a[0::2] + a[1::2]) * np.sum(terms.waves**2, axis=1)))
+    if terms.size("spring"):
+        curvature += float(np.max(theta[terms.slices["spring"]]))
+    return curvature * (dt / np.pi) ** 2
 
 
 def project(terms, theta: np.ndarray, sweeps: int = 200) -> np.ndarray:
@@ -39,11 +58,12 @@ def project(terms, theta: np.ndarray, sweeps: int = 200) -> np.ndarray:
     nonneg = terms.nonnegative()
     out[nonneg] = np.maximum(out[nonneg], 0.0)
     block = terms.slices["inertia"]
-    if terms.k == 1 and theta[block.start] > 0:  # one constant inertia: positive is consistent
+    floor = mass_floor(terms, out)
+    if terms.k == 1 and theta[block.start] > floor:  # one constant inertia: consistent
         return out
     p = terms.inertia(theta)
     values = np.linalg.eigvalsh(p)
-    if values[0] >= EIGEN_FLOOR * max(float(values[-1]), 1e-300):
+    if values[0] >= max(EIGEN_FLOOR * max(float(values[-1]), 1e-300), floor):
         return out  # consistent already (the online learners' usual step)
     _, null = terms.inertia_bases()
     target = theta[block]
@@ -56,7 +76,7 @@ def project(terms, theta: np.ndarray, sweeps: int = 200) -> np.ndarray:
             psd = terms.vech((vectors * np.maximum(values, 0.0)) @ vectors.T)
             v = target + null @ (null.T @ (psd - target))  # back onto the same mass matrix
         p = terms.inertia(_with(terms, out, v))
-    out[block] = terms.vech(_floored(p))
+    out[block] = terms.vech(_floored(p, floor))
     return out
 
 

@@ -81,10 +81,11 @@ def check_sizes(unit: Any, n: int, m: int) -> None:
 def memory_estimate(unit: Any, n: int, m: int, n_samples: int) -> int:
     """Bytes a fit of ``n_samples`` samples holds at its peak, linear in the samples.
 
-    About three arrays of (samples x joints x parameters) floats: the per-sample
-    features of the weak form, the refinement's Jacobian.
+    About twenty arrays of (samples x joints x parameters) floats (the per-sample features
+    of the weak form for each width and smoother pass): measured, a peak of 7.5 GiB for
+    36,300 samples of 7 joints and 195 parameters (160 bytes each).
     """
-    return 3 * 8 * n_samples * n * parameter_count(unit, n, m)[0]
+    return 160 * n_samples * n * parameter_count(unit, n, m)[0]
 
 
 def memory_budget() -> int:

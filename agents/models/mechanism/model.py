@@ -85,7 +85,7 @@ class MechanismHONU:
     Parameter counts of the consistent defaults (``mass_degree=1``, one input per joint)
     for 2 / 3 / 6 / 7 joints: 39 / 156 / 2337 / 4354 (the inertia ``P`` sets 21 / 120 /
     2211 / 4186 of them); with ``mass_degree=0``: 21 / 42 / 147 / 196. A fit refuses
-    before building anything when its memory estimate (about ``24 N n p`` bytes for
+    before building anything when its memory estimate (about ``160 N n p`` bytes for
     ``N`` samples, ``n`` joints, ``p`` parameters) exceeds 80 % of the memory available
     (at most 8 GiB), naming the options that set ``p``.
 
@@ -266,10 +266,12 @@ class MechanismHONU:
                 n, m, gravity_degree=self.gravity_of(n), velocity_degree=self.velocity_degree,
                 velocity_trig_degree=self.velocity_trig_degree, reference=self.reference, **common
             )  # fmt: skip
-        return ConsistentTerms(
+        terms = ConsistentTerms(
             n, m, gravity_degree=self.gravity_of(n), offset=self.offset,
             reference=self.reference, **common
         )  # fmt: skip
+        terms.dt = self.dt  # the inertia floor of the sampling period (constraints.mass_floor)
+        return terms
 
     def size_hint(self, n: int | None = None, m: int | None = None) -> str:
         """What sets the parameter count (for refusals): the options and their share."""

@@ -307,5 +307,6 @@ def test_an_inapplicable_candidate_never_reaches_its_fit(monkeypatch):
     assert all("one angle per joint: 2 joints, 1 inputs" in r for r in rows)
     big = next(c for c in candidates_for("mechanism", 6) if c.name == "CONS")
     assert "weights for about" in big.inapplicable(0.1, 6, 6, "angles", 2000)  # 2337 weights
-    assert "GiB available" in big.inapplicable(0.1, 6, 6, "angles", 40_000)  # 12.5 GiB
-    assert big.inapplicable(0.1, 6, 6, "angles", 5_000) == ""
+    assert "GiB available" in big.inapplicable(0.1, 6, 6, "angles", 40_000)  # 84 GiB
+    small = next(c for c in candidates_for("mechanism", 3) if c.name == "CONS")  # 156 weights
+    assert small.inapplicable(0.1, 3, 3, "angles", 4_000) == ""
