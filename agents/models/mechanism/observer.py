@@ -207,18 +207,38 @@ def estimate_process_noise(unit, recs, accel_scale: np.ndarray):
     compiled filter pass over the first :data:`NOISE_SAMPLES` samples of every record:
     one number per joint needs no more).
     """
+    sigma, ll, _ = search_process_noise(unit, recs, accel_scale)
+    return sigma, ll
+
+
+def search_process_noise(unit, recs, accel_scale: np.ndarray, around: float | None = None):
+    """:func:`estimate_process_noise` and the best exponent; ``around`` a warm start.
+
+    From ``around`` (a similar model's best exponent) the half decades beside it, walking
+    on while the best lies at an edge (3 filter passes where the optimum has not moved,
+    instead of 8).
+    """
     recs = [(ui[:NOISE_SAMPLES], yi[:NOISE_SAMPLES]) for ui, yi in recs]
 
     def likelihood(exponent: float) -> float:
         sigma = np.maximum(accel_scale * 10.0**exponent, 1e-12)
         return log_likelihood([filter_record(unit, ui, yi, sigma) for ui, yi in recs])
 
-    tried = {e: likelihood(e) for e in np.arange(-5.0, 0.5, 1.0)}
+    if around is None:
+        tried = {e: likelihood(e) for e in np.arange(-5.0, 0.5, 1.0)}
+        best = max(tried, key=tried.get)
+        for e in (best - 0.5, best + 0.5):
+            tried[e] = likelihood(e)
+    else:
+        tried = {e: likelihood(e) for e in (around - 0.5, around, around + 0.5)}
+        for _ in range(8):  # walk while the best is an edge of what was tried
+            best = max(tried, key=tried.get)
+            edge = best - 0.5 if best == min(tried) else best + 0.5 if best == max(tried) else None
+            if edge is None or not -6.0 <= edge <= 1.0:
+                break
+            tried[edge] = likelihood(edge)
     best = max(tried, key=tried.get)
-    for e in (best - 0.5, best + 0.5):
-        tried[e] = likelihood(e)
-    best = max(tried, key=tried.get)
-    return np.maximum(accel_scale * 10.0**best, 1e-12), tried[best]
+    return np.maximum(accel_scale * 10.0**best, 1e-12), tried[best], best
 
 
 def head_state(unit, u: np.ndarray, y_head: np.ndarray):

@@ -28,6 +28,7 @@ from agents.models.mechanism.refine import refine
 from agents.models.mechanism.weak import equation_rows, period_means, weak_rows
 
 NOISE_ONLY = 0.5  # a noise floor this fraction of the outputs' spread: nothing to explain
+CLEAN = 1e-4  # noise floor / spread below which differences are tried (clean: 1e-5 .. 4e-5)
 DIFFERENCES = 0  # the "width" of the central-difference estimator among the choices
 
 
@@ -60,7 +61,9 @@ def train(
         choices = [] if estimator == "differences" else usable_widths(unit, recs, widths)
         total = sum(len(ui) for ui, _ in recs)
         held = sum(int(held_inputs(ui, 1).sum()) for ui, _ in recs) > 0.8 * total
-        if estimator == "differences" or (estimator == "auto" and held):
+        spread = np.std(np.vstack([yi for _, yi in recs]), axis=0)
+        clean = bool(np.all(unit.noise_std <= CLEAN * spread))  # differences amplify noise
+        if estimator == "differences" or (estimator == "auto" and held and clean):
             choices.append(DIFFERENCES)
         if warm:
             width = choices[0]
@@ -158,10 +161,11 @@ def choose(unit, recs, smoothed, choices, sparsity, accel_scale) -> tuple[int, f
     the records keeps its parameters (on clean held steps the differences win, on noisy
     ones the weak form).
     """
-    best = None
+    best, around = None, None
     for width in choices:
         loss = solve(unit, recs, smoothed, width, sparsity, choose=True)
-        sigma, ll = observer.estimate_process_noise(unit, recs, accel_scale)
+        sigma, ll, exponent = observer.search_process_noise(unit, recs, accel_scale, around)
+        around = exponent if around is None else around  # the first choice's: a warm start
         if best is None or ll > best[0]:
             kept = (unit.theta, unit.fixed, unit.coulomb_scale, unit.lag)
             best = (ll, width, loss, sigma, kept)
