@@ -28,6 +28,8 @@ SUITE_HELP = {
     "data": "the measured benchmarks (EMPS, Cascaded Tanks, Silverbox, coupled drives); "
     "get them once with --download (or name a copy with --data-dir)",
     "rl": "SB3 on the learned model vs on the plant; the motor rig from its model (rl extra)",
+    "robot": "the 7-joint MuJoCo robot: base parameters (RigidChain), MechanismHONU and a "
+    "subspace model on its 10 Hz log (robot extra)",
 }
 
 

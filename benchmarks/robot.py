@@ -28,14 +28,15 @@ def _windows(simulate, u: np.ndarray, y: np.ndarray, q: np.ndarray, horizon: int
             run = simulate(u[t0 - HEAD : t0 + horizon], y[t0 - HEAD : t0])
         errors.append(run[HEAD:] - q[t0 : t0 + horizon])
     e = np.concatenate(errors)
-    return np.degrees(np.sqrt(np.mean(e**2, axis=0)))
+    with np.errstate(all="ignore"):  # a diverged run scores inf or NaN, named as such
+        return np.degrees(np.sqrt(np.mean(e**2, axis=0)))
 
 
 def _score(name: str, simulate, log_test, horizons, seconds: float) -> dict[str, Any]:
     u, y, q = log_test.u, log_test.y, log_test.state[:, : log_test.y.shape[1]]
     with np.errstate(all="ignore"):
         free = simulate(u, y[:HEAD])
-    free_rms = np.degrees(np.sqrt(np.mean((free[HEAD:] - q[HEAD:]) ** 2, axis=0)))
+        free_rms = np.degrees(np.sqrt(np.mean((free[HEAD:] - q[HEAD:]) ** 2, axis=0)))
     out = {"model": name, "fit_seconds": seconds, "free_run_mean_deg": float(np.mean(free_rms))}
     for h in horizons:
         out[f"h{h}_mean_deg"] = float(np.mean(_windows(simulate, u, y, q, h)))

@@ -382,6 +382,23 @@ def rl(size: str = "full") -> list[Task]:
     ]
 
 
+def robot(size: str = "full") -> list[Task]:
+    """The 7-joint robot plant: known kinematics, unknown kinematics, a subspace peer."""
+    sizes = (
+        {"seeds": (0, 1), "n_fast": 12000, "n_log": 6000, "n_test": 3630}
+        if size == "full"
+        else {"seeds": (0,), "n_fast": 1500, "n_log": 600, "n_test": 300, "horizons": (5,)}
+    )
+    return [
+        Task(
+            "robot",
+            "the robot plant: RigidChain, MechanismHONU, subspace",
+            "benchmarks.robot:robot_arm",
+            sizes,
+        )
+    ]
+
+
 BUILDERS = {
     "quick": quick,
     "thesis": thesis_suite,
@@ -392,6 +409,7 @@ BUILDERS = {
     "peers": peers,
     "data": data,
     "rl": rl,
+    "robot": robot,
 }
 
 

@@ -16,11 +16,14 @@ def strip_timing(metrics):
     return metrics
 
 
-@pytest.mark.parametrize("suite", ["quick", "units", "speed", "peers", "thesis", "rl"])
+@pytest.mark.parametrize("suite", ["quick", "units", "speed", "peers", "thesis", "rl", "robot"])
 @pytest.mark.slow
 def test_every_suite_runs_reduced_and_validates(tmp_path, suite):
     if suite == "rl":
         pytest.importorskip("stable_baselines3")
+    if suite == "robot":
+        pytest.importorskip("mujoco")
+        pytest.importorskip("pinocchio")
     if suite == "peers":
         pytest.importorskip("sysidentpy")
         pytest.importorskip("pysindy")
