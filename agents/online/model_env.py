@@ -21,6 +21,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
+from agents.core.checks import check_int
 from agents.core.protocol import Model, check_model
 from agents.data.saved import load_model
 
@@ -98,6 +99,8 @@ class ModelEnv(gym.Env):
         space = self.observation_space
         self._bounds = list(zip(space.low.tolist(), space.high.tolist(), strict=True))
         spec = self.plant_env.spec
+        if max_episode_steps is not None:  # the batched env builds its episodes from these
+            max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1)
         self.max_episode_steps = max_episode_steps or (spec.max_episode_steps if spec else None)
         self.state: Any = None  # the model's, of the running episode
         self._obs: np.ndarray | None = None

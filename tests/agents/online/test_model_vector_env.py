@@ -93,6 +93,9 @@ def test_batched_env_refuses_bad_input(pendulum_mechanism):
     kw = {"unit": pendulum_mechanism, "plant": PLANT, "plant_kwargs": KWARGS}
     with pytest.raises(ValueError, match="num_envs must be a positive integer"):
         ModelVectorEnv(num_envs=0, **kw)
+    for bad in (-3, 0):  # round 4: -3 truncated every episode after one step
+        with pytest.raises(ValueError, match="max_episode_steps"):
+            ModelVectorEnv(num_envs=2, max_episode_steps=bad, **kw)
     vec = ModelVectorEnv(num_envs=2, **kw)
     with pytest.raises(RuntimeError, match="call reset"):
         vec.step(np.zeros((2, 1)))
