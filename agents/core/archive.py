@@ -101,6 +101,22 @@ def save_archive(
     return path
 
 
+def archive_limit() -> int:
+    """``HONU_MAX_ARCHIVE_BYTES`` (a positive number of bytes, ``1e9`` too) or the default."""
+    text = os.environ.get("HONU_MAX_ARCHIVE_BYTES", "").strip()
+    if not text:
+        return MAX_ARCHIVE_BYTES
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value >= 1 and value < 2**63):  # NaN fails too
+        raise ValueError(
+            f"HONU_MAX_ARCHIVE_BYTES must be a positive number of bytes (e.g. 2e9), got {text!r}"
+        )
+    return int(value)
+
+
 def check_members(path: Path, kind: str) -> None:
     """Refuse an archive bomb before anything is inflated: ``ValueError`` naming the path.
 
@@ -109,7 +125,7 @@ def check_members(path: Path, kind: str) -> None:
     bytes its member holds (a 428-byte member declaring shape (10**12,) is a lie told to
     make numpy allocate). Only the headers are read.
     """
-    limit = int(os.environ.get("HONU_MAX_ARCHIVE_BYTES", MAX_ARCHIVE_BYTES))
+    limit = archive_limit()
     try:
         with zipfile.ZipFile(path) as archive:
             members = archive.infolist()

@@ -37,3 +37,16 @@ def test_select_refuses_an_empty_candidate_list():
     rng = np.random.default_rng(0)
     with pytest.raises(ValueError, match="candidates is empty"):
         select(rng.normal(size=(300, 1)), rng.normal(size=(300, 1)), 0.05, candidates=[])
+
+
+def test_the_archive_limit_variable_takes_numbers_and_names_itself(tmp_path, monkeypatch):
+    from agents.core.archive import archive_limit
+
+    monkeypatch.setenv("HONU_MAX_ARCHIVE_BYTES", "1e9")
+    assert archive_limit() == 10**9
+    monkeypatch.setenv("HONU_MAX_ARCHIVE_BYTES", "")
+    assert archive_limit() > 0  # empty: the default
+    for bad in ("abc", "-5", "nan"):
+        monkeypatch.setenv("HONU_MAX_ARCHIVE_BYTES", bad)
+        with pytest.raises(ValueError, match="HONU_MAX_ARCHIVE_BYTES must be"):
+            archive_limit()
