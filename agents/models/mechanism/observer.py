@@ -359,6 +359,7 @@ class ObserverState:
         self.outliers = 0  # measurements the innovation gate refused (glitches)
         self.restarts = 0  # restarts after OUTLIER_RUN refusals in a row
         self.run = 0  # refusals in a row
+        self.refused: list = []  # the measurements of that run (back in the history on restart)
         self.nu2: np.ndarray | None = None  # running mean square of the accepted innovations
         self.seen = 0  # innovations accepted
 
@@ -501,6 +502,32 @@ def is_outlier(state: ObserverState, y: np.ndarray) -> bool:
     return bool(np.any(bad & np.isfinite(y)))
 
 
+def _restart(unit, state: ObserverState, y: np.ndarray) -> None:
+    """Restart the filter from the recent measurements, the refused ones put back.
+
+    A run of :data:`OUTLIER_RUN` refusals means the plant changed (a payload), not the
+    sensor: the refused samples return to the history (the online rows and the novelty
+    see the change at once) and the filter starts afresh from that history.
+    """
+    state.restarts += 1
+    entries = list(state.history)
+    back = len(state.refused)
+    for i, refused in enumerate(state.refused):
+        _, u_before, x, changed = entries[len(entries) - back + i]
+        entries[len(entries) - back + i] = (refused, u_before, x, changed)
+    ys = np.array([e[0] for e in entries] + [y])
+    us = np.array([e[1] for e in entries[1:]] + [state.u_last])
+    usable = np.isfinite(ys).all(axis=1) & np.concatenate([[True], np.isfinite(us).all(axis=1)])
+    first = int(np.flatnonzero(~usable)[-1]) + 1 if not usable.all() else 0
+    fresh = stream_start(unit, ys[first:], us[first:])
+    state.x, state.P = fresh.x, fresh.P
+    state.history = deque(entries, maxlen=state.history.maxlen)
+    state.remember(y.copy(), state.u_last, state.x)
+    state.pending, state.posterior, state.x_prev = False, None, None
+    state.run, state.nu2, state.seen = 0, None, 0
+    state.refused.clear()
+
+
 def stream_observe(unit, state: ObserverState, y: np.ndarray) -> None:
     """The measurement update (a free run without a pending prediction restarts from ``y``).
 
@@ -519,10 +546,12 @@ def stream_observe(unit, state: ObserverState, y: np.ndarray) -> None:
         if state.run < OUTLIER_RUN or np.any(np.abs(y) > LARGEST):
             state.pending, state.posterior = False, None
             state.remember(np.full_like(y, np.nan), state.u_last, state.x)  # a lost sample
+            state.refused.append(y.copy())
             return
-        state.restarts += 1
-        state.x = np.full_like(state.x, np.nan)  # restart from this sample, below
+        _restart(unit, state, y)  # the plant moved: the refused samples were real
+        return
     state.run = 0
+    state.refused.clear()
     finite = np.isfinite(y)
     if not math.isfinite(state.x.sum() + state.P.sum()):
         if finite.all():  # recover: a fresh filter state from this one sample
