@@ -252,7 +252,7 @@ def _free_accelerations(s, n, x, model, ds, work):
         zv[1 + k] = s[n + k]
     gain, reference = model[3], opts[3] > 0
     for i in range(n):
-        acc = 0.0 * r[i]
+        acc = 0.0 * zall[0]  # a zero of the dtype (r is uninitialized: 0 * NaN is NaN)
         for k in range(gain.shape[1]):  # B x, or with reference inputs a P loop's B (x - q)
             acc -= gain[i, k] * (x[k] - s[k] if reference else x[k])
         r[i] = acc
