@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from honu_gym.core import check_positive
 from honu_gym.excitation import multisine
 from honu_gym.recording import Recording
 
@@ -116,13 +117,12 @@ class RobotArmEnv(gym.Env):
             raise ValueError(f"control must be 'position' or 'torque', got {control!r}")
         if observe not in ("angles", "state"):
             raise ValueError(f"observe must be 'angles' or 'state', got {observe!r}")
-        if not (np.isfinite(timestep) and timestep > 0 and np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt and timestep must be finite and > 0, got {dt}, {timestep}")
+        check_positive("dt", dt)
+        check_positive("timestep", timestep)
+        check_positive("noise_std", noise_std, allow_zero=True)
         self.frame_skip = round(dt / timestep)
         if self.frame_skip < 1 or abs(self.frame_skip * timestep - dt) > 1e-9 * dt:
             raise ValueError(f"dt must be a multiple of timestep, got dt={dt}, timestep={timestep}")
-        if not (np.isfinite(noise_std) and noise_std >= 0):
-            raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}")
         self.model = mujoco.MjModel.from_xml_path(robot_description(robot))
         self.n = n = self.model.nv
         if self.model.nq != n or np.any(self.model.jnt_type != mujoco.mjtJoint.mjJNT_HINGE):

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -227,16 +228,33 @@ class RigidChain:
             weights = 1.0 / np.sqrt(residual / (count / self.n) + 1e-12)
         seconds = time.perf_counter() - start
         status = "interrupted" if interrupted else "converged"
+        indefinite = self._indefinite(recordings)
+        if indefinite:  # a mass matrix that is not positive: its free run cannot be trusted
+            warnings.warn(
+                f"the base parameters give a mass matrix that is not positive definite at "
+                f"{indefinite} of the probed training states: the free run may diverge; "
+                "excite the joints more (faster, wider references) or record longer",
+                UserWarning,
+                stacklevel=2,
+            )
         message = (
             "stopped by the user: the base parameters of the blocks summed so far"
             if interrupted else f"{self.n_parameters} base parameters by weighted least squares"
         )  # fmt: skip
+        if indefinite:
+            message += f"; M(q) not positive definite at {indefinite} probed states"
         self.result = FitResult(
             theta=self.beta.copy(), loss=[float(np.sum(residual) / max(count, 1))],
             thetas=[self.beta.copy()], status=status, message=message, n_epochs=1,
             seconds=seconds, learners=["weighted least squares"],
         )  # fmt: skip
         return self.result
+
+    def _indefinite(self, recordings, probes: int = 20) -> int:
+        """At how many of ``probes`` training angles the fitted ``M(q)`` is not positive."""
+        angles = np.vstack([yr for _, yr in recordings])
+        picks = angles[np.linspace(0, len(angles) - 1, probes).astype(int)]
+        return int(sum(np.linalg.eigvalsh(self.mass_matrix(q))[0] <= 0 for q in picks))
 
     def _blocks(self, recordings):
         for ur, yr in recordings:

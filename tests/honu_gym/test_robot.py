@@ -132,6 +132,8 @@ def test_interrupted_fit_keeps_the_blocks_so_far(monkeypatch):
 
     monkeypatch.setattr(chain, "regressor", interrupting)
     monkeypatch.setattr("agents.models.chain.BLOCK", 100)
-    result = chain.fit(rec.u, rec.y)
+    with pytest.warns(UserWarning, match="not positive definite"):  # 100 samples: a poor M
+        result = chain.fit(rec.u, rec.y)
+    assert "not positive definite" in result.message
     assert result.status == "interrupted" and "stopped by the user" in result.message
     assert np.all(np.isfinite(chain.beta))
