@@ -133,7 +133,11 @@ def markdown(records: list[dict]) -> str:
                     f"{_fmt(row['ratio'])} | {row['goal']} |"
                 )
             lines.append("")
-        rl_runs = [r["metrics"] for r in rows if "on_model" in r["metrics"] and r["status"] == "ok"]
+        rl_runs = [
+            r["metrics"]
+            for r in rows
+            if r["suite"] == "rl" and r["status"] == "ok" and "report" in r["metrics"].get("on_model", r["metrics"])
+        ]
         if rl_runs:
             from benchmarks.rl import table
 

@@ -1,17 +1,17 @@
-"""The ``rl`` suite: an agent trained on a learned model against one trained on the plant.
+"""The ``rl`` suite: the one call (:func:`agents.online.rl.learn_on_model`) on three plants.
 
-Identify the torsional pendulum (its state observed, actions normalized) from a budget of
-real steps, train an SB3 agent on the learned model (``agents/HonuModel-v0``), evaluate
-it on the real plant; compare with the same agent trained on the plant, evaluated as it
-learns (return against real steps used). :func:`motor_swing_up`: the same on the motor
-rig (a voltage-driven DC motor turning an off-centre mass, angle and velocity observed),
-scored by how often the agent swings up and holds the top. Needs the ``rl`` extra.
+:func:`model_vs_plant`: the torsional pendulum (its state observed, actions normalized)
+learned by the one call from 1,000 real steps against SAC trained on the plant, tested
+from the same random starts (return against real steps used). :func:`one_call`: the one
+call alone on the pendulum, on the motor rig (a voltage-driven DC motor turning an
+off-centre mass, angle and velocity observed) and on gymnasium's ``Pendulum-v1`` (a
+third-party environment, its own cost as the reward function), clean or with noisy
+observations, scored by its return and by how often it swings up and holds the top.
+Needs the ``rl`` extra.
 """
 
 from __future__ import annotations
 
-import copy
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -47,44 +47,6 @@ def angle_and_velocity(env: gymnasium.Env) -> gymnasium.Env:
     return gymnasium.wrappers.TransformObservation(env, lambda obs: obs[:2], box)
 
 
-def angle_features(obs: np.ndarray) -> np.ndarray:
-    """``[theta, omega] -> [cos theta, sin theta, omega]``: one input per arm position.
-
-    A raw angle gives the same arm position as many inputs (theta, theta + 2 pi, ...) and
-    the top as two (+-pi): on the motor rig, SAC trained on the plant itself held the top
-    in 0 of 10 test episodes after 10,000 steps from the raw angle and in 9 of 10 from
-    these features (seed 0, the same starts).
-    """
-    obs = np.asarray(obs, dtype=np.float64)
-    return np.concatenate([np.cos(obs[..., :1]), np.sin(obs[..., :1]), obs[..., 1:]], axis=-1)
-
-
-def with_angle_features(env: gymnasium.Env) -> gymnasium.Env:
-    """``env`` observed through :func:`angle_features` (what the motor task's agents see)."""
-    high = np.array([1.0, 1.0, *env.observation_space.high[1:]])
-    box = gymnasium.spaces.Box(-high, high, dtype=np.float64)
-    return gymnasium.wrappers.TransformObservation(env, angle_features, box)
-
-
-class OnFeatures:
-    """A policy of feature observations, asked with the environment's own observations."""
-
-    def __init__(self, policy: Any, features: Callable[[np.ndarray], np.ndarray]) -> None:
-        self.policy, self.features = policy, features
-
-    def predict(self, obs, deterministic: bool = True):
-        """The policy's action for the features of ``obs``."""
-        return self.policy.predict(self.features(obs), deterministic=deterministic)
-
-
-# what each task's agents observe: the pendulum's raw state (its results were measured so),
-# the motor rig's angle as cos and sin
-FEATURES: dict[str, Callable[[np.ndarray], np.ndarray] | None] = {
-    "pendulum": None,
-    "motor": angle_features,
-}
-
-
 def make_plant(plant: str = "pendulum", **options: Any) -> gymnasium.Env:
     """The real plant of a task: ``"pendulum"`` or ``"motor"`` (random starts)."""
     if plant == "pendulum":
@@ -95,32 +57,36 @@ def make_plant(plant: str = "pendulum", **options: Any) -> gymnasium.Env:
 
 
 def evaluate(
-    policy, n_episodes: int = 10, seed: int = TEST_SEED, env: Any = None, plant: str = "pendulum"
+    policy,
+    n_episodes: int = 10,
+    seed: int = TEST_SEED,
+    env: Any = None,
+    plant: str = "pendulum",
+    goal: Callable[[np.ndarray], bool] | None = None,
 ) -> dict:
     """A deterministic ``policy``'s returns on the real plant (or on ``env``).
 
     Episode ``i`` starts from the reset of seed ``seed + i``: every policy evaluated
     with the same ``seed`` meets the same start states. Returns ``return`` (the mean),
     ``returns``, ``starts`` (the reset observations) and ``held`` (the fraction of
-    episodes whose last :data:`HOLD_STEPS` angles are all within :data:`HOLD_ANGLE` of
-    the top: swung up and held).
+    episodes whose last :data:`HOLD_STEPS` observations are all in ``goal``, default
+    :func:`at_top`: swung up and held).
     """
+    goal = at_top if goal is None else goal
     env = make_plant(plant) if env is None else env
     returns, starts, held = [], [], []
     for ep in range(n_episodes):
         obs, _ = env.reset(seed=seed + ep)
         starts.append(np.asarray(obs, dtype=float).tolist())
-        total, done, angles = 0.0, False, []
+        total, done, seen = 0.0, False, []
         while not done:
             action, _ = policy.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, _ = env.step(action)
             total += reward
-            angles.append(float(obs[0]))
+            seen.append(obs)
             done = terminated or truncated
         returns.append(float(total))
-        tail = np.asarray(angles[-HOLD_STEPS:])
-        off = np.abs(angle_normalize(tail - np.pi))  # from the top, wrapped
-        held.append(bool(off.max() < HOLD_ANGLE))
+        held.append(all(goal(o) for o in seen[-HOLD_STEPS:]))
     return {
         "return": float(np.mean(returns)),
         "returns": returns,
@@ -181,58 +147,118 @@ def identify(
     return unit, time.perf_counter() - start
 
 
+def at_top(obs: np.ndarray) -> bool:
+    """The pendulum-like rigs' goal region: within :data:`HOLD_ANGLE` of the top."""
+    return bool(abs(angle_normalize(float(obs[0]) - np.pi)) < HOLD_ANGLE)
+
+
+def noise_std(plant: str, fraction: float, seed: int) -> np.ndarray:
+    """``fraction`` of each observation's std over a clean random-step record (1 %: 0.01)."""
+    from agents.online.rl import explore
+
+    records = explore(make_plant(plant), 1000, seed, (10, 30), angles=(0,))
+    return fraction * np.concatenate([y for _, y in records]).std(axis=0)
+
+
+def one_call(
+    plant: str = "pendulum",
+    seed: int = 0,
+    real_steps: int = 1000,
+    noise: float = 0.0,
+    n_episodes: int = 10,
+    say: Callable[[str], None] | None = None,
+    **options: Any,
+) -> dict[str, Any]:
+    """:func:`agents.online.rl.learn_on_model` on one plant, tested on the benchmark's starts.
+
+    ``plant``: ``"pendulum"``, ``"motor"`` or ``"Pendulum-v1"`` (gymnasium's classic-control
+    pendulum, observed as its angle and velocity, rewarded by its own cost as a user's
+    ``reward_fn``: a third-party environment). ``noise``: observation noise as a fraction
+    of each observation's std (the fit and the agent see it). ``options`` go to
+    ``learn_on_model``. Returns the one call's report, its wall time, and the policy's
+    return and goal-holding fraction on ``n_episodes`` real starts of seed
+    :data:`TEST_SEED` on (the same starts the plant-trained agents meet).
+    """
+    from agents.online.rl import learn_on_model
+
+    start = time.perf_counter()
+    if plant == "Pendulum-v1":
+        env, reward_fn, goal = gym_pendulum(), gym_pendulum_reward, gym_pendulum_goal
+    else:
+        std = noise_std(plant, noise, seed) if noise else None
+        # the motor's third observation (its current) is dropped by the rig's wrapper
+        std = np.append(std, 0.0) if std is not None and plant == "motor" else std
+        kwargs = {} if std is None else {"noise_std": std}
+        env, reward_fn, goal = make_plant(plant, **kwargs), None, at_top
+    result = learn_on_model(
+        env, reward_fn, real_steps, angles=[0], goal=goal, seed=seed, say=say, **options
+    )
+    seconds = time.perf_counter() - start
+    test = evaluate(result.policy, n_episodes, env=env, goal=goal)
+    report = {k: v for k, v in result.report.items() if k != "returns"}
+    return {
+        "plant": plant,
+        "seed": seed,
+        "noise": noise,
+        "seconds": seconds,
+        "return": test["return"],
+        "returns": test["returns"],
+        "held": test["held"],
+        "report": report,
+        "random_policy_return": evaluate(
+            _RandomPolicy(seed, env.action_space), n_episodes, env=env, goal=goal
+        )["return"],
+    }
+
+
+def gym_pendulum() -> gymnasium.Env:
+    """Gymnasium's ``Pendulum-v1`` observed as ``[theta, theta']`` (its own ``[cos, sin, w]``)."""
+    env = gymnasium.make("Pendulum-v1")
+    box = gymnasium.spaces.Box(np.array([-np.pi, -8.0]), np.array([np.pi, 8.0]), dtype=np.float64)
+    return gymnasium.wrappers.TransformObservation(
+        env, lambda o: np.array([np.arctan2(o[1], o[0]), o[2]]), box
+    )
+
+
+def gym_pendulum_reward(obs, action, next_obs, task) -> float:
+    """``Pendulum-v1``'s own reward of the step from ``obs`` under ``action``."""
+    u = float(np.clip(action[0], -2.0, 2.0))
+    return -(angle_normalize(float(obs[0])) ** 2 + 0.1 * float(obs[1]) ** 2 + 0.001 * u**2)
+
+
+def gym_pendulum_goal(obs) -> bool:
+    """``Pendulum-v1``'s top is angle 0."""
+    return bool(abs(angle_normalize(float(obs[0]))) < HOLD_ANGLE)
+
+
 def model_vs_plant(
     real_steps: int = 1000,
     agent_steps: int = 15000,
     checkpoints: int = 5,
     seed: int = 0,
     algo: str = "SAC",
-    model: str = "MECH",
-    model_steps: int | None = None,
-    model_checkpoints: int = 1,
-    candidates: int = 1,
     n_episodes: int = 10,
     say: Callable[[str], None] | None = None,
-    score_episodes: int | None = None,
+    **options: Any,
 ) -> dict[str, Any]:
-    """Real-plant return of an agent trained on the model vs one trained on the plant.
+    """Real-plant return of the one call (:func:`one_call`) vs an agent trained on the plant.
 
     The plant-trained agent takes ``agent_steps`` real steps (evaluated after each of
-    ``checkpoints`` chunks). The model-trained one: the plant identified from
-    ``real_steps`` real steps, then ``candidates`` agents (seeds ``seed + 1000 j``)
-    trained ``model_steps`` model steps each (default ``agent_steps``: model steps cost
-    no real step), each scored on the model after each of ``model_checkpoints`` chunks
-    (``score_episodes`` random starts, default ``n_episodes``, of other seeds than the
-    test's); the best of those on the model is the one tested on the plant
-    (:func:`choose_on_model`). Every agent is tested from the same ``n_episodes`` random
-    starts. ``model``: a key of
-    :data:`MODELS` (default the mechanism unit, its state observed).
-
-    Returns the plant agent's curve, the model agent's return, ``gap`` (the model
-    agent's shortfall as a fraction of the plant agent's final return, > 0: worse) and,
-    as diagnostics the choice never sees, every model candidate's plant return. ``say``
-    (e.g. ``print``) hears a line after each phase: the minutes are not silent.
+    ``checkpoints`` chunks). Both are tested from the same ``n_episodes`` random starts.
+    ``options`` go to :func:`agents.online.rl.learn_on_model`. Returns the plant agent's
+    curve, the one call's metrics (``on_model``) and ``gap`` (the model agent's shortfall as
+    a fraction of the plant agent's final return, > 0: worse). ``say`` (e.g. ``print``)
+    hears a line after each phase: the minutes are not silent.
     """
     import stable_baselines3 as sb3
     import torch
 
-    model_steps = agent_steps if model_steps is None else model_steps
+    on_model = one_call("pendulum", seed, real_steps, n_episodes=n_episodes, say=say, **options)
+    on_model["real_steps"] = real_steps
     # a small MLP trains faster on one thread (measured: SAC 47 steps/s on one, 30-52 on
     # two shared cores), and runs on both cores then do not fight over them
     torch.set_num_threads(1)
     agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
-    on_model = train_on_model(
-        agent_cls,
-        real_steps,
-        model_steps,
-        model_checkpoints,
-        seed,
-        model,
-        candidates,
-        n_episodes,
-        say=say,
-        score_episodes=score_episodes,
-    )
     on_plant = agent_cls("MlpPolicy", make_plant(), seed=seed, verbose=0)
     curve = []
     chunk = agent_steps // checkpoints
@@ -245,60 +271,21 @@ def model_vs_plant(
         _tell(
             say, f"agent on the plant: {step['real_steps']} real steps, return {test['return']:.0f}"
         )
-    plant_train_seconds = time.perf_counter() - start
     final = curve[-1]["return"]
     return {
         "algo": algo,
-        "model": model,
+        "model": "learn_on_model",
         "seed": seed,
         "on_model": on_model,
         "on_plant": {
             "curve": curve,
             "returns": test["returns"],
             "starts": test["starts"],
-            "train_seconds": plant_train_seconds,
+            "train_seconds": time.perf_counter() - start,
         },
         "gap": (final - on_model["return"]) / abs(final),
-        "random_policy_return": evaluate(_RandomPolicy(seed), n_episodes)["return"],
+        "random_policy_return": on_model["random_policy_return"],
     }
-
-
-def choose_on_model(
-    policies: list[Any], model_env: Any, n_episodes: int = 10, floor: Any = None
-) -> dict:
-    """The policy that scores best on the model: ``n_episodes`` starts of seed 1000 on.
-
-    Uses no real step (the model environment only resets its plant for the starts).
-    Returns ``index``, ``scores`` (each policy's mean return on the model) and, with a
-    ``floor`` policy (the random one), ``floor_score``: a RuntimeWarning says when the
-    best scores no better than it (a poor choice is not returned silently).
-    """
-    scores = [evaluate(p, n_episodes, MODEL_SCORE_SEED, model_env)["return"] for p in policies]
-    out = {"index": int(np.argmax(scores)), "scores": scores}
-    if floor is not None:
-        out["floor_score"] = evaluate(floor, n_episodes, MODEL_SCORE_SEED, model_env)["return"]
-        if max(scores) <= out["floor_score"]:
-            warnings.warn(
-                f"the best of {len(policies)} policies scores {max(scores):.4g} on the model, "
-                f"no better than the floor policy's {out['floor_score']:.4g}: train longer or "
-                "on more agents",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-    return out
-
-
-def frozen_policy(agent: Any) -> Any:
-    """A copy of ``agent``'s policy at this checkpoint (a new policy, its weights loaded).
-
-    Not ``deepcopy``: a PPO policy holds tensors torch refuses to deep-copy.
-    """
-    policy = type(agent.policy)(
-        agent.observation_space, agent.action_space, agent.lr_schedule, **agent.policy_kwargs
-    )
-    policy.load_state_dict(copy.deepcopy(agent.policy.state_dict()))
-    policy.set_training_mode(False)
-    return policy
 
 
 def acceleration_error(unit: Any, plant: str = "pendulum", n: int = 4000) -> float | None:
@@ -320,157 +307,44 @@ def acceleration_error(unit: Any, plant: str = "pendulum", n: int = 4000) -> flo
     return float(np.max(np.abs(unit.accelerations(q, v, a)[:, 0] - true)))
 
 
-def train_on_model(
-    agent_cls: Any,
-    real_steps: int,
-    model_steps: int,
-    model_checkpoints: int,
-    seed: int,
-    model: str,
-    candidates: int = 1,
-    n_episodes: int = 10,
-    plant: str = "pendulum",
-    say: Callable[[str], None] | None = None,
-    score_episodes: int | None = None,
-) -> dict[str, Any]:
-    """Identify the plant, train agents on the model, test the model's choice on the plant.
-
-    Each checkpoint is scored on the model over ``score_episodes`` starts (default
-    ``n_episodes``; model episodes cost no real step).
-    """
-    unit, fit_seconds = identify(real_steps, seed, model, plant)
-    _tell(say, f"identified from {real_steps} real steps in {fit_seconds:.1f} s")
-    with tempfile.TemporaryDirectory() as tmp:
-        path = unit.save(Path(tmp) / f"{plant}.honu")
-        model_env = gymnasium.make("agents/HonuModel-v0", unit=str(path), plant=make_plant(plant))
-        features = FEATURES[plant]
-        train_env = model_env if features is None else with_angle_features(model_env)
-        start = time.perf_counter()
-        chunk = model_steps // model_checkpoints
-        policies, labels = [], []
-        for j in range(candidates):
-            agent = agent_cls("MlpPolicy", train_env, seed=seed + 1000 * j, verbose=0)
-            for c in range(model_checkpoints):
-                agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
-                frozen = frozen_policy(agent)
-                policies.append(frozen if features is None else OnFeatures(frozen, features))
-                labels.append({"candidate": j, "model_steps": chunk * (c + 1)})
-                _tell(say, f"agent {j + 1} of {candidates} on the model: {chunk * (c + 1)} steps")
-        choice = choose_on_model(
-            policies, model_env, score_episodes or n_episodes, floor=_RandomPolicy(seed)
-        )
-        train_seconds = time.perf_counter() - start
-        _tell(say, f"chosen on the model: {labels[choice['index']]}; testing on the plant")
-        # every checkpoint on the plant: for the note, never for the choice
-        diagnostics = [evaluate(p, n_episodes, plant=plant) for p in policies]
-        test = evaluate(policies[choice["index"]], n_episodes, plant=plant)
-    return {
-        "real_steps": real_steps,
-        "return": test["return"],
-        "returns": test["returns"],
-        "starts": test["starts"],
-        "held": test["held"],
-        "agent_steps": model_steps,
-        "candidates": candidates,
-        "checkpoints": labels,
-        "checkpoint_returns_on_model": choice["scores"],
-        "random_policy_return_on_model": choice["floor_score"],
-        "checkpoint_returns_on_plant": [d["return"] for d in diagnostics],
-        "checkpoint_held_on_plant": [d["held"] for d in diagnostics],
-        "chosen": labels[choice["index"]],
-        "identify_seconds": fit_seconds,
-        "train_seconds": train_seconds,
-        "model_status": getattr(getattr(unit, "result", None), "status", None),
-        "model_equation": unit.equation(),
-        "model_acceleration_error": acceleration_error(unit, plant),
-    }
-
-
-def motor_swing_up(
-    real_steps: int = 1000,
-    model_steps: int = 20000,
-    model_checkpoints: int = 2,
-    candidates: int = 2,
-    seed: int = 0,
-    algo: str = "SAC",
-    n_episodes: int = 10,
-) -> dict[str, Any]:
-    """Swing up the motor rig with an agent trained on its model only.
-
-    The rig (voltage-driven DC motor, off-centre mass, Coulomb friction, offset torque;
-    the stall torque below ``m g r``: swinging up takes pumping) is identified from
-    ``real_steps`` random voltage steps by the mechanism unit with Coulomb friction;
-    ``candidates`` agents train on the model, observing :func:`angle_features`; the best
-    on the model is tested on the rig from ``n_episodes`` random starts. ``held``: the
-    fraction of those episodes that end at the top and stay there (the goal: 90 %).
-    """
-    import stable_baselines3 as sb3
-    import torch
-
-    torch.set_num_threads(1)
-    agent_cls = {"SAC": sb3.SAC, "PPO": sb3.PPO}[algo]
-    on_model = train_on_model(
-        agent_cls,
-        real_steps,
-        model_steps,
-        model_checkpoints,
-        seed,
-        "MECH-COULOMB",
-        candidates,
-        n_episodes,
-        plant="motor",
-    )
-    random = evaluate(_RandomPolicy(seed), n_episodes, plant="motor")
-    return {
-        "algo": algo,
-        "model": "MECH-COULOMB",
-        "plant": "motor",
-        "seed": seed,
-        "on_model": on_model,
-        "random_policy_return": random["return"],
-        "random_policy_held": random["held"],
-    }
-
-
 def _tell(say: Callable[[str], None] | None, line: str) -> None:
     if say is not None:
         say(line)
 
 
 class _RandomPolicy:
-    """Uniform random actions in [-1, 1]: the floor of the return scale."""
+    """Uniform random actions in the action box (default [-1, 1]): the return scale's floor."""
 
-    def __init__(self, seed: int) -> None:
+    def __init__(self, seed: int, space: Any = None) -> None:
         self.rng = np.random.default_rng(seed)
+        self.low, self.high = (-1.0, 1.0) if space is None else (space.low, space.high)
 
     def predict(self, obs, deterministic: bool = True):
-        return self.rng.uniform(-1, 1, 1), None
+        return self.rng.uniform(self.low, self.high, np.shape(self.low) or 1), None
 
 
 def table(runs: list[dict[str, Any]]) -> list[str]:
-    """Markdown rows of the pendulum runs and of the motor swing-ups.
+    """Markdown rows: the one call against the plant-trained agent, and every one call.
 
-    Pendulum, per seed: the two agents' returns on the same random starts and the gap;
-    the summary line gives the mean and the worst seed's gap (the goal: within 10 %).
-    Motor: the fraction of test episodes swung up and held (the goal: 90 %).
+    Pendulum, per seed: the plant-trained agent's return and the one call's on the same
+    random starts and the gap; the summary line gives the worst seed's gap (the goal:
+    within 10 %). Every one call (pendulum, motor rig, Pendulum-v1, with or without
+    noise): its return, the test episodes held at the top (the goal: 90 %), its wall time.
     """
     lines: list[str] = []
     pendulum = [r for r in runs if "on_plant" in r]
     if pendulum:
         lines += [
-            "| seed | trained on the plant | real steps | trained on the model | real steps "
-            "| gap | chosen on the model | random policy |",
-            "|---|---|---|---|---|---|---|---|",
+            "| seed | trained on the plant | real steps | one call on the model | real steps "
+            "| gap | random policy |",
+            "|---|---|---|---|---|---|---|",
         ]
         for r in pendulum:
             plant, model = r["on_plant"], r["on_model"]
-            chosen = model.get("chosen", {})
             lines.append(
                 f"| {r['seed']} | {plant['curve'][-1]['return']:.0f} | "
                 f"{plant['curve'][-1]['real_steps']} | {model['return']:.0f} | "
-                f"{model['real_steps']} | {100 * r['gap']:+.1f} % | agent "
-                f"{chosen.get('candidate', 0)} after "
-                f"{chosen.get('model_steps', model['agent_steps'])} model steps | "
+                f"{model['real_steps']} | {100 * r['gap']:+.1f} % | "
                 f"{r['random_policy_return']:.0f} |"
             )
         gaps = [r["gap"] for r in pendulum]
@@ -478,29 +352,35 @@ def table(runs: list[dict[str, Any]]) -> list[str]:
         lines += [
             "",
             "Gap (shortfall of the model-trained agent, % of the plant-trained return; > 0 "
-            f"worse): mean {100 * np.mean(gaps):+.1f} %, worst {100 * max(gaps):+.1f} % (seed "
-            f"{worst}); within 10 % on {sum(g <= 0.1 for g in gaps)} of {len(gaps)} seeds.",
+            f"worse): worst {100 * max(gaps):+.1f} % (seed {worst}); within 10 % on "
+            f"{sum(g <= 0.1 for g in gaps)} of {len(gaps)} seeds.",
             "",
         ]
-    motor = [r for r in runs if r.get("plant") == "motor"]
-    if motor:
+    calls = [r.get("on_model", r) for r in runs]
+    calls = [c for c in calls if "report" in c]
+    if calls:
         lines += [
-            "| motor seed | held at the top (model-trained) | return | real steps "
-            "| random policy held |",
-            "|---|---|---|---|---|",
+            "| plant | noise | seed | return | held at the top | random policy | real steps "
+            "| model free-run NRMSE (worst test episode, 50 steps) | wall time |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
-        lines += [
-            f"| {r['seed']} | {100 * r['on_model']['held']:.0f} % | "
-            f"{r['on_model']['return']:.0f} | {r['on_model']['real_steps']} | "
-            f"{100 * r['random_policy_held']:.0f} % |"
-            for r in motor
-        ]
-        held = [r["on_model"]["held"] for r in motor]
-        lines += [
-            "",
-            f"Held at the top in >= 90 % of the test episodes on {sum(h >= 0.9 for h in held)} "
-            f"of {len(held)} seeds; worst {100 * min(held):.0f} %.",
-        ]
+        for c in calls:
+            rep = c["report"]
+            lines.append(
+                f"| {c['plant']} | {100 * c['noise']:.0f} % | {c['seed']} | {c['return']:.0f} | "
+                f"{100 * c['held']:.0f} % | {c['random_policy_return']:.0f} | "
+                f"{rep['real_steps']} | {rep['model_error']['worst']:.3g} | {c['seconds']:.0f} s |"
+            )
+        for plant in dict.fromkeys(c["plant"] for c in calls):
+            for noise in dict.fromkeys(c["noise"] for c in calls if c["plant"] == plant):
+                group = [c for c in calls if c["plant"] == plant and c["noise"] == noise]
+                held = [c["held"] for c in group]
+                lines.append(
+                    f"\n{plant}, {100 * noise:.0f} % noise: held at the top in >= 90 % of the "
+                    f"test episodes on {sum(h >= 0.9 for h in held)} of {len(held)} seeds "
+                    f"(worst {100 * min(held):.0f} %); slowest call "
+                    f"{max(c['seconds'] for c in group):.0f} s."
+                )
     return lines
 
 
@@ -550,11 +430,10 @@ def figure(metrics: dict[str, Any] | list[dict[str, Any]], path: Path) -> Path |
     ax.set_xlabel("real plant steps used")
     n_episodes = len(runs[0]["on_plant"].get("returns", [])) or 5
     ax.set_ylabel(f"mean return on the real plant ({n_episodes} random starts)")
-    first = runs[0]["on_model"]
+    first = runs[0]["on_model"]["report"]
     ax.set_title(
-        f"{runs[0]['algo']} on the torsional pendulum. Stars: trained on the "
-        f"{runs[0].get('model', 'HONU')} model only (the best on it of "
-        f"{first.get('candidates', 1)} agents x {first['agent_steps']} model steps)",
+        f"{runs[0]['algo']} on the torsional pendulum. Stars: learn_on_model (PPO on the "
+        f"identified model only, {first['model_steps']} model steps)",
         fontsize=9,
     )
     ax.grid(alpha=0.3)

@@ -348,38 +348,39 @@ def data(size: str = "full", figures: str | None = None) -> list[Task]:
 
 
 def rl(size: str = "full") -> list[Task]:
-    """SB3 on the learned model against SB3 on the plant (needs the ``rl`` extra)."""
-    # identified from 1,000 real steps; model steps cost no real step: 2 agents of
-    # other seeds x 20,000 model steps, each scored on 30 model episodes (other start
-    # states than the test's) after every 5,000, the best of the 8 tested on the plant
-    kwargs = {"real_steps": 1000, "agent_steps": 15000, "checkpoints": 5}
-    kwargs.update(model_steps=20000, model_checkpoints=4, candidates=2, score_episodes=30)
+    """The one call on the model against SB3 on the plant; the one call on three plants."""
+    # the plant-trained SAC: 15,000 real steps, evaluated after every 3,000
+    versus = {"real_steps": 1000, "agent_steps": 15000, "checkpoints": 5}
+    calls = {"real_steps": 1000}
     if size != "full":
-        kwargs = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
-        kwargs.update(candidates=2, n_episodes=2)
+        versus = {"real_steps": 500, "agent_steps": 300, "checkpoints": 1, "algo": "PPO"}
+        versus.update(n_episodes=2, n_envs=32, model_steps=3200)
+        calls = {"real_steps": 500, "n_envs": 32, "model_steps": 3200}
+        calls.update(n_episodes=2)
     seeds = (0, 1, 2, 3, 4) if size == "full" else (0,)
-    pendulum = [
+    tasks = [
         Task(
             "rl",
-            f"agent on the mechanism model vs on the plant (seed {seed})",
+            f"one call on the model vs SAC on the plant (seed {seed})",
             "benchmarks.rl:model_vs_plant",
-            {**kwargs, "seed": seed},
+            {**versus, "seed": seed},
         )
         for seed in seeds
     ]
-    # the motor rig's swing-up, trained on its model only: 2 agents x 20,000 model steps
-    motor = {"real_steps": 1000, "model_steps": 20000, "model_checkpoints": 2, "candidates": 2}
+    cases = [("pendulum", 0.01), ("motor", 0.0), ("motor", 0.01), ("Pendulum-v1", 0.0)]
     if size != "full":
-        motor = {"real_steps": 500, "model_steps": 300, "algo": "PPO", "n_episodes": 2}
-    return pendulum + [
-        Task(
-            "rl",
-            f"swing-up of the motor rig, trained on its model (seed {seed})",
-            "benchmarks.rl:motor_swing_up",
-            {**motor, "seed": seed},
-        )
-        for seed in ((0, 1, 2) if size == "full" else (0,))
-    ]
+        cases = cases[1:2]
+    for plant, noise in cases:
+        tasks += [
+            Task(
+                "rl",
+                f"one call on the {plant}, {100 * noise:.0f} % noise (seed {seed})",
+                "benchmarks.rl:one_call",
+                {**calls, "plant": plant, "noise": noise, "seed": seed},
+            )
+            for seed in seeds
+        ]
+    return tasks
 
 
 def robot(size: str = "full") -> list[Task]:

@@ -128,9 +128,8 @@ class ModelEnv(gym.Env):
         (an angles-only model of a plant rewarding angle and velocity) says so here.
         """
         space = self.observation_space
-        obs = np.where(
-            np.isfinite(space.low) & np.isfinite(space.high), (space.low + space.high) / 2, 0.0
-        )
+        bounded = np.isfinite(space.low) & np.isfinite(space.high)
+        obs = np.where(bounded, np.where(bounded, space.low, 0) / 2 + np.where(bounded, space.high, 0) / 2, 0.0)
         task = getattr(self.plant_env.unwrapped, "task", None)
         task = np.zeros(0) if task is None else np.asarray(task)
         try:

@@ -41,6 +41,12 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         (reward 0, not ended). ``"same_step"``: it is reset on the step it ends, that step
         returning the reset observation and ``info["final_obs"]`` (as SB3's vector
         environments do; :class:`agents.online.sb3.SB3VectorEnv` trains SB3 on it).
+    outside : {"truncate", "clip"}
+        A finite prediction outside the observation space: ``"truncate"`` (default) ends
+        the run as diverged; ``"clip"`` clips it into the space and sets the run's
+        model there (a real environment's observation cannot leave its box: a velocity
+        bound is a saturation; and an agent rewarded with negative rewards learns to end
+        its runs early where leaving the box ends them). Not finite: diverged either way.
 
     Notes
     -----
@@ -62,7 +68,11 @@ class ModelVectorEnv(gym.vector.VectorEnv):
         max_episode_steps: int | None = None,
         num_envs: int = 1,
         autoreset_mode: str | AutoresetMode = "next_step",
+        outside: str = "truncate",
     ) -> None:
+        if outside not in ("truncate", "clip"):
+            raise ValueError(f"outside must be 'truncate' or 'clip', got {outside!r}")
+        self.outside = outside
         modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
         # a name or gymnasium's enum
         mode = modes.get(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
@@ -161,7 +171,11 @@ class ModelVectorEnv(gym.vector.VectorEnv):
             pred = self._advance(a.reshape(self.num_envs, -1))
         obs_space = self.single_observation_space
         inside = ((pred >= obs_space.low) & (pred <= obs_space.high)).all(axis=1)
-        diverged = ~(inside & np.isfinite(pred).all(axis=1)) & ~self._done
+        finite = np.isfinite(pred).all(axis=1)
+        if self.outside == "clip" and not inside.all():
+            pred = self._clip(pred, finite & ~inside)
+            inside = finite
+        diverged = ~(inside & finite) & ~self._done
         prev = self._obs
         next_obs = np.where(diverged[:, None], prev, pred)
         self._obs = next_obs
@@ -199,6 +213,29 @@ class ModelVectorEnv(gym.vector.VectorEnv):
             return np.asarray(y, dtype=float)
         steps = zip(self._states, u, strict=True)
         return np.stack([np.asarray(self.unit.step(s, a), float).reshape(-1) for s, a in steps])
+
+    def _clip(self, pred: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``pred`` with ``rows`` clipped into the observation space, their runs set there.
+
+        A state row that begins with the observation (a mechanism of ``outputs="state"``:
+        ``[q, q', ...]``) has those entries clipped; any other run is restarted from the
+        clipped observation held over the model's lags.
+        """
+        space = self.single_observation_space
+        clipped = pred.copy()
+        k, m = pred.shape[1], self.unit.max_lag
+        u_head = np.zeros((m - 1, self.single_action_space.shape[0]))
+        for i in np.flatnonzero(rows):
+            clipped[i] = np.clip(pred[i], space.low, space.high)
+            if self._rows is not None and np.array_equal(self._rows[i, :k], pred[i]):
+                self._rows[i, :k] = clipped[i]
+                continue
+            head = np.repeat(clipped[i][None], m, axis=0)
+            if self._rows is not None:
+                self._rows[i] = self.unit.start_row(head, u_head)
+            else:
+                self._states[i] = self.unit.start(head, u_head)
+        return clipped
 
     def _rewards(self, prev: np.ndarray, a: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The plant's rewards of the predictions: one vectorized call where the plant has it."""

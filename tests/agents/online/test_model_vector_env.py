@@ -150,3 +150,30 @@ def test_a_start_row_is_the_row_of_the_start(pendulum_mechanism):
     np.testing.assert_array_equal(unit.start_row(head, u_head), want)
     with pytest.raises(ValueError):  # the start's own checks name a bad head
         unit.start_row(np.array([[np.nan, 0.0], [0.1, 0.0]]), u_head[:1])
+
+
+def test_outside_clip_keeps_a_run_in_the_box_and_restarts_its_model_there(pendulum_mechanism):
+    """A velocity bound is a saturation: clipped, not an early end (an agent would seek it)."""
+    box = gymnasium.spaces.Box(np.array([-np.inf, -2.0]), np.array([np.inf, 2.0]), dtype=np.float64)
+    plant = gymnasium.wrappers.TransformObservation(
+        gymnasium.make(PLANT, **KWARGS), lambda o: np.clip(o, box.low, box.high), box
+    )
+    kept = ModelVectorEnv(pendulum_mechanism, plant, num_envs=2, max_episode_steps=100,
+                          outside="clip")
+    cut = ModelVectorEnv(pendulum_mechanism, plant, num_envs=2, max_episode_steps=100)
+    kept.reset(seed=0), cut.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        fastest = 0.0
+        for _ in range(60):  # full torque: the velocity passes 2 rad/s
+            obs, _, _, truncated, info = kept.step(np.ones((2, 1)))
+            assert not truncated.any() and not info["model_diverged"].any()
+            assert np.all(np.abs(obs[:, 1]) <= 2.0)
+            fastest = max(fastest, np.abs(obs[:, 1]).max())
+            # every run's model goes on from the observation (restarted where clipped)
+            np.testing.assert_allclose(kept._rows[:, :2], obs)
+            cut.step(np.ones((2, 1)))
+    assert cut.n_diverged > 0 and kept.n_diverged == 0
+    assert fastest == 2.0  # held at the bound
+    with pytest.raises(ValueError, match="outside must be 'truncate' or 'clip'"):
+        ModelVectorEnv(pendulum_mechanism, plant, num_envs=1, outside="wrap")

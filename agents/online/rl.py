@@ -1,0 +1,429 @@
+"""One call from a budget of real steps to a tested policy: identify, train on the model, test.
+
+:func:`learn_on_model` (needs the ``rl`` extra):
+
+1. **record** ``real_steps`` transitions of the environment under held random actions
+   (each action uniform in the action box, held a random number of steps: the
+   excitation a mechanism's fit needs), one record per episode;
+2. **identify** a state model of them (default: :class:`agents.MechanismHONU` of the
+   consistent structure with Coulomb friction, the observation ``[q, q']``);
+3. **train** PPO on ``n_envs`` runs of that model stepped in one call
+   (:class:`agents.online.model_vector_env.ModelVectorEnv` through
+   :class:`agents.online.sb3.SB3VectorEnv`), rewarded by the environment's
+   ``reward_from_observation`` or by the user's ``reward_fn``; observations that are
+   angles reach the agent as ``cos, sin`` (:func:`angle_features`);
+4. **choose** the checkpoint that scores best on the model (no real step);
+5. **test** it on the real environment and report the returns, the goal-holding
+   fraction, the real steps used and the model's error on the test episodes' real steps
+   (data the fit never saw).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
+
+from agents.core.checks import check_int
+from agents.online.model_vector_env import ModelVectorEnv
+from agents.online.sb3 import SB3VectorEnv
+
+Goal = Callable[[np.ndarray], bool]
+
+
+def angle_features(obs: np.ndarray, angles: Sequence[int]) -> np.ndarray:
+    """Each angle entry of ``obs`` (last axis) replaced by its cosine and sine, in place order.
+
+    ``[q, q'] -> [cos q, sin q, q']`` for ``angles=[0]``: one input per arm position (a raw
+    angle gives one position as many inputs, q, q + 2 pi, ...; the motor rig's agents held
+    the top in 0 of 10 episodes from the raw angle, 9 of 10 from these).
+    """
+    obs = np.asarray(obs, dtype=np.float64)
+    if not len(angles):
+        return obs
+    parts = []
+    for i in range(obs.shape[-1]):
+        x = obs[..., i : i + 1]
+        parts += [np.cos(x), np.sin(x)] if i in angles else [x]
+    return np.concatenate(parts, axis=-1)
+
+
+class AngleFeatures(VecEnvWrapper):
+    """An SB3 vector environment observed through :func:`angle_features`.
+
+    An SB3 wrapper, not a gymnasium one: gymnasium's vector observation wrappers refuse
+    the same-step autoreset SB3 needs; the terminal observations are mapped too.
+    """
+
+    def __init__(self, venv: VecEnv, angles: Sequence[int]) -> None:
+        self.angles = tuple(int(i) for i in angles)
+        space = venv.observation_space
+        is_angle = np.isin(np.arange(space.shape[0]), self.angles)
+        low = angle_features(np.where(is_angle, -1.0, space.low), self.angles)
+        high = angle_features(np.where(is_angle, 1.0, space.high), self.angles)
+        trig = angle_features(is_angle.astype(float), self.angles) != 0  # cos and sin slots
+        low[trig], high[trig] = -1.0, 1.0
+        box = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        super().__init__(venv, observation_space=box)
+
+    def reset(self) -> np.ndarray:
+        """The features of the reset observations."""
+        return angle_features(self.venv.reset(), self.angles).astype(np.float32)
+
+    def step_wait(self):
+        """The features of the observations and of each terminal observation."""
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = angle_features(
+                    info["terminal_observation"], self.angles
+                ).astype(np.float32)
+        return angle_features(obs, self.angles).astype(np.float32), rewards, dones, infos
+
+
+class FeaturePolicy:
+    """A policy trained on :func:`angle_features`, asked with the environment's observations."""
+
+    def __init__(self, policy: Any, angles: Sequence[int]) -> None:
+        self.policy, self.angles = policy, tuple(angles)
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        """The policy's action for the features of ``obs`` (SB3's ``predict`` signature)."""
+        features = angle_features(obs, self.angles).astype(np.float32)
+        return self.policy.predict(features, state, episode_start, deterministic=deterministic)
+
+
+@dataclass
+class ModelPolicy:
+    """What :func:`learn_on_model` returns: the policy, the model it trained on, the report.
+
+    ``policy.predict(obs)`` takes the environment's own observations. ``report``: the
+    model's ``equation``, ``model_error`` (free-run NRMSE of the model over the first
+    ``error_steps`` real steps of every test episode, driven by the policy's actions:
+    ``worst`` and ``per_episode``), ``returns`` and ``return`` (the mean) of the test
+    episodes, ``held`` (the fraction of test episodes whose last ``hold_steps``
+    observations all satisfy ``goal``; None without a goal), ``real_steps`` (recorded for
+    the fit) and ``test_steps`` (spent testing), ``model_steps``, ``checkpoint_scores``
+    (each checkpoint's mean return on the model), ``chosen`` and the seconds of each phase.
+    """
+
+    policy: Any
+    model: Any
+    report: dict[str, Any] = field(default_factory=dict)
+
+    def predict(self, obs: Any, deterministic: bool = True):
+        """The policy's action for the environment's observation ``obs``."""
+        return self.policy.predict(obs, deterministic=deterministic)
+
+
+def sampling_period(env: gym.Env) -> float:
+    """The environment's step in seconds: ``dt`` of it, of its ``plant``, or 1 / render_fps."""
+    base = env.unwrapped
+    for holder in (base, getattr(base, "plant", None)):
+        dt = getattr(holder, "dt", None)
+        if isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0:
+            return float(dt)
+    fps = (env.metadata or {}).get("render_fps")
+    if isinstance(fps, (int, float)) and fps > 0:
+        return 1.0 / float(fps)
+    raise ValueError(
+        "the environment's sampling period is unknown (no dt, no plant.dt, no render_fps): "
+        "pass dt= in seconds"
+    )
+
+
+def explore(
+    env: gym.Env, n: int, seed: int, hold: tuple[int, int], angles: Sequence[int] = ()
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n`` real transitions under held random actions: one ``(u, y)`` record per episode.
+
+    ``y[k]`` is the observation the action ``u[k]`` is applied in (``u`` and ``y`` of one
+    length; the last action of a record is never seen to act). Angle entries are unwrapped
+    (a wrapped angle jumps by 2 pi where the plant moved a little). Records shorter than 2
+    samples are dropped.
+    """
+    space = env.action_space
+    rng = np.random.default_rng(seed)
+    records, ys, us = [], [], []
+    obs, _ = env.reset(seed=seed)
+    episode = 0
+    action, left = None, 0
+    for _ in range(n):
+        if left == 0:
+            action = rng.uniform(space.low, space.high).astype(space.dtype)
+            left = int(rng.integers(hold[0], hold[1] + 1))
+        ys.append(np.asarray(obs, dtype=float).ravel())
+        us.append(np.asarray(action, dtype=float).ravel())
+        obs, _, terminated, truncated, _ = env.step(action)
+        left -= 1
+        if terminated or truncated:
+            records.append((np.array(us), np.array(ys)))
+            ys, us, episode = [], [], episode + 1
+            obs, _ = env.reset(seed=seed + episode)
+            left = 0
+    if ys:
+        records.append((np.array(us), np.array(ys)))
+    records = [(u, y) for u, y in records if len(y) >= 2]
+    for _, y in records:
+        for i in angles:
+            y[:, i] = np.unwrap(y[:, i])
+    return records
+
+
+def default_model(dt: float, n_obs: int) -> Any:
+    """The consistent mechanism with Coulomb friction, the observation ``[q, q']``."""
+    from agents.models.mechanism import MechanismHONU
+
+    if n_obs % 2:
+        raise ValueError(
+            f"the default model observes a mechanism's state [q, q'] (an even number of "
+            f"entries); this environment observes {n_obs}: pass model= (any unfitted model "
+            "with fit(u, y) of the state)"
+        )
+    return MechanismHONU(dt, outputs="state", coulomb=True)
+
+
+def _widened(env: gym.Env, angles: Sequence[int]) -> gym.Env:
+    """``env`` with its angle entries unbounded: a model's angle runs on past +-pi."""
+    if not len(angles):
+        return env
+    space = env.observation_space
+    low, high = space.low.astype(np.float64).copy(), space.high.astype(np.float64).copy()
+    low[list(angles)], high[list(angles)] = -np.inf, np.inf
+    box = gym.spaces.Box(low, high, dtype=np.float64)
+    return gym.wrappers.TransformObservation(env, lambda o: np.asarray(o, dtype=np.float64), box)
+
+
+def learn_on_model(
+    env: gym.Env | str,
+    reward_fn: Callable[..., float] | None = None,
+    real_steps: int = 1000,
+    *,
+    model: Any = None,
+    angles: Sequence[int] | None = None,
+    goal: Goal | None = None,
+    hold_steps: int = 80,
+    seed: int = 0,
+    n_envs: int = 256,
+    model_steps: int = 1_000_000,
+    checkpoints: int = 5,
+    score_episodes: int = 64,
+    test_episodes: int = 10,
+    episode_steps: int | None = None,
+    hold: tuple[int, int] = (10, 30),
+    error_steps: int = 50,
+    dt: float | None = None,
+    agent_kwargs: dict[str, Any] | None = None,
+    say: Callable[[str], None] | None = None,
+) -> ModelPolicy:
+    """Identify ``env`` from ``real_steps`` real steps, train PPO on the model, test on ``env``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env or str
+        The real environment (an id is made); a Box action space (continuous actions).
+    reward_fn : callable, optional
+        ``reward_fn(obs, action, next_obs, task) -> float`` of a model transition; default
+        the environment's ``reward_from_observation`` (the ``honu_gym`` plants).
+    real_steps : int
+        Real transitions recorded for the fit (the test episodes are counted apart).
+    model : unfitted model, optional
+        Any model of the protocol with ``fit(u, y)`` predicting the whole observation
+        (default :func:`default_model`).
+    angles : list of int, optional
+        Observation entries that are angles (unwrapped for the fit, seen as cos and sin by
+        the agent, unbounded in the model); default the environment's
+        ``angle_observations`` if it declares them, else none.
+    goal : callable, optional
+        ``goal(obs) -> bool``: the region to reach and hold; the report's ``held``.
+    n_envs, model_steps, checkpoints, score_episodes
+        PPO over ``n_envs`` model runs for ``model_steps`` model steps in ``checkpoints``
+        chunks, each scored on the model over ``score_episodes`` starts (its own seeds).
+    episode_steps : int, optional
+        Model episode length (default the environment's ``max_episode_steps``).
+    hold : (int, int)
+        The exploration's hold range in steps.
+    agent_kwargs : dict, optional
+        Overrides of PPO's settings.
+    say : callable, optional
+        Hears a line after each phase (e.g. ``print``).
+
+    Returns
+    -------
+    ModelPolicy
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    real_env = gym.make(env) if isinstance(env, str) else env
+    if not isinstance(real_env.action_space, gym.spaces.Box):
+        raise ValueError(
+            "learn_on_model trains on continuous actions: the action space must be a Box, got "
+            f"{type(real_env.action_space).__name__}"
+        )
+    space = real_env.observation_space
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+        raise ValueError(f"the observation space must be a 1-D Box, got {space}")
+    if not (np.isfinite(real_env.action_space.low).all() and np.isfinite(real_env.action_space.high).all()):
+        raise ValueError("the action space must be bounded: exploration draws actions in it")
+    real_steps = check_int("real_steps", real_steps, 2)
+    n_envs = check_int("n_envs", n_envs, 1)
+    checkpoints = check_int("checkpoints", checkpoints, 1)
+    model_steps = check_int("model_steps", model_steps, n_envs * checkpoints)
+    if angles is None:
+        angles = getattr(real_env.unwrapped, "angle_observations", ())
+    angles = tuple(int(i) for i in angles)
+    if any(not 0 <= i < space.shape[0] for i in angles):
+        raise ValueError(f"angles must index the {space.shape[0]} observation entries, got {angles}")
+    if reward_fn is None and not hasattr(real_env.unwrapped, "reward_from_observation"):
+        raise ValueError(
+            "this environment has no reward_from_observation: pass reward_fn(obs, action, "
+            "next_obs, task) (the model's transitions have no real reward)"
+        )
+    dt = sampling_period(real_env) if dt is None else float(dt)
+    tell = say or (lambda line: None)
+    times: dict[str, float] = {}
+    torch.set_num_threads(1)  # a small MLP: one thread is as fast, and leaves a core free
+
+    start = time.perf_counter()
+    records = explore(real_env, real_steps, seed, hold, angles)
+    times["record_seconds"] = time.perf_counter() - start
+    unit = default_model(dt, space.shape[0]) if model is None else model
+    start = time.perf_counter()
+    result = unit.fit([u for u, _ in records], [y for _, y in records])
+    times["fit_seconds"] = time.perf_counter() - start
+    status = getattr(result, "status", None)
+    if status == "diverged":  # agents trained on it would learn a simulator's failure
+        warnings.warn(
+            f"the model diverges on its own {real_steps} training steps: a policy trained on "
+            "it is not to be trusted (more real steps, or another model=)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    tell(f"identified from {real_steps} real steps in {times['fit_seconds']:.1f} s ({status})")
+
+    plant = _widened(copy.deepcopy(real_env), angles)
+
+    def model_env(n: int) -> ModelVectorEnv:
+        return ModelVectorEnv(
+            unit, plant, reward_fn=reward_fn, max_episode_steps=episode_steps,
+            num_envs=n, autoreset_mode="same_step", outside="clip",
+        )
+
+    train_env: VecEnv = SB3VectorEnv(model_env(n_envs))
+    train_env = AngleFeatures(train_env, angles) if angles else train_env
+    # the returns' scale differs between tasks; PPO's critic learns a normalized one
+    train_env = VecNormalize(train_env, norm_obs=False, norm_reward=True, gamma=0.99)
+    settings = {
+        "n_steps": 64, "batch_size": 2048, "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95,
+        "learning_rate": 1e-3, "ent_coef": 0.0, "clip_range": 0.2, "seed": seed, "verbose": 0,
+        "policy_kwargs": {"net_arch": [64, 64]},
+    }
+    settings.update(agent_kwargs or {})
+    agent = PPO("MlpPolicy", train_env, **settings)
+    score_env = model_env(score_episodes)
+    start = time.perf_counter()
+    chunk = model_steps // checkpoints
+    policies, scores = [], []
+    for c in range(checkpoints):
+        agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
+        policy = FeaturePolicy(_frozen(agent), angles)
+        policies.append(policy)
+        scores.append(_score_on_model(policy, score_env, seed + 10_000))
+        tell(f"PPO on {n_envs} model runs: {chunk * (c + 1)} model steps, model return {scores[-1]:.4g}")
+    times["train_seconds"] = time.perf_counter() - start
+    best = int(np.argmax(scores))
+    start = time.perf_counter()
+    test = _test(policies[best], real_env, unit, test_episodes, seed + 20_000, angles, goal, hold_steps, error_steps)
+    times["test_seconds"] = time.perf_counter() - start
+    tell(f"tested on the real environment: return {test['return']:.4g}, held {test['held']}")
+    report = {
+        "equation": unit.equation() if hasattr(unit, "equation") else repr(unit),
+        "fit_status": status,
+        "real_steps": real_steps,
+        "model_steps": chunk * checkpoints,
+        "checkpoint_scores": scores,
+        "chosen": best,
+        **test,
+        **times,
+    }
+    return ModelPolicy(policies[best], unit, report)
+
+
+def _frozen(agent: Any) -> Any:
+    """A copy of ``agent``'s policy now (its weights loaded; not deepcopy: torch refuses)."""
+    policy = type(agent.policy)(
+        agent.observation_space, agent.action_space, agent.lr_schedule, **agent.policy_kwargs
+    )
+    policy.load_state_dict(copy.deepcopy(agent.policy.state_dict()))
+    policy.set_training_mode(False)
+    return policy
+
+
+def _score_on_model(policy: FeaturePolicy, env: ModelVectorEnv, seed: int) -> float:
+    """The mean return of one model episode from each of the environment's starts."""
+    obs, _ = env.reset(seed=seed)
+    total = np.zeros(env.num_envs)
+    alive = np.ones(env.num_envs, dtype=bool)
+    while alive.any():
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total += np.where(alive, reward, 0.0)
+        alive &= ~(terminated | truncated)
+    return float(total.mean())
+
+
+def _test(
+    policy: Any, env: gym.Env, unit: Any, episodes: int, seed: int, angles: Sequence[int],
+    goal: Goal | None, hold_steps: int, error_steps: int,
+) -> dict[str, Any]:
+    """The policy's real episodes: returns, goal held, the model's free-run error on them."""
+    returns, held, runs, steps = [], [], [], 0
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        ys, us, total, done = [np.asarray(obs, float).ravel()], [], 0.0, False
+        while not done:
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            us.append(np.asarray(action, float).ravel())
+            ys.append(np.asarray(obs, float).ravel())
+            total += float(reward)
+            done = terminated or truncated
+        steps += len(us)
+        returns.append(total)
+        y = np.array(ys)
+        if goal is not None:
+            held.append(bool(all(goal(o) for o in y[-hold_steps:])))
+        for i in angles:
+            y[:, i] = np.unwrap(y[:, i])
+        runs.append(_free_run(unit, np.array(us), y, error_steps))
+    # normalized by the spread of every test episode's observations: one episode held at
+    # the goal barely moves, and its own spread would magnify any error
+    spread = np.maximum(np.concatenate([truth for _, truth in runs]).std(axis=0), 1e-12)
+    with np.errstate(all="ignore"):
+        errors = [float(np.sqrt(np.mean(((p - t) / spread) ** 2))) for p, t in runs]
+    errors = [e if math.isfinite(e) else float("inf") for e in errors]
+    return {
+        "return": float(np.mean(returns)),
+        "returns": returns,
+        "held": float(np.mean(held)) if goal is not None else None,
+        "test_steps": steps,
+        "model_error": {"worst": float(np.nanmax(errors)) if errors else None, "per_episode": errors},
+    }
+
+
+def _free_run(unit: Any, u: np.ndarray, y: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The model's free run over the first ``k`` steps of a real episode, and the truth."""
+    m = int(getattr(unit, "max_lag", 1))
+    k = max(0, min(k, len(u) - m + 1))
+    state = unit.start(y[:m], u[: m - 1])
+    with np.errstate(all="ignore"):
+        pred = [np.asarray(unit.step(state, u[m - 1 + j]), float).ravel() for j in range(k)]
+    return np.array(pred).reshape(k, -1), y[m : m + k]
