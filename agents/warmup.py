@@ -93,7 +93,18 @@ def main() -> int:
         bar.running(label)
         run()
         bar.step(f"{label}: {time.perf_counter() - t0:.1f} s")
-    print(f"compiled (or loaded from the cache) in {time.perf_counter() - start:.1f} s", flush=True)
+    seconds = time.perf_counter() - start
+    from agents.core import jit
+
+    if jit._WARNED[0]:  # numba refused its cache: these compiles die with this process
+        print(
+            f"compiled in memory in {seconds:.1f} s, and nothing was kept: numba has no writable "
+            "cache directory here. Set NUMBA_CACHE_DIR to a writable directory (the same in "
+            "every later run) and run this again.",
+            flush=True,
+        )
+        return 1
+    print(f"compiled (or loaded from the cache) in {seconds:.1f} s", flush=True)
     return 0
 
 

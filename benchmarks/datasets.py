@@ -102,8 +102,17 @@ def files_of(name: str, root: Path) -> list[Path] | None:
 
 
 def present(root: Path) -> list[str]:
-    """The benchmarks of :data:`DATASETS` whose files are all under ``root``."""
-    return [name for name in DATASETS if files_of(name, root) is not None]
+    """The benchmarks of :data:`DATASETS` whose files are all under ``root``, and intact."""
+    return [name for name in DATASETS if files_of(name, root) is not None and not damaged(name, root)]
+
+
+def damaged(name: str, root: Path) -> str | None:
+    """Why benchmark ``name``'s files under ``root`` do not read (None: they do)."""
+    try:
+        load(name, root)
+    except Exception as exc:  # noqa: BLE001 - a parser's error of any kind is damage
+        return f"{type(exc).__name__}: {exc}"
+    return None
 
 
 def _files(name: str, root: Path) -> list[Path]:
@@ -115,9 +124,25 @@ def _files(name: str, root: Path) -> list[Path]:
 
 
 def _columns(path: Path, names: list[str]) -> list[np.ndarray]:
-    """Columns ``names`` of a benchmark's .csv or .mat file, as float vectors."""
-    table = _mat(path) if path.suffix.lower() == ".mat" else _csv(path)
-    return [np.asarray(table[n], dtype=float).ravel() for n in names]
+    """Columns ``names`` of a benchmark's .csv or .mat file, as float vectors.
+
+    A file that does not parse, lacks a column or holds no sample is refused by name
+    (a truncated copy: download it again).
+    """
+    try:
+        table = _mat(path) if path.suffix.lower() == ".mat" else _csv(path)
+        columns = [np.atleast_1d(np.asarray(table[n], dtype=float)).ravel() for n in names]
+    except Exception as exc:  # noqa: BLE001 - the parsers raise many kinds
+        raise ValueError(
+            f"{str(path)!r} is damaged ({type(exc).__name__}: {exc}): download it again "
+            "(`honu-bench data --download` replaces damaged files)"
+        ) from exc
+    if not columns or min(c.size for c in columns) < 10 or not all(np.isfinite(c).all() for c in columns):
+        raise ValueError(
+            f"{str(path)!r} is damaged (a column holds fewer than 10 samples or a non-number): "
+            "download it again (`honu-bench data --download` replaces damaged files)"
+        )
+    return columns
 
 
 def _mat(path: Path) -> dict[str, np.ndarray]:
@@ -141,11 +166,11 @@ def load(name: str, directory: str | os.PathLike | None = None) -> Benchmark:
         est, val = (_columns(f, ["vir", "qm"]) for f in files)
         return Benchmark("emps", [tuple(est)], [tuple(val)], 20, "m", 1.0, 1e-3)
     if name == "cascaded_tanks":
-        m = _mat(files[0])
+        u_est, y_est, u_val, y_val = _columns(files[0], ["uEst", "yEst", "uVal", "yVal"])
         return Benchmark(
             "cascaded_tanks",
-            [(m["uEst"].ravel(), m["yEst"].ravel())],
-            [(m["uVal"].ravel(), m["yVal"].ravel())],
+            [(u_est, y_est)],
+            [(u_val, y_val)],
             5,
             "V",
             1.0,

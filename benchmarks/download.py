@@ -15,7 +15,7 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
-from benchmarks.datasets import DATASETS, DEFAULT_DIR, present
+from benchmarks.datasets import DATASETS, DEFAULT_DIR, damaged, files_of, present
 
 # benchmark: (the loader function of nonlinear_benchmarks, the folder load() reads)
 SOURCES = {
@@ -51,10 +51,18 @@ def download(
     archives = root / "downloads"
     archives.mkdir(parents=True, exist_ok=True)
     for name in names:
-        if name in present(root):
-            say(f"{name}: already in {root}")
-            continue
         function, folder = SOURCES[name]
+        if files_of(name, root) is not None:
+            why = damaged(name, root)
+            if why is None:
+                say(f"{name}: already in {root}")
+                continue
+            say(f"{name}: the copy in {root} is damaged ({why}); fetching it again")
+            for file in files_of(name, root):
+                file.unlink()
+            for old in archives.glob(f"**/*{function}*"):  # its archive may be damaged too
+                if old.is_file():
+                    old.unlink()
         say(f"{name}: fetching with nonlinear_benchmarks.{function}")
         try:
             located = getattr(nonlinear_benchmarks, function)(

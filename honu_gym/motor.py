@@ -151,6 +151,7 @@ class MotorPendulum(Plant):
         if isinstance(counts, bool) or not isinstance(counts, (int, np.integer)) or counts < 0:
             raise ValueError(f"counts must be an integer >= 0, got {counts!r}")
         self.dt, self.substeps, self.integrator = float(dt), int(substeps), integrator
+        self._check_step()
         self.counts = int(counts)
         self.initial_spread = float(initial_spread)
         self.action_low = np.array([-voltage_limit], dtype=np.float64)
@@ -158,6 +159,31 @@ class MotorPendulum(Plant):
         stall = voltage_limit / self.params.R
         self.state_bound = np.array([1000.0, 200.0, 10.0 * stall])
         self.output_bound = self.state_bound[:1]
+
+    def _check_step(self) -> None:
+        """Refuse an integration step the scheme cannot carry (it would blow up to 1e282).
+
+        The fastest rate: the electrical ``R / L``, the friction's slope
+        ``(b + Fc / w_c) / J``, the pendulum's ``sqrt(m g r / J)`` and the motor's coupling
+        ``Kt / sqrt(L J)``; explicit schemes are stable for ``h lambda`` below 2.78 (RK4)
+        or 2 (Euler) on the negative real axis: this asks for at most 2.5 and 1.9.
+        """
+        p = self.params
+        rates = {
+            "the electrical R/L": p.R / p.L,
+            "the friction (b + Fc/w_c)/J": (p.b + p.Fc / p.w_c) / p.J,
+            "the pendulum sqrt(m g r/J)": math.sqrt(p.m * p.g * p.r / p.J),
+            "the coupling Kt/sqrt(L J)": p.Kt / math.sqrt(p.L * p.J),
+        }
+        name, fastest = max(rates.items(), key=lambda item: item[1])
+        h, bound = self.dt / self.substeps, 2.5 if self.integrator == "rk4" else 1.9
+        if h * fastest > bound:
+            need = math.ceil(self.dt * fastest / bound)
+            raise ValueError(
+                f"dt / substeps = {h:.3g} s is too long a step for {name} = {fastest:.3g} 1/s "
+                f"(h lambda = {h * fastest:.3g}; {self.integrator} is stable below about "
+                f"{bound}): use substeps >= {need} or a shorter dt"
+            )
 
     @property
     def random_start(self) -> bool:

@@ -245,5 +245,9 @@ def load_saved(path: str | os.PathLike, of_class: type | None = None) -> Any:
         raise ValueError(f"{str(path)!r} holds a {name!r}, not a {of_class.__name__}")
     try:
         return cls.from_archive(meta, arrays)
-    except (KeyError, TypeError, ValueError) as exc:
+    except KeyError as exc:  # a bare key name says nothing of what is missing
+        raise ValueError(
+            f"{str(path)!r} is a damaged unit file: it lacks the entry {exc.args[0]!r}"
+        ) from exc
+    except (TypeError, ValueError) as exc:
         raise ValueError(f"{str(path)!r} is a damaged unit file: {exc}") from exc

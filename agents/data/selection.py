@@ -92,13 +92,25 @@ def _alarm(deadline: float | None):
     if remaining <= 0:
         raise _OutOfTime
 
+    fired = [False]
+
     def ring(signum, frame):
+        # raised inside a numba kernel it comes out as numba's SystemError, and a fit may
+        # catch what it raises: ring again until the block is left
+        fired[0] = True
+        signal.setitimer(signal.ITIMER_REAL, 0.5)
         raise _OutOfTime
 
     previous = signal.signal(signal.SIGALRM, ring)
     signal.setitimer(signal.ITIMER_REAL, remaining)
     try:
         yield
+    except _OutOfTime:
+        raise
+    except Exception as exc:
+        if fired[0]:  # the alarm's exception, as a compiled kernel or a fit turned it
+            raise _OutOfTime from exc
+        raise
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)

@@ -248,36 +248,61 @@ class ExtendedKalmanFilter:
     """
 
     def __init__(self, x, P, Q, R, H) -> None:  # noqa: N803
-        self.x = np.array(x, dtype=float)
+        self.x = _vector("x", x, None)
         n = self.x.size
-        self.P = _square("P", P, n)
-        self.Q = _square("Q", Q, n)
+        self.P = _covariance("P", P, n)
+        self.Q = _covariance("Q", Q, n)
         self.H = np.array(H, dtype=float, ndmin=2)
-        if self.H.shape[1] != n:
-            raise ValueError(f"H must have {n} columns (the state's size), got {self.H.shape}")
-        self.R = _square("R", R, self.H.shape[0])
+        if self.H.ndim != 2 or self.H.shape[1] != n or not np.all(np.isfinite(self.H)):
+            raise ValueError(
+                f"H must be a finite matrix of {n} columns (the state's size), got {self.H.shape}"
+            )
+        self.R = _covariance("R", R, self.H.shape[0])
         self.nis = math.nan
         self._innovation = np.empty(self.H.shape[0])
 
     def predict(self, x_next: np.ndarray, F: np.ndarray) -> None:  # noqa: N803
         """Take the model's prediction ``x_next = f(x, u)`` and its Jacobian ``F``."""
+        n = self.x.size
+        x_next = _vector("x_next", x_next, n)
+        F = np.asarray(F, dtype=float)  # noqa: N806
+        if F.shape != (n, n):
+            raise ValueError(f"F must be ({n}, {n}) (the state's Jacobian), got shape {F.shape}")
         p = np.empty_like(self.P)
-        predict_covariance(self.P, np.asarray(F, dtype=float), self.Q, p)
-        self.x, self.P = np.asarray(x_next, dtype=float).copy(), p
+        predict_covariance(self.P, np.ascontiguousarray(F), self.Q, p)
+        self.x, self.P = x_next, p
 
     def update(self, z: np.ndarray) -> np.ndarray:
         """Correct the estimate with measurement ``z`` (NaN entries unused); the innovation."""
         x, p = np.empty_like(self.x), np.empty_like(self.P)
         z = np.asarray(z, dtype=float).reshape(-1)
+        if z.size != self.H.shape[0]:
+            raise ValueError(f"z must hold {self.H.shape[0]} measurements (H's rows), got {z.size}")
         self.nis, _ = update(self.x, self.P, z, self.H, self.R, x, p, self._innovation)
         self.x, self.P = x, p
         return self._innovation.copy()
 
 
-def _square(name: str, a, n: int) -> np.ndarray:
+def _vector(name: str, a, n: int | None) -> np.ndarray:
+    out = np.array(a, dtype=float).reshape(-1)
+    if (n is not None and out.size != n) or not np.all(np.isfinite(out)) or not out.size:
+        size = "a finite vector" if n is None else f"{n} finite entries"
+        raise ValueError(f"{name} must hold {size}, got shape {np.shape(a)}")
+    return out
+
+
+def _covariance(name: str, a, n: int, definite: bool = False) -> np.ndarray:
+    """A finite symmetric ``(n, n)`` covariance, positive semi-definite (definite: P)."""
     out = np.array(a, dtype=float, ndmin=2)
     if out.shape != (n, n) or not np.all(np.isfinite(out)):
         raise ValueError(f"{name} must be a finite ({n}, {n}) matrix, got shape {out.shape}")
+    if not np.allclose(out, out.T, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(out).max())):
+        raise ValueError(f"{name} must be symmetric (a covariance)")
+    smallest = float(np.linalg.eigvalsh(out).min())
+    scale = max(1.0, float(np.abs(out).max()))
+    if smallest < -1e-12 * scale or (definite and smallest <= 0):
+        kind = "positive definite" if definite else "positive semi-definite"
+        raise ValueError(f"{name} must be {kind} (a covariance): its smallest eigenvalue is {smallest:.3g}")
     return out
 
 
@@ -313,6 +338,27 @@ def white_jerk(dt: float) -> tuple[np.ndarray, np.ndarray]:
     return F, Q
 
 
+def _smooth_column(y, seen, sigma, spread, dt, F, Q1, jerk, c, n_columns):  # noqa: N803
+    """One column's smoothed ``[q, q', q'']`` (N, 3), the best jerk of the grid."""
+    z = np.ascontiguousarray(y[:, None])
+    H = np.array([[1.0, 0.0, 0.0]])  # noqa: N806
+    R = np.array([[sigma**2]])  # noqa: N806
+    x0 = np.array([y[seen][0], 0.0, 0.0])
+    p0 = np.diag([sigma**2, (spread / dt) ** 2, (spread / dt**2) ** 2])
+    if jerk is None:
+        # the jerk that makes one sample's innovation about the noise: the grid's centre
+        centre = math.log10(sigma**2 / dt**5)
+        grid = 10.0 ** (centre + np.arange(-4.0, 8.5, 1.0))
+    else:
+        grid = np.atleast_1d(np.broadcast_to(jerk, n_columns)[c])
+    best = None
+    for q in grid:
+        xs, _, loglik = linear_pass(z, F, q * Q1, H, R, x0, p0)
+        if best is None or loglik > best[0]:
+            best = (loglik, xs)
+    return best[1]
+
+
 def kinematic_smoother(
     y: np.ndarray, dt: float, noise_std: np.ndarray | None = None, jerk: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -320,34 +366,38 @@ def kinematic_smoother(
 
     Each column is filtered and RTS-smoothed as position, velocity and acceleration driven
     by white jerk (:func:`white_jerk`). ``noise_std`` (c,): the measurement noise (default
-    :func:`noise_floor`, at least 1e-9 of the signal's spread). ``jerk`` (c,): the jerk's
+    :func:`noise_floor`, at least 1e-9 of the signal's spread, raised where an exact record's
+    covariances would underflow to NaN). ``jerk`` (c,): the jerk's
     spectral density; default the maximum of the innovations' likelihood on a grid of
-    decades (estimated from the data, not set by hand).
+    decades (estimated from the data, not set by hand). A NaN sample is a lost one: the
+    filter predicts over it (its smoothed value is the model's, finite).
     """
     dt = check_positive("dt", dt)
     y = np.asarray(y, dtype=float)
     y = y[:, None] if y.ndim == 1 else y
-    sigma = noise_floor(y) if noise_std is None else np.broadcast_to(noise_std, y.shape[1])
-    spread = np.maximum(np.std(y, axis=0), 1e-300)
-    sigma = np.maximum(sigma, 1e-9 * spread)
+    if y.ndim != 2 or not y.size:
+        raise ValueError(f"y must be a non-empty (N, c) array, got shape {y.shape}")
+    if np.isinf(y).any():
+        raise ValueError("y must hold finite samples or NaN (lost), not inf")
+    seen = np.isfinite(y)
+    if not seen.any(axis=0).all():
+        raise ValueError("every column of y needs a finite sample (a column is all NaN)")
+    if noise_std is None:  # the roughness of the finite samples, each column apart
+        sigma = np.array([noise_floor(y[seen[:, c], c])[0] for c in range(y.shape[1])])
+    else:
+        sigma = np.broadcast_to(np.asarray(noise_std, dtype=float), y.shape[1])
+        if not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
+            raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}")
+    spread = np.maximum(np.nanstd(y, axis=0), 1e-300)
     F, Q1 = white_jerk(dt)  # noqa: N806
-    H = np.array([[1.0, 0.0, 0.0]])  # noqa: N806
     out = np.empty((3, *y.shape))
     for c in range(y.shape[1]):
-        z = np.ascontiguousarray(y[:, c : c + 1])
-        R = np.array([[sigma[c] ** 2]])  # noqa: N806
-        x0 = np.array([y[0, c], 0.0, 0.0])
-        p0 = np.diag([sigma[c] ** 2, (spread[c] / dt) ** 2, (spread[c] / dt**2) ** 2])
-        if jerk is None:
-            # the jerk that makes one sample's innovation about the noise: the grid's centre
-            centre = math.log10(sigma[c] ** 2 / dt**5)
-            grid = 10.0 ** (centre + np.arange(-4.0, 8.5, 1.0))
-        else:
-            grid = np.atleast_1d(np.broadcast_to(jerk, y.shape[1])[c])
-        best = None
-        for q in grid:
-            xs, _, loglik = linear_pass(z, F, q * Q1, H, R, x0, p0)
-            if best is None or loglik > best[0]:
-                best = (loglik, xs)
-        out[:, :, c] = best[1].T
+        # at 1e-9 of the spread an exact record's covariances can underflow to NaN: raised
+        # a hundredfold until the pass is finite (a noisy record never gets there)
+        for floor in (1e-9, 1e-7, 1e-5, 1e-3):
+            xs = _smooth_column(y[:, c], seen[:, c], max(sigma[c], floor * spread[c]),
+                                spread[c], dt, F, Q1, jerk, c, y.shape[1])
+            if np.isfinite(xs).all():
+                break
+        out[:, :, c] = xs.T
     return out[0], out[1], out[2]

@@ -129,7 +129,10 @@ class SB3VectorEnv(VecEnv):
 
     def step_wait(self):
         """Step every sub-environment; SB3's ``(obs, rewards, dones, infos)``."""
-        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+        if self._actions is None:
+            raise RuntimeError("call step_async(actions) before step_wait()")
+        actions, self._actions = self._actions, None
+        obs, rewards, terminated, truncated, info = self.venv.step(actions)
         dones = terminated | truncated
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         final = info.get("final_obs")

@@ -114,6 +114,15 @@ def test_download_lays_out_what_the_loader_package_fetches(tmp_path, monkeypatch
     assert tanks.train[0][0].size == 1024
     download(tmp_path / "out", say=lines.append)  # present: nothing fetched again
     assert len(calls) == 4 and sum("already in" in line for line in lines) == 4
+    # a truncated copy is damaged, not present: named on load, replaced by the download
+    tanks_file = root / "CascadedTanks" / "dataBenchmark.mat"
+    tanks_file.write_bytes(tanks_file.read_bytes()[:300])
+    assert "cascaded_tanks" not in datasets.present(root)
+    with pytest.raises(ValueError, match="dataBenchmark.mat' is damaged .*download it again"):
+        datasets.load("cascaded_tanks", root)
+    download(tmp_path / "out", say=lines.append)
+    assert len(calls) == 5 and any("is damaged" in line for line in lines)
+    assert datasets.load("cascaded_tanks", root).train[0][0].size == 1024
 
 
 def test_download_without_the_loader_package_says_how_to_get_it(tmp_path, monkeypatch):

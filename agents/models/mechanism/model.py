@@ -500,6 +500,13 @@ class MechanismHONU:
             run_signals(ui, yi, self.n_inputs, self.n_outputs, 1, whole, call)
             for ui, yi in zip(us, ys, strict=True)
         ]
+        for _, ya, _ in pairs:  # NaN is a lost sample; a head of nothing but lost ones is no start
+            blind = ~np.isfinite(ya).any(axis=0)
+            if blind.any():
+                raise ValueError(
+                    f"{call}: output {int(np.flatnonzero(blind)[0])} has no finite sample to "
+                    "start from (every one is NaN)"
+                )
         return many, pairs
 
     def simulate(self, u: Any, y_head: Any) -> Any:

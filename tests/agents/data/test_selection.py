@@ -262,6 +262,29 @@ class Slow:
         return np.full(len(u), float(np.mean(y)))
 
 
+class SlowKernel(Slow):
+    """A fit whose kernel turns the alarm's exception into numba's SystemError (seen in select:
+    "CPUDispatcher(filter_pass) returned a result with an exception set"), then goes on."""
+
+    def fit(self, u, y, **_):
+        import time
+
+        try:
+            time.sleep(5.0)
+        except Exception as exc:  # noqa: BLE001 - as numba's dispatcher does
+            raise SystemError("CPUDispatcher(kernel) returned a result with an exception set") from exc
+
+
+def test_a_time_limit_inside_a_compiled_kernel_still_gives_the_partial_selection(
+    monkeypatch, eq49
+):
+    use(monkeypatch, fake("mean", Mean), fake("kernel", SlowKernel))
+    with pytest.warns(SelectionWarning, match="time limit of 2 s passed"):
+        chosen = select(*eq49, dt=1.0, kind="generic", progress=False, time_limit=2.0)
+    rows = {r["name"]: r for r in chosen.table}
+    assert chosen.name == "mean" and "stopped at the time limit" in rows["kernel"]["note"]
+
+
 def test_a_time_limit_returns_a_partial_selection_with_the_table_and_a_warning(monkeypatch, eq49):
     import time
 

@@ -104,8 +104,51 @@ def test_a_nan_measurement_is_skipped():
 def test_filter_checks_its_matrices():
     with pytest.raises(ValueError, match="Q must be a finite"):
         ExtendedKalmanFilter(np.zeros(2), np.eye(2), np.eye(3), np.eye(1), np.ones((1, 2)))
-    with pytest.raises(ValueError, match="H must have 2 columns"):
+    with pytest.raises(ValueError, match="H must be a finite matrix of 2 columns"):
         ExtendedKalmanFilter(np.zeros(2), np.eye(2), np.eye(2), np.eye(1), np.ones((1, 3)))
+    # covariances: negative or non-symmetric ones went all-NaN in silence
+    for name, args in {
+        "R": (np.eye(2), np.eye(2), -np.eye(1)),
+        "Q": (np.eye(2), -1e-3 * np.eye(2), np.eye(1)),
+        "P": (np.array([[1.0, 2.0], [2.0, 1.0]]), np.eye(2), np.eye(1)),
+    }.items():
+        with pytest.raises(ValueError, match=f"{name} must be positive semi-definite"):
+            ExtendedKalmanFilter(np.zeros(2), *args, np.ones((1, 2)))
+    with pytest.raises(ValueError, match="P must be symmetric"):
+        ExtendedKalmanFilter(np.zeros(2), np.array([[1.0, 0.5], [0.0, 1.0]]), np.eye(2), np.eye(1),
+                             np.ones((1, 2)))
+
+
+def test_filter_checks_the_shapes_of_every_call():
+    """Out-of-bounds reads (a state of 4.6e-310), ignored entries and numba errors before."""
+    kf = ExtendedKalmanFilter(np.zeros(2), np.eye(2), 1e-4 * np.eye(2), 0.01 * np.eye(1),
+                              np.array([[1.0, 0.0]]))
+    for z in ([], [1.0, 2.0]):
+        with pytest.raises(ValueError, match="z must hold 1 measurements"):
+            kf.update(np.array(z))
+    with pytest.raises(ValueError, match="x_next must hold 2 finite entries"):
+        kf.predict(np.zeros(3), np.eye(2))
+    with pytest.raises(ValueError, match=r"F must be \(2, 2\)"):
+        kf.predict(np.zeros(2), np.eye(3))
+    np.testing.assert_array_equal(kf.x, [0.0, 0.0])  # a refused call changes nothing
+    kf.predict(np.zeros(2), np.eye(2))
+    assert np.isfinite(kf.update(np.array([0.3]))).all() and 0 < kf.x[0] < 0.3
+
+
+def test_kinematic_smoother_predicts_over_a_lost_sample_and_refuses_nonsense():
+    t = np.arange(200) * 0.01
+    y = np.sin(t)[:, None] + 1e-3 * np.random.default_rng(0).normal(size=(200, 1))
+    lost = y.copy()
+    lost[50] = np.nan
+    q, v, a = kinematic_smoother(lost, 0.01)
+    assert np.isfinite(q).all() and np.isfinite(v).all() and np.isfinite(a).all()
+    assert abs(q[50, 0] - np.sin(t[50])) < 0.005  # the filter's own value over the gap
+    q0, _, _ = kinematic_smoother(y, 0.01, noise_std=0.0)  # exact measurements: followed
+    assert np.isfinite(q0).all() and np.abs(q0 - y).max() < 1e-5
+    with pytest.raises(ValueError, match="a column is all NaN"):
+        kinematic_smoother(np.full((20, 1), np.nan), 0.01)
+    with pytest.raises(ValueError, match="noise_std must be finite and >= 0"):
+        kinematic_smoother(y, 0.01, noise_std=-1.0)
 
 
 def test_noise_floor_recovers_white_noise_on_a_smooth_signal():
