@@ -361,7 +361,7 @@ def table(runs: list[dict[str, Any]]) -> list[str]:
     if calls:
         lines += [
             "| plant | noise | seed | return | held at the top | random policy | real steps "
-            "| model free-run NRMSE (worst test episode, 50 steps) | wall time |",
+            "| model 10-step NRMSE (worst test episode) | wall time |",
             "|---|---|---|---|---|---|---|---|---|",
         ]
         for c in calls:

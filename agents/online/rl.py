@@ -14,8 +14,8 @@
    angles reach the agent as ``cos, sin`` (:func:`angle_features`);
 4. **choose** the checkpoint that scores best on the model (no real step);
 5. **test** it on the real environment and report the returns, the goal-holding
-   fraction, the real steps used and the model's error on the test episodes' real steps
-   (data the fit never saw).
+   fraction, the real steps used and the model's k-step prediction error on the test
+   episodes' real steps (data the fit never saw).
 """
 
 from __future__ import annotations
@@ -105,9 +105,10 @@ class ModelPolicy:
     """What :func:`learn_on_model` returns: the policy, the model it trained on, the report.
 
     ``policy.predict(obs)`` takes the environment's own observations. ``report``: the
-    model's ``equation``, ``model_error`` (free-run NRMSE of the model over the first
-    ``error_steps`` real steps of every test episode, driven by the policy's actions:
-    ``worst`` and ``per_episode``), ``returns`` and ``return`` (the mean) of the test
+    model's ``equation``, ``model_error`` (NRMSE of the model's ``error_steps``-ahead
+    predictions over every test episode, its filter on the real measurements, driven by
+    the policy's actions: ``worst`` and ``per_episode``; a free run over a whole swing-up
+    measures the chaos of the top more than the model), ``returns`` and ``return`` (the mean) of the test
     episodes, ``held`` (the fraction of test episodes whose last ``hold_steps``
     observations all satisfy ``goal``; None without a goal), ``real_steps`` (recorded for
     the fit) and ``test_steps`` (spent testing), ``model_steps``, ``checkpoint_scores``
@@ -212,13 +213,13 @@ def learn_on_model(
     hold_steps: int = 80,
     seed: int = 0,
     n_envs: int = 256,
-    model_steps: int = 1_000_000,
-    checkpoints: int = 5,
+    model_steps: int = 1_500_000,
+    checkpoints: int = 6,
     score_episodes: int = 64,
     test_episodes: int = 10,
     episode_steps: int | None = None,
     hold: tuple[int, int] = (10, 30),
-    error_steps: int = 50,
+    error_steps: int = 10,
     dt: float | None = None,
     agent_kwargs: dict[str, Any] | None = None,
     say: Callable[[str], None] | None = None,
@@ -248,8 +249,14 @@ def learn_on_model(
         chunks, each scored on the model over ``score_episodes`` starts (its own seeds).
     episode_steps : int, optional
         Model episode length (default the environment's ``max_episode_steps``).
+    hold_steps : int
+        The goal must hold over the last this many steps of a test episode.
     hold : (int, int)
         The exploration's hold range in steps.
+    error_steps : int
+        The report's model error: predictions this many steps ahead.
+    dt : float, optional
+        The sampling period (default :func:`sampling_period`).
     agent_kwargs : dict, optional
         Overrides of PPO's settings.
     say : callable, optional
@@ -403,7 +410,7 @@ def _test(
             held.append(bool(all(goal(o) for o in y[-hold_steps:])))
         for i in angles:
             y[:, i] = np.unwrap(y[:, i])
-        runs.append(_free_run(unit, np.array(us), y, error_steps))
+        runs.append(_ahead(unit, np.array(us), y, error_steps))
     # normalized by the spread of every test episode's observations: one episode held at
     # the goal barely moves, and its own spread would magnify any error
     spread = np.maximum(np.concatenate([truth for _, truth in runs]).std(axis=0), 1e-12)
@@ -419,11 +426,13 @@ def _test(
     }
 
 
-def _free_run(unit: Any, u: np.ndarray, y: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The model's free run over the first ``k`` steps of a real episode, and the truth."""
+def _ahead(unit: Any, u: np.ndarray, y: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The model's ``k``-step-ahead predictions over a real episode (its filter on the
+    measurements up to k samples back), and the measurements they predict."""
     m = int(getattr(unit, "max_lag", 1))
-    k = max(0, min(k, len(u) - m + 1))
-    state = unit.start(y[:m], u[: m - 1])
+    n = len(u)
+    if n < m + k:
+        return np.zeros((0, y.shape[1])), np.zeros((0, y.shape[1]))
     with np.errstate(all="ignore"):
-        pred = [np.asarray(unit.step(state, u[m - 1 + j]), float).ravel() for j in range(k)]
-    return np.array(pred).reshape(k, -1), y[m : m + k]
+        pred = np.asarray(unit.predict(u, y[:n], steps_ahead=k), dtype=float).reshape(n, -1)
+    return pred[m + k - 1 :], y[m + k - 1 : n]
