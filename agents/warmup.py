@@ -33,6 +33,26 @@ def _pendulum(n: int = 600) -> tuple[np.ndarray, np.ndarray]:
     return u, y
 
 
+def _arm(n: int = 800) -> tuple[np.ndarray, np.ndarray]:
+    """A 2-joint arm's angles (N, 2) under joint 1's held torque (N, 1): the README's shape.
+
+    Two coupled pendulums, ``q1'' = u - 9 sin q1 - q1' + 2 sin(q2 - q1)``, ``q2'' =
+    -9 sin q2 - q2' - 2 sin(q2 - q1)`` (semi-implicit Euler, 2 ms): the kernels compile
+    for two joints and one input, as the arm's do, not for the physics.
+    """
+    u = np.repeat(np.random.default_rng(1).uniform(-8, 8, n // 40 + 1), 40)[:n]
+    q, v, h = np.zeros(2), np.zeros(2), 0.002
+    out = np.zeros((n, 2))
+    for k in range(n):
+        out[k] = q
+        for _ in range(5):
+            a1 = u[k] - 9 * np.sin(q[0]) - v[0] + 2 * np.sin(q[1] - q[0])
+            a2 = -9 * np.sin(q[1]) - v[1] - 2 * np.sin(q[1] - q[0])
+            v = v + h * np.array([a1, a2])
+            q = q + h * v
+    return u[:, None], out
+
+
 def steps() -> list[tuple[str, object]]:
     """``(label, callable)`` for every kernel family."""
     from agents import CNU, MechanismHONU, TankCascadeHONU
@@ -55,6 +75,20 @@ def steps() -> list[tuple[str, object]]:
         unit.fit(u, y, mode="dynamic", horizon=100)
         unit.simulate(u, y[:6])
 
+    def arm() -> None:  # the README's arm blocks: two joints compile their own variants
+        tau, q = _arm()
+        consistent = MechanismHONU(0.01)
+        consistent.fit(tau, q, sparsity=0.01)
+        consistent.predict(tau, q, steps_ahead=20)
+        consistent.simulate(tau, q[:6])
+        state = consistent.start(q[:1])
+        consistent.step(state, tau[0])
+        consistent.observe(state, q[1])
+        consistent.adaptation(state, q[2])
+        free = MechanismHONU(0.01, structure="free")
+        free.fit(tau, q)
+        free.simulate(tau, q[:2])
+
     def honu() -> None:
         unit = CNU(2, 2)
         unit.fit(u, y, mode="dynamic", learner=None)
@@ -75,6 +109,7 @@ def steps() -> list[tuple[str, object]]:
     return [
         ("mechanism, consistent (filter, smoother, runs)", consistent),
         ("mechanism, free", mechanism),
+        ("mechanism, 2 joints (the arm)", arm),
         ("HONU free runs", honu),
         ("online learners (GD, NGD, RLS updates)", online),
         ("tank cascade", tanks),

@@ -1,63 +1,92 @@
-"""Identify a plant from a budget of real steps, train SB3 on the learned model, test on the plant.
+"""One call from 1,000 real steps to a tested policy, on an environment the project did not make.
 
-Run: ``python examples/rl_on_model.py [--real-steps 1000] [--agent-steps 3000]
-[--model-steps 3000]``. Needs the ``rl`` and ``plot`` extras. The model is a
-``MechanismHONU`` of the torsional pendulum (its state observed) identified from
-``--real-steps`` plant steps; prints the real-plant return of a SAC agent trained on it
-for ``--model-steps`` model steps, of one trained on the plant for ``--agent-steps`` real
-steps and of the random policy (10 episodes from random starts, the same for every
-agent), with a line after each phase, and writes ``rl_return_vs_real_steps.png``. The
-defaults take about 3 minutes on 2 busy cores (measured on seed 0 only, December 2026:
-model-trained -835 from 1,000 real steps, plant-trained -752 after 3,000, random -1665);
-the benchmark's setting (``honu-bench rl``) is ``--agent-steps 15000 --model-steps 20000
---model-checkpoints 4 --candidates 2 --score-episodes 30`` (about 20 minutes a seed).
+Run: ``python examples/rl_on_model.py [--real-steps 1000] [--model-steps 1500000]
+[--seed 0]``. Needs the ``rl`` extra (``plot`` for the figure). Gymnasium's own
+``Pendulum-v1`` (swing up and hold a pendulum whose motor is too weak to lift it
+directly) is observed as its angle and velocity; :func:`agents.online.rl.learn_on_model`
+records ``--real-steps`` steps under held random torques, identifies the pendulum's
+mechanism, trains PPO on 256 runs of the identified model at once, picks the
+checkpoint that scores best on the model and tests it on the real environment. Prints a
+line after each phase and the report, and writes ``rl_on_model.png`` (the angle of every
+test episode). About a minute on 2 cores (one ``honu-bench rl`` run, December 2026:
+45-56 s a seed, every test episode held at the top in 5 of 5 seeds).
 """
 
 import argparse
-import json
-from pathlib import Path
 
 parser = argparse.ArgumentParser(
-    description=__doc__.splitlines()[0],
-    formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
 )
-parser.add_argument(
-    "--real-steps", type=int, default=1000, help="plant steps that identify the model"
-)
-parser.add_argument("--agent-steps", type=int, default=3000, help="real steps of the plant agent")
-parser.add_argument(
-    "--model-steps", type=int, default=None, help="model steps (default: agent steps)"
-)
-parser.add_argument(
-    "--model-checkpoints", type=int, default=1, help="keep the best of these, scored on the model"
-)
-parser.add_argument(
-    "--candidates", type=int, default=1, help="agents trained on the model; the best on it is kept"
-)
-parser.add_argument(
-    "--score-episodes", type=int, default=10, help="model episodes that score each checkpoint"
-)
-parser.add_argument("--algo", choices=("SAC", "PPO"), default="SAC")
+parser.add_argument("--real-steps", type=int, default=1000, help="real steps the model is fit on")
+parser.add_argument("--model-steps", type=int, default=1_500_000, help="PPO's steps on the model")
+parser.add_argument("--seed", type=int, default=0)
 args = parser.parse_args()
 
 # the heavy imports after the arguments: --help answers at once
-from benchmarks.rl import figure, model_vs_plant  # noqa: E402
+import gymnasium  # noqa: E402
+import numpy as np  # noqa: E402
 
-metrics = model_vs_plant(
+from agents.online.rl import learn_on_model  # noqa: E402
+
+
+def wrap(angle):
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+# Pendulum-v1 observes [cos theta, sin theta, theta']: the mechanism wants [theta, theta']
+env = gymnasium.wrappers.TransformObservation(
+    gymnasium.make("Pendulum-v1"),
+    lambda o: np.array([np.arctan2(o[1], o[0]), o[2]]),
+    gymnasium.spaces.Box(np.array([-np.pi, -8.0]), np.array([np.pi, 8.0]), dtype=np.float64),
+)
+
+
+def reward(obs, action, next_obs, task):
+    """Pendulum-v1's own cost of the step from ``obs`` (upright: theta = 0)."""
+    torque = float(np.clip(action[0], -2.0, 2.0))
+    return -(wrap(obs[0]) ** 2 + 0.1 * obs[1] ** 2 + 0.001 * torque**2)
+
+
+result = learn_on_model(
+    env,
+    reward,
     args.real_steps,
-    args.agent_steps,
-    algo=args.algo,
+    angles=[0],  # theta: unwrapped for the fit, cos and sin for the agent
+    goal=lambda obs: abs(wrap(obs[0])) < 0.5,  # upright within 0.5 rad
     model_steps=args.model_steps,
-    model_checkpoints=args.model_checkpoints,
-    candidates=args.candidates,
-    score_episodes=args.score_episodes,
-    say=lambda line: print(line, flush=True),  # a line after each phase
+    seed=args.seed,
+    say=lambda line: print(line, flush=True),
 )
-print(json.dumps(metrics, indent=1))
+report = result.report
+print(report["equation"])
 print(
-    f"real-plant return: trained on the model {metrics['on_model']['return']:.0f} "
-    f"({args.real_steps} real steps), trained on the plant "
-    f"{metrics['on_plant']['curve'][-1]['return']:.0f} ({args.agent_steps} real steps), "
-    f"random policy {metrics['random_policy_return']:.0f}"
+    f"real return {report['return']:.0f} (mean of {len(report['returns'])} episodes), held "
+    f"upright in {100 * report['held']:.0f} % of them, from {report['real_steps']} real steps; "
+    f"the model's 10-step error on the test episodes {report['model_error']['worst']:.3g} "
+    f"(worst); {report['fit_seconds'] + report['train_seconds']:.0f} s to fit and train"
 )
-print(f"figure: {figure(metrics, Path('rl_return_vs_real_steps.png'))}")
+
+try:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+except ImportError:
+    raise SystemExit(0) from None
+fig, ax = plt.subplots(figsize=(8, 4))
+for episode in range(5):
+    obs, _ = env.reset(seed=1000 + episode)
+    angles, done = [obs[0]], False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(result.predict(obs)[0])
+        angles.append(obs[0])
+        done = terminated or truncated
+    ax.plot(0.05 * np.arange(len(angles)), np.abs(wrap(np.array(angles))), label=f"start {episode}")
+ax.axhline(0.5, color="grey", ls=":", label="goal: within 0.5 rad of upright")
+ax.set_xlabel("time (s)")
+ax.set_ylabel("|angle from upright| (rad)")
+ax.set_title("Pendulum-v1: the policy trained on the identified model only, on the real thing")
+ax.legend(fontsize=7)
+fig.tight_layout()
+fig.savefig("rl_on_model.png", dpi=110)
+print("figure: rl_on_model.png")

@@ -357,6 +357,13 @@ class PlantEnv(gym.Env):
         return {k: (float(v[0]) if v.ndim == 1 else v[0]) for k, v in info.items()}
 
     @property
+    def angle_observations(self) -> tuple[int, ...]:
+        """The observation entries that are angles (named in rad): a learner's cos and sin."""
+        plant = self.plant
+        names = plant.state_names if self._stepper.observe == "state" else plant.output_names
+        return tuple(i for i, name in enumerate(names) if name.endswith("(rad)"))
+
+    @property
     def task(self) -> np.ndarray:
         """The episode's task vector (reference or target), a copy."""
         return self._task[0].copy()

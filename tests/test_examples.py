@@ -36,18 +36,10 @@ def test_sb3_identify(tmp_path):
 
 def test_rl_on_model(tmp_path):
     pytest.importorskip("stable_baselines3")
-    out = run(
-        "rl_on_model.py",
-        "--real-steps",
-        "400",
-        "--agent-steps",
-        "300",
-        "--algo",
-        "PPO",
-        cwd=tmp_path,
-    )
-    assert '"on_model"' in out and '"on_plant"' in out
+    out = run("rl_on_model.py", "--real-steps", "400", "--model-steps", "3072", cwd=tmp_path)
     assert "identified from 400 real steps" in out  # the phases are not silent
+    assert "tested on the real environment" in out and "real return" in out
+    assert (tmp_path / "rl_on_model.png").is_file()
 
 
 def test_pendulum_free_run_over_the_top_from_noisy_angles(tmp_path):

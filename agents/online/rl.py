@@ -328,16 +328,18 @@ def learn_on_model(
     train_env = AngleFeatures(train_env, angles) if angles else train_env
     # the returns' scale differs between tasks; PPO's critic learns a normalized one
     train_env = VecNormalize(train_env, norm_obs=False, norm_reward=True, gamma=0.99)
+    chunk = model_steps // checkpoints
+    # PPO collects whole rollouts of n_steps x n_envs: a short run gets short rollouts
+    n_steps = max(2, min(64, chunk // n_envs))
     settings = {
-        "n_steps": 64, "batch_size": 2048, "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95,
-        "learning_rate": 1e-3, "ent_coef": 0.0, "clip_range": 0.2, "seed": seed, "verbose": 0,
-        "policy_kwargs": {"net_arch": [64, 64]},
+        "n_steps": n_steps, "batch_size": min(2048, n_steps * n_envs), "n_epochs": 5,
+        "gamma": 0.99, "gae_lambda": 0.95, "learning_rate": 1e-3, "ent_coef": 0.0,
+        "clip_range": 0.2, "seed": seed, "verbose": 0, "policy_kwargs": {"net_arch": [64, 64]},
     }
     settings.update(agent_kwargs or {})
     agent = PPO("MlpPolicy", train_env, **settings)
     score_env = model_env(score_episodes)
     start = time.perf_counter()
-    chunk = model_steps // checkpoints
     policies, scores = [], []
     for c in range(checkpoints):
         agent.learn(total_timesteps=chunk, reset_num_timesteps=False)

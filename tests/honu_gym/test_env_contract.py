@@ -303,3 +303,17 @@ def test_fuzzed_reset_options_give_a_valid_start_or_a_value_error():
         assert env.observation_space.contains(obs)
 
     check()
+
+
+def test_angle_observations_name_the_entries_measured_in_radians():
+    import gymnasium
+
+    cases = {
+        ("honu_gym/TorsionalPendulum-v0", "state"): (0,),
+        ("honu_gym/PlanarManipulator-v0", "output"): (0, 1),
+        ("honu_gym/PlanarManipulator-v0", "state"): (0, 1),  # q1, q2; not their rates
+        ("honu_gym/MotorPendulum-v0", "state"): (0,),  # theta; not omega, not the current
+        ("honu_gym/Impedance-v0", "output"): (),
+    }
+    for (env_id, observe), angles in cases.items():
+        assert gymnasium.make(env_id, observe=observe).unwrapped.angle_observations == angles
