@@ -93,18 +93,22 @@ def markdown(records: list[dict]) -> str:
             for r in verdicts:
                 m = r["metrics"]
                 verdict = "holds" if m["holds"] else "does not hold"
-                if m.get("size", "full") != "full":  # quick's checks: never the thesis verdict
-                    verdict = f"{verdict} at the reduced size: not the verdict (honu-bench thesis)"
+                reduced = m.get("size", "full") != "full"
+                if reduced:  # too little data to judge a claim: no verdict is shown
+                    verdict = "not judged at the reduced size (`honu-bench thesis` judges it)"
                 lines.append(f"| {m['thesis']} | {cell(m['claim'])} | {verdict} |")
             lines.append("")
             for r in verdicts:  # every number, 3 significant digits (thesis.md: with figures)
                 m = r["metrics"]
                 lines += [f"**{m['thesis']}, {m['experiment']}**", ""]
-                lines += ["| clause | holds |", "|---|---|"]
-                lines += [
-                    f"| {cell(c['clause'])} | {fmt(c['holds'])} |" for c in m.get("clauses", [])
-                ]
-                lines += [""] + metrics_table(m["measured"]) + [""]
+                if m.get("size", "full") == "full":
+                    lines += ["| clause | holds |", "|---|---|"]
+                    lines += [
+                        f"| {cell(c['clause'])} | {fmt(c['holds'])} |"
+                        for c in m.get("clauses", [])
+                    ]
+                    lines += [""]
+                lines += metrics_table(m["measured"]) + [""]
         data = [r for r in rows if "scores" in r["metrics"]]
         if data:
             lines += [

@@ -12,15 +12,12 @@ here = Path(__file__).resolve().parent
 static = here / "_static"
 static.mkdir(exist_ok=True)
 records = run_tasks(build("thesis", "reduced", str(static)), progress=False)
-lines = ["| experiment | thesis | claim | holds (reduced run) |", "|---|---|---|---|"]
+# a reduced run draws the figures and checks the code; too little data to judge a claim
+lines = ["| experiment | thesis | claim | run |", "|---|---|---|---|"]
 for rec in records:
     m = rec["metrics"] or {}
-    holds = m.get("holds", rec["status"])
-    if holds is True:
-        holds = "yes"
-    elif holds is False:  # a reduced run checks the code, not the thesis's claim
-        holds = "no, at the reduced size (not the thesis verdict: `honu-bench thesis`)"
-    lines.append(f"| {rec['name']} | {m.get('thesis', '')} | {m.get('claim', '')} | {holds} |")
+    run = "drawn; judged by `honu-bench thesis`" if rec["status"] == "ok" else rec["status"]
+    lines.append(f"| {rec['name']} | {m.get('thesis', '')} | {m.get('claim', '')} | {run} |")
 lines.append("")
 for png in sorted(static.glob("thesis_*.png")):
     title = png.stem.removeprefix("thesis_").replace("_", " ")

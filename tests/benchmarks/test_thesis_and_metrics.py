@@ -187,7 +187,7 @@ def test_a_reduced_thesis_check_is_never_reported_as_the_thesis_verdict():
 
     record = thesis.verdict("table1", {})  # no numbers: every clause fails
     for size, words in (
-        ("reduced", "does not hold at the reduced size: not the verdict"),
+        ("reduced", "| not judged at the reduced size (`honu-bench thesis` judges it) |"),
         ("full", "| does not hold |"),
     ):
         text = markdown(
@@ -202,3 +202,5 @@ def test_a_reduced_thesis_check_is_never_reported_as_the_thesis_verdict():
             ]
         )
         assert words in text
+        # a reduced run shows its numbers, never a holds / does not hold verdict or clause
+        assert ("hold" in text.replace("threshold", "")) == (size == "full")
