@@ -112,12 +112,15 @@ class ModelPolicy:
     episodes, ``held`` (the fraction of test episodes whose last ``hold_steps``
     observations all satisfy ``goal``; None without a goal), ``real_steps`` (recorded for
     the fit) and ``test_steps`` (spent testing), ``model_steps``, ``checkpoint_scores``
-    (each checkpoint's mean return on the model), ``chosen`` and the seconds of each phase.
+    (each checkpoint's mean return on the model), ``chosen`` and the seconds of each phase;
+    with an ensemble, ``ensemble_spread`` (:func:`ensemble_spread` on the test episodes).
+    ``members``: the ensemble's models (``model`` is the first, fitted on the record itself).
     """
 
     policy: Any
     model: Any
     report: dict[str, Any] = field(default_factory=dict)
+    members: list[Any] = field(default_factory=list)
 
     def predict(self, obs: Any, deterministic: bool = True):
         """The policy's action for the environment's observation ``obs``."""
@@ -191,6 +194,103 @@ def default_model(dt: float, n_obs: int) -> Any:
     return MechanismHONU(dt, outputs="state", coulomb=True)
 
 
+def fit_ensemble(model: Any, records: list, size: int, seed: int) -> tuple[list[Any], Any]:
+    """``size`` fits of ``model``: on the record, then on noise draws of it (a bootstrap).
+
+    Member 0 is fitted on the records themselves; member k on the records with white
+    noise of each observation's own noise level added (:func:`noise_floor`, estimated from
+    the records: a parametric bootstrap). On exact records of a model in the class the
+    draws add nothing and every member is the same model; with noise the members differ as
+    the fit's uncertainty does. Returns the members and the first fit's status.
+    """
+    from agents.estimation.kalman import noise_floor
+
+    size = check_int("ensemble", size, 1)
+    us, ys = [u for u, _ in records], [y for _, y in records]
+    sigma = np.median(np.array([noise_floor(y) for y in ys if len(y) >= 10]), axis=0)
+    rng = np.random.default_rng(seed + 77)
+    members, status = [], None
+    for k in range(size):
+        member = copy.deepcopy(model)
+        drawn = ys if k == 0 else [y + sigma * rng.normal(size=y.shape) for y in ys]
+        result = member.fit(us, drawn)
+        status = getattr(result, "status", None) if k == 0 else status
+        members.append(member)
+    return members, status
+
+
+def ensemble_spread(members: list, episodes: list, k: int) -> float:
+    """The members' disagreement: the std across members of their ``k``-step predictions.
+
+    Over real ``episodes`` ``[(u, y), ...]``, relative to the observations' spread (RMS over
+    samples and channels). 0 for identical members.
+    """
+    preds = []
+    for member in members:
+        runs = [_ahead(member, u, y, k) for u, y in episodes]
+        preds.append(np.concatenate([p for p, _ in runs]))
+    truth = np.concatenate([t for _, t in (_ahead(members[0], u, y, k) for u, y in episodes)])
+    spread = np.maximum(truth.std(axis=0), 1e-12)
+    with np.errstate(all="ignore"):
+        value = float(np.sqrt(np.mean((np.std(np.array(preds), axis=0) / spread) ** 2)))
+    return value if math.isfinite(value) else float("inf")
+
+
+class EnsembleVecEnv(VecEnv):
+    """Several SB3 vector environments as one: the sub-environments of every member in turn.
+
+    PPO then trains one policy across the ensemble's models (the PETS / MBPO idea: a
+    policy that exploits one model's error meets the others').
+    """
+
+    def __init__(self, parts: list[VecEnv]) -> None:
+        self.parts = parts
+        first = parts[0]
+        super().__init__(sum(p.num_envs for p in parts), first.observation_space, first.action_space)
+        self._bounds = np.cumsum([0] + [p.num_envs for p in parts])
+
+    def reset(self) -> np.ndarray:
+        """Reset every member's runs."""
+        return np.concatenate([p.reset() for p in self.parts])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Hand each member its runs' actions."""
+        for p, lo, hi in zip(self.parts, self._bounds[:-1], self._bounds[1:], strict=True):
+            p.step_async(actions[lo:hi])
+
+    def step_wait(self):
+        """Every member's step, concatenated."""
+        out = [p.step_wait() for p in self.parts]
+        obs, rewards, dones = (np.concatenate([o[i] for o in out]) for i in range(3))
+        return obs, rewards, dones, [info for o in out for info in o[3]]
+
+    def close(self) -> None:
+        """Close every member."""
+        for p in self.parts:
+            p.close()
+
+    def seed(self, seed: int | None = None) -> list:
+        """Seed member j's runs from ``seed + j * 100_000``."""
+        return [p.seed(None if seed is None else seed + 100_000 * j) for j, p in enumerate(self.parts)]
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        """The first member's attribute, once per index."""
+        return [getattr(self.parts[0], attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        """Set the attribute on every member."""
+        for p in self.parts:
+            p.set_attr(attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
+        """The first member's method, once per index."""
+        return self.parts[0].env_method(method_name, *args, indices=indices, **kwargs)
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        """No sub-environment is wrapped."""
+        return [False] * len(self._get_indices(indices))
+
+
 def _widened(env: gym.Env, angles: Sequence[int]) -> gym.Env:
     """``env`` with its angle entries unbounded: a model's angle runs on past +-pi."""
     if not len(angles):
@@ -220,6 +320,7 @@ def learn_on_model(
     episode_steps: int | None = None,
     hold: tuple[int, int] = (10, 30),
     error_steps: int = 10,
+    ensemble: int = 1,
     dt: float | None = None,
     agent_kwargs: dict[str, Any] | None = None,
     say: Callable[[str], None] | None = None,
@@ -255,6 +356,9 @@ def learn_on_model(
         The exploration's hold range in steps.
     error_steps : int
         The report's model error: predictions this many steps ahead.
+    ensemble : int
+        Models fitted (:func:`fit_ensemble`: the record, then noise draws of it); PPO
+        trains across all of them and scores a checkpoint by its mean over them.
     dt : float, optional
         The sampling period (default :func:`sampling_period`).
     agent_kwargs : dict, optional
@@ -282,6 +386,7 @@ def learn_on_model(
         raise ValueError("the action space must be bounded: exploration draws actions in it")
     real_steps = check_int("real_steps", real_steps, 2)
     n_envs = check_int("n_envs", n_envs, 1)
+    ensemble = check_int("ensemble", ensemble, 1, n_envs)  # every member runs somewhere
     checkpoints = check_int("checkpoints", checkpoints, 1)
     model_steps = check_int("model_steps", model_steps, n_envs * checkpoints)
     if angles is None:
@@ -304,9 +409,9 @@ def learn_on_model(
     times["record_seconds"] = time.perf_counter() - start
     unit = default_model(dt, space.shape[0]) if model is None else model
     start = time.perf_counter()
-    result = unit.fit([u for u, _ in records], [y for _, y in records])
+    members, status = fit_ensemble(unit, records, ensemble, seed)
+    unit = members[0]
     times["fit_seconds"] = time.perf_counter() - start
-    status = getattr(result, "status", None)
     if status == "diverged":  # agents trained on it would learn a simulator's failure
         warnings.warn(
             f"the model diverges on its own {real_steps} training steps: a policy trained on "
@@ -314,17 +419,23 @@ def learn_on_model(
             RuntimeWarning,
             stacklevel=2,
         )
-    tell(f"identified from {real_steps} real steps in {times['fit_seconds']:.1f} s ({status})")
+    tell(
+        f"identified from {real_steps} real steps in {times['fit_seconds']:.1f} s ({status}"
+        + (f"; an ensemble of {ensemble}" if ensemble > 1 else "") + ")"
+    )
 
     plant = _widened(copy.deepcopy(real_env), angles)
 
-    def model_env(n: int) -> ModelVectorEnv:
+    def model_env(member: Any, n: int) -> ModelVectorEnv:
         return ModelVectorEnv(
-            unit, plant, reward_fn=reward_fn, max_episode_steps=episode_steps,
+            member, plant, reward_fn=reward_fn, max_episode_steps=episode_steps,
             num_envs=n, autoreset_mode="same_step", outside="clip",
         )
 
-    train_env: VecEnv = SB3VectorEnv(model_env(n_envs))
+    shares = [len(part) for part in np.array_split(np.arange(n_envs), len(members))]
+    train_env: VecEnv = EnsembleVecEnv(
+        [SB3VectorEnv(model_env(m, k)) for m, k in zip(members, shares, strict=True)]
+    )
     train_env = AngleFeatures(train_env, angles) if angles else train_env
     # the returns' scale differs between tasks; PPO's critic learns a normalized one
     train_env = VecNormalize(train_env, norm_obs=False, norm_reward=True, gamma=0.99)
@@ -338,24 +449,26 @@ def learn_on_model(
     }
     settings.update(agent_kwargs or {})
     agent = PPO("MlpPolicy", train_env, **settings)
-    score_env = model_env(score_episodes)
+    score_envs = [model_env(m, score_episodes) for m in members]
     start = time.perf_counter()
     policies, scores = [], []
     for c in range(checkpoints):
         agent.learn(total_timesteps=chunk, reset_num_timesteps=False)
         policy = FeaturePolicy(_frozen(agent), angles)
         policies.append(policy)
-        scores.append(_score_on_model(policy, score_env, seed + 10_000))
+        # the mean over the members: a policy that exploits one model's error scores less
+        scores.append(float(np.mean([_score_on_model(policy, e, seed + 10_000) for e in score_envs])))
         tell(f"PPO on {n_envs} model runs: {chunk * (c + 1)} model steps, model return {scores[-1]:.4g}")
     times["train_seconds"] = time.perf_counter() - start
     best = int(np.argmax(scores))
     start = time.perf_counter()
-    test = _test(policies[best], real_env, unit, test_episodes, seed + 20_000, angles, goal, hold_steps, error_steps)
+    test = _test(policies[best], real_env, members, test_episodes, seed + 20_000, angles, goal, hold_steps, error_steps)
     times["test_seconds"] = time.perf_counter() - start
     tell(f"tested on the real environment: return {test['return']:.4g}, held {test['held']}")
     report = {
         "equation": unit.equation() if hasattr(unit, "equation") else repr(unit),
         "fit_status": status,
+        "ensemble": len(members),
         "real_steps": real_steps,
         "model_steps": chunk * checkpoints,
         "checkpoint_scores": scores,
@@ -363,7 +476,7 @@ def learn_on_model(
         **test,
         **times,
     }
-    return ModelPolicy(policies[best], unit, report)
+    return ModelPolicy(policies[best], unit, report, members)
 
 
 def _frozen(agent: Any) -> Any:
@@ -390,10 +503,12 @@ def _score_on_model(policy: FeaturePolicy, env: ModelVectorEnv, seed: int) -> fl
 
 
 def _test(
-    policy: Any, env: gym.Env, unit: Any, episodes: int, seed: int, angles: Sequence[int],
+    policy: Any, env: gym.Env, members: list, episodes: int, seed: int, angles: Sequence[int],
     goal: Goal | None, hold_steps: int, error_steps: int,
 ) -> dict[str, Any]:
-    """The policy's real episodes: returns, goal held, the model's free-run error on them."""
+    """The policy's real episodes: returns, goal held, the model's prediction error on them."""
+    unit = members[0]
+    episodes_seen = []
     returns, held, runs, steps = [], [], [], 0
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
@@ -413,6 +528,7 @@ def _test(
         for i in angles:
             y[:, i] = np.unwrap(y[:, i])
         runs.append(_ahead(unit, np.array(us), y, error_steps))
+        episodes_seen.append((np.array(us), y))
     # normalized by the spread of every test episode's observations: one episode held at
     # the goal barely moves, and its own spread would magnify any error
     spread = np.maximum(np.concatenate([truth for _, truth in runs]).std(axis=0), 1e-12)
@@ -425,6 +541,9 @@ def _test(
         "held": float(np.mean(held)) if goal is not None else None,
         "test_steps": steps,
         "model_error": {"worst": float(np.nanmax(errors)) if errors else None, "per_episode": errors},
+        "ensemble_spread": (
+            ensemble_spread(members, episodes_seen, error_steps) if len(members) > 1 else None
+        ),
     }
 
 

@@ -188,3 +188,53 @@ def test_the_one_call_swings_up_and_holds_the_pendulum_from_1000_real_steps():
     assert report["chosen"] == int(np.argmax(report["checkpoint_scores"]))
     action, _ = result.predict(pendulum().reset(seed=1)[0])
     assert action.shape == (1,) and np.all(np.abs(action) <= 1.0)
+
+
+@pytest.mark.slow
+def test_the_ensemble_agrees_on_exact_data_and_spreads_with_noise():
+    """A parametric bootstrap: on exact data of a model in the class every member is the same."""
+    spreads = []
+    for noise in (0.0, 0.01, 0.05):
+        env = pendulum(noise_std=[2.0 * noise, 5.0 * noise])  # about 1 % / 5 % of the spread
+        records = rl.explore(env, 800, 0, (10, 30), angles=(0,))
+        unit = MechanismHONU(env.unwrapped.plant.dt, outputs="state")
+        members, status = rl.fit_ensemble(unit, records, 3, seed=0)
+        assert len(members) == 3 and status == "converged"
+        assert unit.theta is None  # the members are copies: the model given stays unfitted
+        held_out = [(u, y) for u, y in rl.explore(env, 400, 9, (10, 30), angles=(0,))]
+        spreads.append(rl.ensemble_spread(members, held_out, 10))
+    assert spreads[0] < 1e-4  # measured 3.7e-6
+    assert spreads[0] < spreads[1] < spreads[2]  # measured 1.5e-3 and 1.1e-2
+    assert rl.ensemble_spread(members[:1] * 3, held_out, 10) < 1e-12  # one model thrice
+
+
+def test_the_ensemble_environment_steps_each_member_on_its_own_runs(pendulum_model):
+    import copy
+
+    other = copy.deepcopy(pendulum_model)
+    theta = other.theta.copy()
+    theta[1] *= 1.5  # a stronger gravity: its runs fall faster
+    other.set_theta(theta)
+
+    def part(model, n):
+        return SB3VectorEnv(ModelVectorEnv(model, pendulum(), num_envs=n, max_episode_steps=50,
+                                           autoreset_mode="same_step"))
+
+    both = rl.EnsembleVecEnv([part(pendulum_model, 2), part(other, 3)])
+    alone = [part(pendulum_model, 2), part(other, 3)]
+    both.seed(4)
+    for j, env in enumerate(alone):
+        env.seed(4 + 100_000 * j)
+    obs = both.reset()
+    np.testing.assert_array_equal(obs, np.concatenate([env.reset() for env in alone]))
+    actions = np.linspace(-1, 1, 5)[:, None]
+    for _ in range(10):
+        both.step_async(actions)
+        obs, rewards, dones, infos = both.step_wait()
+        parts = []
+        for env, a in zip(alone, (actions[:2], actions[2:]), strict=True):
+            env.step_async(a)
+            parts.append(env.step_wait())
+        np.testing.assert_array_equal(obs, np.concatenate([p[0] for p in parts]))
+        np.testing.assert_array_equal(rewards, np.concatenate([p[1] for p in parts]))
+    assert both.num_envs == 5 and len(infos) == 5
