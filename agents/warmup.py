@@ -131,7 +131,7 @@ def main() -> int:
     seconds = time.perf_counter() - start
     from agents.core import jit
 
-    if jit._WARNED[0]:  # numba refused its cache: these compiles die with this process
+    if jit.cache_refused():  # numba refused its cache: these compiles die with this process
         print(
             f"compiled in memory in {seconds:.1f} s, and nothing was kept: numba has no writable "
             "cache directory here. Set NUMBA_CACHE_DIR to a writable directory (the same in "

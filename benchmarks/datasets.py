@@ -103,7 +103,9 @@ def files_of(name: str, root: Path) -> list[Path] | None:
 
 def present(root: Path) -> list[str]:
     """The benchmarks of :data:`DATASETS` whose files are all under ``root``, and intact."""
-    return [name for name in DATASETS if files_of(name, root) is not None and not damaged(name, root)]
+    return [
+        name for name in DATASETS if files_of(name, root) is not None and not damaged(name, root)
+    ]
 
 
 def damaged(name: str, root: Path) -> str | None:
@@ -137,7 +139,11 @@ def _columns(path: Path, names: list[str]) -> list[np.ndarray]:
             f"{str(path)!r} is damaged ({type(exc).__name__}: {exc}): download it again "
             "(`honu-bench data --download` replaces damaged files)"
         ) from exc
-    if not columns or min(c.size for c in columns) < 10 or not all(np.isfinite(c).all() for c in columns):
+    if (
+        not columns
+        or min(c.size for c in columns) < 10
+        or not all(np.isfinite(c).all() for c in columns)
+    ):
         raise ValueError(
             f"{str(path)!r} is damaged (a column holds fewer than 10 samples or a non-number): "
             "download it again (`honu-bench data --download` replaces damaged files)"

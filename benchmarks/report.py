@@ -104,8 +104,7 @@ def markdown(records: list[dict]) -> str:
                 if m.get("size", "full") == "full":
                     lines += ["| clause | holds |", "|---|---|"]
                     lines += [
-                        f"| {cell(c['clause'])} | {fmt(c['holds'])} |"
-                        for c in m.get("clauses", [])
+                        f"| {cell(c['clause'])} | {fmt(c['holds'])} |" for c in m.get("clauses", [])
                     ]
                     lines += [""]
                 lines += metrics_table(m["measured"]) + [""]
@@ -140,7 +139,9 @@ def markdown(records: list[dict]) -> str:
         rl_runs = [
             r["metrics"]
             for r in rows
-            if r["suite"] == "rl" and r["status"] == "ok" and "report" in r["metrics"].get("on_model", r["metrics"])
+            if r["suite"] == "rl"
+            and r["status"] == "ok"
+            and "report" in r["metrics"].get("on_model", r["metrics"])
         ]
         if rl_runs:
             from benchmarks.rl import table

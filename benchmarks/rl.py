@@ -360,27 +360,39 @@ def table(runs: list[dict[str, Any]]) -> list[str]:
     calls = [c for c in calls if "report" in c]
     if calls:
         lines += [
-            "| plant | noise | seed | return | held at the top | random policy | real steps "
-            "| model 10-step NRMSE (worst test episode) | wall time |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| plant | noise | models | seed | return | held at the top | random policy "
+            "| real steps | model 10-step NRMSE (worst test episode) | ensemble spread "
+            "| wall time |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for c in calls:
             rep = c["report"]
+            spread = rep.get("ensemble_spread")
             lines.append(
-                f"| {c['plant']} | {100 * c['noise']:.0f} % | {c['seed']} | {c['return']:.0f} | "
+                f"| {c['plant']} | {100 * c['noise']:.0f} % | {rep.get('ensemble', 1)} | "
+                f"{c['seed']} | {c['return']:.0f} | "
                 f"{100 * c['held']:.0f} % | {c['random_policy_return']:.0f} | "
-                f"{rep['real_steps']} | {rep['model_error']['worst']:.3g} | {c['seconds']:.0f} s |"
+                f"{rep['real_steps']} | {rep['model_error']['worst']:.3g} | "
+                f"{'-' if spread is None else f'{spread:.2g}'} | {c['seconds']:.0f} s |"
             )
-        for plant in dict.fromkeys(c["plant"] for c in calls):
-            for noise in dict.fromkeys(c["noise"] for c in calls if c["plant"] == plant):
-                group = [c for c in calls if c["plant"] == plant and c["noise"] == noise]
-                held = [c["held"] for c in group]
-                lines.append(
-                    f"\n{plant}, {100 * noise:.0f} % noise: held at the top in >= 90 % of the "
-                    f"test episodes on {sum(h >= 0.9 for h in held)} of {len(held)} seeds "
-                    f"(worst {100 * min(held):.0f} %); slowest call "
-                    f"{max(c['seconds'] for c in group):.0f} s."
-                )
+        groups = dict.fromkeys(
+            (c["plant"], c["noise"], c["report"].get("ensemble", 1)) for c in calls
+        )
+        for plant, noise, members in groups:
+            group = [
+                c
+                for c in calls
+                if (c["plant"], c["noise"], c["report"].get("ensemble", 1))
+                == (plant, noise, members)
+            ]
+            held = [c["held"] for c in group]
+            across = f", {members} models" if members > 1 else ""
+            lines.append(
+                f"\n{plant}, {100 * noise:.0f} % noise{across}: held at the top in >= 90 % of "
+                f"the test episodes on {sum(h >= 0.9 for h in held)} of {len(held)} seeds "
+                f"(worst {100 * min(held):.0f} %); slowest call "
+                f"{max(c['seconds'] for c in group):.0f} s."
+            )
     return lines
 
 

@@ -367,16 +367,19 @@ def rl(size: str = "full") -> list[Task]:
         )
         for seed in seeds
     ]
-    cases = [("pendulum", 0.01), ("motor", 0.0), ("motor", 0.01), ("Pendulum-v1", 0.0)]
+    # (plant, noise, models fitted: 4 is an ensemble the agent trains across)
+    cases = [("pendulum", 0.01, 1), ("motor", 0.0, 1), ("motor", 0.01, 1), ("Pendulum-v1", 0.0, 1)]
+    cases += [("pendulum", 0.01, 4), ("motor", 0.01, 4)]
     if size != "full":
-        cases = cases[1:2]
-    for plant, noise in cases:
+        cases = [("motor", 0.0, 1), ("motor", 0.01, 2)]
+    for plant, noise, ensemble in cases:
+        across = f", an ensemble of {ensemble}" if ensemble > 1 else ""
         tasks += [
             Task(
                 "rl",
-                f"one call on the {plant}, {100 * noise:.0f} % noise (seed {seed})",
+                f"one call on the {plant}, {100 * noise:.0f} % noise{across} (seed {seed})",
                 "benchmarks.rl:one_call",
-                {**calls, "plant": plant, "noise": noise, "seed": seed},
+                {**calls, "plant": plant, "noise": noise, "seed": seed, "ensemble": ensemble},
             )
             for seed in seeds
         ]

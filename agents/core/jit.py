@@ -41,6 +41,11 @@ def _has_cache(f: Callable) -> bool:
     return any((source.parent / "__pycache__").glob(pattern))
 
 
+def cache_refused() -> bool:
+    """Whether numba refused its disk cache here: compiled kernels die with the process."""
+    return _WARNED[0]
+
+
 def tell_first_compile() -> None:
     """Say once, on stderr, that kernels will compile at their first call, and how to do it ahead.
 

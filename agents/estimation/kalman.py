@@ -302,7 +302,9 @@ def _covariance(name: str, a, n: int, definite: bool = False) -> np.ndarray:
     scale = max(1.0, float(np.abs(out).max()))
     if smallest < -1e-12 * scale or (definite and smallest <= 0):
         kind = "positive definite" if definite else "positive semi-definite"
-        raise ValueError(f"{name} must be {kind} (a covariance): its smallest eigenvalue is {smallest:.3g}")
+        raise ValueError(
+            f"{name} must be {kind} (a covariance): its smallest eigenvalue is {smallest:.3g}"
+        )
     return out
 
 
@@ -395,8 +397,18 @@ def kinematic_smoother(
         # at 1e-9 of the spread an exact record's covariances can underflow to NaN: raised
         # a hundredfold until the pass is finite (a noisy record never gets there)
         for floor in (1e-9, 1e-7, 1e-5, 1e-3):
-            xs = _smooth_column(y[:, c], seen[:, c], max(sigma[c], floor * spread[c]),
-                                spread[c], dt, F, Q1, jerk, c, y.shape[1])
+            xs = _smooth_column(
+                y[:, c],
+                seen[:, c],
+                max(sigma[c], floor * spread[c]),
+                spread[c],
+                dt,
+                F,
+                Q1,
+                jerk,
+                c,
+                y.shape[1],
+            )
             if np.isfinite(xs).all():
                 break
         out[:, :, c] = xs.T

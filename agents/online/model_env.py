@@ -129,7 +129,9 @@ class ModelEnv(gym.Env):
         """
         space = self.observation_space
         bounded = np.isfinite(space.low) & np.isfinite(space.high)
-        obs = np.where(bounded, np.where(bounded, space.low, 0) / 2 + np.where(bounded, space.high, 0) / 2, 0.0)
+        obs = np.where(
+            bounded, np.where(bounded, space.low, 0) / 2 + np.where(bounded, space.high, 0) / 2, 0.0
+        )
         task = getattr(self.plant_env.unwrapped, "task", None)
         task = np.zeros(0) if task is None else np.asarray(task)
         try:

@@ -94,7 +94,9 @@ class FeaturePolicy:
     def __init__(self, policy: Any, angles: Sequence[int]) -> None:
         self.policy, self.angles = policy, tuple(angles)
 
-    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ):
         """The policy's action for the features of ``obs`` (SB3's ``predict`` signature)."""
         features = angle_features(obs, self.angles).astype(np.float32)
         return self.policy.predict(features, state, episode_start, deterministic=deterministic)
@@ -108,7 +110,8 @@ class ModelPolicy:
     model's ``equation``, ``model_error`` (NRMSE of the model's ``error_steps``-ahead
     predictions over every test episode, its filter on the real measurements, driven by
     the policy's actions: ``worst`` and ``per_episode``; a free run over a whole swing-up
-    measures the chaos of the top more than the model), ``returns`` and ``return`` (the mean) of the test
+    measures the chaos of the top more than the model), ``returns`` and ``return`` (the
+    mean) of the test
     episodes, ``held`` (the fraction of test episodes whose last ``hold_steps``
     observations all satisfy ``goal``; None without a goal), ``real_steps`` (recorded for
     the fit) and ``test_steps`` (spent testing), ``model_steps``, ``checkpoint_scores``
@@ -246,7 +249,9 @@ class EnsembleVecEnv(VecEnv):
     def __init__(self, parts: list[VecEnv]) -> None:
         self.parts = parts
         first = parts[0]
-        super().__init__(sum(p.num_envs for p in parts), first.observation_space, first.action_space)
+        super().__init__(
+            sum(p.num_envs for p in parts), first.observation_space, first.action_space
+        )
         self._bounds = np.cumsum([0] + [p.num_envs for p in parts])
 
     def reset(self) -> np.ndarray:
@@ -271,7 +276,9 @@ class EnsembleVecEnv(VecEnv):
 
     def seed(self, seed: int | None = None) -> list:
         """Seed member j's runs from ``seed + j * 100_000``."""
-        return [p.seed(None if seed is None else seed + 100_000 * j) for j, p in enumerate(self.parts)]
+        return [
+            p.seed(None if seed is None else seed + 100_000 * j) for j, p in enumerate(self.parts)
+        ]
 
     def get_attr(self, attr_name: str, indices=None) -> list:
         """The first member's attribute, once per index."""
@@ -382,7 +389,10 @@ def learn_on_model(
     space = real_env.observation_space
     if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
         raise ValueError(f"the observation space must be a 1-D Box, got {space}")
-    if not (np.isfinite(real_env.action_space.low).all() and np.isfinite(real_env.action_space.high).all()):
+    if not (
+        np.isfinite(real_env.action_space.low).all()
+        and np.isfinite(real_env.action_space.high).all()
+    ):
         raise ValueError("the action space must be bounded: exploration draws actions in it")
     real_steps = check_int("real_steps", real_steps, 2)
     n_envs = check_int("n_envs", n_envs, 1)
@@ -393,7 +403,9 @@ def learn_on_model(
         angles = getattr(real_env.unwrapped, "angle_observations", ())
     angles = tuple(int(i) for i in angles)
     if any(not 0 <= i < space.shape[0] for i in angles):
-        raise ValueError(f"angles must index the {space.shape[0]} observation entries, got {angles}")
+        raise ValueError(
+            f"angles must index the {space.shape[0]} observation entries, got {angles}"
+        )
     if reward_fn is None and not hasattr(real_env.unwrapped, "reward_from_observation"):
         raise ValueError(
             "this environment has no reward_from_observation: pass reward_fn(obs, action, "
@@ -421,15 +433,21 @@ def learn_on_model(
         )
     tell(
         f"identified from {real_steps} real steps in {times['fit_seconds']:.1f} s ({status}"
-        + (f"; an ensemble of {ensemble}" if ensemble > 1 else "") + ")"
+        + (f"; an ensemble of {ensemble}" if ensemble > 1 else "")
+        + ")"
     )
 
     plant = _widened(copy.deepcopy(real_env), angles)
 
     def model_env(member: Any, n: int) -> ModelVectorEnv:
         return ModelVectorEnv(
-            member, plant, reward_fn=reward_fn, max_episode_steps=episode_steps,
-            num_envs=n, autoreset_mode="same_step", outside="clip",
+            member,
+            plant,
+            reward_fn=reward_fn,
+            max_episode_steps=episode_steps,
+            num_envs=n,
+            autoreset_mode="same_step",
+            outside="clip",
         )
 
     shares = [len(part) for part in np.array_split(np.arange(n_envs), len(members))]
@@ -443,9 +461,17 @@ def learn_on_model(
     # PPO collects whole rollouts of n_steps x n_envs: a short run gets short rollouts
     n_steps = max(2, min(64, chunk // n_envs))
     settings = {
-        "n_steps": n_steps, "batch_size": min(2048, n_steps * n_envs), "n_epochs": 5,
-        "gamma": 0.99, "gae_lambda": 0.95, "learning_rate": 1e-3, "ent_coef": 0.0,
-        "clip_range": 0.2, "seed": seed, "verbose": 0, "policy_kwargs": {"net_arch": [64, 64]},
+        "n_steps": n_steps,
+        "batch_size": min(2048, n_steps * n_envs),
+        "n_epochs": 5,
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "learning_rate": 1e-3,
+        "ent_coef": 0.0,
+        "clip_range": 0.2,
+        "seed": seed,
+        "verbose": 0,
+        "policy_kwargs": {"net_arch": [64, 64]},
     }
     settings.update(agent_kwargs or {})
     agent = PPO("MlpPolicy", train_env, **settings)
@@ -457,12 +483,27 @@ def learn_on_model(
         policy = FeaturePolicy(_frozen(agent), angles)
         policies.append(policy)
         # the mean over the members: a policy that exploits one model's error scores less
-        scores.append(float(np.mean([_score_on_model(policy, e, seed + 10_000) for e in score_envs])))
-        tell(f"PPO on {n_envs} model runs: {chunk * (c + 1)} model steps, model return {scores[-1]:.4g}")
+        scores.append(
+            float(np.mean([_score_on_model(policy, e, seed + 10_000) for e in score_envs]))
+        )
+        tell(
+            f"PPO on {n_envs} model runs: {chunk * (c + 1)} model steps, "
+            f"model return {scores[-1]:.4g}"
+        )
     times["train_seconds"] = time.perf_counter() - start
     best = int(np.argmax(scores))
     start = time.perf_counter()
-    test = _test(policies[best], real_env, members, test_episodes, seed + 20_000, angles, goal, hold_steps, error_steps)
+    test = _test(
+        policies[best],
+        real_env,
+        members,
+        test_episodes,
+        seed + 20_000,
+        angles,
+        goal,
+        hold_steps,
+        error_steps,
+    )
     times["test_seconds"] = time.perf_counter() - start
     tell(f"tested on the real environment: return {test['return']:.4g}, held {test['held']}")
     report = {
@@ -503,8 +544,15 @@ def _score_on_model(policy: FeaturePolicy, env: ModelVectorEnv, seed: int) -> fl
 
 
 def _test(
-    policy: Any, env: gym.Env, members: list, episodes: int, seed: int, angles: Sequence[int],
-    goal: Goal | None, hold_steps: int, error_steps: int,
+    policy: Any,
+    env: gym.Env,
+    members: list,
+    episodes: int,
+    seed: int,
+    angles: Sequence[int],
+    goal: Goal | None,
+    hold_steps: int,
+    error_steps: int,
 ) -> dict[str, Any]:
     """The policy's real episodes: returns, goal held, the model's prediction error on them."""
     unit = members[0]
@@ -540,7 +588,10 @@ def _test(
         "returns": returns,
         "held": float(np.mean(held)) if goal is not None else None,
         "test_steps": steps,
-        "model_error": {"worst": float(np.nanmax(errors)) if errors else None, "per_episode": errors},
+        "model_error": {
+            "worst": float(np.nanmax(errors)) if errors else None,
+            "per_episode": errors,
+        },
         "ensemble_spread": (
             ensemble_spread(members, episodes_seen, error_steps) if len(members) > 1 else None
         ),
@@ -548,8 +599,10 @@ def _test(
 
 
 def _ahead(unit: Any, u: np.ndarray, y: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The model's ``k``-step-ahead predictions over a real episode (its filter on the
-    measurements up to k samples back), and the measurements they predict."""
+    """The model's ``k``-step-ahead predictions over a real episode, and what they predict.
+
+    Its filter runs on the measurements up to ``k`` samples back.
+    """
     m = int(getattr(unit, "max_lag", 1))
     n = len(u)
     if n < m + k:

@@ -272,12 +272,11 @@ class SlowKernel(Slow):
         try:
             time.sleep(5.0)
         except Exception as exc:  # noqa: BLE001 - as numba's dispatcher does
-            raise SystemError("CPUDispatcher(kernel) returned a result with an exception set") from exc
+            message = "CPUDispatcher(kernel) returned a result with an exception set"
+            raise SystemError(message) from exc
 
 
-def test_a_time_limit_inside_a_compiled_kernel_still_gives_the_partial_selection(
-    monkeypatch, eq49
-):
+def test_a_time_limit_inside_a_compiled_kernel_still_gives_the_partial_selection(monkeypatch, eq49):
     use(monkeypatch, fake("mean", Mean), fake("kernel", SlowKernel))
     with pytest.warns(SelectionWarning, match="time limit of 2 s passed"):
         chosen = select(*eq49, dt=1.0, kind="generic", progress=False, time_limit=2.0)

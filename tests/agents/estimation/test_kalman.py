@@ -115,14 +115,16 @@ def test_filter_checks_its_matrices():
         with pytest.raises(ValueError, match=f"{name} must be positive semi-definite"):
             ExtendedKalmanFilter(np.zeros(2), *args, np.ones((1, 2)))
     with pytest.raises(ValueError, match="P must be symmetric"):
-        ExtendedKalmanFilter(np.zeros(2), np.array([[1.0, 0.5], [0.0, 1.0]]), np.eye(2), np.eye(1),
-                             np.ones((1, 2)))
+        ExtendedKalmanFilter(
+            np.zeros(2), np.array([[1.0, 0.5], [0.0, 1.0]]), np.eye(2), np.eye(1), np.ones((1, 2))
+        )
 
 
 def test_filter_checks_the_shapes_of_every_call():
     """Out-of-bounds reads (a state of 4.6e-310), ignored entries and numba errors before."""
-    kf = ExtendedKalmanFilter(np.zeros(2), np.eye(2), 1e-4 * np.eye(2), 0.01 * np.eye(1),
-                              np.array([[1.0, 0.0]]))
+    kf = ExtendedKalmanFilter(
+        np.zeros(2), np.eye(2), 1e-4 * np.eye(2), 0.01 * np.eye(1), np.array([[1.0, 0.0]])
+    )
     for z in ([], [1.0, 2.0]):
         with pytest.raises(ValueError, match="z must hold 1 measurements"):
             kf.update(np.array(z))

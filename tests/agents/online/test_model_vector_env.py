@@ -158,8 +158,9 @@ def test_outside_clip_keeps_a_run_in_the_box_and_restarts_its_model_there(pendul
     plant = gymnasium.wrappers.TransformObservation(
         gymnasium.make(PLANT, **KWARGS), lambda o: np.clip(o, box.low, box.high), box
     )
-    kept = ModelVectorEnv(pendulum_mechanism, plant, num_envs=2, max_episode_steps=100,
-                          outside="clip")
+    kept = ModelVectorEnv(
+        pendulum_mechanism, plant, num_envs=2, max_episode_steps=100, outside="clip"
+    )
     cut = ModelVectorEnv(pendulum_mechanism, plant, num_envs=2, max_episode_steps=100)
     kept.reset(seed=0), cut.reset(seed=0)
     with warnings.catch_warnings():

@@ -217,8 +217,11 @@ def test_the_ensemble_environment_steps_each_member_on_its_own_runs(pendulum_mod
     other.set_theta(theta)
 
     def part(model, n):
-        return SB3VectorEnv(ModelVectorEnv(model, pendulum(), num_envs=n, max_episode_steps=50,
-                                           autoreset_mode="same_step"))
+        return SB3VectorEnv(
+            ModelVectorEnv(
+                model, pendulum(), num_envs=n, max_episode_steps=50, autoreset_mode="same_step"
+            )
+        )
 
     both = rl.EnsembleVecEnv([part(pendulum_model, 2), part(other, 3)])
     alone = [part(pendulum_model, 2), part(other, 3)]
