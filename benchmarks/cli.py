@@ -54,7 +54,8 @@ def _parser() -> argparse.ArgumentParser:
         "--size",
         choices=("full", "reduced"),
         default="full",
-        help="full: the benchmark; reduced: every suite shrunk to seconds (for tests)",
+        help="full: the benchmark; reduced: every suite shrunk to a few tasks of little data "
+        "(for tests: seconds to minutes a suite)",
     )
     parser.add_argument(
         "--backend",

@@ -1,7 +1,8 @@
 """Train a Stable-Baselines3 agent on a plant while a HONU identifies the plant online.
 
 Run: ``python examples/sb3_identify.py [--steps 20000] [--algo PPO|SAC]``. Needs the
-``rl`` extra. The defaults (PPO, 20,000 steps) take about 35 s on 2 cores; SAC learns
+``rl`` extra. The defaults (PPO, 20,000 steps) take about 35 s on 2 quiet cores (23 s of CPU;
+under a load of 6-12 it took 177 s, December 2026); SAC learns
 more per step but runs far slower per step on a CPU (``--algo SAC --steps 5000``:
 minutes). The agent learns to swing up the torsional pendulum; an IdentifierCallback
 adapts a quadratic angle unit (ny = 3, nu = 2, NGD; periodic in the angle, so a pendulum
