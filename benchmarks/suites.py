@@ -369,7 +369,7 @@ def rl(size: str = "full") -> list[Task]:
     ]
     # (plant, noise, models fitted: 4 is an ensemble the agent trains across)
     cases = [("pendulum", 0.01, 1), ("motor", 0.0, 1), ("motor", 0.01, 1), ("Pendulum-v1", 0.0, 1)]
-    cases += [("pendulum", 0.01, 4), ("motor", 0.01, 4)]
+    cases += [("pendulum", 0.01, 4), ("motor", 0.01, 4), ("Pendulum-v1", 0.0, 4)]
     if size != "full":
         cases = [("motor", 0.0, 1), ("motor", 0.01, 2)]
     for plant, noise, ensemble in cases:
