@@ -328,6 +328,7 @@ def learn_on_model(
     hold: tuple[int, int] = (10, 30),
     error_steps: int = 10,
     ensemble: int = 1,
+    algo: str = "PPO",
     dt: float | None = None,
     agent_kwargs: dict[str, Any] | None = None,
     say: Callable[[str], None] | None = None,
@@ -366,6 +367,9 @@ def learn_on_model(
     ensemble : int
         Models fitted (:func:`fit_ensemble`: the record, then noise draws of it); PPO
         trains across all of them and scores a checkpoint by its mean over them.
+    algo : {"PPO", "SAC"}
+        PPO over ``n_envs`` runs (default), or SAC collecting ``n_envs`` transitions per
+        gradient step (measured slower for the same result: see the README).
     dt : float, optional
         The sampling period (default :func:`sampling_period`).
     agent_kwargs : dict, optional
@@ -378,7 +382,7 @@ def learn_on_model(
     ModelPolicy
     """
     import torch
-    from stable_baselines3 import PPO
+    from stable_baselines3 import SAC
 
     real_env = gym.make(env) if isinstance(env, str) else env
     if not isinstance(real_env.action_space, gym.spaces.Box):
@@ -395,6 +399,8 @@ def learn_on_model(
     ):
         raise ValueError("the action space must be bounded: exploration draws actions in it")
     real_steps = check_int("real_steps", real_steps, 2)
+    if algo not in ("PPO", "SAC"):
+        raise ValueError(f"algo must be 'PPO' or 'SAC', got {algo!r}")
     n_envs = check_int("n_envs", n_envs, 1)
     ensemble = check_int("ensemble", ensemble, 1, n_envs)  # every member runs somewhere
     checkpoints = check_int("checkpoints", checkpoints, 1)
@@ -455,26 +461,13 @@ def learn_on_model(
         [SB3VectorEnv(model_env(m, k)) for m, k in zip(members, shares, strict=True)]
     )
     train_env = AngleFeatures(train_env, angles) if angles else train_env
-    # the returns' scale differs between tasks; PPO's critic learns a normalized one
-    train_env = VecNormalize(train_env, norm_obs=False, norm_reward=True, gamma=0.99)
     chunk = model_steps // checkpoints
-    # PPO collects whole rollouts of n_steps x n_envs: a short run gets short rollouts
-    n_steps = max(2, min(64, chunk // n_envs))
-    settings = {
-        "n_steps": n_steps,
-        "batch_size": min(2048, n_steps * n_envs),
-        "n_epochs": 5,
-        "gamma": 0.99,
-        "gae_lambda": 0.95,
-        "learning_rate": 1e-3,
-        "ent_coef": 0.0,
-        "clip_range": 0.2,
-        "seed": seed,
-        "verbose": 0,
-        "policy_kwargs": {"net_arch": [64, 64]},
-    }
-    settings.update(agent_kwargs or {})
-    agent = PPO("MlpPolicy", train_env, **settings)
+    if algo == "SAC":  # off-policy: one gradient step per vector step of n_envs transitions
+        settings = {"learning_starts": min(1000, chunk), "seed": seed, "verbose": 0}
+        settings.update(agent_kwargs or {})
+        agent = SAC("MlpPolicy", train_env, **settings)
+    else:
+        agent = _ppo(train_env, chunk, n_envs, seed, agent_kwargs)
     score_envs = [model_env(m, score_episodes) for m in members]
     start = time.perf_counter()
     policies, scores = [], []
@@ -487,7 +480,7 @@ def learn_on_model(
             float(np.mean([_score_on_model(policy, e, seed + 10_000) for e in score_envs]))
         )
         tell(
-            f"PPO on {n_envs} model runs: {chunk * (c + 1)} model steps, "
+            f"{algo} on {n_envs} model runs: {chunk * (c + 1)} model steps, "
             f"model return {scores[-1]:.4g}"
         )
     times["train_seconds"] = time.perf_counter() - start
@@ -518,6 +511,30 @@ def learn_on_model(
         **times,
     }
     return ModelPolicy(policies[best], unit, report, members)
+
+
+def _ppo(train_env: VecEnv, chunk: int, n_envs: int, seed: int, overrides: dict | None) -> Any:
+    """PPO over the batched model runs (returns normalized: their scale differs by task)."""
+    from stable_baselines3 import PPO
+
+    # PPO collects whole rollouts of n_steps x n_envs: a short run gets short rollouts
+    n_steps = max(2, min(64, chunk // n_envs))
+    settings = {
+        "n_steps": n_steps,
+        "batch_size": min(2048, n_steps * n_envs),
+        "n_epochs": 5,
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "learning_rate": 1e-3,
+        "ent_coef": 0.0,
+        "clip_range": 0.2,
+        "seed": seed,
+        "verbose": 0,
+        "policy_kwargs": {"net_arch": [64, 64]},
+    }
+    settings.update(overrides or {})
+    normalized = VecNormalize(train_env, norm_obs=False, norm_reward=True, gamma=0.99)
+    return PPO("MlpPolicy", normalized, **settings)
 
 
 def _frozen(agent: Any) -> Any:
