@@ -203,6 +203,7 @@ def one_call(
         "seconds": seconds,
         "return": test["return"],
         "returns": test["returns"],
+        "starts": test["starts"],
         "held": test["held"],
         "report": report,
         "random_policy_return": evaluate(

@@ -356,6 +356,10 @@ def learn_on_model(
     n_envs, model_steps, checkpoints, score_episodes
         PPO over ``n_envs`` model runs for ``model_steps`` model steps in ``checkpoints``
         chunks, each scored on the model over ``score_episodes`` starts (its own seeds).
+    seed : int
+        Seeds the exploration, the agent and the model's and the test's starts.
+    test_episodes : int
+        Real episodes the chosen policy is tested on (seeds ``seed + 20000`` on).
     episode_steps : int, optional
         Model episode length (default the environment's ``max_episode_steps``).
     hold_steps : int

@@ -270,3 +270,17 @@ def test_motor_encoder_measures_whole_counts():
     assert exact.reset(seed=0, options={"state": [0.123, 0.0, 0.0]})[0][0] == 0.123
     with pytest.raises(ValueError, match="counts must be an integer >= 0"):
         gymnasium.make("honu_gym/MotorPendulum-v0", counts=-1)
+
+
+def test_the_motor_rig_refuses_a_step_its_integrator_cannot_carry():
+    import gymnasium
+    import pytest
+
+    for options, rate in (
+        (dict(dt=10.0), "the electrical R/L"),
+        (dict(L=1e-9), r"the electrical R/L = 4e\+09"),
+    ):
+        with pytest.raises(ValueError, match=f"too long a step for {rate}"):
+            gymnasium.make("honu_gym/MotorPendulum-v0", **options)
+    # the same settings with enough substeps are taken
+    gymnasium.make("honu_gym/MotorPendulum-v0", dt=0.1, substeps=40)

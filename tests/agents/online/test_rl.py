@@ -164,7 +164,7 @@ def test_a_model_that_diverges_on_its_training_steps_is_said(monkeypatch):
     monkeypatch.setattr(rl, "ModelVectorEnv", no_training)
     unit = Diverging(pendulum().unwrapped.plant.dt, outputs="state")
     with pytest.raises(Stop), pytest.warns(RuntimeWarning, match="diverges on its own 60"):
-        rl.learn_on_model(pendulum(), real_steps=60, model=unit, n_envs=2, model_steps=10)
+        rl.learn_on_model(pendulum(), real_steps=60, model=unit, n_envs=2, model_steps=12)
 
 
 @pytest.mark.slow
