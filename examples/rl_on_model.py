@@ -8,8 +8,9 @@ records ``--real-steps`` steps under held random torques, identifies the pendulu
 mechanism, trains PPO on 256 runs of the identified model at once, picks the
 checkpoint that scores best on the model and tests it on the real environment. Prints a
 line after each phase and the report, and writes ``rl_on_model.png`` (the angle of every
-test episode). About a minute on 2 cores (one ``honu-bench rl`` run, December 2026:
-45-56 s a seed, every test episode held at the top in 5 of 5 seeds).
+test episode). About 80 s on 2 cores (December 2026, seed 0: 77 s, return -142, 10 of 10
+test episodes held upright; ``honu-bench rl``'s 5 seeds: 68-79 s, every episode held on 4
+seeds, 70 % on the fifth: the model class lacks Pendulum-v1's velocity clip).
 """
 
 import argparse
