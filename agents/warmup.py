@@ -88,6 +88,15 @@ def steps() -> list[tuple[str, object]]:
         free = MechanismHONU(0.01, structure="free")
         free.fit(tau, q)
         free.simulate(tau, q[:2])
+        # the online identifier's path (HonuIdentifier with RLS): the engine, stream by stream
+        from agents import RLS
+        from agents.online.engine import OnlineIdentification
+
+        engine = OnlineIdentification(consistent, RLS(lam=0.999))
+        engine.reset_stream(0, q[0])
+        for k in range(120):
+            engine.predict(0, tau[k])
+            engine.observe(0, q[k + 1])
 
     def honu() -> None:
         unit = CNU(2, 2)
