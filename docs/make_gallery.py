@@ -11,7 +11,7 @@ from benchmarks.suites import build
 here = Path(__file__).resolve().parent
 static = here / "_static"
 static.mkdir(exist_ok=True)
-records = run_tasks(build("thesis", "reduced", str(static)), progress=False)
+records = run_tasks(build("thesis", "reduced", str(static)), progress=True)  # a bar: ~40 s
 # a reduced run draws the figures and checks the code; too little data to judge a claim
 lines = ["| experiment | thesis | claim | run |", "|---|---|---|---|"]
 for rec in records:
