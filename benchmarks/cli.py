@@ -27,7 +27,8 @@ SUITE_HELP = {
     "peers": "SysIdentPy FROLS, PySINDy and padasip on the same splits (the peers extra)",
     "data": "the measured benchmarks (EMPS, Cascaded Tanks, Silverbox, coupled drives); "
     "get them once with --download (or name a copy with --data-dir)",
-    "rl": "SB3 on the learned model vs on the plant; the motor rig from its model (rl extra)",
+    "rl": "learn_on_model (PPO on the identified model) vs SAC on the plant; the pendulum, "
+    "the motor rig and gymnasium's Pendulum-v1, clean, noisy, ensembles (rl extra; ~45 min)",
     "robot": "the 7-joint MuJoCo robot: base parameters (RigidChain), MechanismHONU and a "
     "subspace model on its 10 Hz log (robot extra)",
 }
