@@ -35,6 +35,20 @@ def model_of(unit: Model | str) -> Model:
     return unit
 
 
+def sampling_period_of(env: gym.Env, fps: bool = True) -> float | None:
+    """An environment's step in seconds, or None if none is known.
+
+    ``dt`` of it or of its ``plant``, else (with ``fps``) 1 / its render_fps.
+    """
+    base = env.unwrapped
+    for holder in (base, getattr(base, "plant", None)):
+        dt = getattr(holder, "dt", None)
+        if isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0:
+            return float(dt)
+    rate = (env.metadata or {}).get("render_fps") if fps else None
+    return 1.0 / float(rate) if isinstance(rate, (int, float)) and rate > 0 else None
+
+
 class ModelEnv(gym.Env):
     """Step a dynamic unit in place of the plant.
 
@@ -110,8 +124,8 @@ class ModelEnv(gym.Env):
 
     def _check_period(self) -> None:
         """A model sampled at another period than the plant would run at the wrong speed."""
-        env = self.plant_env.unwrapped
-        plant_dt = getattr(getattr(env, "plant", None), "dt", None) or getattr(env, "dt", None)
+        # a declared dt only: a render rate is no promise of the step (never refuse on it)
+        plant_dt = sampling_period_of(self.plant_env, fps=False)
         model_dt = getattr(self.unit, "dt", None)
         if plant_dt is not None and model_dt is not None:
             if not np.isclose(float(plant_dt), float(model_dt), rtol=1e-9, atol=0.0):

@@ -32,10 +32,26 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from agents.core.checks import check_int
+from agents.online.model_env import sampling_period_of
 from agents.online.model_vector_env import ModelVectorEnv
 from agents.online.sb3 import SB3VectorEnv
 
 Goal = Callable[[np.ndarray], bool]
+# a worst test episode's k-step NRMSE above this is warned of (measured: 0.0001-0.09 on the
+# pendulum clean and noisy, 0.11-0.28 on the motor rig and Pendulum-v1, whose policies held)
+POOR_MODEL = 0.5
+
+
+class _Random:
+    """Uniform random actions in the action box, a batch at a time: the floor on the model."""
+
+    def __init__(self, space: gym.spaces.Box, seed: int) -> None:
+        self.space, self.rng = space, np.random.default_rng(seed)
+
+    def predict(self, obs, deterministic: bool = True):
+        """Random actions, one row per observation."""
+        shape = (len(obs), *self.space.shape)
+        return self.rng.uniform(self.space.low, self.space.high, shape), None
 
 
 def angle_features(obs: np.ndarray, angles: Sequence[int]) -> np.ndarray:
@@ -115,7 +131,9 @@ class ModelPolicy:
     episodes, ``held`` (the fraction of test episodes whose last ``hold_steps``
     observations all satisfy ``goal``; None without a goal), ``real_steps`` (recorded for
     the fit) and ``test_steps`` (spent testing), ``model_steps``, ``checkpoint_scores``
-    (each checkpoint's mean return on the model), ``chosen`` and the seconds of each phase;
+    (each checkpoint's mean return on the model), ``random_score_on_model`` (random actions'
+    return there: a chosen checkpoint no better is warned of), ``chosen`` and the seconds of
+    each phase; a model whose worst test error exceeds :data:`POOR_MODEL` is warned of;
     with an ensemble, ``ensemble_spread`` (:func:`ensemble_spread` on the test episodes).
     ``members``: the ensemble's models (``model`` is the first, fitted on the record itself).
     """
@@ -131,19 +149,14 @@ class ModelPolicy:
 
 
 def sampling_period(env: gym.Env) -> float:
-    """The environment's step in seconds: ``dt`` of it, of its ``plant``, or 1 / render_fps."""
-    base = env.unwrapped
-    for holder in (base, getattr(base, "plant", None)):
-        dt = getattr(holder, "dt", None)
-        if isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0:
-            return float(dt)
-    fps = (env.metadata or {}).get("render_fps")
-    if isinstance(fps, (int, float)) and fps > 0:
-        return 1.0 / float(fps)
-    raise ValueError(
-        "the environment's sampling period is unknown (no dt, no plant.dt, no render_fps): "
-        "pass dt= in seconds"
-    )
+    """The environment's step in seconds (:func:`.model_env.sampling_period_of`), or a refusal."""
+    dt = sampling_period_of(env)
+    if dt is None:
+        raise ValueError(
+            "the environment's sampling period is unknown (no dt, no plant.dt, no render_fps): "
+            "pass dt= in seconds"
+        )
+    return dt
 
 
 def explore(
@@ -228,11 +241,11 @@ def ensemble_spread(members: list, episodes: list, k: int) -> float:
     Over real ``episodes`` ``[(u, y), ...]``, relative to the observations' spread (RMS over
     samples and channels). 0 for identical members.
     """
-    preds = []
+    preds, truth = [], None
     for member in members:
         runs = [_ahead(member, u, y, k) for u, y in episodes]
         preds.append(np.concatenate([p for p, _ in runs]))
-    truth = np.concatenate([t for _, t in (_ahead(members[0], u, y, k) for u, y in episodes)])
+        truth = np.concatenate([t for _, t in runs]) if truth is None else truth
     spread = np.maximum(truth.std(axis=0), 1e-12)
     with np.errstate(all="ignore"):
         value = float(np.sqrt(np.mean((np.std(np.array(preds), axis=0) / spread) ** 2)))
@@ -489,6 +502,23 @@ def learn_on_model(
         )
     times["train_seconds"] = time.perf_counter() - start
     best = int(np.argmax(scores))
+    # the floor: random actions on the same model starts (a chosen policy no better than
+    # it has learned nothing, and must not be returned in silence)
+    floor = float(
+        np.mean(
+            [
+                _score_on_model(_Random(real_env.action_space, seed), e, seed + 10_000)
+                for e in score_envs
+            ]
+        )
+    )
+    if scores[best] <= floor:
+        warnings.warn(
+            f"the best checkpoint scores {scores[best]:.4g} on the model, no better than random "
+            f"actions ({floor:.4g}): train longer (model_steps) or check the reward",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     start = time.perf_counter()
     test = _test(
         policies[best],
@@ -503,6 +533,15 @@ def learn_on_model(
     )
     times["test_seconds"] = time.perf_counter() - start
     tell(f"tested on the real environment: return {test['return']:.4g}, held {test['held']}")
+    worst = test["model_error"]["worst"]
+    if worst is not None and not worst < POOR_MODEL:
+        warnings.warn(
+            f"the model predicts the real test episodes poorly ({error_steps}-step NRMSE "
+            f"{worst:.3g} in the worst): the policy's return on the model is no promise of "
+            "its real return (more real steps, or another model=)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     report = {
         "equation": unit.equation() if hasattr(unit, "equation") else repr(unit),
         "fit_status": status,
@@ -510,6 +549,7 @@ def learn_on_model(
         "real_steps": real_steps,
         "model_steps": chunk * checkpoints,
         "checkpoint_scores": scores,
+        "random_score_on_model": floor,
         "chosen": best,
         **test,
         **times,

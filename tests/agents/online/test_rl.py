@@ -241,3 +241,19 @@ def test_the_ensemble_environment_steps_each_member_on_its_own_runs(pendulum_mod
         np.testing.assert_array_equal(obs, np.concatenate([p[0] for p in parts]))
         np.testing.assert_array_equal(rewards, np.concatenate([p[1] for p in parts]))
     assert both.num_envs == 5 and len(infos) == 5
+
+
+def test_a_policy_no_better_than_random_actions_on_the_model_is_said():
+    # a reward of 0 everywhere: every checkpoint scores what random actions score
+    with pytest.warns(RuntimeWarning, match="no better than random actions"):
+        result = rl.learn_on_model(
+            pendulum(),
+            lambda obs, action, next_obs, task: 0.0,
+            real_steps=600,
+            n_envs=4,
+            model_steps=64,
+            checkpoints=1,
+            score_episodes=2,
+            test_episodes=1,
+        )
+    assert result.report["random_score_on_model"] == 0.0 == max(result.report["checkpoint_scores"])
