@@ -117,16 +117,26 @@ def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str, plant: str
 
 
 def plant_case(
-    plant: str, noise: float, seed: int = 0, n_train: int = 4000, n_test: int = 2000, head: int = 10
+    plant: str,
+    noise: float,
+    seed: int = 0,
+    n_train: int = 4000,
+    n_test: int = 2000,
+    head: int = 10,
+    draw: int = 0,
 ) -> dict[str, Any]:
-    """One plant of the suite at one output-noise level (a fraction of ``std(y)``)."""
+    """One plant of the suite at one output-noise level (a fraction of ``std(y)``).
+
+    ``draw``: which noise realization (0 is the one earlier reports used).
+    """
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
-    rng = np.random.default_rng(seed + 7 + int(1000 * noise))
+    rng = np.random.default_rng(seed + 7 + int(1000 * noise) + 100_003 * draw)
     noisy = y + noise * np.std(y, axis=0) * rng.normal(size=np.shape(y))
     seen = y_test + noise * np.std(y_test, axis=0) * rng.normal(size=np.shape(y_test))
     seen = np.asarray(seen).reshape(len(seen), -1)
     clean = np.reshape(y_test, seen.shape)
-    row = case(u, noisy, plant_dt(plant), u_test, clean, seen, head, f"{plant} {noise:g}", plant)
+    label = f"{plant} {noise:g}" + (f" draw {draw}" if draw else "")
+    row = case(u, noisy, plant_dt(plant), u_test, clean, seen, head, label, plant)
     print(_line(row), flush=True)
     return row
 

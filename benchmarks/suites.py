@@ -242,14 +242,16 @@ def selection(size: str = "full") -> list[Task]:
                 {"plant": "pendulum", "noise": 0.01, "n_train": 1200, "n_test": 400},
             )
         ]
+    # three noise draws of every noisy case (the worst is reported), one of the clean ones
     tasks = [
         Task(
             "selection",
-            f"select on {plant}, output noise {noise:g}, against hindsight",
+            f"select on {plant}, output noise {noise:g}, draw {draw}, against hindsight",
             "benchmarks.selection:plant_case",
-            {"plant": plant, "noise": noise},
+            {"plant": plant, "noise": noise, "draw": draw},
         )
         for plant, noise in product(("pendulum", "p_pendulum", "manipulator"), (0.0, 0.01, 0.05))
+        for draw in ((0, 1, 2) if noise else (0,))
     ]
     tasks.append(
         Task("selection", "select on the motor rig", "benchmarks.selection:motor_case", {})

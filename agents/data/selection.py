@@ -7,9 +7,14 @@ channel's NRMSE, averaged over the folds, and ranked by its excess over the meas
 noise (``sqrt(NRMSE^2 - noise^2)``: once the noise dominates, the total NRMSE hides
 twofold differences of the model's own error). Candidates within :data:`TIE` of the best
 are ordered by preference: the consistent family first (it stays stable outside the
-blocks' range, where in-range validation cannot look), then fewer options. A cheap
-static screen ranks them all; the best few that can be refined are fitted again with
-their refinement and scored the same way; the winner is refitted on all the data. A
+blocks' range, where in-range validation cannot look), then fewer options.
+
+The stages race the candidates (successive halving): on a long record every candidate's
+cheap static fit is first scored on a subsample (evenly spaced chunks, their own folds),
+and only the best third and each family's best go on to the same static fit on the full
+folds; of those the best few that can be refined are refined from their static fits
+(unless the best static fit already lies within the noise band: no refinement could
+show on validation) and scored the same way; the winner is refitted on all the data. A
 candidate whose fit fails or whose free run diverges (or leaves ten times the block's
 range) on any fold never wins and is listed with the reason.
 
@@ -22,41 +27,50 @@ accurate candidate diverged), worse than persistence or more than ten times the 
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
 import warnings
-from contextlib import contextmanager
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from agents.core.checks import check_choice, check_int, check_positive
+from agents.core.checks import check_bool, check_choice, check_int, check_positive
 from agents.core.progress import Progress, quiet
 from agents.data.candidates import KINDS, Candidate, candidates_for
+from agents.data.fold_fits import (
+    FOLD_SAMPLES,
+    ONE_STEP,
+    Job,
+    OutOfTime,
+    alarm,
+    free_run,
+    one_step,
+    race_job,
+    run,
+    timed_out,
+)
 from agents.data.folds import blocked_folds, noise_floor_nrmse, persistence_nrmse
-from agents.estimation.kalman import noise_floor
+from agents.data.ranking import (
+    ETA,
+    TIE,
+    finals,
+    promote,
+    ranked,
+    row,
+    rule_of,
+    skipped,
+    to_refine,
+    verdict,
+)
 from agents.maths.regressors import as_recordings
 from agents.models.mechanism.observer import kinematic
 
-TIE = 0.05  # excess errors this close (relative) cannot tell candidates apart
-EXACT = 1e-6  # nor below this: both are exact to rounding and noise-free data
-# among tied candidates the first family here wins: a consistent model stays stable
-# outside the validation blocks' range, where in-range validation cannot look
-PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
-# a long record's folds: per-fold fits use at most this many training samples and score
-# at most VALID_SAMPLES of each block (the refit uses everything): the cost stays that
-# of a 4000-sample record, the ranking needs no more
-FOLD_SAMPLES = 4000
-VALID_SAMPLES = 4000
-ONE_STEP = 200  # validation samples per block the one-step verdict scores (and persistence)
-STRUCTURAL = ("CONS", "MECH")  # families whose refinement is always worth a try
 FLOOR_MIN = 1e-3  # the smallest noise floor a verdict uses: a free run's own start error
-SPREAD = 3.0  # a fold this many times the median decides the ranking (the 5 % arm: 3.8)
-REFIT_GROWTH = 3.0  # a refit whose free run on its data exceeds its validation this much
 TIME_LIMIT = 300.0  # seconds a selection takes at most by default
-FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
+# a screen whose excess error is below this fraction of the noise floor is within TIE of
+# the floor in total ((1 + TIE)^2 = 1 + band^2): no refinement can show on validation
+NOISE_BAND = float(np.sqrt((1 + TIE) ** 2 - 1))
 
 
 class SelectionWarning(UserWarning):
@@ -69,53 +83,6 @@ class SelectionWarning(UserWarning):
         super().__init__(message)
 
 
-class _OutOfTime(Exception):
-    """The selection's time limit passed while a fit ran."""
-
-
-@contextmanager
-def _alarm(deadline: float | None):
-    """Interrupt the fit running in this (main) thread when ``deadline`` passes.
-
-    Where no timer signal is available (another thread, Windows) the stage checks the
-    clock between fits only.
-    """
-    usable = (
-        deadline is not None
-        and hasattr(signal, "setitimer")
-        and threading.current_thread() is threading.main_thread()
-    )
-    if not usable:
-        yield
-        return
-    remaining = deadline - time.perf_counter()
-    if remaining <= 0:
-        raise _OutOfTime
-
-    fired = [False]
-
-    def ring(signum, frame):
-        # raised inside a numba kernel it comes out as numba's SystemError, and a fit may
-        # catch what it raises: ring again until the block is left
-        fired[0] = True
-        signal.setitimer(signal.ITIMER_REAL, 0.5)
-        raise _OutOfTime
-
-    previous = signal.signal(signal.SIGALRM, ring)
-    signal.setitimer(signal.ITIMER_REAL, remaining)
-    try:
-        yield
-    except _OutOfTime:
-        raise
-    except Exception as exc:
-        if fired[0]:  # the alarm's exception, as a compiled kernel or a fit turned it
-            raise _OutOfTime from exc
-        raise
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
 @dataclass(repr=False)
 class Selection:
     """What :func:`select` chose, every candidate's figures and the verdict.
@@ -125,6 +92,9 @@ class Selection:
     ``warnings``: the verdict's warnings; ``noise_floor``: the records' noise relative to
     their spread (at least 1e-3); ``persistence``: the one-step NRMSE of
     ``y(k) = y(k-1)`` on the validation blocks (worst fold).
+
+    ``rule``: what decided between the best rows (the lowest excess error, or the
+    preference among candidates tied with it).
 
     ``options`` and ``fit_options``: the winner's constructor and fit options (the
     model is ``type(model)(dt, **options)`` fitted with ``fit(u, y, **fit_options)``).
@@ -148,6 +118,7 @@ class Selection:
     options: dict[str, Any] = field(default_factory=dict)
     fit_options: dict[str, Any] = field(default_factory=dict)
     refit: bool = True
+    rule: str = ""
 
     @property
     def row(self) -> dict[str, Any]:
@@ -185,6 +156,8 @@ class Selection:
                 f"against a noise floor of {self.noise_floor:.3g} and persistence's one-step "
                 f"{self.persistence:.3g}{refit}"
             )
+            if self.rule:
+                lines.append(f"decided by {self.rule}")
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -203,6 +176,7 @@ def select(
     n_jobs: int = 1,
     progress: bool = True,
     time_limit: float | None = TIME_LIMIT,
+    race: bool = True,
 ) -> Selection:
     """Screen the candidates for ``kind`` by blocked folds, refine the best, refit the winner.
 
@@ -243,6 +217,12 @@ def select(
         best candidate so far (a fold's fit if the refit did not start in time), the
         table so far, a warning.
 
+    race : bool
+        Race the candidates first (default): on a record of more than 3,000 samples every
+        candidate is scored on 1,500 of them (evenly spaced chunks) and only the best
+        third and each family's best go on to the full screen (successive halving);
+        False screens every candidate on the full folds.
+
     Candidates that cannot fit the data's shape (a reference structure without one
     reference per joint, more weights than equations, a memory estimate over the
     budget) are not fitted: their row's stage is ``"skipped"`` with the reason.
@@ -263,6 +243,9 @@ def select(
     folds = check_int("folds", folds, 2)
     head = check_int("head", head, 2)
     refine = check_int("refine", refine, 0)
+    refit = check_bool("refit", refit)
+    progress = check_bool("progress", progress)
+    race = check_bool("race", race)
     if time_limit is not None:
         time_limit = check_positive("time_limit", time_limit)
     started = time.perf_counter()
@@ -277,7 +260,7 @@ def select(
     smoothed = None
     if any(c.smoothed for c in pool):  # one model-free smoother pass per recording
         smoothed = [kinematic(yi, dt, outputs) for _, yi in recs]
-    job = _Job(
+    job = Job(
         dt, n_in, n_out, outputs, head, splits, smoothed, [a for a, _ in recs], [b for _, b in recs]
     )
     n_samples = sum(len(a) for a, _ in recs)
@@ -286,33 +269,70 @@ def select(
     for c in pool:  # applicability first: what cannot fit this data is never fitted
         why = c.inapplicable(dt, n_in, n_out, outputs, fold_samples)
         if why:
-            rows.append(_skipped(c, "skipped", f"not applicable: {why}", folds))
+            rows.append(skipped(c, "skipped", f"not applicable: {why}", folds))
         else:
             usable.append(c)
     late: list[str] = []
-    bar = Progress(len(usable), enabled=progress, desc="select: screen", delay=0.0)
-    screened = _run(job, [(c, c.screen, c.screen_folds) for c in usable], n_jobs, bar, deadline)
-    for c, result in zip(usable, screened, strict=False):
-        rows.append(_row(c, "screen", result))
-    if len(screened) < len(usable) or _timed_out(screened):
-        late.append(f"screened {len(screened) - _timed_out(screened)} of {len(usable)} candidates")
+    contenders = usable
+    small = race_job(job, recs, folds, head) if race and len(usable) > ETA else None
+    if small is not None:  # the first rung: every candidate on a subsample of the record
+        race_samples = sum(len(a) for a in small.us)
+        cheap = race_samples * (folds - 1) // folds
+        raceable = [c for c in usable if not c.inapplicable(dt, n_in, n_out, outputs, cheap)]
+        bar = Progress(len(raceable), enabled=progress, desc="select: race", delay=0.0)
+        tasks = [(c, c.screen, c.screen_folds, None) for c in raceable]
+        raced = run(small, tasks, n_jobs, bar, deadline)
+        race_rows = [row(c, "race", result) for c, result in zip(raceable, raced, strict=False)]
+        for r in race_rows:
+            r["splits"] = small.splits
+        rows += race_rows
+        if len(raced) < len(raceable) or timed_out(raced):
+            late.append(f"raced {len(raced) - timed_out(raced)} of {len(raceable)} candidates")
+            contenders = []
+        else:
+            # too large for the subsample: straight to the full screen
+            keep = promote(race_rows) | {c.name for c in usable if c not in raceable}
+            contenders = [c for c in usable if c.name in keep]
+            for r in race_rows:
+                if r["name"] not in keep:
+                    r["note"] = r["note"] or f"not promoted: behind the best 1/{ETA}"
+                    r["note"] += f" on {race_samples} samples"
+    bar = Progress(len(contenders), enabled=progress, desc="select: screen", delay=0.0)
+    tasks = [(c, c.screen, c.screen_folds, None) for c in contenders]
+    screened = run(job, tasks, n_jobs, bar, deadline)
+    for c, result in zip(contenders, screened, strict=False):
+        rows.append(row(c, "screen", result))
+    if contenders and (len(screened) < len(contenders) or timed_out(screened)):
+        count = len(screened) - timed_out(screened)
+        late.append(f"screened {count} of {len(contenders)} candidates")
         note = "not run: the time limit passed"
-        rows += [_skipped(c, "screen", note, folds) for c in usable[len(screened) :]]
+        rows += [skipped(c, "screen", note, folds) for c in contenders[len(screened) :]]
     done = {r["name"]: r for r in rows if r["stage"] == "screen" and r["models"]}
-    refinable = [done[c.name] for c in usable if c.refine is not None and c.name in done]
-    names = _to_refine(refinable, refine) if not late else []
-    ranked = [c for c in usable if c.name in names]
-    if ranked:
-        bar = Progress(len(ranked), enabled=progress, desc="select: refine", delay=0.0)
-        refined = _run(job, [(c, c.refine, False) for c in ranked], n_jobs, bar, deadline)
-        for c, result in zip(ranked, refined, strict=False):
-            rows.append(_row(c, "refined", result))
-        if len(refined) < len(ranked) or _timed_out(refined):
-            late.append(f"refined {len(refined) - _timed_out(refined)} of {len(ranked)}")
-    final = _finals(rows)
+    refinable = [done[c.name] for c in contenders if c.refine is not None and c.name in done]
+    names = to_refine(refinable, refine) if not late else []
+    band = NOISE_BAND * noise_floor_nrmse(recs)
+    leader = ranked(list(done.values()))
+    if names and leader and leader[0]["excess"] <= band:
+        names = []  # the best screen is within the noise band: a refinement cannot show
+        leader[0]["note"] = leader[0]["note"] or (
+            f"nothing refined: excess {leader[0]['excess']:.3g} within the noise band ({band:.3g})"
+        )
+    refining = [c for c in contenders if c.name in names]
+    if refining:
+        bar = Progress(len(refining), enabled=progress, desc="select: refine", delay=0.0)
+        # each refinement starts from its screen's fold fits
+        tasks = [(c, c.refine, False, done[c.name]["models"]) for c in refining]
+        refined = run(job, tasks, n_jobs, bar, deadline)
+        for c, result in zip(refining, refined, strict=False):
+            rows.append(row(c, "refined", result))
+        if len(refined) < len(refining) or timed_out(refined):
+            late.append(f"refined {len(refined) - timed_out(refined)} of {len(refining)}")
+    final = finals(rows)
     finite = [r for r in final if np.isfinite(r["nrmse"])]
+    if any(r["stage"] != "race" for r in finite):  # a race row wins only if nothing went on
+        finite = [r for r in finite if r["stage"] != "race"]
     if not finite:
-        table = [{k: v for k, v in r.items() if k != "models"} for r in rows]
+        table = [{k: v for k, v in r.items() if k not in ("models", "splits")} for r in rows]
         if late:  # partial: the table is kept, with the warning
             text = (
                 f"the time limit of {time_limit:g} s passed ({', '.join(late)}) before any "
@@ -326,25 +346,29 @@ def select(
         )
     for r in rows:  # the one-step column, for every row with fold models
         if np.isfinite(r["nrmse"]) and (deadline is None or time.perf_counter() < deadline):
+            on = r.get("splits", splits)
             r["one_step"] = max(
-                _one_step(m, fold.valid, head) for m, fold in zip(r["models"], splits, strict=True)
+                one_step(m, fold.valid, head) for m, fold in zip(r["models"], on, strict=True)
             )
-    best = _ranked(finite)[0]
+    order = ranked(finite)
+    best = order[0]
+    rule = rule_of(order)
     cand = next(c for c in pool if c.name == best["name"])
     fit_options = cand.refine if best["stage"] == "refined" else cand.screen
     model = None
     if refit and not late:
         try:
-            with _alarm(deadline):
+            with alarm(deadline), nullcontext() if progress else quiet():
                 model = job.fit(cand, fit_options, recs, smoothed)
-            best["refit_nrmse"] = _free_run(model, recs, head)[0]
-        except _OutOfTime:
+            best["refit_nrmse"] = free_run(model, recs, head)[0]
+        except OutOfTime:
             model = None
             late.append("the refit on all the data did not finish")
     if model is None:  # a fold's fit: no new fit (refit=False, or out of time)
         model = best["models"][0]
     for r in rows:
         del r["models"]
+        r.pop("splits", None)
     chosen = Selection(
         best["name"],
         model,
@@ -358,8 +382,9 @@ def select(
         options=dict(cand.options),
         fit_options=dict(fit_options),
         refit=refit and not late,
+        rule=rule,
     )
-    chosen.warnings = _verdict(chosen, best, final)
+    chosen.warnings = verdict(chosen, best, final)
     if late:
         chosen.warnings.insert(
             0,
@@ -383,359 +408,3 @@ def _pool(kind: str, n_joints: int, outputs: str, names: list[str] | None) -> li
     if unknown:
         raise ValueError(f"unknown candidates {unknown} for kind {kind!r}; known: {list(pool)}")
     return [pool[n] for n in names]
-
-
-@dataclass
-class _Job:
-    """What every fit of one selection shares: the data, the folds, the smoothed records."""
-
-    dt: float
-    n_in: int
-    n_out: int
-    outputs: str
-    head: int
-    splits: list
-    smoothed: list | None
-    us: list = field(default_factory=list)
-    ys: list = field(default_factory=list)
-
-    def training(self, fold: int) -> tuple[list, list | None]:
-        """Fold ``fold``'s training parts and their cut of the shared smoothed kinematics."""
-        train = self.splits[fold].train
-        total = sum(len(a) for a, _, _, _ in train)
-        if total > FOLD_SAMPLES:  # a long record: every part's first share of the budget
-            keep = FOLD_SAMPLES / total
-            train = [(a[:n], b[:n], r, first) for a, b, r, first in train if (n := _share(a, keep))]
-        recs = [(a, b) for a, b, _, _ in train]
-        if self.smoothed is None:
-            return recs, None
-        cut = [
-            tuple(s[first : first + len(a)] for s in self.smoothed[r][:3])
-            for a, _, r, first in train
-        ]
-        return recs, cut
-
-    def fit(self, cand: Candidate, options: dict, recs: list, smoothed: list | None) -> Any:
-        model = cand.build(self.dt, self.n_in, self.n_out, self.outputs)
-        extra = {"smoothed": smoothed} if cand.smoothed and smoothed is not None else {}
-        us, ys = [a for a, _ in recs], [b for _, b in recs]
-        model.fit(us, ys, **options, **extra)
-        return model
-
-    def score(self, cand: Candidate, options: dict, at_once: bool) -> list[dict[str, Any]]:
-        """Every fold: fit on its training parts, run free on its validation blocks."""
-        if at_once:  # the model fits every fold in one pass over the full records
-            start = time.perf_counter()
-            try:
-                model = cand.build(self.dt, self.n_in, self.n_out, self.outputs)
-                holdouts = [fold.holdout for fold in self.splits]
-                models = model.screen(self.us, self.ys, holdouts, self.smoothed, **options)
-            except FAILURES as exc:
-                return [_failed(exc, time.perf_counter() - start)] * len(self.splits)
-            seconds = (time.perf_counter() - start) / len(self.splits)
-            return [self.validate(m, f, seconds) for f, m in enumerate(models)]
-        out = []
-        for f in range(len(self.splits)):
-            start = time.perf_counter()
-            try:
-                recs, smoothed = self.training(f)
-                fold_options = dict(options)
-                if "horizon" in fold_options:  # windows no longer than half the shortest part
-                    shortest = min(len(a) for a, _ in recs)
-                    fold_options["horizon"] = max(10, min(fold_options["horizon"], shortest // 2))
-                model = self.fit(cand, fold_options, recs, smoothed)
-            except FAILURES as exc:
-                out.append(_failed(exc, time.perf_counter() - start))
-                continue
-            out.append(self.validate(model, f, time.perf_counter() - start))
-        return out
-
-    def validate(self, model: Any, fold: int, seconds: float) -> dict[str, Any]:
-        """A fitted fold model's free run on its validation blocks."""
-        start = time.perf_counter()
-        out = {"error": "", "model": model}
-        try:
-            valid = [(ui[:VALID_SAMPLES], yi[:VALID_SAMPLES]) for ui, yi in self.splits[fold].valid]
-            out["nrmse"], out["excess"], out["diverged_at"] = _free_run(model, valid, self.head)
-        except FAILURES as exc:
-            return _failed(exc, seconds + time.perf_counter() - start)
-        out["seconds"] = seconds + time.perf_counter() - start
-        return out
-
-
-def _share(part: np.ndarray, keep: float) -> int:
-    """Samples of a training part a capped fold keeps (none of a part too short to fit)."""
-    n = int(np.ceil(len(part) * keep))
-    return n if n >= 60 else 0
-
-
-def _failed(exc: BaseException, seconds: float) -> dict[str, Any]:
-    return {
-        "nrmse": np.inf,
-        "excess": np.inf,
-        "diverged_at": None,
-        "error": f"{type(exc).__name__}: {exc}",
-        "model": None,
-        "seconds": seconds,
-    }
-
-
-def _task(job: _Job, cand: Candidate, options: dict, at_once: bool) -> list[dict[str, Any]]:
-    with np.errstate(all="ignore"), warnings.catch_warnings(), quiet():
-        warnings.simplefilter("ignore")
-        return job.score(cand, options, at_once)
-
-
-def _run(
-    job: _Job, tasks: list, n_jobs: int, bar: Progress, deadline: float | None = None
-) -> list[list[dict[str, Any]]]:
-    """The ``(candidate, options, at once)`` tasks scored in order until ``deadline``.
-
-    Serially (the running fit interrupted at the deadline: its row says so) or on joblib's
-    workers in batches of ``n_jobs`` (the clock checked between batches). Returns the
-    results of the tasks that ran: a prefix of ``tasks``.
-    """
-    out: list[list[dict[str, Any]]] = []
-    if n_jobs == 1:
-        for cand, options, at_once in tasks:
-            if deadline is not None and time.perf_counter() >= deadline:
-                break
-            bar.running(cand.name)
-            start = time.perf_counter()
-            try:
-                with _alarm(deadline):
-                    out.append(_task(job, cand, options, at_once))
-            except _OutOfTime:
-                seconds = time.perf_counter() - start
-                stopped = _failed(_OutOfTime("stopped at the time limit"), seconds)
-                out.append([stopped] * len(job.splits))
-                break
-            bar.step(cand.name)
-        bar.close()
-        return out
-    from joblib import Parallel, delayed, effective_n_jobs
-
-    width = effective_n_jobs(n_jobs)
-    with Parallel(n_jobs=n_jobs) as parallel:
-        for lo in range(0, len(tasks), width):
-            if deadline is not None and time.perf_counter() >= deadline:
-                break
-            batch = tasks[lo : lo + width]
-            bar.running(", ".join(c.name for c, _, _ in batch))
-            out += parallel(delayed(_task)(job, *t) for t in batch)
-            for cand, _, _ in batch:
-                bar.step(cand.name)
-    bar.close()
-    return out
-
-
-def _timed_out(results: list[list[dict[str, Any]]]) -> int:
-    """1 if the last task was stopped at the time limit (it is the last one that ran)."""
-    return int(bool(results) and results[-1][0]["error"].startswith("_OutOfTime"))
-
-
-def _skipped(cand: Candidate, stage: str, note: str, n_folds: int) -> dict[str, Any]:
-    """The row of a candidate that was not fitted (not applicable, or out of time)."""
-    row = _row(cand, stage, [_failed(RuntimeError(note), 0.0)] * n_folds)
-    row.update(note=note, models=[])
-    return row
-
-
-def _row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any]:
-    scores = [r["nrmse"] for r in fold_results]
-    excess = [r["excess"] for r in fold_results]
-    note = ""
-    for f, r in enumerate(fold_results):
-        if r["error"]:
-            note = f"fold {f}: {r['error']}"
-            break
-        if r["diverged_at"] is not None:
-            note = f"diverged on fold {f} at validation sample {r['diverged_at']}"
-            break
-    return {
-        "name": cand.name,
-        "kind": cand.kind,
-        "stage": stage,
-        "nrmse": float(np.mean(scores)) if np.all(np.isfinite(scores)) else np.inf,
-        "excess": float(np.mean(excess)) if np.all(np.isfinite(excess)) else np.inf,
-        "n_options": cand.n_options,
-        "folds": scores,
-        "one_step": np.nan,  # filled for every validated row once the stages are done
-        "models": [r["model"] for r in fold_results],
-        "refit_nrmse": np.nan,
-        "seconds": float(sum(r["seconds"] for r in fold_results)),
-        "note": note,
-        "final": False,
-    }
-
-
-def _to_refine(rows: list[dict], per_family: int) -> list[str]:
-    """The best ``per_family`` screened rows of every family (others: within 3x the best).
-
-    Per family: a refinement can reorder families (an unconstrained fit may screen best
-    and a consistent one refine best). The mechanisms' static fits are biased by their
-    derivative or weak-form estimates and their refinement can gain any factor (the
-    clean arm's MECH: 0.027 -> 1e-11), so theirs are always refined; a HONU's refinement
-    gains little, so a HONU far behind is not refined.
-    """
-    ranked = _ranked(rows)
-    if not ranked:
-        return []
-    bar = 3.0 * ranked[0]["excess"] + EXACT
-    taken: dict[str, int] = {}
-    names = []
-    for r in ranked:
-        family = _family(r["name"])
-        close = r["excess"] <= bar or family in STRUCTURAL
-        if close and taken.get(family, 0) < per_family:
-            taken[family] = taken.get(family, 0) + 1
-            names.append(r["name"])
-    return names
-
-
-def _family(name: str) -> str:
-    return name.split()[0].split("(")[0].split("-")[0]
-
-
-def _ranked(rows: list[dict]) -> list[dict]:
-    """Finite rows by excess error (then total); those tied with the best by preference.
-
-    Tied: within :data:`TIE` (plus :data:`EXACT`) of the best in excess and in total.
-
-    The preference: the family (:data:`PREFERENCE`), then fewer options, then the excess.
-    """
-    rows = sorted(
-        (r for r in rows if np.isfinite(r["nrmse"])), key=lambda r: (r["excess"], r["nrmse"])
-    )
-    if not rows:
-        return []
-    # tied: as good in excess and in total (an overestimated noise floor zeroes the excess
-    # of clean-data candidates whose totals still differ tenfold)
-    bar = rows[0]["excess"] * (1 + TIE) + EXACT
-    total = rows[0]["nrmse"] * (1 + TIE) + EXACT
-    tied = [r for r in rows if r["excess"] <= bar and r["nrmse"] <= total]
-    rest = [r for r in rows if not (r["excess"] <= bar and r["nrmse"] <= total)]
-
-    def preference(r: dict) -> tuple:
-        family = _family(r["name"])
-        order = PREFERENCE.index(family) if family in PREFERENCE else len(PREFERENCE)
-        return (order, r["n_options"], r["excess"])
-
-    return sorted(tied, key=preference) + rest
-
-
-def _finals(rows: list[dict]) -> list[dict]:
-    """Each candidate's deciding row: the refined one if clearly better, else the screen's.
-
-    Clearly: by more than :data:`TIE` (a refinement the folds cannot tell from the
-    static fit is not worth its cost or its risk).
-    """
-    by_name: dict[str, dict] = {}
-    for r in rows:
-        kept = by_name.get(r["name"])
-        better = (
-            kept is None
-            or r["excess"] + EXACT < kept["excess"] / (1 + TIE)
-            or (r["excess"] <= kept["excess"] and r["nrmse"] + EXACT < kept["nrmse"] / (1 + TIE))
-        )
-        if kept is None or (r["stage"] == "refined" and better):
-            by_name[r["name"]] = r
-    for r in by_name.values():
-        r["final"] = True
-    return list(by_name.values())
-
-
-def _verdict(chosen: Selection, best: dict, final: list[dict]) -> list[str]:
-    """The warnings a user must read before trusting the winner, each saying what to try."""
-    out = []
-    beaten = [
-        r
-        for r in final
-        if not np.isfinite(r["nrmse"])
-        and any(a < b for a, b in zip(r["folds"], best["folds"], strict=True))
-    ]
-    if beaten:
-        names = ", ".join(f"{r['name']} ({r['note']})" for r in beaten[:3])
-        out.append(
-            f"{chosen.name} is a fallback: {len(beaten)} candidate(s) more accurate on some "
-            f"fold failed or diverged on another: {names}. Try longer recordings that stay in "
-            "the range you will use, less noise, or the consistent candidates (kind='mechanism')"
-        )
-    if best["one_step"] > chosen.persistence:
-        out.append(
-            f"{chosen.name}'s one-step prediction (NRMSE {best['one_step']:.3g}) is worse than "
-            f"persistence y(k) = y(k-1) ({chosen.persistence:.3g}): check dt and that y(k+1) "
-            "follows u(k), or sample slower"
-        )
-    ratio = best["nrmse"] / chosen.noise_floor
-    if ratio > 10:
-        out.append(
-            f"{chosen.name}'s validation free-run NRMSE {best['nrmse']:.3g} is {ratio:.0f}x the "
-            f"noise floor ({chosen.noise_floor:.3g}): the candidates miss structure of this "
-            "plant. Try another kind (kind='auto'), an input that excites the whole range, "
-            "or the options the table's best rows lack"
-        )
-    folds = np.asarray(best["folds"], dtype=float)
-    if folds.size > 2 and folds.max() > SPREAD * np.median(folds) + EXACT:
-        worst = int(np.argmax(folds))
-        out.append(
-            f"{chosen.name}'s validation is dominated by fold {worst} (NRMSE {folds[worst]:.3g} "
-            f"against a median of {np.median(folds):.3g}): that block lies where the others "
-            "do not reach, so the ranking mostly measures it. Check the block, or record the "
-            "range you will use in every part"
-        )
-    refit = best.get("refit_nrmse", np.nan)
-    if chosen.refit and not refit <= REFIT_GROWTH * best["nrmse"] + EXACT:
-        out.append(
-            f"{chosen.name} refitted on all the data runs free at NRMSE {refit:.3g} on them, "
-            f"against {best['nrmse']:.3g} on validation: the refit is worse than its folds "
-            "promised. Try refit=False (a fold's fit) or a longer horizon"
-        )
-    return out
-
-
-def _free_run(model: Any, valid: list, head: int) -> tuple[float, float, int | None]:
-    """Worst-channel free-run NRMSE over the validation parts, its excess, a divergence sample.
-
-    The excess ``sqrt(max(mse - noise^2, 0)) / std`` per channel takes out the
-    measurement noise (:func:`agents.estimation.kalman.noise_floor` of the part): what
-    the model itself gets wrong, which the total hides once the noise dominates it.
-    """
-    worst = excess = 0.0
-    for ui, yi in valid:
-        start = max(head, getattr(model, "max_lag", 0))
-        with np.errstate(all="ignore"):
-            sim = np.asarray(model.simulate(ui, yi[:start]), dtype=float).reshape(yi.shape)
-        err, ref = sim[start:] - yi[start:], yi[start:]
-        span = np.ptp(ref, axis=0)
-        bad = ~np.isfinite(err).all(axis=1) | np.any(np.abs(err) > 10 * span + 1e-12, axis=1)
-        if bad.any():
-            return np.inf, np.inf, int(start + np.argmax(bad))
-        worst = max(worst, _nrmse(err, ref))
-        scale = np.std(ref, axis=0)
-        mse = np.maximum(np.mean(err**2, axis=0) - noise_floor(yi) ** 2, 0.0)
-        excess = max(excess, float(np.max(np.sqrt(mse) / np.where(scale > 0, scale, 1.0))))
-    return worst, excess, None
-
-
-def _one_step(model: Any, valid: list, head: int) -> float:
-    """Worst-channel one-step NRMSE on the validation parts (inf where not finite).
-
-    Their first :data:`ONE_STEP` samples after ``head``: a verdict needs no more.
-    """
-    worst = 0.0
-    for ui, yi in valid:
-        ui, yi = ui[: head + ONE_STEP], yi[: head + ONE_STEP]
-        start = max(head, getattr(model, "max_lag", 0))
-        with np.errstate(all="ignore"):
-            pred = np.asarray(model.predict(ui, yi, steps_ahead=1), dtype=float).reshape(yi.shape)
-        err = pred[start:] - yi[start:]
-        if not np.all(np.isfinite(err)):
-            return np.inf
-        worst = max(worst, _nrmse(err, yi[start:]))
-    return worst
-
-
-def _nrmse(err: np.ndarray, ref: np.ndarray) -> float:
-    scale = np.std(ref, axis=0)
-    return float(np.max(np.sqrt(np.mean(err**2, axis=0)) / np.where(scale > 0, scale, 1.0)))

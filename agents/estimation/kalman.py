@@ -27,6 +27,7 @@ from agents.core.checks import check_positive
 from agents.core.jit import njit
 
 LOG_2PI = math.log(2.0 * math.pi)
+HUGE = 1e150  # a measurement this large squares to overflow in the innovation's norm
 
 
 @njit
@@ -268,8 +269,12 @@ class ExtendedKalmanFilter:
         F = np.asarray(F, dtype=float)  # noqa: N806
         if F.shape != (n, n):
             raise ValueError(f"F must be ({n}, {n}) (the state's Jacobian), got shape {F.shape}")
+        if not np.all(np.isfinite(F)):
+            raise ValueError("F must hold finite numbers (the state's Jacobian)")
         p = np.empty_like(self.P)
         predict_covariance(self.P, np.ascontiguousarray(F), self.Q, p)
+        if not np.all(np.isfinite(p)):  # refused before it replaces the estimate
+            raise ValueError("F P F^T + Q overflows: the Jacobian F is far too large")
         self.x, self.P = x_next, p
 
     def update(self, z: np.ndarray) -> np.ndarray:
@@ -278,6 +283,10 @@ class ExtendedKalmanFilter:
         z = np.asarray(z, dtype=float).reshape(-1)
         if z.size != self.H.shape[0]:
             raise ValueError(f"z must hold {self.H.shape[0]} measurements (H's rows), got {z.size}")
+        if np.any(np.abs(z) > HUGE):  # inf, or a value whose square overflows the filter
+            raise ValueError(
+                f"z must hold finite measurements (NaN: missing) below {HUGE:g}, got {z}"
+            )
         self.nis, _ = update(self.x, self.P, z, self.H, self.R, x, p, self._innovation)
         self.x, self.P = x, p
         return self._innovation.copy()
@@ -384,13 +393,18 @@ def kinematic_smoother(
     seen = np.isfinite(y)
     if not seen.any(axis=0).all():
         raise ValueError("every column of y needs a finite sample (a column is all NaN)")
+    if seen.sum(axis=0).min() < 5:  # the noise estimate takes fourth differences
+        raise ValueError(
+            f"every column of y needs at least 5 finite samples, got {seen.sum(axis=0).min()}"
+        )
     if noise_std is None:  # the roughness of the finite samples, each column apart
         sigma = np.array([noise_floor(y[seen[:, c], c])[0] for c in range(y.shape[1])])
     else:
         sigma = np.broadcast_to(np.asarray(noise_std, dtype=float), y.shape[1])
         if not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
             raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}")
-    spread = np.maximum(np.nanstd(y, axis=0), 1e-300)
+    # a constant column has no spread: a tiny one keeps the filter's variances positive
+    spread = np.maximum(np.nanstd(y, axis=0), 1e-12 * np.maximum(1.0, np.nanmax(np.abs(y), axis=0)))
     F, Q1 = white_jerk(dt)  # noqa: N806
     out = np.empty((3, *y.shape))
     for c in range(y.shape[1]):

@@ -104,3 +104,49 @@ def test_a_real_units_complex_scaling_is_a_damaged_file(tmp_path):
     with pytest.raises(ValueError, match="scaling u_std must be real numbers"):
         load_model(tmp_path / "complex.honu")
     assert np.isrealobj(load_model(tmp_path / "unit.honu").simulate(u[:50], y[:2]))
+
+
+SIZES = (
+    "n_joints",
+    "n_inputs",
+    "mass_degree",
+    "mass_joints",
+    "gravity_degree",
+    "velocity_degree",
+    "velocity_trig_degree",
+    "substeps",
+    "stencil",
+    "stencil_order",
+)
+
+
+def test_a_consistent_file_of_any_declared_size_loads_in_bounded_time_and_memory(saved):
+    # round 4: a 1.4 kB file declaring 12 joints hung load_model, 100 joints raised
+    # MemoryError. Any size a file declares: a model or the ValueError, within 30 s and 256 MB
+    import signal
+    import tracemalloc
+
+    directory, files = saved
+    (meta, arrays), u, y_head = files["consistent"]
+
+    def ring(signum, frame):
+        raise TimeoutError("load_model ran over 30 s")
+
+    @hypothesis.settings(max_examples=EXAMPLES, deadline=None, derandomize=not RANDOM)
+    @hypothesis.given(
+        st.dictionaries(st.sampled_from(SIZES), st.integers(0, 10**6) | st.none(), max_size=3)
+    )
+    def check(sizes):
+        previous = signal.signal(signal.SIGALRM, ring)
+        signal.alarm(30)
+        tracemalloc.start()
+        try:
+            _check(directory, {**meta, **sizes}, arrays, u, y_head)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, previous)
+        assert peak < 256 * 2**20, f"{sizes}: {peak / 2**20:.0f} MB"
+
+    check()

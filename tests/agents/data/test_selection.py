@@ -8,7 +8,7 @@ import pytest
 
 import honu_gym
 from agents import LNU, MechanismHONU, select
-from agents.data import selection
+from agents.data import fold_fits, selection
 from agents.data.candidates import Candidate, candidates_for
 from agents.data.folds import blocked_folds
 from agents.data.selection import SelectionWarning
@@ -332,3 +332,56 @@ def test_an_inapplicable_candidate_never_reaches_its_fit(monkeypatch):
     assert "GiB available" in big.inapplicable(0.1, 6, 6, "angles", 40_000)  # 84 GiB
     small = next(c for c in candidates_for("mechanism", 3) if c.name == "CONS")  # 156 weights
     assert small.inapplicable(0.1, 3, 3, "angles", 4_000) == ""
+
+
+class CountingMean(Mean):
+    """A poor model that records how many samples each of its fits saw."""
+
+    sizes: list = []
+
+    def fit(self, u, y, **_):
+        parts = u if isinstance(u, list) else [u]
+        CountingMean.sizes.append(sum(len(p) for p in parts))
+
+
+def test_racing_picks_the_exhaustive_winner_and_drops_the_rest_on_the_subsample(monkeypatch):
+    # y(k) = u(k-1): the oracle is exact, the means are poor and alike
+    u = steps(np.random.default_rng(3), 6000)
+    y = np.concatenate([[0.0], u[:-1]])
+    pool = [fake("oracle", Oracle)] + [fake(f"mean {i}", CountingMean) for i in range(5)]
+    use(monkeypatch, *pool)
+    CountingMean.sizes = []
+    raced = select(u, y, dt=1.0, kind="generic", progress=False)
+    raced_sizes = list(CountingMean.sizes)
+    exhaustive = select(u, y, dt=1.0, kind="generic", progress=False, race=False)
+    assert raced.name == exhaustive.name == "oracle"
+    stages = {}
+    for r in raced.table:
+        stages.setdefault(r["name"], []).append(r["stage"])
+    assert all(s[0] == "race" for s in stages.values())  # every candidate raced first
+    dropped = [n for n, s in stages.items() if s == ["race"]]
+    # ceil(6 / 3) = 2 go on (the oracle and the best mean, its family's best)
+    assert len(dropped) == 4 and "oracle" not in dropped
+    assert all("not promoted" in r["note"] for r in raced.table if r["name"] in dropped)
+    # a dropped candidate was fitted on the subsample only: 3 folds x 1,000 of 1,500 samples
+    race_fits, full_fits = raced_sizes[: 5 * 3], raced_sizes[5 * 3 :]
+    assert max(race_fits) <= fold_fits.RACE_SAMPLES
+    assert len(full_fits) == 3 and min(full_fits) > fold_fits.RACE_SAMPLES  # one mean, 3 folds
+    assert not any(r["stage"] == "race" for r in exhaustive.table)
+    assert raced.rule.startswith("the lowest excess error") and "decided by" in str(raced)
+
+
+def test_the_table_says_when_preference_decided_among_tied_rows(monkeypatch, eq49):
+    use(monkeypatch, fake("mean", Mean), fake("mean, again", Mean))
+    with pytest.warns(SelectionWarning):  # the mean is far above the noise floor
+        chosen = select(*eq49, dt=1.0, kind="generic", progress=False)
+    assert chosen.name == "mean"  # tied: the one with fewer options
+    assert chosen.rule.startswith("preference among 2 rows")
+
+
+def test_no_refinement_runs_when_the_best_screen_is_within_the_noise_band(eq49):
+    # 1 % noise on an exactly representable plant: the static LNU sits at the noise floor
+    u, y = eq49
+    chosen = select(u, y, dt=1.0, kind="generic", candidates=["LNU(4,4)"], progress=False)
+    assert [r["stage"] for r in chosen.table] == ["screen"]
+    assert "within the noise band" in chosen.row["note"]
