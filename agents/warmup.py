@@ -64,6 +64,7 @@ def steps() -> list[tuple[str, object]]:
             unit = MechanismHONU(0.05, **options)
             unit.fit(u, y, mode="dynamic", horizon=50)
             unit.predict(u, y, steps_ahead=5)
+            unit.accelerations(y[:3, None], y[:3, None], u[:3, None])  # the model's q''
             state = unit.start(y[:2, None], u[:1, None])
             unit.step(state, u[2:3])
             unit.adaptation(state, y[3:4])

@@ -12,8 +12,8 @@ so a new option of a model becomes a candidate by adding it to one grid:
   by output error.
 - ``MECH``: the mechanism's free structure (``structure="free"``), estimator x
   Coulomb x actuator lag (a spring x Coulomb for a closed loop; x sparsity for several
-  joints), the minimal structure for one joint, screened static, refined by output
-  error.
+  joints), the minimal structure for one joint, screened static (raced at one weak-form
+  width), refined by output error.
 - ``ANG``: the angle-output sinusoidal HONU; ``LNU``/``QNU``/``CNU``: generic HONUs
   (the LNU refined as a dynamic, recurrent unit).
 """
@@ -41,7 +41,8 @@ class Candidate:
     """One model to try: ``build(dt, n_inputs, n_outputs)`` and its fit options.
 
     ``screen``: the cheap fit's options (static); ``refine``: the refinement's options
-    (None: the screen's fit is final); ``kind``: the kind of data it is meant for.
+    (None: the screen's fit is final); ``race``: the options of the race's first rung
+    (None: the screen's); ``kind``: the kind of data it is meant for.
     """
 
     name: str
@@ -52,6 +53,12 @@ class Candidate:
     refine: dict[str, Any] | None = None
     smoothed: bool = False  # its fit reuses the recordings' shared smoothed kinematics
     screen_folds: bool = False  # its screen fits every fold at once (``model.screen``)
+    race: dict[str, Any] | None = None
+
+    @property
+    def first_rung(self) -> dict[str, Any]:
+        """The options of its fit on the race's subsample: ``race``, or the screen's."""
+        return self.screen if self.race is None else self.race
 
     @property
     def n_options(self) -> int:
@@ -122,7 +129,9 @@ def _grid(grid: dict[str, tuple]) -> list[dict[str, Any]]:
     return [dict(zip(keys, values, strict=True)) for values in product(*grid.values())]
 
 
-def _family(prefix, kind, make, model_grid, fit_grid, screen, refine, smoothed, at_once=False):
+def _family(
+    prefix, kind, make, model_grid, fit_grid, screen, refine, smoothed, at_once=False, race=None
+):
     out = []
     for model_options, fit_options in product(_grid(model_grid), _grid(fit_grid)):
         label = _label({**model_options, **fit_options})
@@ -136,6 +145,7 @@ def _family(prefix, kind, make, model_grid, fit_grid, screen, refine, smoothed, 
                 refine=None if refine is None else {**fit_options, **refine},
                 smoothed=smoothed,
                 screen_folds=at_once,
+                race=None if race is None else {**race, **fit_options},
             )
         )
     return out
@@ -201,6 +211,9 @@ def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Ca
         screen={"mode": "static"},
         refine={"mode": "dynamic", "horizon": 1000},
         smoothed=False,
+        # the race ranks at one weak-form width and a fixed process noise (it only starts
+        # the free runs): the width choice and the noise search were 90 % of the fit
+        race={"mode": "static", "width": 81, "process_noise": 1e-2},
     )
     angle = [
         Candidate("ANG-CNU(3,3) static", kind, _angles, {"order": 3, "lags": 3}, {"mode": "static"})

@@ -280,7 +280,7 @@ def select(
         cheap = race_samples * (folds - 1) // folds
         raceable = [c for c in usable if not c.inapplicable(dt, n_in, n_out, outputs, cheap)]
         bar = Progress(len(raceable), enabled=progress, desc="select: race", delay=0.0)
-        tasks = [(c, c.screen, c.screen_folds, None) for c in raceable]
+        tasks = [(c, c.first_rung, c.screen_folds, None) for c in raceable]
         raced = run(small, tasks, n_jobs, bar, deadline)
         race_rows = [row(c, "race", result) for c, result in zip(raceable, raced, strict=False)]
         for r in race_rows:

@@ -409,6 +409,7 @@ class MechanismHONU:
         horizon: int | None = None,
         smoothed: list | None = None,
         estimator: str = "auto",
+        process_noise: float | None = None,
     ) -> FitResult:
         """Fit on one record or a list of records: equation error, smoother, output error.
 
@@ -443,6 +444,12 @@ class MechanismHONU:
             differences where the inputs are held (exact on clean held-step data); auto:
             whichever's first fit the filter's innovations prefer (differences only where
             the inputs are held steps). ``result.learners`` says which.
+        process_noise : float, optional
+            The observer's random acceleration per joint as a multiple of the records'
+            typical acceleration (RMS of the smoothed ``q''``). Default: the one whose
+            filter innovations are likeliest (a search of about 8 filter passes over the
+            records, most of a static fit's time); given, no search (model selection's
+            race ranks its first rung so: the process noise only starts its free runs).
 
         Returns
         -------
@@ -461,6 +468,8 @@ class MechanismHONU:
             "iterations", (0 if free else 2) if iterations is None else iterations, 0
         )
         widths = WIDTHS if width is None else (check_int("width", width, 5),)
+        if process_noise is not None:
+            process_noise = check_positive("process_noise", process_noise)
         if not (isinstance(sparsity, (int, float)) and 0 <= sparsity < np.inf):
             raise ValueError(f"sparsity must be a number >= 0, got {sparsity!r}")
         recs = self._recordings(u, y)
@@ -468,7 +477,7 @@ class MechanismHONU:
             raise ValueError(f"smoothed has {len(smoothed)} records, the data {len(recs)}")
         self.result = train(
             self, recs, mode, init, widths, iterations, sparsity, horizon, learner, smoothed,
-            estimator,
+            estimator, process_noise,
         )  # fmt: skip
         return self.result
 

@@ -196,35 +196,57 @@ def smooth_record(unit, u: np.ndarray, y: np.ndarray):
     return xs
 
 
-NOISE_SAMPLES = 4000  # samples per record the process-noise search filters
+# samples the process-noise search filters in all, every record its first share (one
+# number per joint needs no more; fits on records of 20,000 samples spent most of their
+# time in this search)
+NOISE_SAMPLES = 2000
+NOISE_SHARE_MIN = 200  # nor fewer than this of a record (all of a shorter one)
 
 
-def estimate_process_noise(unit, recs, accel_scale: np.ndarray):
+def estimate_process_noise(unit, recs, accel_scale: np.ndarray, fixed: float | None = None):
     """``sigma`` (n,) maximizing the innovations' likelihood over the records, and that maximum.
 
     ``accel_scale`` (the recordings' typical accelerations per joint) times a factor: the
     decades 1e-5 .. 1 first, then the half decades beside the best (8 points, each one
-    compiled filter pass over the first :data:`NOISE_SAMPLES` samples of every record:
-    one number per joint needs no more).
+    compiled filter pass over :data:`NOISE_SAMPLES` samples in all, the first share of
+    every record: one number per joint needs no more). ``fixed``: ``fixed * accel_scale``,
+    no search.
     """
+    if fixed is not None:
+        return np.maximum(accel_scale * fixed, 1e-12), np.nan
     sigma, ll, _ = search_process_noise(unit, recs, accel_scale)
     return sigma, ll
 
 
-def search_process_noise(unit, recs, accel_scale: np.ndarray, around: float | None = None):
+def noise_records(recs: list) -> list:
+    """The records' first shares of :data:`NOISE_SAMPLES` (each at least :data:`NOISE_SHARE_MIN`)."""
+    keep = min(1.0, NOISE_SAMPLES / sum(len(yi) for _, yi in recs))
+    out = []
+    for ui, yi in recs:
+        n = max(int(np.ceil(keep * len(yi))), NOISE_SHARE_MIN)
+        out.append((ui[:n], yi[:n]))
+    return out
+
+
+def search_process_noise(
+    unit, recs, accel_scale: np.ndarray, around: float | None = None, fixed: float | None = None
+):
     """:func:`estimate_process_noise` and the best exponent; ``around`` a warm start.
 
     From ``around`` (a similar model's best exponent) the half decades beside it, walking
     on while the best lies at an edge (3 filter passes where the optimum has not moved,
-    instead of 8).
+    instead of 8). ``fixed``: no search, ``sigma = fixed * accel_scale`` and its
+    likelihood (one filter pass).
     """
-    recs = [(ui[:NOISE_SAMPLES], yi[:NOISE_SAMPLES]) for ui, yi in recs]
+    recs = noise_records(recs)
 
     def likelihood(exponent: float) -> float:
         sigma = np.maximum(accel_scale * 10.0**exponent, 1e-12)
         return log_likelihood([filter_record(unit, ui, yi, sigma) for ui, yi in recs])
 
-    if around is None:
+    if fixed is not None:
+        tried = {float(np.log10(fixed)): likelihood(float(np.log10(fixed)))}
+    elif around is None:
         tried = {e: likelihood(e) for e in np.arange(-5.0, 0.5, 1.0)}
         best = max(tried, key=tried.get)
         for e in (best - 0.5, best + 0.5):

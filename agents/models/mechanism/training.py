@@ -44,6 +44,7 @@ def train(
     learner: LevenbergMarquardt | None,
     smoothed: list | None = None,
     estimator: str = "weak",
+    process_noise: float | None = None,
 ) -> FitResult:
     """Fit ``unit`` on validated recordings (see :meth:`agents.MechanismHONU.fit`)."""
     start = time.perf_counter()
@@ -69,7 +70,9 @@ def train(
             width = choices[0]
             losses.append(solve(unit, recs, smoothed, width, sparsity, choose=False))
         else:
-            width, loss = choose(unit, recs, smoothed, choices, sparsity, accel_scale)
+            width, loss = choose(
+                unit, recs, smoothed, choices, sparsity, accel_scale, process_noise
+            )
             losses.append(loss)
     for _ in range(iterations if width != DIFFERENCES else 0):
         again = model_smoothed(unit, recs)
@@ -78,7 +81,9 @@ def train(
         smoothed = again
         losses.append(solve(unit, recs, smoothed, width, sparsity, choose=False))
     if len(losses) > 1 or (warm and width is not None):  # the noise of the final parameters
-        unit.process_noise, _ = observer.estimate_process_noise(unit, recs, accel_scale)
+        unit.process_noise, _ = observer.estimate_process_noise(
+            unit, recs, accel_scale, process_noise
+        )
     learners = [
         "the current parameters"
         if width is None
@@ -92,7 +97,9 @@ def train(
         refined = refine(unit, recs, horizon, lm)
         losses += refined.loss
         learners += refined.learners
-        unit.process_noise, _ = observer.estimate_process_noise(unit, recs, accel_scale)
+        unit.process_noise, _ = observer.estimate_process_noise(
+            unit, recs, accel_scale, process_noise
+        )
     status, message = diagnose(unit, recs)
     return FitResult(
         theta=unit.theta.copy(),
@@ -153,18 +160,27 @@ def prepare(unit, recs, smoothed) -> tuple[list, np.ndarray]:
     return smoothed, accel_scale
 
 
-def choose(unit, recs, smoothed, choices, sparsity, accel_scale) -> tuple[int, float]:
+def choose(
+    unit, recs, smoothed, choices, sparsity, accel_scale, fixed: float | None = None
+) -> tuple[int, float]:
     """The weak form's width (or central differences) whose first fit predicts best.
 
     Each choice is one least-squares solve (on the model-free smoothed states) and a
     search of the process noise; the model whose filter's innovations are likeliest on
     the records keeps its parameters (on clean held steps the differences win, on noisy
-    ones the weak form).
+    ones the weak form). ``fixed``: the process noise is ``fixed * accel_scale``, not
+    searched (one filter pass per choice, none for a single choice).
     """
+    if fixed is not None and len(choices) == 1:
+        loss = solve(unit, recs, smoothed, choices[0], sparsity, choose=True)
+        unit.process_noise = np.maximum(accel_scale * fixed, 1e-12)
+        return choices[0], loss
     best, around = None, None
     for width in choices:
         loss = solve(unit, recs, smoothed, width, sparsity, choose=True)
-        sigma, ll, exponent = observer.search_process_noise(unit, recs, accel_scale, around)
+        sigma, ll, exponent = observer.search_process_noise(
+            unit, recs, accel_scale, around, fixed
+        )
         around = exponent if around is None else around  # the first choice's: a warm start
         if best is None or ll > best[0]:
             kept = (unit.theta, unit.fixed, unit.coulomb_scale, unit.lag)

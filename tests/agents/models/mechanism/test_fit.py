@@ -315,3 +315,22 @@ def test_a_fit_predicted_over_memory_refuses_before_allocating(monkeypatch):
     assert files.memory_estimate(MechanismHONU(0.01), 3, 3, 8000) == 2 * files.memory_estimate(
         MechanismHONU(0.01), 3, 3, 4000
     )  # linear in the samples
+
+
+@pytest.mark.parametrize("structure", ["consistent", "free"])
+def test_a_given_process_noise_is_taken_relative_to_the_smoothed_accelerations(structure):
+    from agents.models.mechanism import observer
+
+    u = smooth_torque(3, 1500)
+    y = record(u, noise_std=0.003)
+    searched = (free_pendulum() if structure == "free" else MechanismHONU(DT)).fit(u, y)
+    unit = free_pendulum() if structure == "free" else MechanismHONU(DT)
+    unit.fit(u, y, width=81, process_noise=0.02)
+    accel = observer.kinematic(y, DT, "angles")[2]  # the model-free smoother's q''
+    np.testing.assert_allclose(unit.process_noise, 0.02 * (np.sqrt(np.mean(accel**2)) + 1e-9))
+    # the fit stays good: the noise only weights the smoother passes and starts the runs
+    assert searched.status == unit.result.status == "converged"
+    assert np.max(np.abs(unit.simulate(u, y[:10]) - y)) < 0.05 * np.ptp(y)
+    for bad in (0.0, -1.0, np.inf, "1e-2"):
+        with pytest.raises(ValueError, match="process_noise"):
+            unit.fit(u, y, process_noise=bad)
