@@ -219,7 +219,7 @@ def estimate_process_noise(unit, recs, accel_scale: np.ndarray, fixed: float | N
 
 
 def noise_records(recs: list) -> list:
-    """The records' first shares of :data:`NOISE_SAMPLES` (each at least :data:`NOISE_SHARE_MIN`)."""
+    """Each record's first share of :data:`NOISE_SAMPLES` (at least :data:`NOISE_SHARE_MIN`)."""
     keep = min(1.0, NOISE_SAMPLES / sum(len(yi) for _, yi in recs))
     out = []
     for ui, yi in recs:
