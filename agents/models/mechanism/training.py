@@ -178,9 +178,7 @@ def choose(
     best, around = None, None
     for width in choices:
         loss = solve(unit, recs, smoothed, width, sparsity, choose=True)
-        sigma, ll, exponent = observer.search_process_noise(
-            unit, recs, accel_scale, around, fixed
-        )
+        sigma, ll, exponent = observer.search_process_noise(unit, recs, accel_scale, around, fixed)
         around = exponent if around is None else around  # the first choice's: a warm start
         if best is None or ll > best[0]:
             kept = (unit.theta, unit.fixed, unit.coulomb_scale, unit.lag)
