@@ -34,6 +34,11 @@ KINDS = ("mechanism", "closed_loop", "generic")
 # the noise-robust settings of the inverse-dynamics unit: a wide, low-order velocity fit
 SMOOTH = {"stencil": 21, "stencil_order": 3}
 MINIMAL = {"mass_degree": 0, "gravity_degree": 1, "velocity_trig_degree": 0}  # one joint
+# the free mechanism's fold fits: its observer's process noise, relative to the records'
+# accelerations, not searched (it only starts the validation's free runs; ranked the
+# same as searched on the pendulum's race). Fit options the refit leaves out:
+FOLD_PROCESS_NOISE = 1e-2
+FOLD_ONLY = ("process_noise",)
 
 
 @dataclass(frozen=True)
@@ -95,13 +100,8 @@ class Candidate:
         return ""
 
 
-def _consistent(dt, n_in, n_out, outputs, **options):
-    return MechanismHONU(dt, outputs=outputs, **options)
-
-
 def _mechanism(dt, n_in, n_out, outputs, **options):
-    base = dict(SMOOTH, **(MINIMAL if n_out // (2 if outputs == "state" else 1) == 1 else {}))
-    return MechanismHONU(dt, structure="free", outputs=outputs, **base, **options)
+    return MechanismHONU(dt, outputs=outputs, **options)
 
 
 def _angles(dt, n_in, n_out, outputs, order, lags):
@@ -130,8 +130,19 @@ def _grid(grid: dict[str, tuple]) -> list[dict[str, Any]]:
 
 
 def _family(
-    prefix, kind, make, model_grid, fit_grid, screen, refine, smoothed, at_once=False, race=None
+    prefix,
+    kind,
+    make,
+    model_grid,
+    fit_grid,
+    screen,
+    refine,
+    smoothed,
+    at_once=False,
+    race=None,
+    fixed=None,
 ):
+    """The product of the option grids; ``fixed``: constructor options every member shares."""
     out = []
     for model_options, fit_options in product(_grid(model_grid), _grid(fit_grid)):
         label = _label({**model_options, **fit_options})
@@ -140,7 +151,7 @@ def _family(
                 name=f"{prefix} {label}" if label else prefix,
                 kind=kind,
                 make=make,
-                options=model_options,
+                options={**(fixed or {}), **model_options},
                 screen={**screen, **fit_options},
                 refine=None if refine is None else {**fit_options, **refine},
                 smoothed=smoothed,
@@ -194,7 +205,7 @@ def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Ca
             cons += _family(
                 "CONS",
                 kind,
-                _consistent,
+                _mechanism,
                 grid,
                 sparsity,
                 screen={},
@@ -202,18 +213,22 @@ def candidates_for(kind: str, n_joints: int, outputs: str = "angles") -> list[Ca
                 smoothed=True,
                 at_once=True,
             )
+    free = {"structure": "free", **SMOOTH, **(MINIMAL if n_joints == 1 else {})}
     mech = _family(
         "MECH",
         kind,
         _mechanism,
         mech_grid,
         {"estimator": ("weak", "differences"), **sparsity},
-        screen={"mode": "static"},
+        # the fold fits start their free runs at a fixed process noise (the search was 90 %
+        # of a static fit); the refit on all the data searches it (:data:`FOLD_ONLY`)
+        screen={"mode": "static", "process_noise": FOLD_PROCESS_NOISE},
         refine={"mode": "dynamic", "horizon": 1000},
         smoothed=False,
-        # the race ranks at one weak-form width and a fixed process noise (it only starts
-        # the free runs): the width choice and the noise search were 90 % of the fit
-        race={"mode": "static", "width": 81, "process_noise": 1e-2},
+        # the race ranks at one weak-form width (the narrowest: the most equations on a
+        # subsample)
+        race={"mode": "static", "width": 41, "process_noise": FOLD_PROCESS_NOISE},
+        fixed=free,
     )
     angle = [
         Candidate("ANG-CNU(3,3) static", kind, _angles, {"order": 3, "lags": 3}, {"mode": "static"})

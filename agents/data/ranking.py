@@ -70,18 +70,22 @@ def to_refine(rows: list[dict], per_family: int) -> list[str]:
     derivative or weak-form estimates and their refinement can gain any factor (the
     clean arm's MECH: 0.027 -> 1e-11), so theirs are always refined; a HONU's refinement
     gains little, so a HONU far behind is not refined.
+
+    A row whose every fold scores as one already taken (its extra options fitted to
+    nothing: the arm's Coulomb friction) is the same model: not refined again.
     """
     order = ranked(rows)
     if not order:
         return []
     bar = 3.0 * order[0]["excess"] + EXACT
-    taken: dict[str, int] = {}
+    taken: dict[str, list] = {}
     names = []
     for r in order:
         family = _family(r["name"])
         close = r["excess"] <= bar or family in STRUCTURAL
-        if close and taken.get(family, 0) < per_family:
-            taken[family] = taken.get(family, 0) + 1
+        same = any(np.allclose(r["folds"], t, rtol=1e-9, atol=0) for t in taken.get(family, []))
+        if close and not same and len(taken.get(family, [])) < per_family:
+            taken.setdefault(family, []).append(r["folds"])
             names.append(r["name"])
     return names
 

@@ -9,12 +9,15 @@ twofold differences of the model's own error). Candidates within :data:`TIE` of 
 are ordered by preference: the consistent family first (it stays stable outside the
 blocks' range, where in-range validation cannot look), then fewer options.
 
-The stages race the candidates (successive halving): on a long record every candidate's
-cheap static fit is first scored on a subsample (evenly spaced chunks, their own folds),
-and only the best third and each family's best go on to the same static fit on the full
-folds; of those the best few that can be refined are refined from their static fits
-(unless the best static fit already lies within the noise band: no refinement could
-show on validation) and scored the same way; the winner is refitted on all the data. A
+The stages race the candidates (successive halving). The candidates that screen every
+fold at once (one solve each: the consistent family) are screened first, on the full
+folds. On a long record every other candidate's static fit is first scored on a
+subsample (evenly spaced chunks, their own folds; at one weak-form width and a fixed
+process noise) and only the best third and each family's best go on to their static fit
+on the full folds. Of all those the best few that can be refined are refined from their
+static fits (unless the best static fit already lies within the noise band: no
+refinement could show on validation; nor one whose folds score as another's taken:
+the same model) and scored the same way; the winner is refitted on all the data. A
 candidate whose fit fails or whose free run diverges (or leaves ten times the block's
 range) on any fold never wins and is listed with the reason.
 
@@ -37,7 +40,7 @@ import numpy as np
 
 from agents.core.checks import check_bool, check_choice, check_int, check_positive
 from agents.core.progress import Progress, quiet
-from agents.data.candidates import KINDS, Candidate, candidates_for
+from agents.data.candidates import FOLD_ONLY, KINDS, Candidate, candidates_for
 from agents.data.fold_fits import (
     FOLD_SAMPLES,
     ONE_STEP,
@@ -219,9 +222,9 @@ def select(
 
     race : bool
         Race the candidates first (default): on a record of more than 3,000 samples every
-        candidate is scored on 1,500 of them (evenly spaced chunks) and only the best
-        third and each family's best go on to the full screen (successive halving);
-        False screens every candidate on the full folds.
+        candidate fitted fold by fold is scored on 1,500 of them (evenly spaced chunks)
+        and only the best third and each family's best go on to the full screen
+        (successive halving); False screens every candidate on the full folds.
 
     Candidates that cannot fit the data's shape (a reference structure without one
     reference per joint, more weights than equations, a memory estimate over the
@@ -273,14 +276,39 @@ def select(
         else:
             usable.append(c)
     late: list[str] = []
-    contenders = usable
-    small = race_job(job, recs, folds, head) if race and len(usable) > ETA else None
-    if small is not None:  # the first rung: every candidate on a subsample of the record
+
+    def screen(cands: list[Candidate], desc: str) -> None:
+        """The screen's fits of ``cands`` on the full folds, into ``rows`` (``late`` if cut)."""
+        if not cands:
+            return
+        bar = Progress(len(cands), enabled=progress, desc=desc, delay=0.0)
+        screened = run(
+            job, [(c, c.screen, c.screen_folds, None) for c in cands], n_jobs, bar, deadline
+        )
+        for c, result in zip(cands, screened, strict=False):
+            rows.append(row(c, "screen", result))
+        if cands and (len(screened) < len(cands) or timed_out(screened)):
+            late.append(
+                f"screened {len(screened) - timed_out(screened)} of {len(cands)} candidates"
+            )
+            note = "not run: the time limit passed"
+            rows.extend(skipped(c, "screen", note, folds) for c in cands[len(screened) :])
+
+    # those that screen every fold at once first: one solve each, no dearer on the full
+    # folds than on a subsample's, and the preferred family
+    at_once = [c for c in usable if c.screen_folds]
+    screen(at_once, "select: screen")
+    per_fold = [c for c in usable if not c.screen_folds]
+    small = None
+    if race and len(per_fold) > ETA and not late:
+        small = race_job(job, recs, folds, head)
+    contenders = per_fold if not late else []
+    if small is not None:  # the first rung: the per-fold fits on a subsample of the record
         race_samples = sum(len(a) for a in small.us)
         cheap = race_samples * (folds - 1) // folds
-        raceable = [c for c in usable if not c.inapplicable(dt, n_in, n_out, outputs, cheap)]
+        raceable = [c for c in per_fold if not c.inapplicable(dt, n_in, n_out, outputs, cheap)]
         bar = Progress(len(raceable), enabled=progress, desc="select: race", delay=0.0)
-        tasks = [(c, c.first_rung, c.screen_folds, None) for c in raceable]
+        tasks = [(c, c.first_rung, False, None) for c in raceable]
         raced = run(small, tasks, n_jobs, bar, deadline)
         race_rows = [row(c, "race", result) for c, result in zip(raceable, raced, strict=False)]
         for r in race_rows:
@@ -289,26 +317,20 @@ def select(
         if len(raced) < len(raceable) or timed_out(raced):
             late.append(f"raced {len(raced) - timed_out(raced)} of {len(raceable)} candidates")
             contenders = []
-        else:
-            # too large for the subsample: straight to the full screen
-            keep = promote(race_rows) | {c.name for c in usable if c not in raceable}
-            contenders = [c for c in usable if c.name in keep]
+        else:  # the promoted, and those too large for the subsample
+            keep = promote(race_rows) | {c.name for c in per_fold if c not in raceable}
+            contenders = [c for c in per_fold if c.name in keep]
             for r in race_rows:
                 if r["name"] not in keep:
                     r["note"] = r["note"] or f"not promoted: behind the best 1/{ETA}"
                     r["note"] += f" on {race_samples} samples"
-    bar = Progress(len(contenders), enabled=progress, desc="select: screen", delay=0.0)
-    tasks = [(c, c.screen, c.screen_folds, None) for c in contenders]
-    screened = run(job, tasks, n_jobs, bar, deadline)
-    for c, result in zip(contenders, screened, strict=False):
-        rows.append(row(c, "screen", result))
-    if contenders and (len(screened) < len(contenders) or timed_out(screened)):
-        count = len(screened) - timed_out(screened)
-        late.append(f"screened {count} of {len(contenders)} candidates")
-        note = "not run: the time limit passed"
-        rows += [skipped(c, "screen", note, folds) for c in contenders[len(screened) :]]
+    if not late:
+        screen(contenders, "select: screen the rest" if at_once else "select: screen")
+    seen = {r["name"] for r in rows}
+    note = "not run: the time limit passed"
+    rows.extend(skipped(c, "screen", note, folds) for c in usable if c.name not in seen)
     done = {r["name"]: r for r in rows if r["stage"] == "screen" and r["models"]}
-    refinable = [done[c.name] for c in contenders if c.refine is not None and c.name in done]
+    refinable = [done[c.name] for c in usable if c.refine is not None and c.name in done]
     names = to_refine(refinable, refine) if not late else []
     band = NOISE_BAND * noise_floor_nrmse(recs)
     leader = ranked(list(done.values()))
@@ -317,7 +339,7 @@ def select(
         leader[0]["note"] = leader[0]["note"] or (
             f"nothing refined: excess {leader[0]['excess']:.3g} within the noise band ({band:.3g})"
         )
-    refining = [c for c in contenders if c.name in names]
+    refining = [c for c in usable if c.name in names]
     if refining:
         bar = Progress(len(refining), enabled=progress, desc="select: refine", delay=0.0)
         # each refinement starts from its screen's fold fits
@@ -355,6 +377,8 @@ def select(
     rule = rule_of(order)
     cand = next(c for c in pool if c.name == best["name"])
     fit_options = cand.refine if best["stage"] == "refined" else cand.screen
+    # what only the fold fits take (the refit searches the process noise)
+    fit_options = {k: v for k, v in fit_options.items() if k not in FOLD_ONLY}
     model = None
     if refit and not late:
         try:

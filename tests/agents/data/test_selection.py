@@ -167,6 +167,15 @@ def test_the_refit_winner_equals_a_direct_fit_with_its_options():
     direct = MechanismHONU(0.05, outputs="angles", **chosen.options)
     direct.fit(u, y, **chosen.fit_options)
     np.testing.assert_allclose(chosen.model.theta, direct.theta, rtol=1e-9, atol=1e-12)
+    # a free mechanism's fold fits take a fixed process noise; its refit searches it
+    free = select(u, y, dt=0.05, candidates=["MECH estimator weak"], progress=False)
+    assert all(
+        c.screen["process_noise"] > 0 for c in candidates_for("mechanism", 1) if "MECH" in c.name
+    )
+    assert "process_noise" not in free.fit_options
+    direct = MechanismHONU(0.05, **free.options)
+    direct.fit(u, y, **free.fit_options)
+    np.testing.assert_allclose(free.model.process_noise, direct.process_noise, rtol=1e-12)
 
 
 def test_selection_is_deterministic_on_every_backend_and_checks_its_arguments(eq49):
@@ -369,6 +378,47 @@ def test_racing_picks_the_exhaustive_winner_and_drops_the_rest_on_the_subsample(
     assert len(full_fits) == 3 and min(full_fits) > fold_fits.RACE_SAMPLES  # one mean, 3 folds
     assert not any(r["stage"] == "race" for r in exhaustive.table)
     assert raced.rule.startswith("the lowest excess error") and "decided by" in str(raced)
+
+
+class AtOnceMean(Mean):
+    """A poor model screened on every fold at once (as the consistent family is)."""
+
+    calls: list = []
+
+    def screen(self, us, ys, holdouts, smoothed=None, **_):
+        AtOnceMean.calls.append(sum(len(a) for a in us))
+        return [Mean() for _ in holdouts]
+
+
+def test_a_candidate_screened_at_once_skips_the_race_and_is_screened_first(monkeypatch):
+    u = steps(np.random.default_rng(3), 6000)
+    y = np.concatenate([[0.0], u[:-1]])
+    at_once = Candidate("at once", "generic", lambda *a: AtOnceMean(), screen_folds=True)
+    pool = [fake("oracle", Oracle)] + [fake(f"mean {i}", CountingMean) for i in range(4)]
+    use(monkeypatch, *pool, at_once)
+    AtOnceMean.calls = []
+    chosen = select(u, y, dt=1.0, kind="generic", progress=False)
+    stages = [(r["name"], r["stage"]) for r in chosen.table]
+    assert stages[0] == ("at once", "screen")  # before the race
+    assert [s for n, s in stages if n == "at once"] == ["screen"]
+    assert AtOnceMean.calls == [len(u)]  # once, on the full records
+    assert chosen.name == "oracle"
+
+
+def test_a_screen_that_scores_as_a_taken_one_is_not_refined_again():
+    from agents.data.ranking import to_refine
+
+    def screened(name, folds):
+        return {"name": name, "excess": float(np.mean(folds)), "nrmse": float(np.mean(folds)),
+                "folds": list(folds), "n_options": name.count(",") + (" " in name)}  # fmt: skip
+
+    rows = [
+        screened("CONS sparsity 0.01", [0.01, 0.02, 0.03]),
+        screened("CONS Coulomb, sparsity 0.01", [0.01, 0.02, 0.03]),  # Coulomb fitted to 0
+        screened("CONS Coulomb", [0.011, 0.02, 0.03]),
+        screened("MECH", [0.01, 0.02, 0.03]),  # another family: its own model
+    ]
+    assert to_refine(rows, 2) == ["CONS sparsity 0.01", "CONS Coulomb", "MECH"]
 
 
 def test_the_table_says_when_preference_decided_among_tied_rows(monkeypatch, eq49):
