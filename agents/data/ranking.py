@@ -23,6 +23,7 @@ PREFERENCE = ("CONS", "MECH", "ANG", "LNU", "QNU", "CNU")
 STRUCTURAL = ("CONS", "MECH")  # families whose refinement is always worth a try
 SPREAD = 3.0  # a fold this many times the median decides the ranking (the 5 % arm: 3.8)
 REFIT_GROWTH = 3.0  # a refit whose free run on its data exceeds its validation this much
+STRUCTURAL_ROOM = 3.0  # a best screen this many noise floors above it leaves room to gain
 ETA = 3  # successive halving: the race keeps the best 1 / ETA (and each family's best)
 
 
@@ -62,14 +63,17 @@ def row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any]
     }
 
 
-def to_refine(rows: list[dict], per_family: int) -> list[str]:
+def to_refine(rows: list[dict], per_family: int, floor: float = 0.0) -> list[str]:
     """The best ``per_family`` screened rows of every family (others: within 3x the best).
 
     Per family: a refinement can reorder families (an unconstrained fit may screen best
     and a consistent one refine best). The mechanisms' static fits are biased by their
     derivative or weak-form estimates and their refinement can gain any factor (the
-    clean arm's MECH: 0.027 -> 1e-11), so theirs are always refined; a HONU's refinement
-    gains little, so a HONU far behind is not refined.
+    clean arm's MECH: 0.027 -> 1e-11), so theirs are refined however far behind while
+    the best screen's excess lies above ``STRUCTURAL_ROOM`` times the noise ``floor`` (below
+    it no refinement can gain that factor on validation: the 1 %-noisy arm's MECH, 15x
+    behind, cost 180 s to stay 15x behind); a HONU's refinement gains little, so a HONU
+    far behind is not refined.
 
     A row whose every fold scores as one already taken (its extra options fitted to
     nothing: the arm's Coulomb friction) is the same model: not refined again.
@@ -78,11 +82,12 @@ def to_refine(rows: list[dict], per_family: int) -> list[str]:
     if not order:
         return []
     bar = 3.0 * order[0]["excess"] + EXACT
+    room = order[0]["excess"] > STRUCTURAL_ROOM * floor
     taken: dict[str, list] = {}
     names = []
     for r in order:
         family = _family(r["name"])
-        close = r["excess"] <= bar or family in STRUCTURAL
+        close = r["excess"] <= bar or (room and family in STRUCTURAL)
         same = any(np.allclose(r["folds"], t, rtol=1e-9, atol=0) for t in taken.get(family, []))
         if close and not same and len(taken.get(family, [])) < per_family:
             taken.setdefault(family, []).append(r["folds"])

@@ -331,7 +331,8 @@ def select(
     rows.extend(skipped(c, "screen", note, folds) for c in usable if c.name not in seen)
     done = {r["name"]: r for r in rows if r["stage"] == "screen" and r["models"]}
     refinable = [done[c.name] for c in usable if c.refine is not None and c.name in done]
-    names = to_refine(refinable, refine) if not late else []
+    floor = max(noise_floor_nrmse(recs), FLOOR_MIN)
+    names = to_refine(refinable, refine, floor) if not late else []
     band = NOISE_BAND * noise_floor_nrmse(recs)
     leader = ranked(list(done.values()))
     if names and leader and leader[0]["excess"] <= band:
