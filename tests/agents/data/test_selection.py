@@ -419,6 +419,10 @@ def test_a_screen_that_scores_as_a_taken_one_is_not_refined_again():
         screened("MECH", [0.01, 0.02, 0.03]),  # another family: its own model
     ]
     assert to_refine(rows, 2) == ["CONS sparsity 0.01", "CONS Coulomb", "MECH"]
+    # a structural family far behind: refined while the best leaves room above the floor
+    far = rows[:1] + [screened("MECH", [0.3, 0.3, 0.3])]
+    assert to_refine(far, 2, floor=0.001) == ["CONS sparsity 0.01", "MECH"]
+    assert to_refine(far, 2, floor=0.02) == ["CONS sparsity 0.01"]  # 0.02: within 3 floors
 
 
 def test_the_table_says_when_preference_decided_among_tied_rows(monkeypatch, eq49):
