@@ -139,11 +139,15 @@ class Job:
         at_once: bool,
         warm: list | None = None,
         say=None,
+        no_worse: list | None = None,
     ) -> list[dict[str, Any]]:
         """Every fold: fit on its training parts, run free on its validation blocks.
 
         ``warm``: each fold's model of an earlier stage, the fit's start (``init="current"``);
-        ``say``: called with what runs now, fold by fold (the progress bar's label).
+        ``say``: called with what runs now, fold by fold (the progress bar's label);
+        ``no_worse``: each fold's excess error of that stage: a fit whose first fold
+        scores no better stops there (pruned: a refinement that does not help on one
+        fold is not worth the others; the arm's spent 30-60 s each so).
         """
         if at_once:  # the model fits every fold in one pass over the full records
             start = time.perf_counter()
@@ -173,6 +177,11 @@ class Job:
                 break
             out.append(self.validate(model, f, time.perf_counter() - start))
             if out[-1]["error"] or out[-1]["diverged_at"] is not None:
+                break
+            if f == 0 and no_worse is not None and out[0]["excess"] >= no_worse[0]:
+                out[0]["pruned"] = (
+                    f"pruned: fold 0 excess {out[0]['excess']:.3g}, its start's {no_worse[0]:.3g}"
+                )
                 break
         # diverged or failed on a fold: it cannot win, its other folds are not fitted
         return out + [_not_fitted(len(out) - 1)] * (len(self.splits) - len(out))
@@ -247,17 +256,23 @@ def _not_fitted(fold: int) -> dict[str, Any]:
 
 
 def _task(
-    job: Job, cand: Candidate, options: dict, at_once: bool, warm: list | None, say=None
+    job: Job,
+    cand: Candidate,
+    options: dict,
+    at_once: bool,
+    warm: list | None,
+    no_worse: list | None = None,
+    say=None,
 ) -> list[dict[str, Any]]:
     with np.errstate(all="ignore"), warnings.catch_warnings(), quiet():
         warnings.simplefilter("ignore")
-        return job.score(cand, options, at_once, warm, say)
+        return job.score(cand, options, at_once, warm, say, no_worse)
 
 
 def run(
     job: Job, tasks: list, n_jobs: int, bar: Progress, deadline: float | None = None
 ) -> list[list[dict[str, Any]]]:
-    """The ``(candidate, options, at once, warm start)`` tasks scored in order until ``deadline``.
+    """The ``(candidate, options, at once, warm start[, no_worse])`` tasks until ``deadline``.
 
     Serially (the running fit interrupted at the deadline: its row says so) or on joblib's
     workers in batches of ``n_jobs`` (the clock checked between batches). Returns the

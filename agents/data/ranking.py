@@ -40,6 +40,9 @@ def row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any]
     excess = [r["excess"] for r in fold_results]
     note = ""
     for f, r in enumerate(fold_results):
+        if r.get("pruned"):
+            note = r["pruned"]
+            break
         if r["error"]:
             note = f"fold {f}: {r['error']}"
             break
@@ -52,6 +55,8 @@ def row(cand: Candidate, stage: str, fold_results: list[dict]) -> dict[str, Any]
         "stage": stage,
         "nrmse": float(np.mean(scores)) if np.all(np.isfinite(scores)) else np.inf,
         "excess": float(np.mean(excess)) if np.all(np.isfinite(excess)) else np.inf,
+        "fold_excess": excess,
+        "pruned": any(r.get("pruned") for r in fold_results),
         "n_options": cand.n_options,
         "folds": scores,
         "one_step": np.nan,  # filled for every validated row once the stages are done
@@ -189,6 +194,7 @@ def verdict(chosen: Any, best: dict, final: list[dict]) -> list[str]:
         for r in final
         if not np.isfinite(r["nrmse"])
         and r["stage"] != "race"  # its folds are the subsample's: not comparable
+        and not r["pruned"]  # stopped as no better than its screen: not a failure
         and best["stage"] != "race"
         and any(a < b for a, b in zip(r["folds"], best["folds"], strict=True))
     ]

@@ -344,7 +344,10 @@ def select(
     if refining:
         bar = Progress(len(refining), enabled=progress, desc="select: refine", delay=0.0)
         # each refinement starts from its screen's fold fits
-        tasks = [(c, c.refine, False, done[c.name]["models"]) for c in refining]
+        tasks = [
+            (c, c.refine, False, done[c.name]["models"], done[c.name]["fold_excess"])
+            for c in refining
+        ]
         refined = run(job, tasks, n_jobs, bar, deadline)
         for c, result in zip(refining, refined, strict=False):
             rows.append(row(c, "refined", result))

@@ -439,3 +439,26 @@ def test_no_refinement_runs_when_the_best_screen_is_within_the_noise_band(eq49):
     chosen = select(u, y, dt=1.0, kind="generic", candidates=["LNU(4,4)"], progress=False)
     assert [r["stage"] for r in chosen.table] == ["screen"]
     assert "within the noise band" in chosen.row["note"]
+
+
+def test_a_refinement_no_better_than_its_screen_on_the_first_fold_stops_there(monkeypatch):
+    # the refinement of a mean is a mean: its first fold scores as its screen's
+    u = steps(np.random.default_rng(3), 2000)
+    y = np.concatenate([[0.0], u[:-1]])
+    refits = []
+
+    class Refined(Mean):
+        def fit(self, u, y, **options):
+            refits.append(options.get("mode"))
+
+    mean = Candidate(
+        "mean", "generic", lambda *a: Refined(), screen={"mode": "static"},
+        refine={"mode": "dynamic"},
+    )  # fmt: skip
+    use(monkeypatch, mean)
+    with pytest.warns(SelectionWarning, match="noise floor"):  # a mean is far above it
+        chosen = select(u, y, dt=1.0, kind="generic", progress=False, refit=False)
+    refined = next(r for r in chosen.table if r["stage"] == "refined")
+    assert refits.count("dynamic") == 1  # fold 0 only, not the 3 folds
+    assert refined["note"].startswith("pruned: fold 0") and not np.isfinite(refined["nrmse"])
+    assert chosen.row["stage"] == "screen" and not any("fallback" in w for w in chosen.warnings)
