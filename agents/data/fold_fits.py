@@ -39,6 +39,10 @@ ONE_STEP = 200  # validation samples per block the one-step verdict scores (and 
 # range, not one stretch of it)
 RACE_SAMPLES = 1500
 RACE_CHUNK = 500
+# a refinement whose first fold's excess error exceeds its start's by this factor stops:
+# the 1 %-noisy arm's refinement that generalized (test 0.018, its static start 4.1) was
+# 1 % worse on fold 0, the one that did not 27 % worse on the mean
+PRUNE = 1.1
 FAILURES = (ValueError, RuntimeError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError)
 
 
@@ -146,8 +150,8 @@ class Job:
         ``warm``: each fold's model of an earlier stage, the fit's start (``init="current"``);
         ``say``: called with what runs now, fold by fold (the progress bar's label);
         ``no_worse``: each fold's excess error of that stage: a fit whose first fold
-        scores no better stops there (pruned: a refinement that does not help on one
-        fold is not worth the others; the arm's spent 30-60 s each so).
+        scores over :data:`PRUNE` times worse stops there (pruned: a refinement that
+        hurts on one fold is not worth the others; the arm's spent 30-60 s each so).
         """
         if at_once:  # the model fits every fold in one pass over the full records
             start = time.perf_counter()
@@ -178,7 +182,7 @@ class Job:
             out.append(self.validate(model, f, time.perf_counter() - start))
             if out[-1]["error"] or out[-1]["diverged_at"] is not None:
                 break
-            if f == 0 and no_worse is not None and out[0]["excess"] >= no_worse[0]:
+            if f == 0 and no_worse is not None and out[0]["excess"] > PRUNE * no_worse[0]:
                 out[0]["pruned"] = (
                     f"pruned: fold 0 excess {out[0]['excess']:.3g}, its start's {no_worse[0]:.3g}"
                 )

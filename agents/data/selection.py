@@ -17,8 +17,8 @@ process noise) and only the best third and each family's best go on to their sta
 on the full folds. Of all those the best few that can be refined are refined from their
 static fits (unless the best static fit already lies within the noise band: no
 refinement could show on validation; nor one whose folds score as another's taken:
-the same model) and scored the same way (one whose first fold scores no better than its
-screen's stops there: pruned); the winner is refitted on all the data. A
+the same model) and scored the same way (one whose first fold scores over 10 % worse than
+its screen's stops there: pruned); the winner is refitted on all the data. A
 candidate whose fit fails or whose free run diverges (or leaves ten times the block's
 range) on any fold never wins and is listed with the reason.
 

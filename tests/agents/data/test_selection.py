@@ -441,15 +441,21 @@ def test_no_refinement_runs_when_the_best_screen_is_within_the_noise_band(eq49):
     assert "within the noise band" in chosen.row["note"]
 
 
-def test_a_refinement_no_better_than_its_screen_on_the_first_fold_stops_there(monkeypatch):
-    # the refinement of a mean is a mean: its first fold scores as its screen's
+def test_a_refinement_worse_than_its_screen_on_the_first_fold_stops_there(monkeypatch):
+    # the "refinement" of a mean shifts it by one: its first fold scores far worse
     u = steps(np.random.default_rng(3), 2000)
     y = np.concatenate([[0.0], u[:-1]])
     refits = []
 
     class Refined(Mean):
+        shift = 0.0
+
         def fit(self, u, y, **options):
             refits.append(options.get("mode"))
+            self.shift += options.get("mode") == "dynamic"
+
+        def simulate(self, u, y_head):
+            return super().simulate(u, y_head) + self.shift
 
     mean = Candidate(
         "mean", "generic", lambda *a: Refined(), screen={"mode": "static"},
