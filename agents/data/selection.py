@@ -341,7 +341,8 @@ def select(
         leader[0]["note"] = leader[0]["note"] or (
             f"nothing refined: excess {leader[0]['excess']:.3g} within the noise band ({band:.3g})"
         )
-    refining = [c for c in usable if c.name in names]
+    # the best first: what the time limit cuts is the least promising
+    refining = [next(c for c in usable if c.name == n) for n in names]
     if refining:
         bar = Progress(len(refining), enabled=progress, desc="select: refine", delay=0.0)
         # each refinement starts from its screen's fold fits
