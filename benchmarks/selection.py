@@ -86,15 +86,23 @@ def recipe(plant: str, u, y, dt, u_test, y_test, seen, head: int) -> float:
     return _score(model, u_test, y_test, seen, head)
 
 
-def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str, plant: str) -> dict[str, Any]:
-    """Select against hindsight and against the README's recipe on one data set."""
+def case(
+    u, y_noisy, dt, u_test, y_test, seen, head: int, label: str, plant: str, hindsight_too=True
+) -> dict[str, Any]:
+    """Select against hindsight and against the README's recipe on one data set.
+
+    ``hindsight_too=False``: against the recipe only (hindsight fits every candidate's
+    refinement on the whole record: over 30 min a case on the arm).
+    """
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SelectionWarning)
         chosen = select(u, y_noisy, dt, progress=False)
     seconds = time.perf_counter() - start
     ours = _score(chosen.model, u_test, y_test, seen, head)
-    name, best = hindsight(u, y_noisy, dt, u_test, y_test, seen, head)
+    name, best = ("not run", np.nan)
+    if hindsight_too:
+        name, best = hindsight(u, y_noisy, dt, u_test, y_test, seen, head)
     over_floor = chosen.row["nrmse"] > 10 * chosen.noise_floor
     by_recipe = recipe(plant, u, y_noisy, dt, u_test, y_test, seen, head)
     return {
@@ -102,6 +110,7 @@ def case(u, y_noisy, dt, u_test, y_test, seen, head: int, label: str, plant: str
         "ratio_to_recipe": max(ours, RESOLUTION) / max(by_recipe, RESOLUTION),
         "case": label,
         "chosen": chosen.name,
+        "stage": chosen.row["stage"],
         "test_nrmse": ours,
         "hindsight": name,
         "hindsight_nrmse": best,
@@ -124,10 +133,12 @@ def plant_case(
     n_test: int = 2000,
     head: int = 10,
     draw: int = 0,
+    hindsight_too: bool = True,
 ) -> dict[str, Any]:
     """One plant of the suite at one output-noise level (a fraction of ``std(y)``).
 
-    ``draw``: which noise realization (0 is the one earlier reports used).
+    ``draw``: which noise realization (0 is the one earlier reports used);
+    ``hindsight_too=False``: against the recipe only.
     """
     (u, y), (u_test, y_test) = plant_data(plant, seed, n_train, n_test)
     rng = np.random.default_rng(seed + 7 + int(1000 * noise) + 100_003 * draw)
@@ -136,7 +147,7 @@ def plant_case(
     seen = np.asarray(seen).reshape(len(seen), -1)
     clean = np.reshape(y_test, seen.shape)
     label = f"{plant} {noise:g}" + (f" draw {draw}" if draw else "")
-    row = case(u, noisy, plant_dt(plant), u_test, clean, seen, head, label, plant)
+    row = case(u, noisy, plant_dt(plant), u_test, clean, seen, head, label, plant, hindsight_too)
     print(_line(row), flush=True)
     return row
 

@@ -332,9 +332,10 @@ def select(
     rows.extend(skipped(c, "screen", note, folds) for c in usable if c.name not in seen)
     done = {r["name"]: r for r in rows if r["stage"] == "screen" and r["models"]}
     refinable = [done[c.name] for c in usable if c.refine is not None and c.name in done]
-    floor = max(noise_floor_nrmse(recs), FLOOR_MIN)
+    measured_floor = noise_floor_nrmse(recs)
+    floor = max(measured_floor, FLOOR_MIN)
     names = to_refine(refinable, refine, floor) if not late else []
-    band = NOISE_BAND * noise_floor_nrmse(recs)
+    band = NOISE_BAND * measured_floor
     leader = ranked(list(done.values()))
     if names and leader and leader[0]["excess"] <= band:
         names = []  # the best screen is within the noise band: a refinement cannot show
@@ -404,7 +405,7 @@ def select(
         model,
         kind=cand.kind,
         table=rows,
-        noise_floor=max(noise_floor_nrmse(recs), FLOOR_MIN),
+        noise_floor=floor,
         persistence=max(
             persistence_nrmse([(a, b[: head + ONE_STEP]) for a, b in fold.valid], head)
             for fold in splits
